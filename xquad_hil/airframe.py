@@ -1,0 +1,169 @@
+"""Airframes: frozen, validated parameters of one quadrotor, loaded from TOML.
+
+Units are in the key names. Rotor positions are FRD body metres from the
+centre of mass; rotor indices are the *airframe's* numbering (for paper-x, the
+paper's M1..M4). No controller's output numbering appears here: that lives in
+firmware profiles.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import ConfigError, Table, data_path, load_toml
+
+SPIN = {"cw": 1, "ccw": -1}
+
+
+@dataclass(frozen=True)
+class Rotor:
+    """One motor + propeller.
+
+    spin_dir: +1 when it turns clockwise seen from above (spin vector along +z
+    body, down), -1 counter-clockwise. A clockwise rotor pushes the body
+    counter-clockwise (negative yaw).
+    """
+    index: int
+    position_frd_m: tuple[float, float, float]
+    spin_dir: int
+    k_thrust: float          # N / (rad/s)^2
+    k_torque: float          # N m / (rad/s)^2
+    inertia_kg_m2: float     # rotor + propeller about its spin axis
+    time_constant_s: float   # first-order lag of speed to command
+    min_speed_rad_s: float   # lowest spinning speed for a non-zero command
+    max_speed_rad_s: float
+
+    @property
+    def azimuth_deg(self) -> float:
+        """Direction of the rotor from the centre, deg clockwise from the nose."""
+        return math.degrees(math.atan2(self.position_frd_m[1], self.position_frd_m[0]))
+
+
+@dataclass(frozen=True)
+class Airframe:
+    name: str
+    description: str
+    source: str
+    mass_kg: float
+    inertia_kg_m2: tuple[tuple[float, float, float], ...]   # 3x3, body FRD, about the CoM
+    rotors: tuple[Rotor, ...]                               # in the airframe's index order
+    drag_n_s2_m2: float        # translational drag: F = -c |v_air| v_air (NED, N)
+    rot_drag_n_m_s: float      # rotational drag: tau = -c omega (FRD, N m)
+    crash_speed_m_s: float     # touch-down faster than this is a crash
+    throttle_curve: tuple[tuple[float, float], ...]         # (throttle 0..1, rad/s)
+
+    def throttle_to_speed(self, u: float) -> float:
+        """Steady rotor speed (rad/s) for a normalised throttle 0..1 (linear interpolation)."""
+        c = self.throttle_curve
+        if u <= c[0][0]:
+            return c[0][1]
+        for (u0, w0), (u1, w1) in zip(c, c[1:]):
+            if u <= u1:
+                return w0 + (w1 - w0) * (u - u0) / (u1 - u0) if u1 > u0 else w1
+        return c[-1][1]
+
+    def hover_speed_rad_s(self, g: float = 9.80665) -> float:
+        """sqrt(m g / sum K_T): the speed at which equal rotors carry the weight."""
+        return math.sqrt(self.mass_kg * g / sum(r.k_thrust for r in self.rotors))
+
+
+PROP_KEYS = ("k_thrust_n_s2_rad2", "k_torque_n_m_s2_rad2", "rotor_inertia_kg_m2",
+             "time_constant_s", "min_speed_rad_s", "max_speed_rad_s")
+
+
+def _prop(t: Table, k: str, inherit: dict[str, float] | None) -> float:
+    if inherit is not None and not t.has(k):
+        return inherit[k]
+    lo = 0.0 if k == "min_speed_rad_s" else None
+    return t.num(k, min=lo) if lo is not None else t.num(k, positive=True)
+
+
+def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
+    """Load a shipped airframe by name (`paper-x`, `paper-table2`) or a TOML path.
+
+    Raises ConfigError (one line, naming file and key) on any problem.
+    """
+    path = data_path("airframes", name_or_path)
+    t = Table(load_toml(path), path)
+    name = t.str("name")
+    desc = t.str("description", "")
+    mass = t.num("mass_kg", positive=True)
+    inertia = _inertia(t)
+    drag = t.sub("drag")
+    drag_lin = drag.num("translational_n_s2_m2", min=0.0)
+    drag_rot = drag.num("rotational_n_m_s", min=0.0)
+    drag.done()
+    crash = t.num("crash_speed_m_s", positive=True)
+    prop_t = t.sub("propulsion")
+    prop = {k: _prop(prop_t, k, None) for k in PROP_KEYS}
+    curve = _curve(prop_t, "throttle_curve")
+    prop_t.done()
+    if prop["min_speed_rad_s"] >= prop["max_speed_rad_s"]:
+        raise prop_t.fail("min_speed_rad_s", "must be below max_speed_rad_s")
+    rotors = []
+    for rt in t.subs("rotor"):
+        pos = rt.vec("position_frd_m", 3)
+        rp = {k: _prop(rt, k, prop) for k in PROP_KEYS}
+        rotors.append(Rotor(
+            index=rt.int("index", min=0), position_frd_m=pos,
+            spin_dir=SPIN[rt.str("spin", choices=tuple(SPIN))],
+            k_thrust=rp["k_thrust_n_s2_rad2"], k_torque=rp["k_torque_n_m_s2_rad2"],
+            inertia_kg_m2=rp["rotor_inertia_kg_m2"], time_constant_s=rp["time_constant_s"],
+            min_speed_rad_s=rp["min_speed_rad_s"], max_speed_rad_s=rp["max_speed_rad_s"]))
+        if math.hypot(pos[0], pos[1]) == 0:
+            raise rt.fail("position_frd_m", "a rotor cannot sit on the z axis")
+        rt.done()
+    if len(rotors) < 3:
+        raise t.fail("rotor", f"need at least 3 rotors, got {len(rotors)}")
+    idx = [r.index for r in rotors]
+    if len(set(idx)) != len(idx):
+        raise t.fail("rotor", f"duplicate rotor index in {idx}")
+    t.done()
+    return Airframe(name=name, description=desc, source=str(path), mass_kg=mass,
+                    inertia_kg_m2=inertia, rotors=tuple(sorted(rotors, key=lambda r: r.index)),
+                    drag_n_s2_m2=drag_lin, rot_drag_n_m_s=drag_rot, crash_speed_m_s=crash,
+                    throttle_curve=curve)
+
+
+def _inertia(t: Table) -> tuple[tuple[float, float, float], ...]:
+    v = t.raw("inertia_kg_m2")
+    if (not isinstance(v, list) or len(v) != 3
+            or not all(isinstance(r, list) and len(r) == 3 for r in v)
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for r in v for x in r)):
+        raise t.fail("inertia_kg_m2", "expected a 3x3 list of numbers")
+    a = np.array(v, float)
+    if not np.all(np.isfinite(a)):
+        raise t.fail("inertia_kg_m2", "must be finite")
+    if not np.allclose(a, a.T, rtol=1e-9, atol=1e-15):
+        raise t.fail("inertia_kg_m2", "must be symmetric")
+    eig = np.linalg.eigvalsh(a)
+    if eig.min() <= 0:
+        raise t.fail("inertia_kg_m2", f"not positive definite (eigenvalues {eig.round(9).tolist()})")
+    e1, e2, e3 = sorted(eig)
+    if e1 + e2 < e3 * (1 - 1e-9):
+        raise t.fail("inertia_kg_m2", f"breaks the triangle inequality: principal moments "
+                     f"{e1:.6g} + {e2:.6g} < {e3:.6g}")
+    return tuple(tuple(float(x) for x in r) for r in a)
+
+
+def _curve(t: Table, k: str) -> tuple[tuple[float, float], ...]:
+    v = t.raw(k)
+    ok = isinstance(v, list) and len(v) >= 2 and all(
+        isinstance(p, list) and len(p) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in p)
+        for p in v)
+    if not ok:
+        raise t.fail(k, "expected a list of at least two [throttle, speed_rad_s] pairs")
+    pts = tuple((float(a), float(b)) for a, b in v)
+    if pts[0][0] != 0.0 or pts[-1][0] != 1.0:
+        raise t.fail(k, "throttle must run from 0.0 to 1.0")
+    for (u0, w0), (u1, w1) in zip(pts, pts[1:]):
+        if u1 <= u0 or w1 < w0:
+            raise t.fail(k, "throttle must increase and speed must not decrease")
+    if pts[0][1] < 0:
+        raise t.fail(k, "speeds must be >= 0")
+    return pts

@@ -1,0 +1,216 @@
+"""Rigid-body 6-DOF dynamics of a multirotor: NED Earth frame, FRD body frame, SI.
+
+State: one flat list of 13 floats, slices named below. Rotor speeds are not
+integrator states: within a step they follow the exact solution of the
+first-order motor lag, w(t) = u + (w0 - u) exp(-t / tau), so the RK4 stages
+see the right rotor speed and acceleration at their own times.
+
+Forces and moments (paper eqs 5-12, generalised to the rotor positions; ERRATA.md):
+  thrust_i = K_T w_i^2 along -z body, at r_i = (x_i, y_i, z_i):
+      tau_x = -y_i thrust_i, tau_y = x_i thrust_i
+  yaw drag: tau_z = -s_i K_D w_i^2 (s_i = +1 clockwise seen from above)
+  rotor acceleration reaction: tau_z = -s_i J_r dw_i/dt
+  gyroscopic: tau = J_r Omega [-q, p, 0], Omega = sum s_i w_i   (eq 4, sign fixed)
+  rigid body: I dw/dt = tau - w x (I w)
+  drag: F = -c_t |v - wind| (v - wind) (NED), tau = -c_r w (FRD)
+Hot path: plain floats, no numpy (measured faster for 13 states).
+"""
+from __future__ import annotations
+
+import math
+
+from .airframe import Airframe
+
+# State slices: name, frame and unit once.
+POS_NED_M = slice(0, 3)
+VEL_NED_M_S = slice(3, 6)
+Q_NED_FRD = slice(6, 10)      # [w, x, y, z], body-to-NED, unit norm
+OMEGA_FRD_RAD_S = slice(10, 13)
+N_STATE = 13
+
+
+class RigidBodyModel:
+    """Precomputed airframe constants and the derivative / RK4 step (plain floats)."""
+
+    def __init__(self, af: Airframe, g_m_s2: float, drag: bool = True):
+        self.af = af
+        self.g = g_m_s2
+        self.m = af.mass_kg
+        i = af.inertia_kg_m2
+        self.I = [list(r) for r in i]
+        self.Iinv = _inv3(self.I)
+        self.diag = all(i[a][b] == 0.0 for a in range(3) for b in range(3) if a != b)
+        self.rx = [r.position_frd_m[0] for r in af.rotors]
+        self.ry = [r.position_frd_m[1] for r in af.rotors]
+        self.s = [float(r.spin_dir) for r in af.rotors]
+        self.kt = [r.k_thrust for r in af.rotors]
+        self.kd = [r.k_torque for r in af.rotors]
+        self.jr = [r.inertia_kg_m2 for r in af.rotors]
+        self.tau = [r.time_constant_s for r in af.rotors]
+        self.wmin = [r.min_speed_rad_s for r in af.rotors]
+        self.wmax = [r.max_speed_rad_s for r in af.rotors]
+        self.n = len(af.rotors)
+        self.c_t = af.drag_n_s2_m2 if drag else 0.0
+        self.c_r = af.rot_drag_n_m_s if drag else 0.0
+        self._lag_dt = None
+        self._lag = None
+        self._d = self._make_deriv()
+
+    def clamp_command(self, u: list[float]) -> list[float]:
+        """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor."""
+        out = []
+        for k in range(self.n):
+            c = u[k]
+            if not c > 0.0:          # also catches NaN
+                out.append(0.0)
+            else:
+                lo, hi = self.wmin[k], self.wmax[k]
+                out.append(lo if c < lo else hi if c > hi else c)
+        return out
+
+    def lag_factors(self, dt: float) -> list[tuple[float, float]]:
+        """exp(-t/tau) at t = dt/2 and dt per rotor (cached for a fixed dt)."""
+        if dt != self._lag_dt:
+            self._lag = [(math.exp(-0.5 * dt / t), math.exp(-dt / t)) for t in self.tau]
+            self._lag_dt = dt
+        return self._lag
+
+    def wrench(self, w: list[float], wd: list[float]):
+        """Rotor forces and moments for speeds w (rad/s) and accelerations wd (rad/s^2).
+
+        Returns (thrust N along -z body, tau_x, tau_y, tau_z N m, h_z N m s rotor momentum).
+        """
+        T = tx = ty = tz = h = 0.0
+        rx, ry, s, kt, kd, jr = self.rx, self.ry, self.s, self.kt, self.kd, self.jr
+        for k in range(self.n):
+            wk = w[k]
+            w2 = wk * wk
+            f = kt[k] * w2
+            T += f
+            tx -= ry[k] * f
+            ty += rx[k] * f
+            tz -= s[k] * (kd[k] * w2 + jr[k] * wd[k])
+            h += s[k] * jr[k] * wk
+        return T, tx, ty, tz, h
+
+    def deriv(self, x: list[float], wr, wind_n: float, wind_e: float, wind_d: float) -> list[float]:
+        """d(state)/dt for state x and rotor wrench wr = wrench(...) (13 floats)."""
+        d = self._d(x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], wr,
+                    wind_n, wind_e, wind_d)
+        return [x[3], x[4], x[5], *d]
+
+    def _make_deriv(self):
+        """Build the derivative of (vel, q, omega) as a closure over the constants."""
+        m, g, c, cr = self.m, self.g, self.c_t, self.c_r
+        I, J = self.I, self.Iinv
+        ix, iy, iz = I[0][0], I[1][1], I[2][2]
+        diag = self.diag
+        sqrt = math.sqrt
+
+        def d(vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
+            T, tx, ty, tz, h = wr
+            # Thrust along -z body rotated to NED: -T * third column of R(q).
+            tm = T / m
+            ax = -tm * 2.0 * (qx * qz + qw * qy)
+            ay = -tm * 2.0 * (qy * qz - qw * qx)
+            az = -tm * (1.0 - 2.0 * (qx * qx + qy * qy)) + g
+            if c:
+                ux, uy, uz = vx - wn, vy - we, vz - wd
+                sp = sqrt(ux * ux + uy * uy + uz * uz) * c / m
+                ax -= sp * ux
+                ay -= sp * uy
+                az -= sp * uz
+            # Moments: rotors + gyroscopic - rotational drag - w x (I w).
+            mx = tx - q * h - cr * p
+            my = ty + p * h - cr * q
+            mz = tz - cr * r
+            if diag:
+                dp = (mx - q * r * (iz - iy)) / ix
+                dq = (my - r * p * (ix - iz)) / iy
+                dr = (mz - p * q * (iy - ix)) / iz
+            else:
+                lx = I[0][0] * p + I[0][1] * q + I[0][2] * r
+                ly = I[1][0] * p + I[1][1] * q + I[1][2] * r
+                lz = I[2][0] * p + I[2][1] * q + I[2][2] * r
+                mx -= q * lz - r * ly
+                my -= r * lx - p * lz
+                mz -= p * ly - q * lx
+                dp = J[0][0] * mx + J[0][1] * my + J[0][2] * mz
+                dq = J[1][0] * mx + J[1][1] * my + J[1][2] * mz
+                dr = J[2][0] * mx + J[2][1] * my + J[2][2] * mz
+            return (ax, ay, az,
+                    0.5 * (-qx * p - qy * q - qz * r),
+                    0.5 * (qw * p + qy * r - qz * q),
+                    0.5 * (qw * q + qz * p - qx * r),
+                    0.5 * (qw * r + qx * q - qy * p),
+                    dp, dq, dr)
+        return d
+
+    def rotor_profile(self, w0: list[float], u: list[float], dt: float):
+        """Rotor speeds and accelerations at t = 0, dt/2, dt of a step (exact lag)."""
+        lag = self.lag_factors(dt)
+        tau = self.tau
+        w_mid, w_end, a0, a_mid, a_end = [], [], [], [], []
+        for k in range(self.n):
+            e_half, e_full = lag[k]
+            d = w0[k] - u[k]
+            w_mid.append(u[k] + d * e_half)
+            w_end.append(u[k] + d * e_full)
+            a = -d / tau[k]
+            a0.append(a)
+            a_mid.append(a * e_half)
+            a_end.append(a * e_full)
+        return (w0, a0), (w_mid, a_mid), (w_end, a_end)
+
+    def rk4(self, x: list[float], w0: list[float], u: list[float], dt: float,
+            wind: tuple[float, float, float]):
+        """One RK4 step. Returns (new state, new rotor speeds, wrench at the end)."""
+        (wa, aa), (wb, ab), (wc, ac) = self.rotor_profile(w0, u, dt)
+        wrench, d = self.wrench, self._d
+        r0, rm, re = wrench(wa, aa), wrench(wb, ab), wrench(wc, ac)
+        wn, we, wd = wind
+        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
+        h = 0.5 * dt
+        # k1
+        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d(x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, r0, wn, we, wd)
+        v3, v4, v5 = x3 + h * a3, x4 + h * a4, x5 + h * a5
+        # k2 at x + h k1
+        b3, b4, b5, b6, b7, b8, b9, b10, b11, b12 = d(
+            v3, v4, v5, x6 + h * a6, x7 + h * a7, x8 + h * a8, x9 + h * a9,
+            x10 + h * a10, x11 + h * a11, x12 + h * a12, rm, wn, we, wd)
+        w3, w4, w5 = x3 + h * b3, x4 + h * b4, x5 + h * b5
+        # k3 at x + h k2
+        c3, c4, c5, c6, c7, c8, c9, c10, c11, c12 = d(
+            w3, w4, w5, x6 + h * b6, x7 + h * b7, x8 + h * b8, x9 + h * b9,
+            x10 + h * b10, x11 + h * b11, x12 + h * b12, rm, wn, we, wd)
+        y3, y4, y5 = x3 + dt * c3, x4 + dt * c4, x5 + dt * c5
+        # k4 at x + dt k3
+        e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = d(
+            y3, y4, y5, x6 + dt * c6, x7 + dt * c7, x8 + dt * c8, x9 + dt * c9,
+            x10 + dt * c10, x11 + dt * c11, x12 + dt * c12, re, wn, we, wd)
+        s = dt / 6.0
+        qw = x6 + s * (a6 + 2.0 * (b6 + c6) + e6)
+        qx = x7 + s * (a7 + 2.0 * (b7 + c7) + e7)
+        qy = x8 + s * (a8 + 2.0 * (b8 + c8) + e8)
+        qz = x9 + s * (a9 + 2.0 * (b9 + c9) + e9)
+        nq = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        xn = [x0 + s * (x3 + 2.0 * (v3 + w3) + y3),
+              x1 + s * (x4 + 2.0 * (v4 + w4) + y4),
+              x2 + s * (x5 + 2.0 * (v5 + w5) + y5),
+              x3 + s * (a3 + 2.0 * (b3 + c3) + e3),
+              x4 + s * (a4 + 2.0 * (b4 + c4) + e4),
+              x5 + s * (a5 + 2.0 * (b5 + c5) + e5),
+              qw * nq, qx * nq, qy * nq, qz * nq,
+              x10 + s * (a10 + 2.0 * (b10 + c10) + e10),
+              x11 + s * (a11 + 2.0 * (b11 + c11) + e11),
+              x12 + s * (a12 + 2.0 * (b12 + c12) + e12)]
+        return xn, wc, re
+
+
+def _inv3(a):
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    det = (a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20)
+           + a02 * (a10 * a21 - a11 * a20))
+    return [[(a11 * a22 - a12 * a21) / det, (a02 * a21 - a01 * a22) / det, (a01 * a12 - a02 * a11) / det],
+            [(a12 * a20 - a10 * a22) / det, (a00 * a22 - a02 * a20) / det, (a02 * a10 - a00 * a12) / det],
+            [(a10 * a21 - a11 * a20) / det, (a01 * a20 - a00 * a21) / det, (a00 * a11 - a01 * a10) / det]]

@@ -1,0 +1,155 @@
+"""Sensor models: IMU, magnetometer, barometer, GPS. SI units, FRD body frame.
+
+All randomness comes from one `Noise` source (seeded numpy generator, drawn in
+blocks): same seed, same numbers. Defaults are jMAVSim's noise levels
+(HIL_CONTRACT.md): accel 0.05 m/s^2, gyro 0.01 rad/s, mag 0.005 G, baro 0.1 m.
+Biases follow random walks: b += sigma_walk * sqrt(dt) * N(0, 1).
+Wire units (hPa stays hPa as MAVLink wants; degE7, cm/s, mm) belong to the codec.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .environment import GeoFrame, isa_pressure_pa, isa_temperature_c
+
+
+class Noise:
+    """Standard normal numbers from one seeded generator, drawn 8192 at a time."""
+
+    def __init__(self, seed: int, block: int = 8192):
+        self.rng = np.random.default_rng(seed)
+        self.block = block
+        self.buf: list[float] = []
+        self.i = 0
+
+    def __call__(self) -> float:
+        i = self.i
+        if i >= len(self.buf):
+            self.buf = self.rng.standard_normal(self.block).tolist()
+            i = 0
+        self.i = i + 1
+        return self.buf[i]
+
+    def take(self, k: int) -> list[float]:
+        """The next k standard normals as a list (same stream as calling k times)."""
+        i, buf = self.i, self.buf
+        if i + k <= len(buf):
+            self.i = i + k
+            return buf[i:i + k]
+        return [self() for _ in range(k)]
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    accel_noise_m_s2: float = 0.05
+    accel_bias_walk_m_s2_sqrt_s: float = 0.001
+    gyro_noise_rad_s: float = 0.01
+    gyro_bias_walk_rad_s_sqrt_s: float = 0.0001
+    mag_noise_ga: float = 0.005
+    baro_noise_m: float = 0.1
+    gps_rate_hz: float = 10.0
+    gps_delay_s: float = 0.11           # PX4's EKF2_GPS_DELAY default, so the estimator matches
+    gps_start_s: float = 1.0            # first fix 1 s after start (jMAVSim)
+    gps_pos_sigma_h_m: float = 0.1      # Gauss-Markov position error
+    gps_pos_sigma_v_m: float = 0.15
+    gps_pos_tau_s: float = 5.0
+    gps_vel_noise_m_s: float = 0.05
+    gps_eph_m: float = 0.3
+    gps_epv_m: float = 0.5
+    gps_satellites: int = 10
+
+
+class ImuSample:
+    """One sample of IMU, magnetometer and barometer (true time t_s)."""
+    __slots__ = ("t_s", "accel_frd_m_s2", "gyro_frd_rad_s", "mag_frd_ga",
+                 "abs_pressure_hpa", "temperature_c", "pressure_alt_m")
+
+    def __init__(self, t_s, accel, gyro, mag, p_hpa, temp_c, alt_m):
+        self.t_s, self.accel_frd_m_s2, self.gyro_frd_rad_s = t_s, accel, gyro
+        self.mag_frd_ga, self.abs_pressure_hpa = mag, p_hpa
+        self.temperature_c, self.pressure_alt_m = temp_c, alt_m
+
+
+@dataclass(frozen=True)
+class GpsSample:
+    t_s: float                  # time of the measurement (it is released t_s + delay)
+    lat_deg: float
+    lon_deg: float
+    alt_m: float                # MSL
+    vel_ned_m_s: tuple[float, float, float]
+    eph_m: float
+    epv_m: float
+    fix_type: int
+    satellites: int
+
+
+class Sensors:
+    """Samples every sensor from the true state. `noise=False` gives exact values."""
+
+    def __init__(self, cfg: SensorConfig, geo: GeoFrame, noise: Noise, enabled: bool = True):
+        self.cfg, self.geo, self.noise, self.on = cfg, geo, noise, enabled
+        self.ba = [0.0, 0.0, 0.0]
+        self.bg = [0.0, 0.0, 0.0]
+        self.gps_err = [0.0, 0.0, 0.0]
+        self.queue: deque[tuple[float, GpsSample]] = deque()
+        self.next_gps_t = cfg.gps_start_s
+        self._dt = None
+
+    def imu(self, t: float, dt: float, x: list[float], f_frd: tuple[float, float, float]) -> ImuSample:
+        """IMU + mag + baro at time t from state x and true specific force f_frd (m/s^2)."""
+        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+        bn, be, bd = self.geo.home.mag_ned_ga
+        # R^T b: the NED field in FRD body axes.
+        mx = (1 - 2 * (qy * qy + qz * qz)) * bn + 2 * (qx * qy + qw * qz) * be + 2 * (qx * qz - qw * qy) * bd
+        my = 2 * (qx * qy - qw * qz) * bn + (1 - 2 * (qx * qx + qz * qz)) * be + 2 * (qy * qz + qw * qx) * bd
+        mz = 2 * (qx * qz + qw * qy) * bn + 2 * (qy * qz - qw * qx) * be + (1 - 2 * (qx * qx + qy * qy)) * bd
+        alt = self.geo.altitude_m(x[0], x[1], x[2])
+        if self.on:
+            if dt != self._dt:
+                r = math.sqrt(dt)
+                self.wa = self.cfg.accel_bias_walk_m_s2_sqrt_s * r
+                self.wg = self.cfg.gyro_bias_walk_rad_s_sqrt_s * r
+                self._dt = dt
+            n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13, n14, n15 = self.noise.take(16)
+            ba, bg, wa, wg, c = self.ba, self.bg, self.wa, self.wg, self.cfg
+            ba[0] += wa * n0; ba[1] += wa * n1; ba[2] += wa * n2
+            bg[0] += wg * n3; bg[1] += wg * n4; bg[2] += wg * n5
+            sa, sg, sm = c.accel_noise_m_s2, c.gyro_noise_rad_s, c.mag_noise_ga
+            accel = (f_frd[0] + ba[0] + sa * n6, f_frd[1] + ba[1] + sa * n7, f_frd[2] + ba[2] + sa * n8)
+            gyro = (x[10] + bg[0] + sg * n9, x[11] + bg[1] + sg * n10, x[12] + bg[2] + sg * n11)
+            mag = (mx + sm * n12, my + sm * n13, mz + sm * n14)
+            alt_meas = alt + c.baro_noise_m * n15
+        else:
+            accel, gyro, mag, alt_meas = tuple(f_frd), (x[10], x[11], x[12]), (mx, my, mz), alt
+        return ImuSample(t, accel, gyro, mag, isa_pressure_pa(alt_meas) * 0.01,
+                         isa_temperature_c(alt), alt_meas)
+
+    def gps(self, t: float, x: list[float]) -> GpsSample | None:
+        """Take a GPS measurement when due; return the newest one whose delay has passed."""
+        c = self.cfg
+        if t + 1e-9 >= self.next_gps_t:
+            period = 1.0 / c.gps_rate_hz
+            self.next_gps_t += period * max(1, math.floor((t - self.next_gps_t) / period) + 1)
+            e = self.gps_err
+            vn, ve, vd = x[3], x[4], x[5]
+            if self.on:
+                a = math.exp(-period / c.gps_pos_tau_s)
+                b = math.sqrt(1 - a * a)
+                n = self.noise
+                e[0] = a * e[0] + b * c.gps_pos_sigma_h_m * n()
+                e[1] = a * e[1] + b * c.gps_pos_sigma_h_m * n()
+                e[2] = a * e[2] + b * c.gps_pos_sigma_v_m * n()
+                s = c.gps_vel_noise_m_s
+                vn, ve, vd = vn + s * n(), ve + s * n(), vd + s * n()
+            lat, lon, alt = self.geo.ned_to_geodetic(x[0] + e[0], x[1] + e[1], x[2] + e[2])
+            self.queue.append((t + c.gps_delay_s, GpsSample(
+                t, lat, lon, alt, (vn, ve, vd), c.gps_eph_m, c.gps_epv_m, 3, c.gps_satellites)))
+        out = None
+        q = self.queue
+        while q and q[0][0] <= t + 1e-9:
+            out = q.popleft()[1]
+        return out

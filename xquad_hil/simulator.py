@@ -77,7 +77,7 @@ class Simulator:
         if self.ground and self.x[2] >= 0.0:
             self._settle()
         self.wrench = self.model.wrench(self.w, [0.0] * n)
-        self.imu: ImuSample = self.sensors.imu(0.0, 0.0, self.x, self._specific_force())
+        self.imu: ImuSample = self.sensors.imu(0.0, 0.0, self.x, self.specific_force_frd_m_s2())
         self.gps: GpsSample | None = None
 
     @property
@@ -111,7 +111,7 @@ class Simulator:
             if self.ground and self.x[2] > 0.0:
                 self._touchdown()
         self.t += dt_s
-        self.imu = self.sensors.imu(self.t, dt_s, self.x, self._specific_force())
+        self.imu = self.sensors.imu(self.t, dt_s, self.x, self.specific_force_frd_m_s2())
         self.gps = self.sensors.gps(self.t, self.x)
 
     def step_throttle(self, dt_s: float, throttle) -> None:
@@ -120,7 +120,7 @@ class Simulator:
         self.step(dt_s, [f(u) if u > 0.0 else 0.0 for u in throttle])
 
     # -- helpers ---------------------------------------------------------------
-    def _specific_force(self) -> tuple[float, float, float]:
+    def specific_force_frd_m_s2(self) -> tuple[float, float, float]:
         """Non-gravitational force per unit mass, FRD (m/s^2): what an accelerometer reads."""
         x = self.x
         qw, qx, qy, qz = x[6], x[7], x[8], x[9]

@@ -1,0 +1,79 @@
+"""A small flight controller that behaves as HIL_CONTRACT.md describes PX4 SITL.
+
+Heartbeat first plus SET_MESSAGE_INTERVAL(115, 5000 us); the first 12
+HIL_SENSOR messages unanswered (boot); then exactly one HIL_ACTUATOR_CONTROLS
+per HIL_SENSOR with the same time_usec, mode 129 armed / 1 disarmed, flags 1,
+PX4 quad-X order (0 front-right, 1 rear-left, 2 front-left, 3 rear-right).
+"""
+import threading
+import time
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from xquad_hil.link import Link, open_port
+
+
+class FakePx4(threading.Thread):
+    def __init__(self, url, controls=(0.6, 0.0, 0.0, 0.0), armed=True, boot_unanswered=12,
+                 max_sensors=None, send_heartbeat=True, answer=True, system_id=1):
+        super().__init__(daemon=True)
+        self.url, self.controls, self.armed = url, list(controls), armed
+        self.boot_unanswered, self.max_sensors = boot_unanswered, max_sensors
+        self.send_heartbeat, self.answer, self.system_id = send_heartbeat, answer, system_id
+        self.sensors, self.gps, self.states, self.heartbeats, self.other = [], [], [], [], []
+        self.recv_wall = []
+        self.acks = []
+        self.stop = False
+        self.error = None
+
+    def run(self):
+        try:
+            self._run()
+        except Exception as e:          # surfaced by the test
+            self.error = e
+
+    def _run(self):
+        port = None
+        for _ in range(400):
+            port = open_port(self.url)
+            if port.connected or not self.url.startswith("tcpout"):
+                break
+            port.close()
+            time.sleep(0.01)
+        link = Link(port, system_id=self.system_id, component_id=1)
+        if self.url.startswith("udpin"):
+            while not self.stop and not port.connected:     # PX4 -u waits for the simulator first
+                link.poll()
+                link.wait(0.01)
+        if self.send_heartbeat:
+            link.send(mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0, 3))
+        link.send(mavlink.MAVLink_command_long_message(0, 0, 511, 0, 115, 5000, 0, 0, 0, 0, 0))
+        while not self.stop:
+            msgs = link.poll()
+            if not msgs:
+                link.wait(0.01)
+                continue
+            for m in msgs:
+                t = m.get_type()
+                if t == "HIL_SENSOR":
+                    self.sensors.append(m)
+                    self.recv_wall.append(time.monotonic())
+                    n = len(self.sensors)
+                    if self.answer and n > self.boot_unanswered:
+                        c = (list(self.controls) + [0.0] * 16)[:16] if self.armed else [0.0] * 16
+                        link.send(mavlink.MAVLink_hil_actuator_controls_message(
+                            m.time_usec, c, 129 if self.armed else 1, 1))
+                    if self.max_sensors and n >= self.max_sensors:
+                        self.stop = True
+                elif t == "HIL_GPS":
+                    self.gps.append(m)
+                elif t == "HIL_STATE_QUATERNION":
+                    self.states.append(m)
+                elif t == "HEARTBEAT":
+                    self.heartbeats.append(m)
+                elif t == "COMMAND_ACK":
+                    self.acks.append(m)
+                else:
+                    self.other.append(m)
+        link.close()

@@ -1,0 +1,73 @@
+"""Composition: build a simulator, profile mapping, link, node and scheduler
+from command-line choices. Shared by `hil` and `fly`; owns closing everything.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .airframe import load_airframe
+from .bridge import HilNode, Scheduler
+from .link import Link, open_port
+from .link.router import TlogWriter
+from .profiles import load_profile, map_outputs
+from .sensors import SensorConfig
+from .simulator import Simulator
+
+
+def run_name(tag: str) -> str:
+    return time.strftime("%Y%m%d-%H%M%S") + f"-{tag}"
+
+
+@dataclass
+class Session:
+    sim: Simulator
+    node: HilNode
+    link: Link
+    scheduler: Scheduler
+    tlog_path: Path | None
+    recorder: object = None
+    closers: list = field(default_factory=list)
+
+    def close(self) -> None:
+        errors = []
+        for c in [self.link.close, *(r for r in self.closers)]:
+            try:
+                c()
+            except Exception as e:     # close everything even if one fails
+                errors.append(e)
+        if errors:
+            raise errors[0]
+
+
+def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-x", *,
+                  rate_hz: float | None = None, lockstep: bool | None = None,
+                  speed: float | None = 1.0, seed: int = 0, log_dir: Path | None = Path("logs"),
+                  run: str | None = None, pilot=None, recorder_factory=None, force_layout=False,
+                  noise: bool = True, airframe=None, status=None, port=None) -> Session:
+    profile = load_profile(profile_name)
+    af = airframe if airframe is not None else load_airframe(airframe_name)
+    pairs = map_outputs(profile, af, force=force_layout)
+    rate = rate_hz or profile.sensor_rate_hz
+    sim = Simulator(af, seed=seed, noise=noise,
+                    sensors=SensorConfig(gps_rate_hz=profile.gps_rate_hz))
+    tlog_path = None
+    tlog = None
+    if log_dir is not None:
+        run = run or run_name(profile.name)
+        tlog_path = Path(log_dir) / f"{run}.tlog"
+        tlog = TlogWriter(tlog_path)
+    port = port if port is not None else open_port(link_url)
+    link = Link(port, system_id=1, component_id=51, tlog=tlog)
+    node = HilNode(sim, profile, pairs, rate_hz=rate, pilot=pilot)
+    sched = Scheduler(link, node, lockstep=profile.lockstep if lockstep is None else lockstep,
+                      speed=speed, status=status)
+    sess = Session(sim, node, link, sched, tlog_path)
+    if recorder_factory is not None and log_dir is not None:
+        rec = recorder_factory(Path(log_dir) / f"{run}.rrd", sess)
+        node.recorder = rec
+        sess.recorder = rec
+        sess.closers.append(rec.close)
+    return sess

@@ -1,0 +1,8 @@
+"""MAVLink links: ports move bytes; `Link` frames and routes messages (pymavlink).
+
+The HIL node never knows which port it is on (jMAVSim's port/connection split).
+"""
+from .ports import Port, open_port, parse_url
+from .router import Link
+
+__all__ = ["Link", "Port", "open_port", "parse_url"]

@@ -1,0 +1,131 @@
+"""A MAVLink link over one port: parse every incoming byte once, dispatch every
+message, pack and send, write both directions to a tlog.
+
+pymavlink does the framing (MAVLink 2, robust parsing: bad bytes become
+counted drops, the frames around them still decode).
+"""
+from __future__ import annotations
+
+import select
+import struct
+import time
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .ports import Port
+
+BAD_DATA = mavlink.MAVLink_bad_data
+
+
+class TlogWriter:
+    """Standard tlog: 8-byte big-endian Unix time (us) + the raw frame. Flushed each second."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.f = open(self.path, "wb", buffering=1 << 16)
+        self.last_flush = time.monotonic()
+        self.records = 0
+
+    def write(self, buf: bytes, t_us: int | None = None) -> None:
+        if t_us is None:
+            t_us = int(time.time() * 1e6)
+        self.f.write(struct.pack(">Q", t_us) + buf)
+        self.records += 1
+        now = time.monotonic()
+        if now - self.last_flush > 1.0:
+            self.f.flush()
+            self.last_flush = now
+
+    def close(self) -> None:
+        if not self.f.closed:
+            self.f.flush()
+            self.f.close()
+
+
+class _Out:
+    """File-like sink pymavlink writes packed frames to."""
+
+    def __init__(self, link: "Link"):
+        self.link = link
+
+    def write(self, buf) -> None:
+        link = self.link
+        link.port.write(buf)
+        link.tx_msgs += 1
+        if link.tlog is not None:
+            link.tlog.write(bytes(buf))
+
+
+class Link:
+    """Messages over a port. `poll()` returns every message now waiting (never blocks)."""
+
+    def __init__(self, port: Port, system_id: int = 1, component_id: int = 1,
+                 tlog: TlogWriter | None = None, signing_key: bytes | None = None):
+        self.port = port
+        self.tlog = tlog
+        self.mav = mavlink.MAVLink(_Out(self), srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.rx_msgs = self.tx_msgs = self.bad_frames = 0
+        self.rx_by_type: dict[str, int] = {}
+        if signing_key is not None:
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.link_id = 0
+            self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.allow_unsigned_callback = None
+
+    def poll(self) -> list:
+        data = self.port.read()
+        if not data:
+            return []
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception:        # pymavlink raising on malformed input: drop and count
+            self.bad_frames += 1
+            self.mav.buf = bytearray()
+            self.mav.buf_index = 0
+            return []
+        out = []
+        for m in msgs:
+            if isinstance(m, BAD_DATA):
+                self.bad_frames += 1
+                continue
+            self.rx_msgs += 1
+            t = m.get_type()
+            self.rx_by_type[t] = self.rx_by_type.get(t, 0) + 1
+            if self.tlog is not None:
+                self.tlog.write(bytes(m.get_msgbuf()))
+            out.append(m)
+        return out
+
+    def wait(self, timeout_s: float) -> None:
+        """Block until the port has bytes or timeout_s passes."""
+        fd = self.port.fileno()
+        if fd < 0:
+            time.sleep(min(timeout_s, 0.01))
+            return
+        try:
+            select.select([fd], [], [], max(0.0, timeout_s))
+        except (OSError, ValueError):
+            time.sleep(min(timeout_s, 0.01))
+
+    def send(self, msg) -> None:
+        self.mav.send(msg)
+
+    @property
+    def receive_errors(self) -> int:
+        return self.bad_frames
+
+    def stats(self) -> dict:
+        p = self.port
+        return {"rx_msgs": self.rx_msgs, "tx_msgs": self.tx_msgs, "bad_frames": self.bad_frames,
+                "rx_bytes": p.rx_bytes, "tx_bytes": p.tx_bytes, "tx_dropped": p.tx_dropped}
+
+    def close(self) -> None:
+        try:
+            self.port.close()
+        finally:
+            if self.tlog is not None:
+                self.tlog.close()

@@ -66,6 +66,14 @@ class Airframe:
                 return w0 + (w1 - w0) * (u - u0) / (u1 - u0) if u1 > u0 else w1
         return c[-1][1]
 
+    def speed_to_throttle(self, w: float) -> float:
+        """Inverse of throttle_to_speed (the lowest throttle reaching speed w)."""
+        c = self.throttle_curve
+        for (u0, w0), (u1, w1) in zip(c, c[1:]):
+            if w <= w1:
+                return u0 + (u1 - u0) * (w - w0) / (w1 - w0) if w1 > w0 else u0
+        return 1.0
+
     def hover_speed_rad_s(self, g: float = 9.80665) -> float:
         """sqrt(m g / sum K_T): the speed at which equal rotors carry the weight."""
         return math.sqrt(self.mass_kg * g / sum(r.k_thrust for r in self.rotors))

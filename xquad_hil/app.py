@@ -67,7 +67,7 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
     sess = Session(sim, node, link, sched, tlog_path)
     if recorder_factory is not None and log_dir is not None:
         rec = recorder_factory(Path(log_dir) / f"{run}.rrd", sess)
-        node.recorder = rec
+        node.observers.append(rec)
         sess.recorder = rec
         sess.closers.append(rec.close)
     return sess

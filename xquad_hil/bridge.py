@@ -50,7 +50,8 @@ class HilNode:
         self.dt_s = self.dt_us * 1e-6
         self.epoch_us = int(time.time() * 1e6) if epoch_us is None else epoch_us
         self.k = 0                                  # sensor step index: t = k * dt
-        self.pilot, self.recorder = pilot, recorder
+        self.pilot = pilot
+        self.observers = [recorder] if recorder is not None else []   # .step(node) after each step
         self.events = events if events is not None else []
         self.c = Counters()
         self.controls = [0.0] * 16
@@ -71,6 +72,7 @@ class HilNode:
         self._scale = (profile.output_min, profile.output_max, span)
         self._speed = sim.airframe.throttle_to_speed
         self.sticks = None          # last pilot sticks (roll, pitch, throttle, yaw, aux)
+        self._sim_events = 0
 
     # -- time ------------------------------------------------------------------
     @property
@@ -222,8 +224,13 @@ class HilNode:
         self.sim.step(self.dt_s, self.cmd)
         self.k += 1
         self.c.exchanges += 1
-        if self.recorder is not None:
-            self.recorder.step(self)
+        ev = self.sim.events
+        if len(ev) > self._sim_events:
+            for e in ev[self._sim_events:]:
+                self.events.append((e.t_s, e.kind, e.text))
+            self._sim_events = len(ev)
+        for o in self.observers:
+            o.step(self)
 
 
 class Scheduler:

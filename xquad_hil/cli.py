@@ -1,0 +1,156 @@
+"""`xquad-hil`: one entry point, subcommands. Heavy modules are imported lazily
+so `xquad-hil --help` stays fast."""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+
+
+def _speed(v: str) -> float | None:
+    if v == "max":
+        return None
+    f = float(v)
+    if not f > 0:
+        raise argparse.ArgumentTypeError("speed must be > 0 or 'max'")
+    return f
+
+
+def _onoff(v: str) -> bool:
+    if v not in ("on", "off"):
+        raise argparse.ArgumentTypeError("use on or off")
+    return v == "on"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="xquad-hil", description=(
+        "MAVLink hardware-in-the-loop bridge and simulator for X quadrotors. "
+        "Start with `xquad-hil fly` (no hardware needed)."))
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    f = sub.add_parser("fly", help="fly a scenario with the emulated KK-2 over a real loopback link")
+    f.add_argument("--scenario", default="hover", help="shipped name (hover, open-loop, roll-step, "
+                   "pitch-step, yaw-step, sticks-3d) or a TOML path")
+    f.add_argument("--controller", choices=("kk2", "none"), help="override the scenario's controller")
+    f.add_argument("--link", choices=("udp", "tcp", "serial"), default="udp")
+    f.add_argument("--realtime", action="store_true", help="real time at wall-clock speed "
+                   "(default: lockstep, as fast as it goes)")
+    f.add_argument("--airframe", default="paper-x")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--log-dir", type=Path, default=Path("logs"))
+    f.add_argument("--no-rerun", action="store_true", help="do not write the .rrd recording")
+    f.add_argument("--spawn", action="store_true", help="also stream live to a Rerun viewer")
+    f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+
+    h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
+    h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
+                   "(default: the profile's)")
+    h.add_argument("--profile", required=True, help="px4, px4-sitl, kk2, paper, or a TOML path")
+    h.add_argument("--airframe", default="paper-x")
+    h.add_argument("--rate", type=float, help="sensor rate in Hz (default: the profile's)")
+    h.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
+                   help="lockstep on/off (default: the profile's)")
+    h.add_argument("--speed", type=_speed, default=1.0, help="sim time per wall time: 1, 2, ... or max")
+    h.add_argument("--seed", type=int, default=0)
+    h.add_argument("--log-dir", type=Path, default=Path("logs"))
+    h.add_argument("--no-rerun", action="store_true")
+    h.add_argument("--spawn", action="store_true")
+    h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
+                   "do not match the profile's mixer")
+    h.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+
+    k = sub.add_parser("kk2", help="run the emulated KK-2 controller on a link")
+    k.add_argument("--link", required=True, help="e.g. udpout://127.0.0.1:14600")
+    k.add_argument("--profile", default="kk2")
+    k.add_argument("--feedback", type=_onoff, default=None, help="off: sticks through the mixer only")
+    k.add_argument("--self-level", type=_onoff, default=None)
+    return p
+
+
+def _terminate_as_interrupt(*_):
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    from .config import ConfigError
+    from .link.ports import LinkError
+    from .profiles import LayoutMismatch
+    try:
+        return COMMANDS[args.cmd](args)
+    except KeyboardInterrupt:
+        if args.cmd != "kk2":
+            print("stopped; logs closed", file=sys.stderr)
+        return 130
+    except (ConfigError, LinkError, LayoutMismatch, RuntimeError) as e:
+        print(f"xquad-hil: error: {e}", file=sys.stderr)
+        return 2
+
+
+def cmd_fly(args) -> int:
+    from .flight import fly
+    s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
+            args.log_dir, recorder=not args.no_rerun, spawn=args.spawn)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        print(f"scenario {s['scenario']} ({s['controller']}, {s['link']}, {s['mode']}, seed {s['seed']})")
+        print(f"  simulated {s['sim_duration_s']:.2f} s in {s['wall_s']:.2f} s: "
+              f"{s['real_time_factor']}x real time, {s['exchanges_per_s']} exchanges/s")
+        print(f"  max tilt {s['max_tilt_deg']:.1f} deg, max altitude {s['max_altitude_m']:.2f} m, "
+              f"final position NED {s['final_pos_ned_m']} m")
+        print(f"  {'CRASHED' if s['crashed'] else 'no crash'}, "
+              f"{'landed' if s['landed'] else 'airborne'}, {'armed' if s['armed_at_end'] else 'disarmed'}")
+        ls = s["link_stats"]
+        print(f"  link: {ls['tx_msgs']} sent, {ls['rx_msgs']} received, {ls['bad_frames']} bad frames, "
+              f"{ls['lockstep_timeouts']} lockstep timeouts")
+        for e in s["events"]:
+            print(f"  event {e}")
+        print(f"  logs: {s['tlog']}" + (f", {s['rrd']}" if s["rrd"] else ""))
+    return 0 if s["sim_duration_s"] > 0 else 1
+
+
+def _status_line(node, sched) -> None:
+    c = node.c
+    pe = c.period_err_s[-250:]
+    err = f", period error p99 {sorted(pe)[int(0.99 * (len(pe) - 1))] * 1e6:.0f} us" if pe else ""
+    print(f"\r[{node.t_s:8.1f} s] {node.stage}: {c.sensor_msgs} sensor msgs, {c.actuator_msgs} "
+          f"actuator msgs, overruns {c.overruns}{err}   ", end="", file=sys.stderr, flush=True)
+
+
+def cmd_hil(args) -> int:
+    from .app import build_session
+    from .profiles import load_profile
+    prof = load_profile(args.profile)
+    rec = None
+    if not args.no_rerun:
+        from .recording import recorder_factory
+        rec = recorder_factory(spawn=args.spawn)
+    sess = build_session(args.link or prof.default_link, args.profile, args.airframe, rate_hz=args.rate,
+                         lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
+                         recorder_factory=rec, force_layout=args.force_layout, status=_status_line)
+    print(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
+          f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller's "
+          f"heartbeat (Ctrl-C to stop)", file=sys.stderr)
+    try:
+        sess.scheduler.run(duration_s=args.duration)
+    finally:
+        sess.close()
+        print(f"\nlogs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""),
+              file=sys.stderr)
+    return 0
+
+
+def cmd_kk2(args) -> int:
+    from .kk2.node import run
+    run(args.link, args.profile, args.feedback, args.self_level)
+    return 0
+
+
+COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2}
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,120 @@
+"""`xquad-hil fly`: the emulated KK-2 in its own process and the bridge,
+connected over a real loopback link (UDP, TCP or a pty pair), flying a scenario.
+"""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+import tty
+from pathlib import Path
+
+from .airframe import load_airframe
+from .app import build_session, run_name
+from .link.ports import TcpPort, UdpPort, parse_url
+from .pilot import ScenarioPilot, load_scenario
+from .simulator import with_thrust_mismatch
+
+
+class FlightStats:
+    """Summary figures gathered while flying (an observer of the HIL node)."""
+
+    def __init__(self):
+        self.max_tilt_deg = 0.0
+        self.max_alt_m = 0.0
+
+    def step(self, node) -> None:
+        x = node.sim.x
+        c = 1 - 2 * (x[7] * x[7] + x[8] * x[8])
+        if c < self._cos_min:
+            self._cos_min = c
+        if -x[2] > self.max_alt_m:
+            self.max_alt_m = -x[2]
+
+    _cos_min = 1.0
+
+    @property
+    def tilt(self) -> float:
+        return math.degrees(math.acos(max(-1.0, min(1.0, self._cos_min))))
+
+
+def _loopback(kind: str):
+    """(bridge port, controller URL, things to close) for a loopback link."""
+    if kind == "udp":
+        p = UdpPort(parse_url("udpin://127.0.0.1:0"))
+        return p, f"udpout://127.0.0.1:{p.local_port}", []
+    if kind == "tcp":
+        p = TcpPort(parse_url("tcpin://127.0.0.1:0"))
+        port = p.listener.getsockname()[1]
+        return p, f"tcpout://127.0.0.1:{port}", []
+    if kind == "serial":
+        from .link.ports import FdPort
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        tty.setraw(master)
+        return FdPort(parse_url(f"fd://{master}")), f"serial://{os.ttyname(slave)}:921600", \
+            [lambda: os.close(slave)]
+    raise ValueError(f"unknown link kind {kind!r} (udp, tcp, serial)")
+
+
+def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp",
+        realtime: bool = False, airframe: str = "paper-x", seed: int = 0,
+        log_dir: Path = Path("logs"), recorder: bool = True, spawn: bool = False,
+        status=None) -> dict:
+    sc = load_scenario(scenario)
+    ctrl = controller or sc.controller
+    af = load_airframe(airframe)
+    if sc.thrust_mismatch is not None:
+        af = with_thrust_mismatch(af, sc.thrust_mismatch)
+    port, kk_url, closers = _loopback(link)
+    run = run_name(sc.name)
+    hover_thr = af.speed_to_throttle(af.hover_speed_rad_s())
+    pilot = ScenarioPilot(sc, hover_thr)
+    rec_factory = None
+    if recorder:
+        from .recording import recorder_factory
+        rec_factory = recorder_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl})
+    sess = build_session(kk_url, "kk2", airframe=af, lockstep=not realtime,
+                         speed=1.0 if realtime else None, seed=seed, log_dir=log_dir, run=run,
+                         pilot=pilot, recorder_factory=rec_factory, port=port, status=status)
+    stats = FlightStats()
+    sess.node.observers.append(stats)
+    cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--link", kk_url,
+           "--feedback", "on" if ctrl == "kk2" else "off",
+           "--self-level", "on" if sc.self_level else "off"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    kk = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    try:
+        sess.scheduler.run(duration_s=sc.duration_s, handshake_timeout_s=20)
+        if not sess.node.started:
+            raise RuntimeError(f"the emulated KK-2 never answered on {kk_url}")
+    finally:
+        wall = time.monotonic() - t0
+        kk.terminate()
+        try:
+            kk.wait(5)
+        except subprocess.TimeoutExpired:
+            kk.kill()
+        sess.close()
+        for c in closers:
+            c()
+    s = sess.sim.state
+    n = sess.node
+    return {
+        "scenario": sc.name, "controller": ctrl, "link": link, "seed": seed,
+        "mode": "realtime" if realtime else "lockstep",
+        "sim_duration_s": round(s.t_s, 6), "wall_s": round(wall, 3),
+        "real_time_factor": round(s.t_s / wall, 2) if wall > 0 else None,
+        "exchanges": n.c.exchanges, "exchanges_per_s": round(n.c.exchanges / wall, 1) if wall else None,
+        "max_tilt_deg": round(stats.tilt, 2), "max_altitude_m": round(stats.max_alt_m, 3),
+        "final_pos_ned_m": [round(v, 3) for v in s.pos_ned_m],
+        "crashed": s.crashed, "landed": s.landed, "armed_at_end": n.armed,
+        "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in n.events],
+        "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
+                 "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
+        "tlog": str(sess.tlog_path) if sess.tlog_path else None,
+        "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
+    }

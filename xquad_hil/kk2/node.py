@@ -1,0 +1,164 @@
+"""The emulated KK-2's MAVLink face: HIL_SENSOR and HIL_RC_INPUTS_RAW in,
+HIL_ACTUATOR_CONTROLS and HEARTBEAT out (once per sensor message, in that
+order, so lockstep runs are deterministic), the parameter protocol and
+STATUSTEXT. `run(url)` is `xquad-hil kk2 --link URL`.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from ..config import ConfigError
+from ..link import Link, open_port
+from .control import Kk2, MixerRow, Settings
+
+ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+MIXER_COLS = ("THR", "AIL", "ELE", "RUD", "OFS")
+MIXER_ATTR = {"THR": "throttle", "AIL": "aileron", "ELE": "elevator", "RUD": "rudder", "OFS": "offset"}
+LINKED = {"ROLL_P": "PITCH_P", "ROLL_P_LIM": "PITCH_P_LIM", "ROLL_I": "PITCH_I", "ROLL_I_LIM": "PITCH_I_LIM"}
+
+
+def settings_from_profile(controller: dict | None, source: str) -> tuple[Settings, list[MixerRow]]:
+    """The [controller] table of kk2.toml -> Settings and mixer rows (strict)."""
+    s = Settings()
+    mixer = None
+    for k, v in (controller or {}).items():
+        if k == "mixer":
+            mixer = []
+            for i, row in enumerate(v):
+                extra = set(row) - {"throttle", "aileron", "elevator", "rudder", "offset", "type", "rate"}
+                if extra:
+                    raise ConfigError(f"{source}: controller.mixer[{i}].{sorted(extra)[0]}: unknown key")
+                try:
+                    mixer.append(MixerRow(float(row["throttle"]), float(row["aileron"]),
+                                          float(row["elevator"]), float(row["rudder"]),
+                                          float(row.get("offset", 0.0)), row.get("type", "esc") == "esc",
+                                          row.get("rate", "high") == "high"))
+                except KeyError as e:
+                    raise ConfigError(f"{source}: controller.mixer[{i}].{e.args[0]}: missing key") from None
+            continue
+        if k not in Settings.names():
+            raise ConfigError(f"{source}: controller.{k}: unknown key")
+        if isinstance(v, bool):
+            v = float(v)
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(f"{source}: controller.{k}: expected a number, got {v!r}")
+        setattr(s, k, float(v))
+    return s, mixer
+
+
+class Kk2Node:
+    """Message handling around one Kk2 board. No sockets here."""
+
+    def __init__(self, board: Kk2, system_id: int = 1):
+        self.board = board
+        self.sysid = system_id
+        self.sim_link_peer = None
+        self.last_hb_t = None
+
+    def params(self) -> list[tuple[str, float]]:
+        out = [(n, float(getattr(self.board.s, n))) for n in Settings.names()]
+        for i, row in enumerate(self.board.mixer):
+            out += [(f"M{i + 1}_{c}", float(getattr(row, MIXER_ATTR[c]))) for c in MIXER_COLS]
+        return out
+
+    def set_param(self, name: str, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        b = self.board
+        if name in Settings.names():
+            setattr(b.s, name, float(value))
+            if b.s.LINK_RP and name in LINKED:
+                setattr(b.s, LINKED[name], float(value))
+            return True
+        if name[:1] == "M" and "_" in name:
+            idx, col = name[1:].split("_", 1)
+            if idx.isdigit() and 1 <= int(idx) <= len(b.mixer) and col in MIXER_ATTR:
+                setattr(b.mixer[int(idx) - 1], MIXER_ATTR[col], float(value))
+                return True
+        return False
+
+    def _param_value(self, name: str):
+        plist = self.params()
+        names = [n for n, _ in plist]
+        i = names.index(name)
+        return mavlink.MAVLink_param_value_message(name.encode(), plist[i][1],
+                                                   mavlink.MAV_PARAM_TYPE_REAL32, len(plist), i)
+
+    def handle(self, msg) -> list:
+        t = msg.get_type()
+        b = self.board
+        if t == "HIL_SENSOR":
+            ts = msg.time_usec * 1e-6
+            outs = b.loop(ts, (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc))
+            replies = [mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, m.encode()[:50])
+                       for m in b.messages]
+            b.messages.clear()
+            if self.last_hb_t is None or ts - self.last_hb_t >= 1.0:
+                self.last_hb_t = ts
+                replies.append(self.heartbeat())
+            controls = (list(outs) + [0.0] * 16)[:16]
+            replies.append(mavlink.MAVLink_hil_actuator_controls_message(
+                msg.time_usec, controls, (ARMED if b.armed else 0) | mavlink.MAV_MODE_FLAG_HIL_ENABLED, 1))
+            return replies
+        if t == "HIL_RC_INPUTS_RAW":
+            b.receive(msg.time_usec * 1e-6, [msg.chan1_raw, msg.chan2_raw, msg.chan3_raw,
+                                             msg.chan4_raw, msg.chan5_raw])
+            return []
+        if t == "PARAM_REQUEST_LIST":
+            plist = self.params()
+            return [mavlink.MAVLink_param_value_message(n.encode(), v, mavlink.MAV_PARAM_TYPE_REAL32,
+                                                        len(plist), i) for i, (n, v) in enumerate(plist)]
+        if t == "PARAM_REQUEST_READ":
+            names = [n for n, _ in self.params()]
+            name = msg.param_id if msg.param_index < 0 else \
+                names[msg.param_index] if msg.param_index < len(names) else None
+            return [self._param_value(name)] if name in names else []
+        if t == "PARAM_SET":
+            if self.set_param(msg.param_id, msg.param_value):
+                return [self._param_value(msg.param_id)]
+            return [mavlink.MAVLink_statustext_message(
+                mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET {msg.param_id}: rejected".encode()[:50])]
+        return []
+
+    def heartbeat(self):
+        return mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
+            (ARMED if self.board.armed else 0) | mavlink.MAV_MODE_FLAG_HIL_ENABLED, 0,
+            mavlink.MAV_STATE_ACTIVE if self.board.armed else mavlink.MAV_STATE_STANDBY, 3)
+
+
+def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
+        stop=lambda: False, spin_s: float = 0.002) -> None:
+    """Serve one KK-2 on a link until stopped (or the peer goes away after talking)."""
+    from ..profiles import load_profile
+    p = load_profile(profile)
+    settings, mixer = settings_from_profile(p.controller, p.source)
+    if feedback is not None:
+        settings.FEEDBACK = float(feedback)
+    if self_level is not None:
+        settings.SL_ON = float(self_level)
+    node = Kk2Node(Kk2(settings, mixer))
+    link = Link(open_port(url), system_id=1, component_id=1)
+    try:
+        link.send(node.heartbeat())        # say hello first (a udpout peer learns our address)
+        last_rx = time.monotonic()
+        last_hb = last_rx
+        while not stop():
+            msgs = link.poll()
+            now = time.monotonic()
+            if msgs:
+                last_rx = now
+                for m in msgs:
+                    for r in node.handle(m):
+                        link.send(r)
+                continue
+            if now - last_hb > 1.0 and now - last_rx > 1.0:   # idle: keep the link alive
+                link.send(node.heartbeat())
+                last_hb = now
+            if now - last_rx > spin_s:
+                link.wait(0.05)
+    finally:
+        link.close()

@@ -1,0 +1,212 @@
+"""The pilot: scenario files (time-stamped sticks, arming gestures, parameter
+changes), an optional altitude-holding throttle hand, and joystick input.
+
+Sticks: roll, pitch, yaw in -1..1 (positive = roll right, nose up, nose right),
+throttle 0..1. As receiver pulses (KK-2 channel order aileron, elevator,
+throttle, rudder, aux): 1500 +- 500 us, throttle 1000..2000 us.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .config import ConfigError, Table, data_path, load_toml
+
+GESTURE_S = 1.0     # how long a gesture holds the rudder (the board needs 0.64 s)
+
+
+@dataclass(frozen=True)
+class Sticks:
+    roll: float
+    pitch: float
+    throttle: float
+    yaw: float
+    aux: float | None = None        # -1..1, None: channel absent
+
+
+@dataclass(frozen=True)
+class Step:
+    t_s: float
+    roll: float | None
+    pitch: float | None
+    yaw: float | None
+    throttle: float | str | None    # number, "hold" (altitude hold) or None (keep)
+    target_down_m: float | None
+    gesture: str | None
+    rc_lost: bool | None
+
+
+@dataclass(frozen=True)
+class ParamChange:
+    t_s: float
+    name: str
+    value: float
+
+
+@dataclass(frozen=True)
+class AltitudeHold:
+    kp_1_s: float = 1.0            # climb-rate command per metre of error
+    max_rate_m_s: float = 1.0
+    kv: float = 0.15               # throttle per m/s of climb-rate error
+    ki: float = 0.05               # throttle per (m/s * s)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    source: str
+    duration_s: float
+    controller: str                 # kk2 | none
+    self_level: bool
+    thrust_mismatch: tuple[float, ...] | None
+    hold: AltitudeHold | None
+    steps: tuple[Step, ...]
+    params: tuple[ParamChange, ...]
+
+
+def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
+    path = data_path("scenarios", name_or_path)
+    t = Table(load_toml(path), path)
+    name = t.str("name")
+    desc = t.str("description", "")
+    dur = t.num("duration_s", positive=True)
+    ctrl = t.str("controller", choices=("kk2", "none"))
+    sl = t.bool("self_level")
+    dist = t.sub("disturbance", {})
+    mism = dist.vec("thrust_mismatch", default=None) if dist.has("thrust_mismatch") else None
+    dist.done()
+    hold = None
+    if t.has("altitude_hold"):
+        h = t.sub("altitude_hold")
+        hold = AltitudeHold(h.num("kp_1_s", positive=True), h.num("max_rate_m_s", positive=True),
+                            h.num("kv", positive=True), h.num("ki", min=0.0))
+        h.done()
+    steps = []
+    for st in t.subs("step"):
+        thr = st.raw("throttle", None)
+        if thr is not None and thr != "hold":
+            thr = st.num("throttle", min=0.0, max=1.0)
+        if thr == "hold" and hold is None:
+            raise st.fail("throttle", '"hold" needs an [altitude_hold] table')
+        g = st.str("gesture", None, choices=("arm", "disarm")) if st.has("gesture") else None
+        steps.append(Step(st.num("t_s", min=0.0),
+                          *(st.num(k, min=-1.0, max=1.0) if st.has(k) else None
+                            for k in ("roll", "pitch", "yaw")),
+                          thr, st.num("target_down_m") if st.has("target_down_m") else None, g,
+                          st.bool("rc_lost") if st.has("rc_lost") else None))
+        st.done()
+    ts = [s.t_s for s in steps]
+    if ts != sorted(ts):
+        raise t.fail("step", "steps must be in time order")
+    params = []
+    if t.has("param"):
+        for pt in t.subs("param"):
+            params.append(ParamChange(pt.num("t_s", min=0.0), pt.str("name"), pt.num("value")))
+            pt.done()
+    t.done()
+    return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params))
+
+
+class ScenarioPilot:
+    """Plays a scenario: `sticks(t, sim)` at the sticks rate, `messages(t)` for PARAM_SET."""
+
+    def __init__(self, sc: Scenario, hover_throttle: float, target_system: int = 1):
+        self.sc = sc
+        self.hover = hover_throttle
+        self.i = 0
+        self.cur = dict(roll=0.0, pitch=0.0, yaw=0.0, throttle=0.0, target=-2.0, gesture=None,
+                        gesture_t=0.0, rc_lost=False)
+        self.integral = 0.0
+        self.last_t = None
+        self.pending = list(sc.params)
+        self.target_system = target_system
+
+    def _advance(self, t: float) -> None:
+        c = self.cur
+        steps = self.sc.steps
+        while self.i < len(steps) and steps[self.i].t_s <= t + 1e-9:
+            s = steps[self.i]
+            for k in ("roll", "pitch", "yaw", "throttle"):
+                v = getattr(s, k)
+                if v is not None:
+                    c[k] = v
+            if s.target_down_m is not None:
+                c["target"] = s.target_down_m
+            if s.gesture is not None:
+                c["gesture"], c["gesture_t"] = s.gesture, s.t_s
+            if s.rc_lost is not None:
+                c["rc_lost"] = s.rc_lost
+            self.i += 1
+
+    def sticks(self, t: float, sim) -> Sticks | None:
+        self._advance(t)
+        c = self.cur
+        if c["rc_lost"]:
+            return None
+        dt = 0.0 if self.last_t is None else t - self.last_t
+        self.last_t = t
+        yaw, thr = c["yaw"], c["throttle"]
+        if c["gesture"] is not None and t - c["gesture_t"] < GESTURE_S:
+            yaw = 1.0 if c["gesture"] == "arm" else -1.0
+            thr = 0.0
+        elif thr == "hold":
+            thr = self._hold(dt, sim, c["target"])
+        return Sticks(c["roll"], c["pitch"], float(thr), yaw)
+
+    def _hold(self, dt: float, sim, target_down_m: float) -> float:
+        """A person on the throttle: climb-rate from height error, throttle from rate error."""
+        h = self.sc.hold
+        x = sim.x
+        rate_cmd = max(-h.max_rate_m_s, min(h.max_rate_m_s, h.kp_1_s * (x[2] - target_down_m)))
+        err = rate_cmd - (-x[5])                       # climb rate wanted - climb rate
+        self.integral = max(-2.0, min(2.0, self.integral + err * dt))
+        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+        tilt_cos = max(0.5, 1 - 2 * (qx * qx + qy * qy))    # add throttle when tilted
+        return max(0.0, min(1.0, (self.hover + h.kv * err + h.ki * self.integral) / tilt_cos))
+
+    @staticmethod
+    def pulses(s: Sticks) -> list[int]:
+        ch = [1500 + 500 * s.roll, 1500 + 500 * s.pitch, 1000 + 1000 * s.throttle, 1500 + 500 * s.yaw,
+              0 if s.aux is None else 1500 + 500 * s.aux]
+        return [int(round(v)) for v in ch]
+
+    def messages(self, t: float) -> list:
+        out = []
+        while self.pending and self.pending[0].t_s <= t + 1e-9:
+            p = self.pending.pop(0)
+            out.append(mavlink.MAVLink_param_set_message(self.target_system, 1, p.name.encode(),
+                                                         p.value, mavlink.MAV_PARAM_TYPE_REAL32))
+        return out
+
+
+class JoystickPilot:
+    """Sticks from a game controller (SDL through pygame, the `joystick` extra)."""
+
+    def __init__(self, axes=(0, 1, 2, 3), invert=(False, True, False, False), index: int = 0):
+        try:
+            os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+            import pygame
+        except ImportError:
+            raise ConfigError("joystick input needs pygame: pip install 'xquad-hil[joystick]'") from None
+        pygame.init()
+        pygame.joystick.init()
+        if pygame.joystick.get_count() <= index:
+            raise ConfigError(f"no joystick {index} found (SDL sees {pygame.joystick.get_count()})")
+        self.pg = pygame
+        self.js = pygame.joystick.Joystick(index)
+        self.axes, self.invert = axes, invert
+
+    def sticks(self, t: float, sim) -> Sticks:
+        self.pg.event.pump()
+        v = [self.js.get_axis(a) * (-1 if inv else 1) for a, inv in zip(self.axes, self.invert)]
+        return Sticks(roll=v[0], pitch=v[1], throttle=(v[2] + 1) / 2, yaw=v[3])
+
+    pulses = staticmethod(ScenarioPilot.pulses)
+
+    def messages(self, t: float) -> list:
+        return []

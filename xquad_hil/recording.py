@@ -201,3 +201,35 @@ def recorder_factory(scenario: str = "", spawn: bool = False, extra: dict | None
                 **(extra or {})}
         return Recorder(path, sess.sim.airframe, meta=meta, spawn=spawn)
     return make
+
+
+def read_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """(sim_time s, values (N, k)) of one scalar series in a recording, sorted by time."""
+    from rerun.chunk import RrdReader
+    ent = "/" + entity.lstrip("/")
+    ts, vs = [], []
+    for ch in RrdReader(str(path)).store().stream():
+        if ch.entity_path != ent:
+            continue
+        rb = ch.to_record_batch()
+        names = rb.schema.names
+        if "sim_time" not in names or "Scalars:scalars" not in names:
+            continue
+        ts.append(rb.column(names.index("sim_time")).cast("int64").to_numpy() * 1e-9)
+        vs.append(np.array(rb.column(names.index("Scalars:scalars")).to_pylist(), dtype=float))
+    if not ts:
+        raise KeyError(f"{path}: no scalar series {entity}")
+    t, v = np.concatenate(ts), np.concatenate(vs)
+    order = np.argsort(t, kind="stable")
+    return t[order], v[order]
+
+
+def read_events(path: Path) -> list[str]:
+    from rerun.chunk import RrdReader
+    out = []
+    for ch in RrdReader(str(path)).store().stream():
+        if ch.entity_path == "/events":
+            rb = ch.to_record_batch()
+            for v in rb.column(rb.schema.names.index("TextLog:text")).to_pylist():
+                out += v if isinstance(v, list) else [v]
+    return out

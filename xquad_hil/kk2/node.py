@@ -57,6 +57,13 @@ class Kk2Node:
         self.sysid = system_id
         self.sim_link_peer = None
         self.last_hb_t = None
+        self.t0_us = None
+
+    def _t(self, time_usec: int) -> float:
+        """Board time (s) from the first message: integer us first, so dt is exact."""
+        if self.t0_us is None:
+            self.t0_us = time_usec
+        return (time_usec - self.t0_us) * 1e-6
 
     def params(self) -> list[tuple[str, float]]:
         out = [(n, float(getattr(self.board.s, n))) for n in Settings.names()]
@@ -91,7 +98,7 @@ class Kk2Node:
         t = msg.get_type()
         b = self.board
         if t == "HIL_SENSOR":
-            ts = msg.time_usec * 1e-6
+            ts = self._t(msg.time_usec)
             outs = b.loop(ts, (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc))
             replies = [mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, m.encode()[:50])
                        for m in b.messages]
@@ -104,7 +111,7 @@ class Kk2Node:
                 msg.time_usec, controls, (ARMED if b.armed else 0) | mavlink.MAV_MODE_FLAG_HIL_ENABLED, 1))
             return replies
         if t == "HIL_RC_INPUTS_RAW":
-            b.receive(msg.time_usec * 1e-6, [msg.chan1_raw, msg.chan2_raw, msg.chan3_raw,
+            b.receive(self._t(msg.time_usec), [msg.chan1_raw, msg.chan2_raw, msg.chan3_raw,
                                              msg.chan4_raw, msg.chan5_raw])
             return []
         if t == "PARAM_REQUEST_LIST":

@@ -1,0 +1,148 @@
+"""The whole loop without hardware: bridge + emulated KK-2 (own process) over real links."""
+import math
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from xquad_hil.config import data_path
+from xquad_hil.flight import fly
+from xquad_hil.recording import read_events, read_series
+
+
+def _fly(logdir, scenario="hover", **kw):
+    s = fly(scenario, log_dir=logdir, **kw)
+    assert s["sim_duration_s"] > 0
+    return s
+
+
+def _window(t, v, a, b):
+    m = (t >= a) & (t <= b)
+    return v[m]
+
+
+def _tlog_types(path):
+    mlog = mavutil.mavlink_connection(str(path))
+    out = {}
+    while (m := mlog.recv_match()) is not None:
+        out.setdefault(m.get_type(), []).append(m)
+    return out
+
+
+@pytest.mark.parametrize("link", ["udp", "serial"])
+def test_default_hover_flight_and_logs(logdir, link):
+    s = _fly(logdir, link=link)
+    assert s["sim_duration_s"] == pytest.approx(20.0)
+    assert 1.7 < s["max_altitude_m"] < 2.3
+    assert s["landed"] and not s["crashed"] and not s["armed_at_end"]
+    assert s["max_tilt_deg"] < 10
+    assert s["link_stats"]["bad_frames"] == 0 and s["link_stats"]["lockstep_timeouts"] == 0
+    types = _tlog_types(s["tlog"])
+    assert len(types["HIL_SENSOR"]) == 8000 and len(types["HIL_ACTUATOR_CONTROLS"]) >= 7999
+    assert "HIL_RC_INPUTS_RAW" in types and "HIL_GPS" in types
+    t, alt = read_series(s["rrd"], "plots/altitude_m")
+    assert len(t) == 8000 and alt.max() == pytest.approx(s["max_altitude_m"], abs=1e-3)
+    ev = read_events(s["rrd"])
+    assert any("armed" in e for e in ev) and any("disarm" in e for e in ev)
+
+
+def test_open_loop_ideal_only_climbs_and_disturbed_diverges(logdir, tmp_path):
+    text = data_path("scenarios", "open-loop").read_text()
+    ideal = tmp_path / "ideal.toml"
+    ideal.write_text(text.replace("[disturbance]\nthrust_mismatch = [1.0, 1.005, 1.0, 1.0]", ""))
+    s = _fly(logdir, ideal)
+    t, pos = read_series(s["rrd"], "plots/pos_ned_m")
+    assert np.abs(pos[:, :2]).max() < 1e-9          # no x/y motion at all
+    assert pos[-1, 2] < -5                          # climbed
+    assert s["max_tilt_deg"] < 1e-6
+    s = _fly(logdir, "open-loop")
+    t, att = read_series(s["rrd"], "plots/attitude_deg")
+    tilt = np.degrees(np.arccos(np.cos(np.radians(att[:, 0])) * np.cos(np.radians(att[:, 1]))))
+    over = t[tilt > 60]
+    assert len(over) and over[0] < 1.5 + 4.0       # tipped past 60 deg within 4 s of throttle-up
+
+
+@pytest.mark.parametrize("scenario, axis, drift_axis, drift_sign", [
+    ("roll-step", 0, 1, +1),       # roll right -> east (+y)
+    ("pitch-step", 1, 0, -1),      # nose up -> south (-x)
+])
+def test_angle_steps_settle_and_drift(logdir, scenario, axis, drift_axis, drift_sign):
+    s = _fly(logdir, scenario)
+    t, att = read_series(s["rrd"], "plots/attitude_deg")
+    _, pos = read_series(s["rrd"], "plots/pos_ned_m")
+    cmd = 0.2222 * 45.0
+    settled = _window(t, att[:, axis], 5.0 + 1.5, 8.0)
+    assert np.all(np.abs(settled - cmd) < 0.1 * cmd), (settled.min(), settled.max())
+    before = _window(t, att[:, axis], 4.0, 5.0)
+    assert np.all(np.abs(before) < 1.0)
+    d = pos[:, drift_axis]
+    assert drift_sign * (_window(t, d, 8.0, 8.0 + 0.01)[0] - _window(t, d, 5.0, 5.01)[0]) > 1.0
+    assert not s["crashed"]
+
+
+def test_yaw_step_follows_rate(logdir):
+    s = _fly(logdir, "yaw-step")
+    t, rates = read_series(s["rrd"], "plots/rates_frd_rad_s")
+    r = np.degrees(_window(t, rates[:, 2], 6.0, 8.0))
+    assert np.all(np.abs(r - 50.0) < 5.0), (r.min(), r.max())
+    _, att = read_series(s["rrd"], "plots/attitude_deg")
+    yaw = np.unwrap(np.radians(att[:, 2]))
+    assert math.degrees(_window(t, yaw, 7.99, 8.0)[0] - _window(t, yaw, 5.0, 5.01)[0]) > 120
+
+
+def test_sticks_3d_path(logdir):
+    s = _fly(logdir, "sticks-3d")
+    _, pos = read_series(s["rrd"], "plots/pos_ned_m")
+    extent = pos.max(axis=0) - pos.min(axis=0)
+    assert np.all(extent > 1.0), extent
+    assert not s["crashed"]
+
+
+def _scenario(tmp_path, body, duration=6.0):
+    p = tmp_path / "s.toml"
+    p.write_text(f'name = "t"\nduration_s = {duration}\ncontroller = "kk2"\nself_level = true\n'
+                 '[altitude_hold]\nkp_1_s = 1.0\nmax_rate_m_s = 1.0\nkv = 0.15\nki = 0.05\n' + body)
+    return p
+
+
+def test_arming_refused_off_idle_and_receiver_loss(logdir, tmp_path):
+    p = _scenario(tmp_path, "[[step]]\nt_s = 0.0\nthrottle = 0.3\nyaw = 1.0\n"
+                  "[[step]]\nt_s = 2.0\nthrottle = 0.0\nyaw = 0.0\n", 3.0)
+    s = _fly(logdir, p)
+    assert any("arming refused: throttle not at idle" in e for e in s["events"])
+    assert not any(": armed" in e for e in s["events"])
+    types = _tlog_types(s["tlog"])
+    assert any(m.text.startswith("arming refused") for m in types["STATUSTEXT"])
+    p = _scenario(tmp_path, "[[step]]\nt_s = 0.0\ngesture = \"arm\"\n"
+                  "[[step]]\nt_s = 1.5\nthrottle = \"hold\"\ntarget_down_m = -3.0\n"
+                  "[[step]]\nt_s = 5.0\nrc_lost = true\n", 7.0)
+    s = _fly(logdir, p)
+    t, cmd = read_series(s["rrd"], "plots/rotor_cmd_rad_s")
+    assert cmd[(t > 4.0) & (t < 5.0)].min() > 0                    # flying
+    assert np.all(cmd[t > 5.0 + 0.6 + 0.05] == 0)                   # lost 0.6 s later: stopped
+    assert any("receiver signal lost" in e for e in s["events"])
+    assert s["landed"]
+
+
+def test_param_set_roll_p_zero_loses_roll_stabilisation(logdir, tmp_path):
+    body = ("[[step]]\nt_s = 0.0\ngesture = \"arm\"\n[[step]]\nt_s = 1.5\nthrottle = \"hold\"\n"
+            "target_down_m = -3.0\n")
+    base = _fly(logdir, _scenario(tmp_path, body, 8.0), controller="kk2")
+    p = _scenario(tmp_path, body + "[[param]]\nt_s = 3.0\nname = \"ROLL_P\"\nvalue = 0.0\n"
+                  "[[param]]\nt_s = 3.0\nname = \"SL_ON\"\nvalue = 0.0\n", 8.0)
+    s = _fly(logdir, p)
+    echoes = [m for m in _tlog_types(s["tlog"])["PARAM_VALUE"] if m.param_id == "ROLL_P"]
+    assert echoes and echoes[0].param_value == 0.0
+    t0, a0 = read_series(base["rrd"], "plots/attitude_deg")
+    t1, a1 = read_series(s["rrd"], "plots/attitude_deg")
+    assert np.abs(_window(t0, a0[:, 0], 3, 8)).max() < 2.0
+    assert np.abs(_window(t1, a1[:, 0], 3, 8)).max() > 3 * np.abs(_window(t0, a0[:, 0], 3, 8)).max()
+
+
+def test_same_seed_same_log(logdir):
+    a = _fly(logdir, "roll-step", seed=5, link="tcp")
+    b = _fly(logdir, "roll-step", seed=5, link="tcp")
+    for ent in ("plots/pos_ned_m", "plots/attitude_deg", "plots/rotor_cmd_rad_s"):
+        ta, va = read_series(a["rrd"], ent)
+        tb, vb = read_series(b["rrd"], ent)
+        assert np.array_equal(ta, tb) and np.array_equal(va, vb)

@@ -1,9 +1,17 @@
 """xquad-hil: MAVLink HIL bridge and simulator for X-configuration quadrotors.
 
-Public API: `Simulator`, `load_airframe`.
+Public API: `Simulator`, `load_airframe` (imported on first use, so the
+command line starts fast).
 """
-from .airframe import Airframe, Rotor, load_airframe
-from .simulator import Simulator, State
-
-__all__ = ["Airframe", "Rotor", "Simulator", "State", "load_airframe"]
 __version__ = "0.1.0"
+__all__ = ["Airframe", "Rotor", "Simulator", "State", "load_airframe"]
+
+_WHERE = {"Airframe": "airframe", "Rotor": "airframe", "load_airframe": "airframe",
+          "Simulator": "simulator", "State": "simulator"}
+
+
+def __getattr__(name):
+    if name in _WHERE:
+        import importlib
+        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module 'xquad_hil' has no attribute {name!r}")

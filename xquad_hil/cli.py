@@ -66,6 +66,8 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--profile", default="kk2")
     k.add_argument("--feedback", type=_onoff, default=None, help="off: sticks through the mixer only")
     k.add_argument("--self-level", type=_onoff, default=None)
+    from .bench.cli import add_parser as add_bench
+    add_bench(sub)
     return p
 
 
@@ -85,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd != "kk2":
             print("stopped; logs closed", file=sys.stderr)
         return 130
-    except (ConfigError, LinkError, LayoutMismatch, RuntimeError) as e:
+    except (ConfigError, LinkError, LayoutMismatch, RuntimeError, ValueError) as e:
         print(f"xquad-hil: error: {e}", file=sys.stderr)
         return 2
 
@@ -150,7 +152,12 @@ def cmd_kk2(args) -> int:
     return 0
 
 
-COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2}
+def cmd_bench(args) -> int:
+    from .bench.cli import run
+    return run(args)
+
+
+COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench}
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -1,0 +1,176 @@
+"""Bench-test procedure: Table 1, synthetic measurements with known truth, round trip, bad input."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from xquad_hil import Simulator, load_airframe
+from xquad_hil.bench.fits import motor_step, pendulum, thrust_stand
+from xquad_hil.bench.guide import guide
+from xquad_hil.bench.inertia import analyse, load_components
+from xquad_hil.bench.tables import BenchError
+from xquad_hil.cli import main
+from xquad_hil.config import ConfigError, data_path
+
+G = 9.80665
+
+
+def test_paper_table1(capsys):
+    r = analyse(load_components(data_path("examples", "paper-table1")))
+    ixx, iyy, izz = (r["inertia_kg_m2"][k][k] for k in range(3))
+    # Table 1 lacks shapes and 26 % of the mass: "near" 0.0104 means within 15 %
+    assert ixx == pytest.approx(0.0104, rel=0.15) and iyy == pytest.approx(0.0104, rel=0.15)
+    assert izz == pytest.approx(ixx + iyy, rel=0.05)           # not the paper's 0.008106
+    assert r["unaccounted_mass_kg"] == pytest.approx(0.281, abs=1e-9)
+    assert any("0.281 kg" in w for w in r["warnings"])
+    assert any("Izz 0.008106" in w for w in r["warnings"])
+    assert r["checks"]["positive_definite"] and r["checks"]["triangle_inequality"]
+    # the shipped default airframe is this result
+    af = load_airframe()
+    assert [af.inertia_kg_m2[k][k] for k in range(3)] == pytest.approx([ixx, iyy, izz], rel=1e-3)
+    assert main(["bench", "inertia", str(data_path("examples", "paper-table1")), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["mass_kg"] == 1.1
+
+
+def _stand(path, rng, kt=1.4e-5, kd=2.3e-7, n=25, noise_n=0.05, noise_nm=0.001):
+    u = np.linspace(0.1, 1.0, n)
+    w = 760 * u
+    rpm = w * 60 / (2 * math.pi)
+    T = (kt * w * w + noise_n * rng.standard_normal(n)) / 9.80665e-3       # grams
+    Q = kd * w * w + noise_nm * rng.standard_normal(n)
+    lines = ["ESC signal (µs),Motor Optical Speed (RPM),Thrust (gf),Torque (N·m),Voltage (V)"]
+    lines += [f"{1000 + 1000 * a:.1f},{b:.3f},{c:.4f},{d:.6f},11.1" for a, b, c, d in zip(u, rpm, T, Q)]
+    path.write_text("\n".join(lines) + "\n")
+    return kt, kd
+
+
+def test_thrust_stand_intervals_cover_truth(tmp_path):
+    rng = np.random.default_rng(0)
+    hit_t = hit_d = 0
+    runs = 200
+    for k in range(runs):
+        p = tmp_path / f"s{k}.csv"
+        kt, kd = _stand(p, rng)
+        r = thrust_stand(p)
+        lo, hi = r["k_thrust_n_s2_rad2"]["ci95"]
+        hit_t += lo <= kt <= hi
+        lo, hi = r["k_torque_n_m_s2_rad2"]["ci95"]
+        hit_d += lo <= kd <= hi
+    # 95 % intervals: binomial(200, 0.95) lies in [180, 199] with > 99.9 % probability
+    assert 180 <= hit_t <= 199 and 180 <= hit_d <= 199
+    assert r["max_speed_rad_s"] == pytest.approx(760, rel=1e-3)
+    curve = r["throttle_curve"]
+    assert curve[0] == [0.0, 0.0] and curve[-1][0] == 1.0
+    assert curve[len(curve) // 2][1] == pytest.approx(760 * curve[len(curve) // 2][0], rel=1e-3)
+
+
+def test_pendulum_interval_covers_truth(tmp_path):
+    rng = np.random.default_rng(1)
+    m, L, d, I = 1.1, 1.0, 0.3, 0.0095
+    T_true = math.sqrt(I * 16 * math.pi ** 2 * L / (m * G * d * d))
+    hits, runs = 0, 200
+    for k in range(runs):
+        per = T_true + 0.01 * rng.standard_normal(8)
+        p = tmp_path / f"p{k}.toml"
+        p.write_text(f'kind = "bifilar"\naxis = "x"\nmass_kg = {m}\nwire_length_m = {L}\n'
+                     f'wire_separation_m = {d}\nperiods_s = {[float(v) for v in per]}\n')
+        lo, hi = pendulum(p)["inertia_kg_m2"]["ci95"]
+        hits += lo <= I <= hi
+    assert 180 <= hits <= 199
+    # a time series instead of periods (trifilar)
+    R = 0.2
+    T3 = math.sqrt(I * 4 * math.pi ** 2 * L / (m * G * R * R))
+    t = np.arange(0, 20, 0.01)
+    (tmp_path / "swing.csv").write_text("time_s,angle_deg\n" + "\n".join(
+        f"{a:.3f},{5 * math.sin(2 * math.pi * a / T3 + 0.3):.5f}" for a in t))
+    p = tmp_path / "tri.toml"
+    p.write_text(f'kind = "trifilar"\naxis = "z"\nmass_kg = {m}\nwire_length_m = {L}\n'
+                 f'wire_radius_m = {R}\nseries_csv = "swing.csv"\n')
+    assert pendulum(p)["inertia_kg_m2"]["value"] == pytest.approx(I, rel=1e-3)
+
+
+def _step(path, rng, tau=0.05, noise=3.0):
+    t = np.arange(0, 0.5, 0.002)
+    cmd = np.where(t < 0.1, 0.3, 0.7)
+    w = np.where(t < 0.1, 228.0, 532 + (228 - 532) * np.exp(-(t - 0.1) / tau)) + noise * rng.standard_normal(len(t))
+    path.write_text("time_s,throttle,speed_rad_s\n" + "\n".join(f"{a:.4f},{b},{c:.4f}" for a, b, c in zip(t, cmd, w)))
+    return tau
+
+
+def test_motor_step_interval_covers_truth(tmp_path):
+    rng = np.random.default_rng(2)
+    hits, runs = 0, 100
+    for k in range(runs):
+        p = tmp_path / f"m{k}.csv"
+        tau = _step(p, rng)
+        lo, hi = motor_step(p)["time_constant_s"]["ci95"]
+        hits += lo <= tau <= hi
+    assert 88 <= hits <= 100        # binomial(100, 0.95): outside [88, 100] with < 0.2 %
+
+
+def test_round_trip_bench_to_hover(tmp_path, capsys):
+    rng = np.random.default_rng(3)
+    kt, _ = _stand(tmp_path / "stand.csv", rng, noise_n=0.0, noise_nm=0.0)
+    _step(tmp_path / "step.csv", rng)
+    out = tmp_path / "mine.toml"
+    assert main(["bench", "airframe", "--name", "mine", "--out", str(out),
+                 "--inertia", str(data_path("examples", "paper-table1")),
+                 "--thrust", str(tmp_path / "stand.csv"), "--motor-step", str(tmp_path / "step.csv"),
+                 "--arm-length-m", "0.25", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    af = load_airframe(out)
+    assert af.rotors[0].k_thrust == pytest.approx(kt, rel=1e-5)
+    assert math.hypot(*af.rotors[0].position_frd_m[:2]) == pytest.approx(0.25, abs=1e-6)
+    assert "bench thrust stand.csv" in out.read_text()
+    w = math.sqrt(af.mass_kg * G / (4 * kt))
+    assert res["hover_speed_rad_s"] == pytest.approx(w, rel=1e-5)
+    sim = Simulator(af, noise=False)
+    w_exact = af.hover_speed_rad_s()
+    sim.reset(pos_ned_m=(0, 0, -5), rotor_speed_rad_s=[w_exact] * 4)
+    for _ in range(500):
+        sim.step(0.004, [w_exact] * 4)
+    assert max(abs(a - b) for a, b in zip(sim.state.pos_ned_m, (0, 0, -5))) < 1e-6
+
+
+def test_guide_validates_entries_and_writes(tmp_path):
+    answers = iter(["1.1", "abc", "0.225", "-1", "0.0095", "0.0095", "0.018", "1.42e-5", "2.35e-7",
+                    "0.05", "760"])
+    said = []
+    out = tmp_path / "g.toml"
+    assert guide(out, inp=lambda _: next(answers), out=said.append) == 0
+    assert any("not a number" in s for s in said) and any("must be between" in s for s in said)
+    assert load_airframe(out).mass_kg == 1.1
+
+
+@pytest.mark.parametrize("text, where", [
+    ("speed_rpm,thrust_n\n1000,1\n2000,2\n", "need at least 3"),                       # too few
+    ("speed_rpm,thrust\n1000,1\n2000,2\n3000,3\n", "line 1, column 2 ('thrust'): no unit"),
+    ("speed_rpm,thrust_n,colour\n1,1,1\n2,2,2\n3,3,3\n", "line 1, column 3 ('colour'): unknown column"),
+    ("speed_rpm\n1\n2\n3\n", "missing column for thrust"),
+    ("speed_rpm,thrust_n\n1000,1\n2000,nan\n3000,3\n", "line 3, column 2"),
+    ("speed_rpm,thrust_n\n1000,1\n2000,x\n3000,3\n", "line 3, column 2 ('thrust_n'): not a number"),
+    ("speed_furlong,thrust_n\n1000,1\n2000,2\n3000,3\n", "unknown unit"),
+])
+def test_bad_stand_files(tmp_path, text, where):
+    p = tmp_path / "bad.csv"
+    p.write_text(text)
+    with pytest.raises(BenchError) as e:
+        thrust_stand(p)
+    assert where in str(e.value) and str(p) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_bad_inputs_write_nothing(tmp_path, capsys):
+    comp = data_path("examples", "paper-table1").read_text().replace("mass_kg = 0.066", "mass_kg = -0.066", 1)
+    p = tmp_path / "c.toml"
+    p.write_text(comp)
+    with pytest.raises(ConfigError, match=r"c.toml: component\[0\].mass_kg: must be > 0"):
+        load_components(p)
+    out = tmp_path / "never.toml"
+    assert main(["bench", "airframe", "--name", "x", "--out", str(out), "--inertia", str(p)]) == 2
+    assert "component[0].mass_kg" in capsys.readouterr().err
+    flat = tmp_path / "flat.csv"
+    flat.write_text("time_s,speed_rad_s\n" + "\n".join(f"{0.01 * k},100" for k in range(20)))
+    assert main(["bench", "airframe", "--name", "x", "--out", str(out), "--motor-step", str(flat)]) == 2
+    assert "did not converge" in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.glob(".never*"))

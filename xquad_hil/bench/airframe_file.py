@@ -1,0 +1,73 @@
+"""Merge bench results into one airframe TOML (the schema `load_airframe` reads),
+each value with where it came from; written atomically after loading it back."""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+from ..airframe import Airframe, load_airframe
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+def build_text(name: str, base: Airframe, *, mass=None, inertia=None, kt=None, kd=None, tau=None,
+               curve=None, max_speed=None, arm_length_m=None, sources: dict[str, str]) -> str:
+    src = lambda k: sources.get(k, f"from base airframe {base.name}")
+    r0 = base.rotors[0]
+    m = mass if mass is not None else base.mass_kg
+    I = inertia if inertia is not None else [list(r) for r in base.inertia_kg_m2]
+    curve = curve if curve is not None else [list(p) for p in base.throttle_curve]
+    wmax = max_speed if max_speed is not None else r0.max_speed_rad_s
+    lines = [f"# Airframe written by `xquad-hil bench airframe` from bench measurements.",
+             f'name = "{name}"', f'description = "bench-measured airframe (base {base.name})"', "",
+             f"mass_kg = {_fmt(m)}   # {src('mass_kg')}",
+             f"# {src('inertia_kg_m2')}",
+             "inertia_kg_m2 = [" + ",\n                 ".join(
+                 "[" + ", ".join(_fmt(float(v)) for v in row) + "]" for row in I) + "]",
+             f"crash_speed_m_s = {_fmt(base.crash_speed_m_s)}   # from base airframe {base.name}", "",
+             "[drag]   # from base airframe " + base.name,
+             f"translational_n_s2_m2 = {_fmt(base.drag_n_s2_m2)}",
+             f"rotational_n_m_s = {_fmt(base.rot_drag_n_m_s)}", "",
+             "[propulsion]",
+             f"k_thrust_n_s2_rad2 = {_fmt(kt if kt is not None else r0.k_thrust)}   # {src('k_thrust')}",
+             f"k_torque_n_m_s2_rad2 = {_fmt(kd if kd is not None else r0.k_torque)}   # {src('k_torque')}",
+             f"rotor_inertia_kg_m2 = {_fmt(r0.inertia_kg_m2)}   # from base airframe {base.name}",
+             f"time_constant_s = {_fmt(tau if tau is not None else r0.time_constant_s)}   # {src('tau')}",
+             f"min_speed_rad_s = {_fmt(min(r0.min_speed_rad_s, 0.5 * wmax))}   # from base airframe {base.name}",
+             f"max_speed_rad_s = {_fmt(wmax)}   # {src('max_speed')}",
+             f"# {src('throttle_curve')}",
+             "throttle_curve = [" + ", ".join(f"[{_fmt(float(u))}, {_fmt(float(w))}]" for u, w in curve) + "]",
+             ""]
+    for r in base.rotors:
+        x, y, z = r.position_frd_m
+        if arm_length_m is not None:
+            a = math.atan2(y, x)
+            x, y = arm_length_m * math.cos(a), arm_length_m * math.sin(a)
+        lines += ["[[rotor]]", f"index = {r.index}",
+                  f"position_frd_m = [{_fmt(round(x, 6))}, {_fmt(round(y, 6))}, {_fmt(z)}]"
+                  + ("   # measured arm length" if arm_length_m is not None else ""),
+                  f'spin = "{"cw" if r.spin_dir > 0 else "ccw"}"', ""]
+    return "\n".join(lines)
+
+
+def write_checked(path: Path, text: str) -> Airframe:
+    """Write text to path atomically, only if it loads as an airframe; returns it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".toml", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        af = load_airframe(tmp)
+        os.replace(tmp, path)
+        return af
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

@@ -73,6 +73,7 @@ class HilNode:
         self._speed = sim.airframe.throttle_to_speed
         self.sticks = None          # last pilot sticks (roll, pitch, throttle, yaw, aux)
         self._sim_events = 0
+        self.controller_debug = None   # emulated KK-2: rate set-points, P, I, angle estimate
 
     # -- time ------------------------------------------------------------------
     @property
@@ -133,6 +134,9 @@ class HilNode:
                     self.state_period_s = msg.param2 * 1e-6
                 ok = mavlink.MAV_RESULT_ACCEPTED
             return [mavlink.MAVLink_command_ack_message(msg.command, ok, 0, 0, src[0], src[1])]
+        if t == "DEBUG_FLOAT_ARRAY":
+            self.controller_debug = msg.data
+            return []
         if t == "STATUSTEXT":
             self.event("controller", msg.text)
         return []

@@ -66,6 +66,16 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--profile", default="kk2")
     k.add_argument("--feedback", type=_onoff, default=None, help="off: sticks through the mixer only")
     k.add_argument("--self-level", type=_onoff, default=None)
+    v = sub.add_parser("view", help="open a recording in the Rerun viewer")
+    v.add_argument("file", type=Path)
+    v.add_argument("--web", action="store_true", help="serve the web viewer on localhost instead")
+    v.add_argument("--port", type=int, default=9090, help="web viewer port (with --web)")
+
+    r = sub.add_parser("replay", help="turn a MAVLink tlog into a Rerun recording (same layout)")
+    r.add_argument("file", type=Path)
+    r.add_argument("--out", type=Path, help="default: FILE with .rrd")
+    r.add_argument("--airframe", default="paper-x", help="airframe drawn in the 3D view")
+
     from .bench.cli import add_parser as add_bench
     add_bench(sub)
     return p
@@ -152,12 +162,37 @@ def cmd_kk2(args) -> int:
     return 0
 
 
+def _rerun_cmd() -> list[str]:
+    import shutil
+    exe = Path(sys.executable).with_name("rerun")
+    return [str(exe)] if exe.exists() else [shutil.which("rerun") or "rerun"]
+
+
+def cmd_view(args) -> int:
+    import subprocess
+    if not args.file.exists():
+        raise ValueError(f"{args.file}: file not found")
+    if args.web:
+        print(f"serving the web viewer at http://127.0.0.1:{args.port} (Ctrl-C to stop)", flush=True)
+        return subprocess.call(_rerun_cmd() + ["--serve-web", "--bind", "127.0.0.1",
+                                               "--web-viewer-port", str(args.port), str(args.file)])
+    return subprocess.call(_rerun_cmd() + [str(args.file)])
+
+
+def cmd_replay(args) -> int:
+    from .replay import replay
+    out = replay(args.file, args.out or args.file.with_suffix(".rrd"), args.airframe)
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench.cli import run
     return run(args)
 
 
-COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench}
+COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,
+            "replay": cmd_replay}
 
 if __name__ == "__main__":
     raise SystemExit(main())

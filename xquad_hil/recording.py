@@ -27,10 +27,40 @@ SERIES = {   # entity path -> number of values per row
     "plots/sticks": 4, "plots/accel_frd_m_s2": 3, "plots/gyro_frd_rad_s": 3, "plots/mag_frd_ga": 3,
     "plots/baro_alt_m": 1, "plots/link/exchanges": 1, "plots/link/bad_frames": 1,
     "plots/link/rx_msgs": 1, "plots/timing/period_err_us": 1, "plots/timing/overruns": 1,
+    "plots/controller/rate_sp_dps": 3, "plots/controller/p_term": 3, "plots/controller/i_term": 3,
+    "plots/controller/angle_est_deg": 2,
 }
+NAN3 = [math.nan] * 3
 NAMES = {"plots/pos_ned_m": ["north", "east", "down"], "plots/vel_ned_m_s": ["north", "east", "down"],
          "plots/attitude_deg": ["roll", "pitch", "yaw"], "plots/rates_frd_rad_s": ["p", "q", "r"],
-         "plots/sticks": ["roll", "pitch", "throttle", "yaw"]}
+         "plots/sticks": ["roll", "pitch", "throttle", "yaw"],
+         "plots/controller/rate_sp_dps": ["roll", "pitch", "yaw"],
+         "plots/controller/p_term": ["roll", "pitch", "yaw"], "plots/controller/i_term": ["roll", "pitch", "yaw"],
+         "plots/controller/angle_est_deg": ["roll", "pitch"]}
+
+
+def static_scene(r, af, meta: dict) -> None:
+    """Frames, ground, airframe drawing, run metadata, series names."""
+    r.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
+    r.log("world/ground", rr.Boxes3D(centers=[[0, 0, 0.005]], half_sizes=[[20, 20, 0.005]],
+                                     colors=[[90, 120, 90]]), static=True)
+    arms, pos, colors = [], [], []
+    for rot in af.rotors:
+        p = list(rot.position_frd_m)
+        arms.append([[0, 0, 0], p])
+        pos.append(p)
+        colors.append([220, 60, 60] if rot.spin_dir > 0 else [60, 120, 220])   # CW red, CCW blue
+    r.log("world/vehicle", rr.ViewCoordinates.FRD, static=True)
+    r.log("world/vehicle/arms", rr.LineStrips3D(arms, colors=[[200, 200, 200]]), static=True)
+    r.log("world/vehicle/rotors", rr.Points3D(pos, colors=colors, radii=0.127,
+                                              labels=[f"M{rot.index} {'CW' if rot.spin_dir > 0 else 'CCW'}"
+                                                      for rot in af.rotors]), static=True)
+    r.log("world/vehicle/nose", rr.Arrows3D(vectors=[[0.25, 0, 0]], colors=[[255, 200, 0]]), static=True)
+    text = "\n".join(f"- **{k}**: {v}" for k, v in meta.items())
+    r.log("meta", rr.TextDocument(f"# xquad-hil {__version__}\n{text}", media_type="text/markdown"),
+          static=True)
+    for k, names in NAMES.items():
+        r.log(k, rr.SeriesLines(names=names), static=True)
 
 
 class Recorder:
@@ -52,31 +82,8 @@ class Recorder:
         self.quat: list[list[float]] = []
         self.closed = False
         self.events_sent = 0
-        self._static(meta)
+        static_scene(self.rec, airframe, meta)
         self.rec.send_blueprint(blueprint(len(airframe.rotors)))
-
-    def _static(self, meta: dict) -> None:
-        r = self.rec
-        r.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
-        r.log("world/ground", rr.Boxes3D(centers=[[0, 0, 0.005]], half_sizes=[[20, 20, 0.005]],
-                                         colors=[[90, 120, 90]]), static=True)
-        arms, pos, colors = [], [], []
-        for rot in self.af.rotors:
-            p = list(rot.position_frd_m)
-            arms.append([[0, 0, 0], p])
-            pos.append(p)
-            colors.append([220, 60, 60] if rot.spin_dir > 0 else [60, 120, 220])   # CW red, CCW blue
-        r.log("world/vehicle", rr.ViewCoordinates.FRD, static=True)
-        r.log("world/vehicle/arms", rr.LineStrips3D(arms, colors=[[200, 200, 200]]), static=True)
-        r.log("world/vehicle/rotors", rr.Points3D(pos, colors=colors, radii=0.127,
-                                                  labels=[f"M{rot.index} {'CW' if rot.spin_dir > 0 else 'CCW'}"
-                                                          for rot in self.af.rotors]), static=True)
-        r.log("world/vehicle/nose", rr.Arrows3D(vectors=[[0.25, 0, 0]], colors=[[255, 200, 0]]), static=True)
-        text = "\n".join(f"- **{k}**: {v}" for k, v in meta.items())
-        r.log("meta", rr.TextDocument(f"# xquad-hil {__version__}\n{text}", media_type="text/markdown"),
-              static=True)
-        for k, names in NAMES.items():
-            r.log(k, rr.SeriesLines(names=names), static=True)
 
     def step(self, node) -> None:
         """Append one step of the HIL node (plain floats only)."""
@@ -98,6 +105,16 @@ class Recorder:
         b["plots/gyro_frd_rad_s"].append(imu.gyro_frd_rad_s)
         b["plots/mag_frd_ga"].append(imu.mag_frd_ga)
         b["plots/baro_alt_m"].append(imu.pressure_alt_m)
+        d = node.controller_debug
+        if d is not None:
+            b["plots/controller/rate_sp_dps"].append(d[0:3])
+            b["plots/controller/p_term"].append(d[3:6])
+            b["plots/controller/i_term"].append(d[6:9])
+            b["plots/controller/angle_est_deg"].append(d[9:11])
+        else:
+            for k in ("rate_sp_dps", "p_term", "i_term"):
+                b["plots/controller/" + k].append(NAN3)
+            b["plots/controller/angle_est_deg"].append(NAN3[:2])
         c = node.c
         b["plots/link/exchanges"].append(c.exchanges)
         b["plots/link/bad_frames"].append(c.nonfinite_controls + c.foreign_msgs)
@@ -183,6 +200,7 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
                          ts(origin="/plots/rotor_cmd_rad_s", name="Rotor commands"),
                          ts(origin="/plots/sticks", name="Sticks"),
                          ts(origin="/plots/rates_frd_rad_s", name="Body rates"),
+                         ts(origin="/plots/controller", name="Controller"),
                          name="Motors"),
                 rrb.Tabs(ts(origin="/plots/link", name="Link"), ts(origin="/plots/timing", name="Timing"),
                          rrb.TextLogView(origin="/events", name="Events"),
@@ -233,3 +251,28 @@ def read_events(path: Path) -> list[str]:
             for v in rb.column(rb.schema.names.index("TextLog:text")).to_pylist():
                 out += v if isinstance(v, list) else [v]
     return out
+
+
+def write_series(path: Path, af, series: dict, meta: dict) -> None:
+    """A recording from whole series {entity: (t_s, rows)} (replay), same layout as live runs."""
+    rec = rr.RecordingStream("xquad-hil", recording_id=Path(path).stem)
+    rec.save(path)
+    static_scene(rec, af, meta)
+    rec.send_blueprint(blueprint(len(af.rotors)))
+    for ent, (t, rows) in series.items():
+        if not t:
+            continue
+        idx = [rr.TimeColumn("sim_time", duration=np.asarray(t, dtype=float))]
+        if ent == "_events":
+            for ti, (text,) in zip(t, rows):
+                rec.set_time("sim_time", duration=ti)
+                rec.log("events", rr.TextLog(text))
+        elif ent == "world/vehicle":
+            a = np.asarray(rows, dtype=float)
+            rec.send_columns(ent, indexes=idx, columns=rr.Transform3D.columns(translation=a[:, :3],
+                                                                             quaternion=a[:, 3:]))
+            rec.send_columns("world/path", indexes=idx, columns=rr.Points3D.columns(positions=a[:, :3]))
+        else:
+            rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(scalars=np.asarray(rows, dtype=float)))
+    rec.flush()
+    rec.disconnect()

@@ -58,6 +58,7 @@ class Kk2Node:
         self.sim_link_peer = None
         self.last_hb_t = None
         self.t0_us = None
+        self.loops = 0
 
     def _t(self, time_usec: int) -> float:
         """Board time (s) from the first message: integer us first, so dt is exact."""
@@ -106,6 +107,11 @@ class Kk2Node:
             if self.last_hb_t is None or ts - self.last_hb_t >= 1.0:
                 self.last_hb_t = ts
                 replies.append(self.heartbeat())
+            self.loops += 1
+            if self.loops % 8 == 0:          # 50 Hz: set-points, P and I terms, angle estimate
+                dbg = [*b.rate_sp, *b.p_term, *b.i_term, *b.angles_deg()]
+                replies.append(mavlink.MAVLink_debug_float_array_message(
+                    msg.time_usec, b"KK2", 0, dbg + [0.0] * (58 - len(dbg))))
             controls = (list(outs) + [0.0] * 16)[:16]
             replies.append(mavlink.MAVLink_hil_actuator_controls_message(
                 msg.time_usec, controls, (ARMED if b.armed else 0) | mavlink.MAV_MODE_FLAG_HIL_ENABLED, 1))

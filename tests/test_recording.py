@@ -1,0 +1,89 @@
+"""Rerun recordings read back; replay of a tlog; durability on SIGTERM."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from xquad_hil import Simulator, load_airframe
+from xquad_hil.bridge import HilNode
+from xquad_hil.flight import fly
+from xquad_hil.frames import euler_from_quat
+from xquad_hil.profiles import load_profile, map_outputs
+from xquad_hil.recording import Recorder, read_events, read_series
+from xquad_hil.replay import replay
+
+
+def test_recording_matches_simulated_states(tmp_path):
+    af = load_airframe()
+    prof = load_profile("px4")
+    sim = Simulator(af, seed=1)
+    node = HilNode(sim, prof, map_outputs(prof, af))
+    rec = Recorder(tmp_path / "r.rrd", af, meta={"test": 1})
+    node.observers.append(rec)
+    node.armed = True
+    truth = []
+    for k in range(1000):                      # 4 s, not a multiple of the 250-step block
+        u = 0.62 + 0.02 * np.sin(k / 50)
+        node.controls[:4] = [u, u + 0.01, u, u - 0.01]
+        node._update_commands()
+        node.step()
+        truth.append((sim.t, list(sim.x), list(sim.w)))
+    node.event("arm", "test event")
+    node.step()
+    truth.append((sim.t, list(sim.x), list(sim.w)))
+    rec.close()
+    t, pos = read_series(tmp_path / "r.rrd", "plots/pos_ned_m")
+    _, att = read_series(tmp_path / "r.rrd", "plots/attitude_deg")
+    _, w = read_series(tmp_path / "r.rrd", "plots/rotor_speed_rad_s")
+    assert len(t) == len(truth) == 1001
+    assert np.allclose(t, [a for a, _, _ in truth], atol=1e-9)        # ns timeline resolution
+    assert np.array_equal(pos, [x[0:3] for _, x, _ in truth])
+    assert np.allclose(att, np.degrees([euler_from_quat(x[6:10]) for _, x, _ in truth]), atol=1e-12)
+    assert np.array_equal(w, [ws for _, _, ws in truth])
+    assert any("test event" in e for e in read_events(tmp_path / "r.rrd"))
+    reader = RrdReader(str(tmp_path / "r.rrd"))
+    assert reader.blueprints()                                       # the layout is in the file
+
+
+def test_replay_of_fly_tlog_gives_same_attitude(logdir, capsys):
+    s = fly("roll-step", log_dir=logdir)
+    out = replay(s["tlog"], logdir / "replay.rrd")
+    t0, a0 = read_series(s["rrd"], "plots/attitude_deg")
+    t1, a1 = read_series(out, "plots/attitude_deg")
+    assert len(t1) == pytest.approx(9.0 * 50, abs=2)       # HIL_STATE_QUATERNION at 50 Hz
+    idx = np.searchsorted(t0, t1 - 1e-7)
+    ok = (idx < len(t0)) & (t1 >= t0[0] - 1e-9)      # the live recording starts after step 1
+    assert np.all(np.abs(t0[idx[ok]] - t1[ok]) < 1e-6)
+    # float32 quaternion on the wire: a few 1e-5 deg
+    assert np.abs(a0[idx[ok]] - a1[ok]).max() < 1e-3
+    assert np.abs(a1[:, 0]).max() > 9                    # the roll step is there
+    assert RrdReader(str(out)).blueprints()
+    _, acc = read_series(out, "plots/accel_frd_m_s2")
+    assert len(acc) == 3600
+
+
+def test_sigterm_leaves_logs_readable(tmp_path):
+    env = dict(os.environ)
+    p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "fly", "--realtime", "--log-dir", str(tmp_path)],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    time.sleep(4.0)
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=20)
+    assert p.returncode == 130, err
+    rrd = list(tmp_path.glob("*.rrd"))
+    tlog = list(tmp_path.glob("*.tlog"))
+    assert len(rrd) == 1 and len(tlog) == 1
+    t, _ = read_series(rrd[0], "plots/pos_ned_m")
+    assert t[-1] > 1.0                                  # several seconds were flown and kept
+    from pymavlink import mavutil
+    m = mavutil.mavlink_connection(str(tlog[0]))
+    n = 0
+    while m.recv_match(type="HIL_SENSOR") is not None:
+        n += 1
+    assert n >= len(t)
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())

@@ -1,0 +1,97 @@
+"""`xquad-hil replay FILE.tlog`: a MAVLink log (ours, PX4's or QGroundControl's)
+as a Rerun recording with the same entities and layout as a live run.
+
+Time: HIL_* messages by their time_usec from the first HIL_SENSOR (the
+simulator's sim_time); ATTITUDE / *_POSITION_* by time_boot_ms; anything else
+by the tlog's own timestamps.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from pymavlink import mavutil
+
+from .environment import GeoFrame, Home
+from .frames import euler_from_quat
+
+
+def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
+    """Entity -> (times s, rows) from a tlog."""
+    mlog = mavutil.mavlink_connection(str(path), dialect="common", robust_parsing=True)
+    out: dict[str, tuple[list, list]] = {}
+    events: list[tuple[float, str]] = []
+    base_us = None
+    t0 = None
+    geo = None
+
+    def add(ent, t, row):
+        ts, rows = out.setdefault(ent, ([], []))
+        ts.append(t)
+        rows.append(row)
+
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            break
+        typ = m.get_type()
+        stamp = getattr(m, "_timestamp", 0.0)
+        if t0 is None:
+            t0 = stamp
+        if typ == "HIL_SENSOR" and base_us is None:
+            base_us = m.time_usec
+        if hasattr(m, "time_usec") and typ.startswith("HIL_") and base_us is not None:
+            t = (m.time_usec - base_us) * 1e-6
+        elif hasattr(m, "time_boot_ms"):
+            t = m.time_boot_ms * 1e-3
+        else:
+            t = stamp - t0
+        if typ == "HIL_STATE_QUATERNION":
+            q = m.attitude_quaternion
+            add("plots/attitude_deg", t, [math.degrees(a) for a in euler_from_quat(q)])
+            add("plots/rates_frd_rad_s", t, [m.rollspeed, m.pitchspeed, m.yawspeed])
+            if geo is None:
+                geo = GeoFrame(Home(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3))
+            n, e, d = geo.geodetic_to_ned(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
+            add("plots/pos_ned_m", t, [n, e, d])
+            add("plots/altitude_m", t, [-d])
+            add("plots/vel_ned_m_s", t, [m.vx * 0.01, m.vy * 0.01, m.vz * 0.01])
+            add("world/vehicle", t, [n, e, d, q[1], q[2], q[3], q[0]])
+        elif typ == "ATTITUDE":
+            add("plots/attitude_deg", t, [math.degrees(m.roll), math.degrees(m.pitch), math.degrees(m.yaw)])
+            add("plots/rates_frd_rad_s", t, [m.rollspeed, m.pitchspeed, m.yawspeed])
+        elif typ == "LOCAL_POSITION_NED":
+            add("plots/pos_ned_m", t, [m.x, m.y, m.z])
+            add("plots/altitude_m", t, [-m.z])
+            add("plots/vel_ned_m_s", t, [m.vx, m.vy, m.vz])
+        elif typ == "GLOBAL_POSITION_INT" and "plots/pos_ned_m" not in out:
+            if geo is None:
+                geo = GeoFrame(Home(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3))
+            n, e, d = geo.geodetic_to_ned(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
+            add("plots/gps_pos_ned_m", t, [n, e, d])
+        elif typ == "HIL_SENSOR":
+            add("plots/accel_frd_m_s2", t, [m.xacc, m.yacc, m.zacc])
+            add("plots/gyro_frd_rad_s", t, [m.xgyro, m.ygyro, m.zgyro])
+            add("plots/mag_frd_ga", t, [m.xmag, m.ymag, m.zmag])
+            add("plots/baro_alt_m", t, [m.pressure_alt])
+        elif typ == "HIL_ACTUATOR_CONTROLS":
+            add("plots/controls", t, list(m.controls[:4]))
+        elif typ == "HIL_RC_INPUTS_RAW":
+            add("plots/sticks", t, [(m.chan1_raw - 1500) / 500, (m.chan2_raw - 1500) / 500,
+                                    (m.chan3_raw - 1000) / 1000, (m.chan4_raw - 1500) / 500])
+        elif typ == "STATUSTEXT":
+            events.append((t, m.text))
+    out["_events"] = ([t for t, _ in events], [[s] for _, s in events])
+    return out
+
+
+def replay(tlog: Path, rrd: Path, airframe: str = "paper-x") -> Path:
+    from .airframe import load_airframe
+    from .recording import write_series
+    series = read_tlog(tlog)
+    if not any(k.startswith("plots/") for k in series):
+        raise ValueError(f"{tlog}: no messages this replay understands (ATTITUDE, LOCAL_POSITION_NED, "
+                         f"GLOBAL_POSITION_INT, HIL_*)")
+    write_series(rrd, load_airframe(airframe), series, meta={"replay of": str(tlog)})
+    return rrd

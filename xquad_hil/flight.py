@@ -92,7 +92,9 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         if not sess.node.started:
             raise RuntimeError(f"the emulated KK-2 never answered on {kk_url}")
     finally:
-        wall = time.monotonic() - t0
+        t_end = time.monotonic()
+        wall = t_end - t0
+        loop_wall = t_end - sess.scheduler.t_wall0 if sess.scheduler.t_wall0 else wall
         kk.terminate()
         try:
             kk.wait(5)
@@ -107,8 +109,10 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         "scenario": sc.name, "controller": ctrl, "link": link, "seed": seed,
         "mode": "realtime" if realtime else "lockstep",
         "sim_duration_s": round(s.t_s, 6), "wall_s": round(wall, 3),
-        "real_time_factor": round(s.t_s / wall, 2) if wall > 0 else None,
-        "exchanges": n.c.exchanges, "exchanges_per_s": round(n.c.exchanges / wall, 1) if wall else None,
+        "loop_wall_s": round(loop_wall, 3),   # after the handshake (start-up of the KK-2 excluded)
+        "real_time_factor": round(s.t_s / loop_wall, 2) if loop_wall > 0 else None,
+        "exchanges": n.c.exchanges,
+        "exchanges_per_s": round(n.c.exchanges / loop_wall, 1) if loop_wall > 0 else None,
         "max_tilt_deg": round(stats.tilt, 2), "max_altitude_m": round(stats.max_alt_m, 3),
         "final_pos_ned_m": [round(v, 3) for v in s.pos_ned_m],
         "crashed": s.crashed, "landed": s.landed, "armed_at_end": n.armed,

@@ -1,10 +1,9 @@
 """Rerun recordings: the only module that imports rerun.
 
-Per step the recorder appends plain floats to column buffers; every 250 steps
-(and at close) it sends them with `send_columns`, one call per entity, so the
+Per step the recorder appends one tuple of plain floats; every block
+(see Recorder) it sends them with `send_columns`, one call per entity, so the
 loop pays a few microseconds a step. The file is flushed each block (a killed
-process loses at most the last block, about 0.6 s of flight at 400 Hz) and
-closed on exit. Timeline `sim_time` (s) plus `wall_time`.
+process loses at most the last 0.5 s) and closed on exit. Timeline `sim_time` (s) plus `wall_time`.
 World: NED (view coordinates RIGHT_HAND_Z_DOWN, x north, y east, z down).
 """
 from __future__ import annotations
@@ -20,23 +19,21 @@ import rerun.blueprint as rrb
 from . import __version__
 from .frames import euler_from_quat
 
-BLOCK = 250
-SERIES = {   # entity path -> number of values per row
-    "plots/pos_ned_m": 3, "plots/vel_ned_m_s": 3, "plots/attitude_deg": 3, "plots/altitude_m": 1,
-    "plots/rates_frd_rad_s": 3, "plots/rotor_cmd_rad_s": 4, "plots/rotor_speed_rad_s": 4,
-    "plots/sticks": 4, "plots/accel_frd_m_s2": 3, "plots/gyro_frd_rad_s": 3, "plots/mag_frd_ga": 3,
-    "plots/baro_alt_m": 1, "plots/link/exchanges": 1, "plots/link/bad_frames": 1,
-    "plots/link/rx_msgs": 1, "plots/timing/period_err_us": 1, "plots/timing/overruns": 1,
-    "plots/controller/rate_sp_dps": 3, "plots/controller/p_term": 3, "plots/controller/i_term": 3,
-    "plots/controller/angle_est_deg": 2,
-}
-NAN3 = [math.nan] * 3
+# Plot resolution (binary fractions, so the stored doubles compress): finer than
+# any sensor's noise or PX4's own quantisation (accel g/2048, gyro 2000 deg/s/32768).
+QUANTUM = {"plots/pos_ned_m": 2.0 ** -9, "plots/vel_ned_m_s": 2.0 ** -9, "plots/altitude_m": 2.0 ** -10,
+           "plots/attitude_deg": 2.0 ** -10, "plots/rates_frd_rad_s": 2.0 ** -10,
+           "plots/rotor_speed_rad_s": 2.0 ** -6, "plots/rotor_cmd_rad_s": 2.0 ** -6,
+           "plots/sticks": 2.0 ** -12, "plots/accel_frd_m_s2": 2.0 ** -8, "plots/gyro_frd_rad_s": 2.0 ** -10,
+           "plots/mag_frd_ga": 2.0 ** -12, "plots/baro_alt_m": 2.0 ** -8}
 NAMES = {"plots/pos_ned_m": ["north", "east", "down"], "plots/vel_ned_m_s": ["north", "east", "down"],
          "plots/attitude_deg": ["roll", "pitch", "yaw"], "plots/rates_frd_rad_s": ["p", "q", "r"],
          "plots/sticks": ["roll", "pitch", "throttle", "yaw"],
          "plots/controller/rate_sp_dps": ["roll", "pitch", "yaw"],
          "plots/controller/p_term": ["roll", "pitch", "yaw"], "plots/controller/i_term": ["roll", "pitch", "yaw"],
-         "plots/controller/angle_est_deg": ["roll", "pitch"]}
+         "plots/controller/angle_est_deg": ["roll", "pitch"],
+         "plots/link": ["exchanges", "bad or foreign messages", "actuator messages"],
+         "plots/timing": ["period error (us)", "overruns"]}
 
 
 def static_scene(r, af, meta: dict) -> None:
@@ -64,9 +61,16 @@ def static_scene(r, af, meta: dict) -> None:
 
 
 class Recorder:
-    """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn)."""
+    """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn).
 
-    def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False):
+    Each step appends one flat tuple of floats; a block is sent when it holds
+    `max_block` steps or is `max_wall_s` old (so a killed process loses at most
+    that much), one `send_columns` call per entity.
+    """
+
+    def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False,
+                 max_block: int = 2000, max_wall_s: float = 0.5, decimate: int = 8,
+                 quantize: bool = True, medium: int = 4):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream("xquad-hil", recording_id=self.path.stem)
@@ -76,90 +80,100 @@ class Recorder:
         else:
             self.rec.save(self.path)
         self.af = airframe
-        self.buf = {k: [] for k in SERIES}
-        self.t: list[float] = []
-        self.wall: list[float] = []
-        self.quat: list[list[float]] = []
+        self.n = len(airframe.rotors)
+        self.rows: list[tuple] = []
+        self.max_block, self.max_wall_s, self.decimate = max_block, max_wall_s, decimate
+        self.quantize, self.medium = quantize, medium
+        self.last_flush = time.monotonic()
         self.closed = False
         self.events_sent = 0
+        self.nan_sticks = (math.nan,) * 4
+        self.nan_dbg = (math.nan,) * 11
         static_scene(self.rec, airframe, meta)
-        self.rec.send_blueprint(blueprint(len(airframe.rotors)))
+        self.rec.send_blueprint(blueprint(self.n))
 
     def step(self, node) -> None:
-        """Append one step of the HIL node (plain floats only)."""
+        """Append one step of the HIL node: one tuple of plain floats."""
         sim = node.sim
-        x, b = sim.x, self.buf
-        self.t.append(sim.t)
-        self.wall.append(time.time())
-        b["plots/pos_ned_m"].append(x[0:3])
-        b["plots/vel_ned_m_s"].append(x[3:6])
-        self.quat.append([x[7], x[8], x[9], x[6]])          # rerun wants x, y, z, w
-        b["plots/altitude_m"].append(-x[2])
-        b["plots/rates_frd_rad_s"].append(x[10:13])
-        b["plots/rotor_cmd_rad_s"].append(list(node.cmd))
-        b["plots/rotor_speed_rad_s"].append(list(sim.w))
-        s = node.sticks
-        b["plots/sticks"].append([s.roll, s.pitch, s.throttle, s.yaw] if s is not None else [math.nan] * 4)
         imu = sim.imu
-        b["plots/accel_frd_m_s2"].append(imu.accel_frd_m_s2)
-        b["plots/gyro_frd_rad_s"].append(imu.gyro_frd_rad_s)
-        b["plots/mag_frd_ga"].append(imu.mag_frd_ga)
-        b["plots/baro_alt_m"].append(imu.pressure_alt_m)
-        d = node.controller_debug
-        if d is not None:
-            b["plots/controller/rate_sp_dps"].append(d[0:3])
-            b["plots/controller/p_term"].append(d[3:6])
-            b["plots/controller/i_term"].append(d[6:9])
-            b["plots/controller/angle_est_deg"].append(d[9:11])
-        else:
-            for k in ("rate_sp_dps", "p_term", "i_term"):
-                b["plots/controller/" + k].append(NAN3)
-            b["plots/controller/angle_est_deg"].append(NAN3[:2])
         c = node.c
-        b["plots/link/exchanges"].append(c.exchanges)
-        b["plots/link/bad_frames"].append(c.nonfinite_controls + c.foreign_msgs)
-        b["plots/link/rx_msgs"].append(c.actuator_msgs)
+        s = node.sticks
+        d = node.controller_debug
         pe = c.period_err_s
-        b["plots/timing/period_err_us"].append(pe[-1] * 1e6 if pe else 0.0)
-        b["plots/timing/overruns"].append(c.overruns)
+        self.rows.append((sim.t, time.time(), *sim.x, *sim.w, *node.cmd,
+                          *((s.roll, s.pitch, s.throttle, s.yaw) if s is not None else self.nan_sticks),
+                          *imu.accel_frd_m_s2, *imu.gyro_frd_rad_s, *imu.mag_frd_ga, imu.pressure_alt_m,
+                          c.exchanges, c.nonfinite_controls + c.foreign_msgs, c.actuator_msgs,
+                          pe[-1] * 1e6 if pe else 0.0, c.overruns,
+                          *(d[0:11] if d is not None else self.nan_dbg)))
         ev = node.events
         if len(ev) > self.events_sent:
-            for t, kind, text in ev[self.events_sent:]:
-                self.rec.set_time("sim_time", duration=t)
-                level = "WARN" if kind in ("crash", "failsafe", "lockstep") else "INFO"
-                self.rec.log("events", rr.TextLog(f"{kind}: {text}", level=level))
-            self.events_sent = len(ev)
-        if len(self.t) >= BLOCK:
+            self._events(ev)
+        if len(self.rows) >= self.max_block or (
+                len(self.rows) % 50 == 0 and time.monotonic() - self.last_flush > self.max_wall_s):
             self.flush()
 
+    def _events(self, ev) -> None:
+        for t, kind, text in ev[self.events_sent:]:
+            self.rec.set_time("sim_time", duration=t)
+            level = "WARN" if kind in ("crash", "failsafe", "lockstep") else "INFO"
+            self.rec.log("events", rr.TextLog(f"{kind}: {text}", level=level))
+        self.events_sent = len(ev)
+
     def flush(self) -> None:
-        if not self.t:
+        self.last_flush = time.monotonic()
+        if not self.rows:
             return
-        r = self.rec
-        idx = [rr.TimeColumn("sim_time", duration=np.asarray(self.t)),
-               rr.TimeColumn("wall_time", timestamp=np.asarray(self.wall))]
-        q = np.asarray(self.quat)
-        pos = np.asarray(self.buf["plots/pos_ned_m"])
-        att = np.degrees([euler_from_quat((w, x, y, z)) for x, y, z, w in q])
-        self.buf["plots/attitude_deg"] = att
-        r.send_columns("world/vehicle", indexes=idx,
-                       columns=rr.Transform3D.columns(translation=pos, quaternion=q))
-        r.send_columns("world/path", indexes=idx, columns=rr.Points3D.columns(positions=pos))
-        # thrust arrows per rotor: length ~ K_T w^2 / (m g) m, along -z body
-        w = np.asarray(self.buf["plots/rotor_speed_rad_s"])
+        a = np.array(self.rows, dtype=float)
+        self.rows = []
+        r, n = self.rec, self.n
+        idx = [rr.TimeColumn("sim_time", duration=a[:, 0])]
+        dec = self.decimate                    # slow channels: every 8th step (50 Hz at 400 Hz)
+        sl = slice(None, None, dec)
+        idx_slow = [rr.TimeColumn("sim_time", duration=a[sl, 0]), rr.TimeColumn("wall_time", timestamp=a[sl, 1])]
+        x = a[:, 2:15]
+        pos, q = x[:, 0:3], x[:, 6:10]
+        qw, qx, qy, qz = q.T
+        att = np.degrees(np.column_stack([
+            np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)),
+            np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1, 1)),
+            np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))]))
+        k = 15
+        w, cmd = a[:, k:k + n], a[:, k + n:k + 2 * n]
+        k += 2 * n
+        # every step: position, attitude and the IMU (accel, gyro); every 4th (100 Hz at 400 Hz):
+        # smooth true states (velocity, body rates), channels whose real sources are that slow
+        # (mag, baro, receiver), motors and the 3D pose; every 8th: altitude, path, link, controller
+        cols = {"plots/pos_ned_m": pos, "plots/attitude_deg": att, "plots/accel_frd_m_s2": a[:, k + 4:k + 7],
+                "plots/gyro_frd_rad_s": a[:, k + 7:k + 10]}
+        ml = slice(None, None, self.medium)
+        idx_med = [rr.TimeColumn("sim_time", duration=a[ml, 0])]
+        medium = {"plots/vel_ned_m_s": x[ml, 3:6], "plots/rates_frd_rad_s": x[ml, 10:13], "plots/rotor_speed_rad_s": w[ml], "plots/rotor_cmd_rad_s": cmd[ml],
+                  "plots/sticks": a[ml, k:k + 4], "plots/mag_frd_ga": a[ml, k + 10:k + 13],
+                  "plots/baro_alt_m": a[ml, k + 13]}
+        slow = {"plots/altitude_m": -x[sl, 2], "plots/link": a[sl, k + 14:k + 17],
+                "plots/timing": a[sl, k + 17:k + 19], "plots/controller/rate_sp_dps": a[sl, k + 19:k + 22],
+                "plots/controller/p_term": a[sl, k + 22:k + 25], "plots/controller/i_term": a[sl, k + 25:k + 28],
+                "plots/controller/angle_est_deg": a[sl, k + 28:k + 30]}
+        r.send_columns("world/vehicle", indexes=idx_med, columns=rr.Transform3D.columns(
+            translation=pos[ml], quaternion=q[ml][:, [1, 2, 3, 0]]))   # rerun wants x, y, z, w
+        r.send_columns("world/path", indexes=idx_slow, columns=rr.Points3D.columns(positions=pos[sl]))
+        # thrust arrows per rotor: length K_T w^2 / (m g) m (1 m = the weight), along -z body
         kt = np.array([ro.k_thrust for ro in self.af.rotors])
-        th = w * w * kt / (self.af.mass_kg * 9.80665)
-        n = len(self.af.rotors)
+        th = w[sl] ** 2 * kt / (self.af.mass_kg * 9.80665)
         origins = np.tile(np.array([ro.position_frd_m for ro in self.af.rotors]), (len(th), 1))
         vecs = np.zeros((len(th) * n, 3))
         vecs[:, 2] = -th.reshape(-1)
-        r.send_columns("world/vehicle/thrust", indexes=idx,
+        r.send_columns("world/vehicle/thrust", indexes=idx_slow,
                        columns=rr.Arrows3D.columns(origins=origins, vectors=vecs).partition([n] * len(th)))
-        for k, rows in self.buf.items():
-            a = np.asarray(rows, dtype=float)
-            r.send_columns(k, indexes=idx, columns=rr.Scalars.columns(scalars=a))
-        self.t, self.wall, self.quat = [], [], []
-        self.buf = {k: [] for k in SERIES}
+        for group, ix in ((cols, idx), (medium, idx_med)):
+            for ent, v in group.items():
+                q = QUANTUM.get(ent)
+                if q is not None and self.quantize:
+                    v = np.round(v / q) * q
+                r.send_columns(ent, indexes=ix, columns=rr.Scalars.columns(scalars=v))
+        for ent, v in slow.items():
+            r.send_columns(ent, indexes=idx_slow, columns=rr.Scalars.columns(scalars=v))
         r.flush()
 
     def close(self) -> None:

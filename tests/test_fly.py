@@ -40,8 +40,10 @@ def test_default_hover_flight_and_logs(logdir, link):
     types = _tlog_types(s["tlog"])
     assert len(types["HIL_SENSOR"]) == 8000 and len(types["HIL_ACTUATOR_CONTROLS"]) >= 7999
     assert "HIL_RC_INPUTS_RAW" in types and "HIL_GPS" in types
-    t, alt = read_series(s["rrd"], "plots/altitude_m")
-    assert len(t) == 8000 and alt.max() == pytest.approx(s["max_altitude_m"], abs=1e-3)
+    t, pos = read_series(s["rrd"], "plots/pos_ned_m")                 # every step
+    assert len(t) == 8000 and -pos[:, 2].min() == pytest.approx(s["max_altitude_m"], abs=1e-3)
+    t, alt = read_series(s["rrd"], "plots/altitude_m")                # every 8th step
+    assert 990 <= len(t) <= 1010 and alt.max() == pytest.approx(s["max_altitude_m"], abs=0.01)
     ev = read_events(s["rrd"])
     assert any("armed" in e for e in ev) and any("disarm" in e for e in ev)
 
@@ -85,7 +87,7 @@ def test_yaw_step_follows_rate(logdir):
     t, rates = read_series(s["rrd"], "plots/rates_frd_rad_s")
     r = np.degrees(_window(t, rates[:, 2], 6.0, 8.0))
     assert np.all(np.abs(r - 50.0) < 5.0), (r.min(), r.max())
-    _, att = read_series(s["rrd"], "plots/attitude_deg")
+    t, att = read_series(s["rrd"], "plots/attitude_deg")
     yaw = np.unwrap(np.radians(att[:, 2]))
     assert math.degrees(_window(t, yaw, 7.99, 8.0)[0] - _window(t, yaw, 5.0, 5.01)[0]) > 120
 

@@ -14,16 +14,17 @@ from xquad_hil.bridge import HilNode
 from xquad_hil.flight import fly
 from xquad_hil.frames import euler_from_quat
 from xquad_hil.profiles import load_profile, map_outputs
-from xquad_hil.recording import Recorder, read_events, read_series
+from xquad_hil.recording import QUANTUM, Recorder, read_events, read_series
 from xquad_hil.replay import replay
 
 
-def test_recording_matches_simulated_states(tmp_path):
+@pytest.mark.parametrize("quantize", [False, True])
+def test_recording_matches_simulated_states(tmp_path, quantize):
     af = load_airframe()
     prof = load_profile("px4")
     sim = Simulator(af, seed=1)
     node = HilNode(sim, prof, map_outputs(prof, af))
-    rec = Recorder(tmp_path / "r.rrd", af, meta={"test": 1})
+    rec = Recorder(tmp_path / "r.rrd", af, meta={"test": 1}, quantize=quantize)
     node.observers.append(rec)
     node.armed = True
     truth = []
@@ -42,9 +43,14 @@ def test_recording_matches_simulated_states(tmp_path):
     _, w = read_series(tmp_path / "r.rrd", "plots/rotor_speed_rad_s")
     assert len(t) == len(truth) == 1001
     assert np.allclose(t, [a for a, _, _ in truth], atol=1e-9)        # ns timeline resolution
-    assert np.array_equal(pos, [x[0:3] for _, x, _ in truth])
-    assert np.allclose(att, np.degrees([euler_from_quat(x[6:10]) for _, x, _ in truth]), atol=1e-12)
-    assert np.array_equal(w, [ws for _, _, ws in truth])
+    # stored exactly, or rounded to the documented plot resolution (half a quantum at most)
+    qp, qa, qw = (QUANTUM[k] / 2 if quantize else 0.0 for k in
+                  ("plots/pos_ned_m", "plots/attitude_deg", "plots/rotor_speed_rad_s"))
+    assert np.abs(pos - [x[0:3] for _, x, _ in truth]).max() <= qp
+    att_true = np.degrees([euler_from_quat(x[6:10]) for _, x, _ in truth])
+    assert np.abs(att - att_true).max() <= qa + 1e-12
+    assert np.abs(w - [ws for _, _, ws in truth][::4]).max() <= qw      # every 4th step
+    assert len(w) == 251
     assert any("test event" in e for e in read_events(tmp_path / "r.rrd"))
     reader = RrdReader(str(tmp_path / "r.rrd"))
     assert reader.blueprints()                                       # the layout is in the file

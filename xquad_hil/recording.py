@@ -87,6 +87,7 @@ class Recorder:
         self.last_flush = time.monotonic()
         self.closed = False
         self.events_sent = 0
+        self.steps_sent = 0
         self.nan_sticks = (math.nan,) * 4
         self.nan_dbg = (math.nan,) * 11
         static_scene(self.rec, airframe, meta)
@@ -125,11 +126,13 @@ class Recorder:
         if not self.rows:
             return
         a = np.array(self.rows, dtype=float)
+        first = self.steps_sent                # decimate on the global step index, not per block
+        self.steps_sent += len(self.rows)
         self.rows = []
         r, n = self.rec, self.n
         idx = [rr.TimeColumn("sim_time", duration=a[:, 0])]
         dec = self.decimate                    # slow channels: every 8th step (50 Hz at 400 Hz)
-        sl = slice(None, None, dec)
+        sl = slice((-first) % dec, None, dec)
         idx_slow = [rr.TimeColumn("sim_time", duration=a[sl, 0]), rr.TimeColumn("wall_time", timestamp=a[sl, 1])]
         x = a[:, 2:15]
         pos, q = x[:, 0:3], x[:, 6:10]
@@ -146,7 +149,7 @@ class Recorder:
         # (mag, baro, receiver), motors and the 3D pose; every 8th: altitude, path, link, controller
         cols = {"plots/pos_ned_m": pos, "plots/attitude_deg": att, "plots/accel_frd_m_s2": a[:, k + 4:k + 7],
                 "plots/gyro_frd_rad_s": a[:, k + 7:k + 10]}
-        ml = slice(None, None, self.medium)
+        ml = slice((-first) % self.medium, None, self.medium)
         idx_med = [rr.TimeColumn("sim_time", duration=a[ml, 0])]
         medium = {"plots/vel_ned_m_s": x[ml, 3:6], "plots/rates_frd_rad_s": x[ml, 10:13], "plots/rotor_speed_rad_s": w[ml], "plots/rotor_cmd_rad_s": cmd[ml],
                   "plots/sticks": a[ml, k:k + 4], "plots/mag_frd_ga": a[ml, k + 10:k + 13],

@@ -76,6 +76,15 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, help="default: FILE with .rrd")
     r.add_argument("--airframe", default="paper-x", help="airframe drawn in the 3D view")
 
+    pf = sub.add_parser("perf", help="speed self-check: can this machine and link hold the rate?")
+    pf.add_argument("--json", action="store_true")
+    pf.add_argument("--baud", type=int, default=921600)
+    pf.add_argument("--round-trips", type=int, default=2000)
+    pf.add_argument("--loop-seconds", type=float, default=20.0, help="simulated seconds per closed-loop run")
+    pf.add_argument("--rt-seconds", type=float, default=10.0, help="wall seconds per real-time run")
+    pf.add_argument("--log-steps", type=int, default=24000, help="steps for the logging figure")
+    pf.add_argument("--memory-minutes", type=float, default=10.0, help="simulated minutes for peak memory")
+
     from .bench.cli import add_parser as add_bench
     add_bench(sub)
     return p
@@ -186,13 +195,20 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def cmd_perf(args) -> int:
+    from .perf import run, table
+    r = run(args)
+    print(json.dumps(r) if args.json else table(r))
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench.cli import run
     return run(args)
 
 
 COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,
-            "replay": cmd_replay}
+            "replay": cmd_replay, "perf": cmd_perf}
 
 if __name__ == "__main__":
     raise SystemExit(main())

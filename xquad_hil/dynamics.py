@@ -55,6 +55,7 @@ class RigidBodyModel:
         self._lag_dt = None
         self._lag = None
         self._d = self._make_deriv()
+        self._rotor_consts = tuple(zip(self.rx, self.ry, self.s, self.kt, self.kd, self.jr))
 
     def clamp_command(self, u: list[float]) -> list[float]:
         """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor."""
@@ -69,9 +70,9 @@ class RigidBodyModel:
         return out
 
     def lag_factors(self, dt: float) -> list[tuple[float, float]]:
-        """exp(-t/tau) at t = dt/2 and dt per rotor (cached for a fixed dt)."""
+        """(exp(-dt/2/tau), exp(-dt/tau), 1/tau) per rotor (cached for a fixed dt)."""
         if dt != self._lag_dt:
-            self._lag = [(math.exp(-0.5 * dt / t), math.exp(-dt / t)) for t in self.tau]
+            self._lag = [(math.exp(-0.5 * dt / t), math.exp(-dt / t), 1.0 / t) for t in self.tau]
             self._lag_dt = dt
         return self._lag
 
@@ -81,16 +82,13 @@ class RigidBodyModel:
         Returns (thrust N along -z body, tau_x, tau_y, tau_z N m, h_z N m s rotor momentum).
         """
         T = tx = ty = tz = h = 0.0
-        rx, ry, s, kt, kd, jr = self.rx, self.ry, self.s, self.kt, self.kd, self.jr
-        for k in range(self.n):
-            wk = w[k]
-            w2 = wk * wk
-            f = kt[k] * w2
+        for (rx, ry, s, kt, kd, jr), wk, ak in zip(self._rotor_consts, w, wd):
+            f = kt * wk * wk
             T += f
-            tx -= ry[k] * f
-            ty += rx[k] * f
-            tz -= s[k] * (kd[k] * w2 + jr[k] * wd[k])
-            h += s[k] * jr[k] * wk
+            tx -= ry * f
+            ty += rx * f
+            tz -= s * (kd * wk * wk + jr * ak)
+            h += s * jr * wk
         return T, tx, ty, tz, h
 
     def deriv(self, x: list[float], wr, wind_n: float, wind_e: float, wind_d: float) -> list[float]:
@@ -149,14 +147,12 @@ class RigidBodyModel:
     def rotor_profile(self, w0: list[float], u: list[float], dt: float):
         """Rotor speeds and accelerations at t = 0, dt/2, dt of a step (exact lag)."""
         lag = self.lag_factors(dt)
-        tau = self.tau
         w_mid, w_end, a0, a_mid, a_end = [], [], [], [], []
-        for k in range(self.n):
-            e_half, e_full = lag[k]
-            d = w0[k] - u[k]
-            w_mid.append(u[k] + d * e_half)
-            w_end.append(u[k] + d * e_full)
-            a = -d / tau[k]
+        for (e_half, e_full, inv_tau), wk, uk in zip(lag, w0, u):
+            d = wk - uk
+            w_mid.append(uk + d * e_half)
+            w_end.append(uk + d * e_full)
+            a = -d * inv_tau
             a0.append(a)
             a_mid.append(a * e_half)
             a_end.append(a * e_full)

@@ -62,7 +62,7 @@ def _loopback(kind: str):
 def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp",
         realtime: bool = False, airframe: str = "paper-x", seed: int = 0,
         log_dir: Path = Path("logs"), recorder: bool = True, spawn: bool = False,
-        status=None) -> dict:
+        status=None, rate_hz: float | None = None, duration_s: float | None = None) -> dict:
     sc = load_scenario(scenario)
     ctrl = controller or sc.controller
     af = load_airframe(airframe)
@@ -78,7 +78,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         rec_factory = recorder_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl})
     sess = build_session(kk_url, "kk2", airframe=af, lockstep=not realtime,
                          speed=1.0 if realtime else None, seed=seed, log_dir=log_dir, run=run,
-                         pilot=pilot, recorder_factory=rec_factory, port=port, status=status)
+                         pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
+                         rate_hz=rate_hz)
     stats = FlightStats()
     sess.node.observers.append(stats)
     cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--link", kk_url,
@@ -88,7 +89,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     kk = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
     t0 = time.monotonic()
     try:
-        sess.scheduler.run(duration_s=sc.duration_s, handshake_timeout_s=20)
+        sess.scheduler.run(duration_s=duration_s or sc.duration_s, handshake_timeout_s=20)
         if not sess.node.started:
             raise RuntimeError(f"the emulated KK-2 never answered on {kk_url}")
     finally:

@@ -108,7 +108,7 @@ class Kk2Node:
                 self.last_hb_t = ts
                 replies.append(self.heartbeat())
             self.loops += 1
-            if self.loops % 8 == 0:          # 50 Hz: set-points, P and I terms, angle estimate
+            if self.loops % 16 == 0:         # 25 Hz: set-points, P and I terms, angle estimate
                 dbg = [*b.rate_sp, *b.p_term, *b.i_term, *b.angles_deg()]
                 replies.append(mavlink.MAVLink_debug_float_array_message(
                     msg.time_usec, b"KK2", 0, dbg + [0.0] * (58 - len(dbg))))

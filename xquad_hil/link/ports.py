@@ -119,14 +119,14 @@ class UdpPort(Port):
         return self.sock.getsockname()[1]
 
     def read(self) -> bytes:
-        out = b""
+        """One datagram (b"" when none): the caller polls again for the next."""
         while True:
             try:
                 data, addr = self.sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
-                return out
+                return b""
             except OSError:          # e.g. ICMP port unreachable on a connected udpout
-                return out
+                return b""
             if self.url.scheme == "udpin":
                 if self.peer is None:
                     self.peer = addr
@@ -134,7 +134,7 @@ class UdpPort(Port):
                     self.foreign_datagrams += 1
                     continue
             self.rx_bytes += len(data)
-            out = data if not out else out + data
+            return data
 
     def write(self, data: bytes) -> None:
         try:

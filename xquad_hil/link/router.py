@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from .ports import Port
 
 BAD_DATA = mavlink.MAVLink_bad_data
+_BE64 = struct.Struct(">Q").pack
 
 
 class TlogWriter:
@@ -31,12 +32,13 @@ class TlogWriter:
     def write(self, buf: bytes, t_us: int | None = None) -> None:
         if t_us is None:
             t_us = int(time.time() * 1e6)
-        self.f.write(struct.pack(">Q", t_us) + buf)
+        self.f.write(_BE64(t_us) + buf)
         self.records += 1
-        now = time.monotonic()
-        if now - self.last_flush > 1.0:
-            self.f.flush()
-            self.last_flush = now
+        if self.records & 255 == 0:            # look at the clock every 256 records
+            now = time.monotonic()
+            if now - self.last_flush > 1.0:
+                self.f.flush()
+                self.last_flush = now
 
     def close(self) -> None:
         if not self.f.closed:

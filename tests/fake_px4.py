@@ -15,7 +15,8 @@ from xquad_hil.link import Link, open_port
 
 class FakePx4(threading.Thread):
     def __init__(self, url, controls=(0.6, 0.0, 0.0, 0.0), armed=True, boot_unanswered=12,
-                 max_sensors=None, send_heartbeat=True, answer=True, system_id=1):
+                 max_sensors=None, send_heartbeat=True, answer=True, system_id=1, pause=None,
+                 foreign_every=0, signing_key=None, port=None):
         super().__init__(daemon=True)
         self.url, self.controls, self.armed = url, list(controls), armed
         self.boot_unanswered, self.max_sensors = boot_unanswered, max_sensors
@@ -25,6 +26,10 @@ class FakePx4(threading.Thread):
         self.acks = []
         self.stop = False
         self.error = None
+        self.pause = pause                  # (first, last) sensor numbers left unanswered
+        self.foreign_every = foreign_every  # also send a heartbeat from system 42 every N sensors
+        self.signing_key = signing_key
+        self.given_port = port
 
     def run(self):
         try:
@@ -33,14 +38,15 @@ class FakePx4(threading.Thread):
             self.error = e
 
     def _run(self):
-        port = None
-        for _ in range(400):
+        port = self.given_port
+        for _ in range(0 if port is not None else 400):
             port = open_port(self.url)
             if port.connected or not self.url.startswith("tcpout"):
                 break
             port.close()
             time.sleep(0.01)
-        link = Link(port, system_id=self.system_id, component_id=1)
+        link = Link(port, system_id=self.system_id, component_id=1, signing_key=self.signing_key)
+        foreign = mavlink.MAVLink(_Raw(port), srcSystem=42, srcComponent=1)
         if self.url.startswith("udpin"):
             while not self.stop and not port.connected:     # PX4 -u waits for the simulator first
                 link.poll()
@@ -60,7 +66,10 @@ class FakePx4(threading.Thread):
                     self.sensors.append(m)
                     self.recv_wall.append(time.monotonic())
                     n = len(self.sensors)
-                    if self.answer and n > self.boot_unanswered:
+                    paused = self.pause is not None and self.pause[0] <= n <= self.pause[1]
+                    if self.foreign_every and n % self.foreign_every == 0:
+                        foreign.send(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3))
+                    if self.answer and n > self.boot_unanswered and not paused:
                         c = (list(self.controls) + [0.0] * 16)[:16] if self.armed else [0.0] * 16
                         link.send(mavlink.MAVLink_hil_actuator_controls_message(
                             m.time_usec, c, 129 if self.armed else 1, 1))
@@ -77,3 +86,11 @@ class FakePx4(threading.Thread):
                 else:
                     self.other.append(m)
         link.close()
+
+
+class _Raw:
+    def __init__(self, port):
+        self.port = port
+
+    def write(self, buf):
+        self.port.write(bytes(buf))

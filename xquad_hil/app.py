@@ -46,7 +46,8 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
                   rate_hz: float | None = None, lockstep: bool | None = None,
                   speed: float | None = 1.0, seed: int = 0, log_dir: Path | None = Path("logs"),
                   run: str | None = None, pilot=None, recorder_factory=None, force_layout=False,
-                  noise: bool = True, airframe=None, status=None, port=None) -> Session:
+                  noise: bool = True, airframe=None, status=None, port=None, gcs_url: str | None = None,
+                  signing_key: bytes | None = None) -> Session:
     profile = load_profile(profile_name)
     af = airframe if airframe is not None else load_airframe(airframe_name)
     pairs = map_outputs(profile, af, force=force_layout)
@@ -60,11 +61,14 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
         tlog_path = Path(log_dir) / f"{run}.tlog"
         tlog = TlogWriter(tlog_path)
     port = port if port is not None else open_port(link_url)
-    link = Link(port, system_id=1, component_id=51, tlog=tlog)
+    link = Link(port, system_id=1, component_id=51, tlog=tlog, signing_key=signing_key)
+    gcs = Link(open_port(gcs_url), system_id=1, component_id=51) if gcs_url else None
     node = HilNode(sim, profile, pairs, rate_hz=rate, pilot=pilot)
     sched = Scheduler(link, node, lockstep=profile.lockstep if lockstep is None else lockstep,
-                      speed=speed, status=status)
+                      speed=speed, status=status, gcs=gcs)
     sess = Session(sim, node, link, sched, tlog_path)
+    if gcs is not None:
+        sess.closers.append(gcs.close)
     if recorder_factory is not None and log_dir is not None:
         rec = recorder_factory(Path(log_dir) / f"{run}.rrd", sess)
         node.observers.append(rec)

@@ -18,6 +18,7 @@ from .link import codec
 from .profiles import Profile
 from .simulator import Simulator
 
+HIL_ACTUATOR_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 STAGES = ("waiting for heartbeat", "heartbeat, no actuators", "actuators, disarmed",
           "armed, all motors zero", "armed")
 
@@ -99,6 +100,27 @@ class HilNode:
         if not any(self.cmd):
             return STAGES[3]
         return STAGES[4]
+
+    def diagnosis(self, link_stats: dict | None = None) -> str:
+        """What the current stage most likely means (HIL_CONTRACT.md, what goes wrong)."""
+        st = self.stage
+        ls = link_stats or {}
+        if st == STAGES[0]:
+            if ls.get("rx_bytes", 0) and not ls.get("rx_msgs", 0):
+                return ("bytes arrive but no MAVLink frame decodes: wrong baud rate, or not MAVLink 2"
+                        " on this port")
+            return ("nothing from the controller: wrong port or URL, the board's USB MAVLink instance "
+                    "not started (PX4 waits for a heartbeat: is this program's heartbeat reaching it?), "
+                    "or another program holds the port")
+        if st == STAGES[1]:
+            return ("heartbeat but no HIL_ACTUATOR_CONTROLS: HIL not enabled (SYS_HITL=1, airframe 1001 "
+                    "'HIL Quadcopter X'), or the link is slower than 5000 B/s (a 57600-baud radio)")
+        if st == STAGES[2]:
+            return "actuators arrive, controller disarmed: arm it (ground station, safety switch, checks)"
+        if st == STAGES[3]:
+            return ("armed but all motors zero: output functions unset (HIL_ACT_FUNC*/PWM_MAIN_FUNC*), "
+                    "or throttle at zero")
+        return "flying"
 
     def event(self, kind: str, text: str) -> None:
         self.events.append((self.t_s, kind, text))
@@ -241,8 +263,9 @@ class Scheduler:
     """Runs a HilNode on a Link: lockstep or real time, paced by `speed` (None = max)."""
 
     def __init__(self, link, node: HilNode, *, lockstep: bool, speed: float | None = 1.0,
-                 status=None, spin_s: float = 0.0005, boot_wait_s: float = 0.02):
+                 status=None, spin_s: float = 0.0005, boot_wait_s: float = 0.02, gcs=None):
         self.link, self.node, self.lockstep = link, node, lockstep
+        self.gcs = gcs                     # Link to a ground station: the controller's other traffic
         self.speed = speed
         self.status = status               # callable(node, scheduler) once a second
         self.spin_s = spin_s
@@ -252,26 +275,38 @@ class Scheduler:
         self.stop = False
         self.t_wall0 = None
         self._port_gen = 0
+        self._port_lost = False
         self._disengaged_at = 0
 
     def _service(self, now: float) -> None:
         node, link = self.node, self.link
-        gen = getattr(link.port, "accepts", 0)
+        lost = getattr(link.port, "lost", False)
+        if lost != self._port_lost:
+            self._port_lost = lost
+            node.event("link", f"{link.port.url}: device lost, retrying (the simulation keeps its state)"
+                       if lost else f"{link.port.url}: device back")
+        gen = getattr(link.port, "accepts", 0) + getattr(link.port, "reopens", 0)
         if gen != self._port_gen:          # a (re)connected peer gets a heartbeat at once
             self._port_gen = gen
             self.next_heartbeat = now
         if now >= self.next_heartbeat:
             link.send(codec.heartbeat())
             self.next_heartbeat = now + 1.0 / node.profile.heartbeat_rate_hz
+        if self.gcs is not None:           # ground station -> controller, raw (its own ids)
+            for m in self.gcs.poll():
+                link.send_raw(bytes(m.get_msgbuf()))
         if self.status is not None and now >= self.next_status:
             self.status(node, self)
             self.next_status = now + 1.0
 
     def _pump(self) -> int:
         n = 0
+        gcs = self.gcs
         for m in self.link.poll():
             for reply in self.node.handle(m):
                 self.link.send(reply)
+            if gcs is not None and m.get_msgId() != HIL_ACTUATOR_ID:   # controller -> ground station
+                gcs.send_raw(bytes(m.get_msgbuf()))
             n += 1
         return n
 

@@ -60,6 +60,16 @@ def parser() -> argparse.ArgumentParser:
     h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
                    "do not match the profile's mixer")
     h.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+    h.add_argument("--gcs", help="relay the controller's other traffic to a ground station, "
+                   "e.g. udpout://127.0.0.1:14550 (QGroundControl)")
+    h.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: file with 64 hex digits "
+                   "or a passphrase; unsigned or wrongly signed frames are rejected")
+
+    po = sub.add_parser("ports", help="list serial ports and probe each for a MAVLink heartbeat")
+    po.add_argument("devices", nargs="*", help="devices to probe (default: every serial port found)")
+    po.add_argument("--baud", type=int, default=921600)
+    po.add_argument("--probe-s", type=float, default=1.5, help="how long to listen on each")
+    po.add_argument("--json", action="store_true")
 
     k = sub.add_parser("kk2", help="run the emulated KK-2 controller on a link")
     k.add_argument("--link", required=True, help="e.g. udpout://127.0.0.1:14600")
@@ -134,12 +144,30 @@ def cmd_fly(args) -> int:
     return 0 if s["sim_duration_s"] > 0 else 1
 
 
-def _status_line(node, sched) -> None:
-    c = node.c
+def status_line(node, sched, now: float | None = None) -> str:
+    """One line: stage, achieved sensor rate, period error, link load, and the likely cause."""
+    import time
+    now = time.monotonic() if now is None else now
+    c, port = node.c, sched.link.port
+    last = getattr(sched, "_last_status", None)
+    sched._last_status = (now, c.sensor_msgs, port.tx_bytes + port.rx_bytes)
+    rate = bps = 0.0
+    if last is not None and now > last[0]:
+        rate = (c.sensor_msgs - last[1]) / (now - last[0])
+        bps = (port.tx_bytes + port.rx_bytes - last[2]) / (now - last[0])
     pe = c.period_err_s[-250:]
     err = f", period error p99 {sorted(pe)[int(0.99 * (len(pe) - 1))] * 1e6:.0f} us" if pe else ""
-    print(f"\r[{node.t_s:8.1f} s] {node.stage}: {c.sensor_msgs} sensor msgs, {c.actuator_msgs} "
-          f"actuator msgs, overruns {c.overruns}{err}   ", end="", file=sys.stderr, flush=True)
+    cap = port.capacity_bytes_s
+    load = f", link {bps / cap * 100:.0f} % of {cap:.0f} B/s" if cap != float("inf") else f", link {bps:.0f} B/s"
+    stage = node.stage
+    if cap != float("inf") and bps > 0.9 * cap:
+        stage = "link saturated"
+    why = "" if stage == "armed" else f" -- {node.diagnosis(sched.link.stats())}"
+    return (f"[{node.t_s:8.1f} s] {stage}: sensors {rate:.0f} Hz{err}, overruns {c.overruns}{load}{why}")
+
+
+def _status_line(node, sched) -> None:
+    print("\r" + status_line(node, sched) + "   ", end="", file=sys.stderr, flush=True)
 
 
 def cmd_hil(args) -> int:
@@ -150,9 +178,14 @@ def cmd_hil(args) -> int:
     if not args.no_rerun:
         from .recording import recorder_factory
         rec = recorder_factory(spawn=args.spawn)
+    key = None
+    if args.signing_key:
+        from .link.router import load_signing_key
+        key = load_signing_key(args.signing_key)
     sess = build_session(args.link or prof.default_link, args.profile, args.airframe, rate_hz=args.rate,
                          lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
-                         recorder_factory=rec, force_layout=args.force_layout, status=_status_line)
+                         recorder_factory=rec, force_layout=args.force_layout, status=_status_line,
+                         gcs_url=args.gcs, signing_key=key)
     print(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
           f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller's "
           f"heartbeat (Ctrl-C to stop)", file=sys.stderr)
@@ -162,6 +195,19 @@ def cmd_hil(args) -> int:
         sess.close()
         print(f"\nlogs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""),
               file=sys.stderr)
+    return 0
+
+
+def cmd_ports(args) -> int:
+    from .link.discovery import probe_all
+    res = probe_all(args.devices or None, args.baud, args.probe_s)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        if not res:
+            print("no serial ports found")
+        for r in res:
+            print(f"{r['device']:24s} {r['description'][:30]:30s} {r['answer']}")
     return 0
 
 
@@ -208,7 +254,7 @@ def cmd_bench(args) -> int:
 
 
 COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,
-            "replay": cmd_replay, "perf": cmd_perf}
+            "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports}
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -315,6 +315,7 @@ class SerialPort(Port):
         self.ser = None
         self.reopens = 0
         self.lost = False
+        self._next_try = 0.0
         self._open(first=True)
 
     def _open(self, first: bool = False) -> None:
@@ -341,20 +342,28 @@ class SerialPort(Port):
         self.ser = None
         self.lost = True
 
+    def _retry(self) -> None:
+        """Try to reopen a vanished device, at most twice a second."""
+        import time
+        now = time.monotonic()
+        if now >= self._next_try:
+            self._next_try = now + 0.5
+            self._open()
+
     def fileno(self):
         if self.ser is None:
-            self._open()
+            self._retry()
         return self.ser.fileno() if self.ser is not None else -1
 
     def read(self) -> bytes:
         if self.ser is None:
-            self._open()
+            self._retry()
             if self.ser is None:
                 return b""
         try:
             n = self.ser.in_waiting
             data = self.ser.read(n or 1)
-        except (self._serial_mod.SerialException, OSError):
+        except (self._serial_mod.SerialException, OSError, TypeError):
             self._lose()
             return b""
         self.rx_bytes += len(data)

@@ -16,6 +16,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from .ports import Port
 
 BAD_DATA = mavlink.MAVLink_bad_data
+# A frame with an id outside the dialect cannot be CRC-checked (no CRC_EXTRA): treated as bad,
+# so a false start in noise does not swallow the valid frames after it.
+UNKNOWN = mavlink.MAVLink_unknown
 _BE64 = struct.Struct(">Q").pack
 
 
@@ -69,9 +72,11 @@ class Link:
         self.tlog = tlog
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
-        self.rx_msgs = self.tx_msgs = self.bad_frames = 0
+        self.rx_msgs = self.tx_msgs = self.bad_frames = self.bad_signatures = 0
         self.rx_by_type: dict[str, int] = {}
         if signing_key is not None:
+            # MAVLink 2 signing: outgoing frames signed, incoming unsigned or wrongly signed
+            # frames rejected (counted in bad_signatures).
             self.mav.signing.secret_key = signing_key
             self.mav.signing.link_id = 0
             self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
@@ -79,28 +84,53 @@ class Link:
             self.mav.signing.allow_unsigned_callback = None
 
     def poll(self) -> list:
+        """Every message now waiting. Bad bytes are dropped and counted; after a frame that
+        fails its CRC only its first byte is dropped, so valid frames inside it still decode."""
         data = self.port.read()
-        if not data:
-            return []
-        try:
-            msgs = self.mav.parse_buffer(data) or []
-        except Exception:        # pymavlink raising on malformed input: drop and count
-            self.bad_frames += 1
-            self.mav.buf = bytearray()
-            self.mav.buf_index = 0
-            return []
-        out = []
-        for m in msgs:
-            if isinstance(m, BAD_DATA):
+        return self._parse(data) if data else []
+
+    def _parse(self, data: bytes) -> list:
+        mav = self.mav
+        out: list = []
+        while True:
+            try:
+                m = mav.parse_char(data)
+                while m is not None:
+                    if isinstance(m, (BAD_DATA, UNKNOWN)):
+                        self._bad(m)
+                    else:
+                        self._good(m, out)
+                    m = mav.parse_char(b"")
+                return out
+            except Exception:    # pymavlink raising on malformed input: drop a byte, rescan
                 self.bad_frames += 1
-                continue
-            self.rx_msgs += 1
-            t = m.get_type()
-            self.rx_by_type[t] = self.rx_by_type.get(t, 0) + 1
-            if self.tlog is not None:
-                self.tlog.write(bytes(m.get_msgbuf()))
-            out.append(m)
-        return out
+                data = bytes(mav.buf[mav.buf_index + 1:])
+                mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, 0
+                if not data:
+                    return out
+
+    def _good(self, m, out: list) -> None:
+        self.rx_msgs += 1
+        t = m.get_type()
+        self.rx_by_type[t] = self.rx_by_type.get(t, 0) + 1
+        if self.tlog is not None:
+            self.tlog.write(bytes(m.get_msgbuf()))
+        out.append(m)
+
+    def _bad(self, m) -> None:
+        self.bad_frames += 1
+        reason = str(getattr(m, "reason", "unknown message id"))
+        if "signature" in reason.lower():
+            self.bad_signatures += 1          # a whole, well-formed frame: do not rescan it
+            return
+        raw = bytes(m.data) if isinstance(m, BAD_DATA) else bytes(m.get_msgbuf())
+        if reason == "Bad prefix" or len(raw) < 2:
+            return
+        mav = self.mav                        # resync: rescan all but the false start byte
+        rest = bytes(mav.buf[mav.buf_index:])
+        mav.buf = bytearray(raw[1:] + rest)
+        mav.buf_index = 0
+        mav.expected_length = 0
 
     def wait(self, timeout_s: float) -> None:
         """Block until the port has bytes or timeout_s passes."""
@@ -116,6 +146,13 @@ class Link:
     def send(self, msg) -> None:
         self.mav.send(msg)
 
+    def send_raw(self, buf: bytes) -> None:
+        """An already framed message (forwarded traffic keeps its own ids and signature)."""
+        self.port.write(buf)
+        self.tx_msgs += 1
+        if self.tlog is not None:
+            self.tlog.write(buf)
+
     @property
     def receive_errors(self) -> int:
         return self.bad_frames
@@ -123,6 +160,7 @@ class Link:
     def stats(self) -> dict:
         p = self.port
         return {"rx_msgs": self.rx_msgs, "tx_msgs": self.tx_msgs, "bad_frames": self.bad_frames,
+                "bad_signatures": self.bad_signatures,
                 "rx_bytes": p.rx_bytes, "tx_bytes": p.tx_bytes, "tx_dropped": p.tx_dropped}
 
     def close(self) -> None:
@@ -131,3 +169,21 @@ class Link:
         finally:
             if self.tlog is not None:
                 self.tlog.close()
+
+
+def load_signing_key(path: Path) -> bytes:
+    """A 32-byte key: the file holds 64 hex digits, or a passphrase hashed with SHA-256
+    (as MAVProxy's `signing setup` does)."""
+    import hashlib
+    try:
+        text = Path(path).read_text().strip()
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read signing key: {e.strerror}") from None
+    if not text:
+        raise ValueError(f"{path}: signing key file is empty")
+    try:
+        if len(text) == 64:
+            return bytes.fromhex(text)
+    except ValueError:
+        pass
+    return hashlib.sha256(text.encode()).digest()

@@ -1,0 +1,333 @@
+"""HIL in the field: handshake stages, port discovery, GCS relay, failsafe, reconnects,
+fuzzing, signing, SIGTERM. Real sockets and ptys throughout."""
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import tty
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from fake_px4 import FakePx4
+from test_bridge import free_port, fly
+from xquad_hil.app import build_session
+from xquad_hil.cli import status_line
+from xquad_hil.link import Link, open_port
+from xquad_hil.link.discovery import probe
+from xquad_hil.link.ports import FdPort, parse_url
+
+
+def _tcp(logdir, duration, fc_kw, profile="px4-sitl", **kw):
+    port = free_port()
+    return fly(f"tcpin://127.0.0.1:{port}", f"tcpout://127.0.0.1:{port}", logdir, profile=profile,
+               duration=duration, fc_kw=fc_kw, **kw)
+
+
+@pytest.mark.parametrize("fc_kw, stage, hint", [
+    ({"send_heartbeat": False, "answer": False}, "waiting for heartbeat", "nothing from the controller"),
+    ({"answer": False}, "heartbeat, no actuators", "SYS_HITL=1"),
+    ({"armed": False}, "actuators, disarmed", "arm it"),
+    ({"controls": (0.0, 0.0, 0.0, 0.0)}, "armed, all motors zero", "output functions unset"),
+    ({}, "armed", ""),
+])
+def test_handshake_stages_reported(logdir, fc_kw, stage, hint):
+    port = free_port()
+    sess = build_session(f"tcpin://127.0.0.1:{port}", "px4-sitl", log_dir=logdir, run="s", speed=None)
+    fc = FakePx4(f"tcpout://127.0.0.1:{port}", **fc_kw)
+    fc.start()
+    try:
+        sess.scheduler.run(duration_s=0.5, handshake_timeout_s=1.0)
+        line = status_line(sess.node, sess.scheduler)
+    finally:
+        fc.stop = True
+        fc.join(5)
+        sess.close()
+    assert sess.node.stage == stage
+    assert f"] {stage}:" in line and hint in line
+
+
+def _answering_pty():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    stop = threading.Event()
+
+    def run():
+        link = Link(FdPort(parse_url(f"fd://{master}")), system_id=7, component_id=1)
+        while not stop.is_set():
+            if link.poll():
+                link.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR,
+                                                            mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0, 3))
+            time.sleep(0.01)
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return master, slave, stop, th
+
+
+def test_ports_finds_answering_pty_and_not_silent_one():
+    master, slave, stop, th = _answering_pty()
+    m2, s2 = os.openpty()
+    tty.setraw(s2)
+    try:
+        ans = probe(os.ttyname(slave), 921600, 1.5)
+        silent = probe(os.ttyname(s2), 921600, 0.5)
+    finally:
+        stop.set()
+        th.join(2)
+        for fd in (master, slave, m2, s2):
+            os.close(fd)
+    assert "system 7" in ans and "PX4" in ans and "QUADROTOR" in ans
+    assert silent == "nothing answers"
+    assert "cannot open" in probe("/dev/does-not-exist", 921600, 0.1)
+
+
+def test_gcs_relay_both_ways_while_sensor_rate_holds(logdir):
+    qgc = Link(open_port("udpin://127.0.0.1:0"))
+    qport = qgc.port.local_port
+    port = free_port()
+    sess = build_session(f"tcpin://127.0.0.1:{port}", "px4-sitl", log_dir=logdir, run="g", speed=None,
+                         gcs_url=f"udpout://127.0.0.1:{qport}")
+    fc = FakePx4(f"tcpout://127.0.0.1:{port}")
+    fc.start()
+    got = []
+    sent = threading.Event()
+
+    def ground_station():
+        t_end = time.monotonic() + 8
+        while time.monotonic() < t_end and not fc.stop:
+            for m in qgc.poll():
+                got.append(m)
+                if m.get_type() == "HEARTBEAT" and not sent.is_set():
+                    qgc.send(mavlink.MAVLink_param_set_message(1, 1, b"MC_ROLL_P", 6.5,
+                                                               mavlink.MAV_PARAM_TYPE_REAL32))
+                    sent.set()
+            qgc.wait(0.01)
+    g = threading.Thread(target=ground_station, daemon=True)
+    g.start()
+    try:
+        sess.scheduler.run(duration_s=2.0, handshake_timeout_s=5)
+    finally:
+        fc.stop = True
+        fc.join(5)
+        g.join(5)
+        sess.close()
+        qgc.close()
+    hb = [m for m in got if m.get_type() == "HEARTBEAT"]
+    assert hb and hb[0].get_srcSystem() == 1 and hb[0].autopilot == mavlink.MAV_AUTOPILOT_PX4
+    assert not any(m.get_type() == "HIL_ACTUATOR_CONTROLS" for m in got)
+    ps = [m for m in fc.other if m.get_type() == "PARAM_SET"]
+    assert ps and ps[0].param_id == "MC_ROLL_P" and ps[0].param_value == 6.5
+    assert sess.node.k == 500 and sess.node.c.lockstep_timeouts == 0     # every step exchanged
+
+
+def test_failsafe_on_silence_and_recovery(logdir):
+    sess, fc = _tcp(logdir, 1.5, {"pause": (100, 110)})
+    kinds = [(k, t) for _, k, t in sess.node.events if k in ("failsafe", "lockstep")]
+    assert any("motors stopped" in t for k, t in kinds)
+    assert any("failsafe cleared" in t for k, t in kinds)
+    assert not sess.node.failsafe and sess.node.armed
+    assert sess.node.c.failsafes == 1
+
+
+def test_tcp_peer_reconnect_is_accepted(logdir):
+    port = free_port()
+    sess = build_session(f"tcpin://127.0.0.1:{port}", "px4-sitl", log_dir=logdir, run="r", speed=None)
+    fc1 = FakePx4(f"tcpout://127.0.0.1:{port}", max_sensors=200)
+    fc1.start()
+    fc2 = None
+
+    def second():
+        nonlocal fc2
+        fc1.join(10)
+        time.sleep(0.3)
+        fc2 = FakePx4(f"tcpout://127.0.0.1:{port}")
+        fc2.start()
+    th = threading.Thread(target=second, daemon=True)
+    th.start()
+    try:
+        sess.scheduler.run(duration_s=3.0, handshake_timeout_s=5)
+    finally:
+        th.join(10)
+        if fc2 is not None:
+            fc2.stop = True
+            fc2.join(5)
+        sess.close()
+    assert sess.link.port.accepts == 2 and sess.link.port.disconnects >= 1
+    assert len(fc2.sensors) > 100                               # the restarted PX4 got sensors
+    assert any("failsafe cleared" in t for _, _, t in sess.node.events)
+    assert sess.node.c.actuator_msgs > 200
+
+
+def test_serial_device_vanishes_and_comes_back(logdir, tmp_path):
+    link_path = tmp_path / "ttyFAKE"
+
+    def new_pty():
+        m, s = os.openpty()
+        tty.setraw(s)
+        tty.setraw(m)
+        if link_path.is_symlink():
+            link_path.unlink()
+        link_path.symlink_to(os.ttyname(s))
+        return m, s
+
+    m1, s1 = new_pty()
+    os.close(s1)                      # only the bridge holds the slave side
+    sess = build_session(f"serial://{link_path}:921600", "px4", log_dir=logdir, run="v", speed=1.0)
+    fc = FakePx4("fd://0", port=FdPort(parse_url(f"fd://{m1}")))
+    fc.start()
+    fc2_holder = {}
+
+    def replug():
+        time.sleep(1.0)
+        fc.stop = True
+        fc.join(5)                    # closes master 1: the device vanishes
+        time.sleep(0.7)
+        m2, s2 = new_pty()
+        os.close(s2)
+        fc2 = FakePx4("fd://0", port=FdPort(parse_url(f"fd://{m2}")))
+        fc2_holder["fc"] = fc2
+        fc2.start()
+    th = threading.Thread(target=replug, daemon=True)
+    th.start()
+    try:
+        sess.scheduler.run(duration_s=3.5, handshake_timeout_s=5)
+    finally:
+        th.join(10)
+        fc2 = fc2_holder.get("fc")
+        if fc2 is not None:
+            fc2.stop = True
+            fc2.join(5)
+        sess.close()
+    texts = [t for _, k, t in sess.node.events if k == "link"]
+    assert any("device lost" in t for t in texts) and any("device back" in t for t in texts)
+    assert sess.node.t_s == pytest.approx(3.5, abs=0.01)        # the simulation kept going
+    assert len(fc2.sensors) > 100 and sess.link.port.reopens >= 1
+    assert any("failsafe cleared" in t for _, _, t in sess.node.events)
+
+
+def test_fuzz_bytes_dropped_valid_frames_decoded():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    rx = Link(open_port(f"serial://{os.ttyname(slave)}:921600"))
+    mav = mavlink.MAVLink(None, 3, 1)
+    rng = np.random.default_rng(7)
+    chunks, n_valid, n_garbage = [], 0, 0
+    while n_garbage < 120_000:
+        g = rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8).tobytes()
+        if rng.random() < 0.3:                       # a corrupted frame: one byte flipped
+            f = bytearray(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3).pack(mav))
+            f[int(rng.integers(1, len(f)))] ^= 0x5A
+            g += bytes(f)
+        chunks.append(g)
+        n_garbage += len(g)
+        chunks.append(mavlink.MAVLink_hil_actuator_controls_message(n_valid, [0.5] * 16, 129, 1).pack(mav))
+        n_valid += 1
+    chunks.append(b"\x00" * 400)                     # flush a trailing false start
+    got = []
+    done = threading.Event()
+
+    def reader():
+        while not done.is_set() or True:
+            msgs = rx.poll()
+            got.extend(m for m in msgs if m.get_type() == "HIL_ACTUATOR_CONTROLS")
+            if done.is_set() and not msgs and rx.port.ser.in_waiting == 0:
+                return
+            if not msgs:
+                rx.wait(0.01)
+    th = threading.Thread(target=reader, daemon=True)
+    th.start()
+    for c in chunks:
+        os.write(master, c)
+    time.sleep(0.5)
+    done.set()
+    th.join(30)
+    rx.close()
+    os.close(master)
+    seen = {m.time_usec for m in got}
+    assert n_garbage >= 100_000
+    assert len(seen) >= 0.99 * n_valid, (len(seen), n_valid)     # valid frames still decoded
+    assert rx.bad_frames > 1000                                   # drops counted
+    assert all(m.controls[0] == 0.5 for m in got)
+
+
+def test_nan_and_out_of_range_controls_never_reach_state(logdir):
+    sess, fc = _tcp(logdir, 1.0, {"controls": (float("nan"), float("inf"), -3.0, 7.0)})
+    c = sess.node.c
+    assert c.nonfinite_controls > 100 and c.clamped_controls > 100
+    s = sess.sim.state
+    assert all(math.isfinite(v) for v in s.pos_ned_m + s.q_ned_frd + s.rotor_speed_rad_s)
+    w = sess.sim.state.rotor_speed_rad_s
+    assert max(w) <= 760.0 and min(w) >= 0.0
+
+
+def test_signing_rejects_unsigned_and_wrong_key_and_foreign_system(logdir):
+    key, other = b"k" * 32, b"o" * 32
+    rx = Link(open_port("udpin://127.0.0.1:0"), signing_key=key)
+    port = rx.port.local_port
+    frames = []
+    for k in (key, None, other):
+        tx = Link(open_port(f"udpout://127.0.0.1:{port}"), system_id=1, signing_key=k)
+        frames.append(tx)
+    for tx in frames:
+        tx.send(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3))
+    time.sleep(0.2)
+    good = []
+    for _ in range(10):
+        good += rx.poll()
+    # udpin locks onto the first peer: later peers are foreign datagrams; test the parser on one peer
+    for tx in frames:
+        tx.close()
+    rx.close()
+    assert len(good) == 1 and rx.port.foreign_datagrams == 2
+    # one peer sending all three kinds
+    rx = Link(open_port("udpin://127.0.0.1:0"), signing_key=key)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for k in (key, None, other, key):
+        mav = mavlink.MAVLink(None, 1, 1)
+        if k is not None:
+            mav.signing.secret_key, mav.signing.sign_outgoing = k, True
+            mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+        sock.sendto(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3).pack(mav),
+                    ("127.0.0.1", rx.port.local_port))
+    time.sleep(0.2)
+    good = []
+    for _ in range(10):
+        good += rx.poll()
+    sock.close()
+    rx.close()
+    assert len(good) == 2 and rx.bad_signatures == 2
+    # a foreign system id on the controller link is ignored and counted
+    sess, fc = _tcp(logdir, 1.0, {"foreign_every": 50})
+    assert sess.node.c.foreign_msgs >= 4 and sess.node.controller == (1, 1)
+
+
+def test_sigterm_during_hil_leaves_logs_readable(tmp_path):
+    port = free_port()
+    p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4-sitl", "--link",
+                          f"tcpin://127.0.0.1:{port}", "--log-dir", str(tmp_path)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    fc = FakePx4(f"tcpout://127.0.0.1:{port}")
+    fc.start()
+    time.sleep(4.0)
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=20)
+    fc.stop = True
+    fc.join(5)
+    assert p.returncode == 130, err
+    tlog = list(tmp_path.glob("*.tlog"))[0]
+    m = mavutil.mavlink_connection(str(tlog))
+    n = 0
+    while m.recv_match(type="HIL_SENSOR") is not None:
+        n += 1
+    assert n > 100
+    from xquad_hil.recording import read_series
+    t, _ = read_series(list(tmp_path.glob("*.rrd"))[0], "plots/pos_ned_m")
+    assert len(t) > 100

@@ -93,3 +93,30 @@ def test_sigterm_leaves_logs_readable(tmp_path):
         n += 1
     assert n >= len(t)
     assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+def test_flightgear_native_fdm_packets_decode(logdir):
+    import math
+    import socket as so
+    from pymavlink.fgFDM import fgFDM
+    rx = so.socket(so.AF_INET, so.SOCK_DGRAM)
+    rx.setsockopt(so.SOL_SOCKET, so.SO_RCVBUF, 1 << 21)     # the flight runs ~15x real time
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(0.0)
+    port = rx.getsockname()[1]
+    s = fly("hover", log_dir=logdir, recorder=False, flightgear=f"udpout://127.0.0.1:{port}", duration_s=6.0)
+    pkts = []
+    while True:
+        try:
+            pkts.append(rx.recv(4096))
+        except BlockingIOError:
+            break
+    rx.close()
+    assert len(pkts) == pytest.approx(6.0 * 60, abs=2)
+    f = fgFDM()
+    f.parse(pkts[-1])
+    assert f.get("version") == 24
+    assert math.degrees(f.get("latitude")) == pytest.approx(47.397742, abs=1e-4)
+    assert math.degrees(f.get("longitude")) == pytest.approx(8.545594, abs=1e-4)
+    alt = f.get("altitude", units="meters")
+    assert alt == pytest.approx(488.0 + s["max_altitude_m"], abs=0.3)    # hovering at ~2 m at 6 s

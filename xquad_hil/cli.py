@@ -43,6 +43,8 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--no-rerun", action="store_true", help="do not write the .rrd recording")
     f.add_argument("--spawn", action="store_true", help="also stream live to a Rerun viewer")
     f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    f.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear (native FDM), "
+                   "e.g. udpout://127.0.0.1:5502")
 
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
     h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
@@ -60,6 +62,8 @@ def parser() -> argparse.ArgumentParser:
     h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
                    "do not match the profile's mixer")
     h.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+    h.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear, "
+                   "e.g. udpout://127.0.0.1:5502")
     h.add_argument("--gcs", help="relay the controller's other traffic to a ground station, "
                    "e.g. udpout://127.0.0.1:14550 (QGroundControl)")
     h.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: file with 64 hex digits "
@@ -124,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
 def cmd_fly(args) -> int:
     from .flight import fly
     s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
-            args.log_dir, recorder=not args.no_rerun, spawn=args.spawn)
+            args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear)
     if args.json:
         print(json.dumps(s))
     else:
@@ -186,6 +190,11 @@ def cmd_hil(args) -> int:
                          lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
                          recorder_factory=rec, force_layout=args.force_layout, status=_status_line,
                          gcs_url=args.gcs, signing_key=key)
+    if args.flightgear:
+        from .flightgear import FlightGearOut
+        fg = FlightGearOut(args.flightgear)
+        sess.node.observers.append(fg)
+        sess.closers.append(fg.close)
     print(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
           f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller's "
           f"heartbeat (Ctrl-C to stop)", file=sys.stderr)

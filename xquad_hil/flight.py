@@ -62,7 +62,8 @@ def _loopback(kind: str):
 def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp",
         realtime: bool = False, airframe: str = "paper-x", seed: int = 0,
         log_dir: Path = Path("logs"), recorder: bool = True, spawn: bool = False,
-        status=None, rate_hz: float | None = None, duration_s: float | None = None) -> dict:
+        status=None, rate_hz: float | None = None, duration_s: float | None = None,
+        flightgear: str | None = None) -> dict:
     sc = load_scenario(scenario)
     ctrl = controller or sc.controller
     af = load_airframe(airframe)
@@ -80,6 +81,11 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
                          speed=1.0 if realtime else None, seed=seed, log_dir=log_dir, run=run,
                          pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
                          rate_hz=rate_hz)
+    if flightgear:
+        from .flightgear import FlightGearOut
+        fg = FlightGearOut(flightgear)
+        sess.node.observers.append(fg)
+        sess.closers.append(fg.close)
     stats = FlightStats()
     sess.node.observers.append(stats)
     cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--link", kk_url,

@@ -120,3 +120,28 @@ def test_flightgear_native_fdm_packets_decode(logdir):
     assert math.degrees(f.get("longitude")) == pytest.approx(8.545594, abs=1e-4)
     alt = f.get("altitude", units="meters")
     assert alt == pytest.approx(488.0 + s["max_altitude_m"], abs=0.3)    # hovering at ~2 m at 6 s
+
+
+def test_view_web_serves_on_localhost(logdir):
+    import socket as so
+    import urllib.request
+    s = fly("hover", log_dir=logdir, duration_s=1.0)
+    probe = so.socket()
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "view", "--web", "--port", str(port), s["rrd"]],
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert f"http://127.0.0.1:{port}" in p.stdout.readline()
+        code = None
+        for _ in range(100):
+            try:
+                code = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=1).status
+                break
+            except OSError:
+                time.sleep(0.1)
+        assert code == 200
+    finally:
+        p.terminate()
+        p.wait(10)

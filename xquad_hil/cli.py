@@ -227,20 +227,37 @@ def cmd_kk2(args) -> int:
 
 
 def _rerun_cmd() -> list[str]:
+    """The viewer binary itself (not the `rerun` wrapper script, which would outlive a kill)."""
     import shutil
-    exe = Path(sys.executable).with_name("rerun")
-    return [str(exe)] if exe.exists() else [shutil.which("rerun") or "rerun"]
+    try:
+        import rerun_cli
+        exe = Path(rerun_cli.__file__).with_name("rerun")
+        if exe.exists():
+            return [str(exe)]
+    except ImportError:
+        pass
+    return [shutil.which("rerun") or "rerun"]
 
 
 def cmd_view(args) -> int:
     import subprocess
     if not args.file.exists():
         raise ValueError(f"{args.file}: file not found")
+    cmd = _rerun_cmd() + [str(args.file)]
     if args.web:
         print(f"serving the web viewer at http://127.0.0.1:{args.port} (Ctrl-C to stop)", flush=True)
-        return subprocess.call(_rerun_cmd() + ["--serve-web", "--bind", "127.0.0.1",
-                                               "--web-viewer-port", str(args.port), str(args.file)])
-    return subprocess.call(_rerun_cmd() + [str(args.file)])
+        cmd = _rerun_cmd() + ["--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(args.port),
+                              str(args.file)]
+    p = subprocess.Popen(cmd)
+    try:
+        return p.wait()
+    finally:                       # Ctrl-C or SIGTERM: do not leave the viewer behind
+        if p.poll() is None:
+            p.terminate()
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
 
 
 def cmd_replay(args) -> int:

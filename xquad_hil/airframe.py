@@ -59,6 +59,9 @@ class Airframe:
     def throttle_to_speed(self, u: float) -> float:
         """Steady rotor speed (rad/s) for a normalised throttle 0..1 (linear interpolation)."""
         c = self.throttle_curve
+        if len(c) == 2:                       # the common linear curve
+            (u0, w0), (u1, w1) = c
+            return w0 if u <= 0.0 else w1 if u >= 1.0 else w0 + (w1 - w0) * u
         if u <= c[0][0]:
             return c[0][1]
         for (u0, w0), (u1, w1) in zip(c, c[1:]):

@@ -72,6 +72,9 @@ class HilNode:
         span = profile.output_max - profile.output_min
         self._scale = (profile.output_min, profile.output_max, span)
         self._speed = sim.airframe.throttle_to_speed
+        self._outs = [o for o, _ in pairs]
+        self.defer_observers = False        # the scheduler runs observers off the critical path
+        self._observe_pending = False
         self.sticks = None          # last pilot sticks (roll, pitch, throttle, yaw, aux)
         self._sim_events = 0
         self.controller_debug = None   # emulated KK-2: rate set-points, P, I, angle estimate
@@ -178,8 +181,9 @@ class HilNode:
             self.event("failsafe", f"actuators back at t={self.t_s:.2f} s: failsafe cleared")
         self._set_armed(bool(msg.mode & codec.MODE_FLAG_SAFETY_ARMED))
         lo, hi, span = self._scale
-        controls = self.controls
-        for k, v in enumerate(msg.controls):
+        controls, mc = self.controls, msg.controls
+        for k in self._outs:                # only outputs that drive a rotor can reach the state
+            v = mc[k]
             if not math.isfinite(v):
                 c.nonfinite_controls += 1
                 v = 0.0
@@ -255,8 +259,18 @@ class HilNode:
             for e in ev[self._sim_events:]:
                 self.events.append((e.t_s, e.kind, e.text))
             self._sim_events = len(ev)
-        for o in self.observers:
-            o.step(self)
+        if self.defer_observers:
+            self._observe_pending = True
+        else:
+            for o in self.observers:
+                o.step(self)
+
+    def observe(self) -> None:
+        """Run the observers (recorder, stats) for the last step, if the scheduler deferred them."""
+        if self._observe_pending:
+            self._observe_pending = False
+            for o in self.observers:
+                o.step(self)
 
 
 class Scheduler:
@@ -327,6 +341,15 @@ class Scheduler:
         node = self.node
         if not self.wait_handshake(handshake_timeout_s):
             return
+        node.defer_observers = True
+        try:
+            self._loop(duration_s)
+        finally:
+            node.observe()
+            node.defer_observers = False
+
+    def _loop(self, duration_s: float | None) -> None:
+        node = self.node
         self.t_wall0 = time.monotonic()
         step_wall = node.dt_s / self.speed if self.speed else 0.0
         next_tick = self.t_wall0
@@ -349,6 +372,7 @@ class Scheduler:
             sent_acts = node.c.actuator_msgs
             for m in node.sensor_messages():
                 self.link.send(m)
+            node.observe()             # log the last step while the controller computes
             if self.lockstep:
                 # Before the first answer (controller booting) wait only briefly per step,
                 # so the step the first answer lands on does not depend on wall timing.

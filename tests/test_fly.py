@@ -148,3 +148,18 @@ def test_same_seed_same_log(logdir):
         ta, va = read_series(a["rrd"], ent)
         tb, vb = read_series(b["rrd"], ent)
         assert np.array_equal(ta, tb) and np.array_equal(va, vb)
+
+
+def test_joystick_without_pygame_says_how_to_get_it(logdir, capsys):
+    try:                                       # pygame is an optional extra, absent in CI
+        import pygame  # noqa: F401
+        pytest.skip("pygame installed: a real joystick would be needed")
+    except ImportError:
+        pass
+    from xquad_hil.cli import main
+    assert main(["fly", "--joystick", "--log-dir", str(logdir)]) == 2
+    err = capsys.readouterr().err
+    assert "pip install 'xquad-hil[joystick]'" in err and err.count("\n") == 1
+    assert main(["fly", "--joystick", "a,b", "--log-dir", str(logdir)]) == 2
+    assert "expected axis numbers" in capsys.readouterr().err
+    assert not list(logdir.iterdir())          # nothing written

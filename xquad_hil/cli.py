@@ -43,6 +43,9 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--no-rerun", action="store_true", help="do not write the .rrd recording")
     f.add_argument("--spawn", action="store_true", help="also stream live to a Rerun viewer")
     f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    f.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
+                   help="fly with a game controller (needs the joystick extra: pygame); AXES are "
+                   "roll,pitch,throttle,yaw axis numbers, default 0,1,2,3; the scenario sets the duration")
     f.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear (native FDM), "
                    "e.g. udpout://127.0.0.1:5502")
 
@@ -128,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
 def cmd_fly(args) -> int:
     from .flight import fly
     s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
-            args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear)
+            args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
+            joystick=args.joystick)
     if args.json:
         print(json.dumps(s))
     else:

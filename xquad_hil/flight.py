@@ -63,16 +63,25 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         realtime: bool = False, airframe: str = "paper-x", seed: int = 0,
         log_dir: Path = Path("logs"), recorder: bool = True, spawn: bool = False,
         status=None, rate_hz: float | None = None, duration_s: float | None = None,
-        flightgear: str | None = None) -> dict:
+        flightgear: str | None = None, joystick: str | None = None) -> dict:
     sc = load_scenario(scenario)
     ctrl = controller or sc.controller
     af = load_airframe(airframe)
     if sc.thrust_mismatch is not None:
         af = with_thrust_mismatch(af, sc.thrust_mismatch)
-    port, kk_url, closers = _loopback(link)
     run = run_name(sc.name)
     hover_thr = af.speed_to_throttle(af.hover_speed_rad_s())
-    pilot = ScenarioPilot(sc, hover_thr)
+    if joystick is not None:        # "0,1,2,3": axes for roll, pitch, throttle, yaw
+        from .config import ConfigError
+        from .pilot import JoystickPilot
+        try:
+            axes = tuple(int(a) for a in joystick.split(","))
+        except ValueError:
+            raise ConfigError(f"--joystick {joystick!r}: expected axis numbers like 0,1,2,3") from None
+        pilot = JoystickPilot(axes=axes)
+    else:
+        pilot = ScenarioPilot(sc, hover_thr)
+    port, kk_url, closers = _loopback(link)
     rec_factory = None
     if recorder:
         from .recording import recorder_factory

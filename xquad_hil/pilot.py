@@ -188,6 +188,8 @@ class JoystickPilot:
     """Sticks from a game controller (SDL through pygame, the `joystick` extra)."""
 
     def __init__(self, axes=(0, 1, 2, 3), invert=(False, True, False, False), index: int = 0):
+        if len(axes) != 4:
+            raise ConfigError(f"joystick axes: need 4 (roll, pitch, throttle, yaw), got {list(axes)}")
         try:
             os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
             import pygame

@@ -127,6 +127,14 @@ def test_gcs_relay_both_ways_while_sensor_rate_holds(logdir):
     assert sess.node.k == 500 and sess.node.c.lockstep_timeouts == 0     # every step exchanged
 
 
+def test_heartbeat_loss_reported_on_hitl_profile(logdir):
+    # the px4 (HITL) profile times out after 3 s without heartbeats; the test FC sends one only
+    sess, fc = _tcp(logdir, 4.0, {}, profile="px4", lockstep=True)
+    assert any("no heartbeat for 3.0 s" in t for _, _, t in sess.node.events)
+    sess, fc = _tcp(logdir, 4.0, {})                      # px4-sitl: one heartbeat is normal
+    assert not any("no heartbeat" in t for _, _, t in sess.node.events)
+
+
 def test_failsafe_on_silence_and_recovery(logdir):
     sess, fc = _tcp(logdir, 1.5, {"pause": (100, 110)})
     kinds = [(k, t) for _, k, t in sess.node.events if k in ("failsafe", "lockstep")]

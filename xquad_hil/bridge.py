@@ -61,6 +61,7 @@ class HilNode:
         self.autopilot = None
         self.heartbeat_seen = False
         self.last_heartbeat_t = None
+        self.heartbeat_lost = False
         self.last_actuator_t = None                  # sim time of the last actuator message
         self.failsafe = False
         self.state_period_s = 1.0 / profile.state_rate_hz if profile.ground_truth else 0.0
@@ -144,6 +145,7 @@ class HilNode:
                            f"autopilot {msg.autopilot}, type {msg.type}")
             self.heartbeat_seen = True
             self.last_heartbeat_t = self.t_s
+            self.heartbeat_lost = False
             if not msg.base_mode & codec.MODE_FLAG_SAFETY_ARMED and self.armed:
                 self._set_armed(False)
             return []
@@ -211,6 +213,12 @@ class HilNode:
         if self.last_actuator_t is not None and not self.failsafe and \
                 self.t_s - self.last_actuator_t > p.actuator_timeout_s:
             self.enter_failsafe(f"no actuator message for {p.actuator_timeout_s:.2f} s")
+        hb = self.last_heartbeat_t
+        if p.heartbeat_timeout_s and hb is not None and not self.heartbeat_lost and \
+                self.t_s - hb > p.heartbeat_timeout_s:
+            self.heartbeat_lost = True          # reported once; cleared by the next heartbeat
+            self.event("handshake", f"no heartbeat for {p.heartbeat_timeout_s:.1f} s at t={self.t_s:.2f} s: "
+                       f"controller rebooting or link lost?")
 
     def enter_failsafe(self, why: str) -> None:
         if not self.failsafe:

@@ -285,7 +285,7 @@ class Scheduler:
     """Runs a HilNode on a Link: lockstep or real time, paced by `speed` (None = max)."""
 
     def __init__(self, link, node: HilNode, *, lockstep: bool, speed: float | None = 1.0,
-                 status=None, spin_s: float = 0.0005, boot_wait_s: float = 0.02, gcs=None):
+                 status=None, spin_s: float = 0.01, boot_wait_s: float = 0.02, gcs=None):
         self.link, self.node, self.lockstep = link, node, lockstep
         self.gcs = gcs                     # Link to a ground station: the controller's other traffic
         self.speed = speed

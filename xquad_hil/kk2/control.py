@@ -23,6 +23,11 @@ KI = 1.0e-4        # span per loop per (deg/s / 256 * gain)
 KSL = 0.05         # deg/s per (deg * gain): stock SL 100 -> 5 deg/s per deg
 FULL_STICK_RATE_DPS = {"roll": 150.0, "pitch": 150.0, "yaw": 250.0}   # at stock scaling
 FULL_STICK_ANGLE_DEG = 45.0        # self-level angle at full stick, stock scaling
+RATE_ROLL = FULL_STICK_RATE_DPS["roll"] / 30.0     # per unit of stick scaling
+RATE_PITCH = FULL_STICK_RATE_DPS["pitch"] / 30.0
+RATE_YAW = FULL_STICK_RATE_DPS["yaw"] / 50.0
+ANGLE = FULL_STICK_ANGLE_DEG / 30.0
+DEG = 180.0 / math.pi
 LOOP_HZ = 400.0
 
 
@@ -202,34 +207,32 @@ class Kk2:
             for k in range(len(out)):
                 out[k] = 0.0                            # motors stopped (1.0 ms)
             return out
-        st = ((ail - 1500) / 500.0, (ele - 1500) / 500.0, (rud - 1500) / 500.0)
-        thr = min(max((thr_us - 1000) / 1000.0, 0.0), 1.0) * s.STK_THR / 90.0
-        rates_dps = (math.degrees(gyro[0]), math.degrees(gyro[1]), math.degrees(gyro[2]))
+        sr, sp_, sy = (ail - 1500) * 0.002, (ele - 1500) * 0.002, (rud - 1500) * 0.002
+        thr = min(max((thr_us - 1000) * 0.001, 0.0), 1.0) * s.STK_THR / 90.0
         if s.FEEDBACK:
-            sp = [st[0] * FULL_STICK_RATE_DPS["roll"] * s.STK_ROLL / 30.0,
-                  st[1] * FULL_STICK_RATE_DPS["pitch"] * s.STK_PITCH / 30.0,
-                  st[2] * FULL_STICK_RATE_DPS["yaw"] * s.STK_YAW / 50.0]
-            sl_on = s.SL_ON if self.rc[4] == 0 else self.rc[4] > 1500
-            if sl_on:
+            r_sp = sr * RATE_ROLL * s.STK_ROLL
+            p_sp = sp_ * RATE_PITCH * s.STK_PITCH
+            y_sp = sy * RATE_YAW * s.STK_YAW
+            if (s.SL_ON if self.rc[4] == 0 else self.rc[4] > 1500):
                 roll, pitch = self.angles_deg()
-                lim = s.SL_P_LIM * 5.0
-                sp[0] = _clamp((st[0] * FULL_STICK_ANGLE_DEG * s.STK_ROLL / 30.0 - roll) * s.SL_P * KSL, lim)
-                sp[1] = _clamp((st[1] * FULL_STICK_ANGLE_DEG * s.STK_PITCH / 30.0 - pitch) * s.SL_P * KSL, lim)
-            self.rate_sp = sp
-            gains = ((s.ROLL_P, s.ROLL_P_LIM, s.ROLL_I, s.ROLL_I_LIM),
-                     (s.PITCH_P, s.PITCH_P_LIM, s.PITCH_I, s.PITCH_I_LIM),
-                     (s.YAW_P, s.YAW_P_LIM, s.YAW_I, s.YAW_I_LIM))
-            cmd = [0.0, 0.0, 0.0]
+                lim, k = s.SL_P_LIM * 5.0, s.SL_P * KSL
+                r_sp = _clamp((sr * ANGLE * s.STK_ROLL - roll) * k, lim)
+                p_sp = _clamp((sp_ * ANGLE * s.STK_PITCH - pitch) * k, lim)
+            self.rate_sp = [r_sp, p_sp, y_sp]
             loops = dt * LOOP_HZ
-            for k in range(3):
-                pg, pl, ig, il = gains[k]
-                e = sp[k] - rates_dps[k]
-                p = _clamp(e / 2.0 * pg * KP, pl / 100.0)
-                i = _clamp(self.i_term[k] + e / 16.0 * ig / 16.0 * KI * loops, il / 100.0)
-                self.i_term[k], self.p_term[k] = i, p
-                cmd[k] = p + i
+            i_term, p_term = self.i_term, self.p_term
+            e = r_sp - gyro[0] * DEG
+            p_term[0] = pr = _clamp(e * 0.5 * s.ROLL_P * KP, s.ROLL_P_LIM * 0.01)
+            i_term[0] = ir = _clamp(i_term[0] + e * s.ROLL_I * (KI / 256.0) * loops, s.ROLL_I_LIM * 0.01)
+            e = p_sp - gyro[1] * DEG
+            p_term[1] = pp = _clamp(e * 0.5 * s.PITCH_P * KP, s.PITCH_P_LIM * 0.01)
+            i_term[1] = ip = _clamp(i_term[1] + e * s.PITCH_I * (KI / 256.0) * loops, s.PITCH_I_LIM * 0.01)
+            e = y_sp - gyro[2] * DEG
+            p_term[2] = py = _clamp(e * 0.5 * s.YAW_P * KP, s.YAW_P_LIM * 0.01)
+            i_term[2] = iy = _clamp(i_term[2] + e * s.YAW_I * (KI / 256.0) * loops, s.YAW_I_LIM * 0.01)
+            cmd = (pr + ir, pp + ip, py + iy)
         else:                                           # "joystick only, no controller"
-            cmd = [st[0] * 0.25, st[1] * 0.25, st[2] * 0.25]
+            cmd = (sr * 0.25, sp_ * 0.25, sy * 0.25)
         if s.HD_GAIN:
             az = accel_m_s2[2] + 9.80665                  # vertical specific force deviation
             self.vz_f += 0.05 * (az - self.vz_f)

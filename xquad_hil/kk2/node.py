@@ -144,7 +144,7 @@ class Kk2Node:
 
 
 def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
-        stop=lambda: False, spin_s: float = 0.002) -> None:
+        stop=lambda: False, spin_s: float = 0.01) -> None:
     """Serve one KK-2 on a link until stopped (or the peer goes away after talking)."""
     from ..profiles import load_profile
     p = load_profile(profile)

@@ -30,6 +30,7 @@ class Session:
     tlog_path: Path | None
     recorder: object = None
     closers: list = field(default_factory=list)
+    seed: int = 0
 
     def close(self) -> None:
         errors = []
@@ -66,7 +67,7 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
     node = HilNode(sim, profile, pairs, rate_hz=rate, pilot=pilot)
     sched = Scheduler(link, node, lockstep=profile.lockstep if lockstep is None else lockstep,
                       speed=speed, status=status, gcs=gcs)
-    sess = Session(sim, node, link, sched, tlog_path)
+    sess = Session(sim, node, link, sched, tlog_path, seed=seed)
     if gcs is not None:
         sess.closers.append(gcs.close)
     if recorder_factory is not None and log_dir is not None:

@@ -137,8 +137,9 @@ def cmd_fly(args) -> int:
         print(json.dumps(s))
     else:
         print(f"scenario {s['scenario']} ({s['controller']}, {s['link']}, {s['mode']}, seed {s['seed']})")
-        print(f"  simulated {s['sim_duration_s']:.2f} s in {s['wall_s']:.2f} s: "
-              f"{s['real_time_factor']}x real time, {s['exchanges_per_s']} exchanges/s")
+        print(f"  simulated {s['sim_duration_s']:.2f} s in {s['loop_wall_s']:.2f} s after the handshake "
+              f"({s['wall_s']:.2f} s in all): {s['real_time_factor']}x real time, "
+              f"{s['exchanges_per_s']} exchanges/s")
         print(f"  max tilt {s['max_tilt_deg']:.1f} deg, max altitude {s['max_altitude_m']:.2f} m, "
               f"final position NED {s['final_pos_ned_m']} m")
         print(f"  {'CRASHED' if s['crashed'] else 'no crash'}, "

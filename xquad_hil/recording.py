@@ -232,7 +232,7 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
 def recorder_factory(scenario: str = "", spawn: bool = False, extra: dict | None = None):
     def make(path: Path, sess) -> Recorder:
         meta = {"airframe": sess.sim.airframe.name, "profile": sess.node.profile.name,
-                "scenario": scenario, "seed": getattr(sess, "seed", ""), "rerun": rr.__version__,
+                "scenario": scenario, "seed": sess.seed, "rerun": rr.__version__,
                 **(extra or {})}
         return Recorder(path, sess.sim.airframe, meta=meta, spawn=spawn)
     return make

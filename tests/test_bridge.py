@@ -2,8 +2,6 @@
 import math
 import os
 import socket
-import threading
-import time
 import tty
 
 import pytest

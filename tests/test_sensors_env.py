@@ -1,6 +1,5 @@
 """Sensor statistics, determinism, environment conversions."""
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest

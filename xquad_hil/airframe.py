@@ -10,11 +10,10 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, Table, data_path, load_toml
+from .config import Table, data_path, load_toml
 
 SPIN = {"cw": 1, "ccw": -1}
 

@@ -3,7 +3,6 @@ from command-line choices. Shared by `hil` and `fly`; owns closing everything.
 """
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -148,19 +147,3 @@ class Table:
         extra = sorted(set(self.data) - self._seen)
         if extra:
             raise self.fail(extra[0], "unknown key")
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write a text file atomically: temp file in the same folder, fsync, rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise

@@ -42,8 +42,3 @@ def dcm_ned_to_frd(roll: float, pitch: float, yaw: float) -> list[list[float]]:
     return [[ct * cp, ct * sp, -st],
             [sf * st * cp - cf * sp, sf * st * sp + cf * cp, ct * sf],
             [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct]]
-
-
-def rotate_frd_to_ned(q, v) -> tuple[float, float, float]:
-    r = dcm_frd_to_ned(q)
-    return tuple(r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2] for i in range(3))

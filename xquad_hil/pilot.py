@@ -7,10 +7,8 @@ throttle, rudder, aux): 1500 +- 500 us, throttle 1000..2000 us.
 """
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -165,7 +163,7 @@ class ScenarioPilot:
         rate_cmd = max(-h.max_rate_m_s, min(h.max_rate_m_s, h.kp_1_s * (x[2] - target_down_m)))
         err = rate_cmd - (-x[5])                       # climb rate wanted - climb rate
         self.integral = max(-2.0, min(2.0, self.integral + err * dt))
-        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+        qx, qy = x[7], x[8]
         tilt_cos = max(0.5, 1 - 2 * (qx * qx + qy * qy))    # add throttle when tilted
         return max(0.0, min(1.0, (self.hover + h.kv * err + h.ki * self.integral) / tilt_cos))
 

@@ -22,7 +22,7 @@ def build_text(name: str, base: Airframe, *, mass=None, inertia=None, kt=None, k
     I = inertia if inertia is not None else [list(r) for r in base.inertia_kg_m2]
     curve = curve if curve is not None else [list(p) for p in base.throttle_curve]
     wmax = max_speed if max_speed is not None else r0.max_speed_rad_s
-    lines = [f"# Airframe written by `xquad-hil bench airframe` from bench measurements.",
+    lines = ["# Airframe written by `xquad-hil bench airframe` from bench measurements.",
              f'name = "{name}"', f'description = "bench-measured airframe (base {base.name})"', "",
              f"mass_kg = {_fmt(m)}   # {src('mass_kg')}",
              f"# {src('inertia_kg_m2')}",

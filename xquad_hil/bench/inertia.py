@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError, Table, load_toml
+from ..config import Table, load_toml
 
 SHAPES = ("point", "rod", "cylinder", "box")
 

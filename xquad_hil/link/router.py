@@ -73,7 +73,6 @@ class Link:
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
         self.rx_msgs = self.tx_msgs = self.bad_frames = self.bad_signatures = 0
-        self.rx_by_type: dict[str, int] = {}
         if signing_key is not None:
             # MAVLink 2 signing: outgoing frames signed, incoming unsigned or wrongly signed
             # frames rejected (counted in bad_signatures).
@@ -111,8 +110,6 @@ class Link:
 
     def _good(self, m, out: list) -> None:
         self.rx_msgs += 1
-        t = m.get_type()
-        self.rx_by_type[t] = self.rx_by_type.get(t, 0) + 1
         if self.tlog is not None:
             self.tlog.write(bytes(m.get_msgbuf()))
         out.append(m)
@@ -152,10 +149,6 @@ class Link:
         self.tx_msgs += 1
         if self.tlog is not None:
             self.tlog.write(buf)
-
-    @property
-    def receive_errors(self) -> int:
-        return self.bad_frames
 
     def stats(self) -> dict:
         p = self.port

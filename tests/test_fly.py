@@ -163,3 +163,31 @@ def test_joystick_without_pygame_says_how_to_get_it(logdir, capsys):
     assert main(["fly", "--joystick", "a,b", "--log-dir", str(logdir)]) == 2
     assert "expected axis numbers" in capsys.readouterr().err
     assert not list(logdir.iterdir())          # nothing written
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda s: s.replace('controller = "kk2"', 'controller = "apm"'), "controller"),
+    (lambda s: s.replace("duration_s = 20.0\n", ""), "duration_s"),
+    (lambda s: "wind = 3\n" + s, "wind"),
+    (lambda s: s.replace("t_s = 11.0", "t_s = 0.5"), "step"),
+    (lambda s: s.replace('throttle = "hold"', "throttle = 2.0"), "step[1].throttle"),
+])
+def test_bad_scenario_files(tmp_path, edit, key):
+    from xquad_hil.config import ConfigError
+    from xquad_hil.pilot import load_scenario
+    p = tmp_path / "bad.toml"
+    p.write_text(edit(data_path("scenarios", "hover").read_text()))
+    with pytest.raises(ConfigError) as e:
+        load_scenario(p)
+    assert f"bad.toml: {key}: " in str(e.value) and "\n" not in str(e.value)
+
+
+def test_bad_kk2_settings(tmp_path):
+    from xquad_hil.config import ConfigError
+    from xquad_hil.kk2.node import settings_from_profile
+    with pytest.raises(ConfigError, match=r"k.toml: controller.ROLL_Q: unknown key"):
+        settings_from_profile({"ROLL_Q": 1}, "k.toml")
+    with pytest.raises(ConfigError, match=r"k.toml: controller.ROLL_P: expected a number"):
+        settings_from_profile({"ROLL_P": "high"}, "k.toml")
+    with pytest.raises(ConfigError, match=r"k.toml: controller.mixer\[0\].rudder: missing key"):
+        settings_from_profile({"mixer": [{"throttle": 100, "aileron": 0, "elevator": 0}]}, "k.toml")

@@ -16,7 +16,7 @@ from xquad_hil.link import Link, open_port
 class FakePx4(threading.Thread):
     def __init__(self, url, controls=(0.6, 0.0, 0.0, 0.0), armed=True, boot_unanswered=12,
                  max_sensors=None, send_heartbeat=True, answer=True, system_id=1, pause=None,
-                 foreign_every=0, signing_key=None, port=None):
+                 foreign_every=0, signing_key=None, port=None, mode=None):
         super().__init__(daemon=True)
         self.url, self.controls, self.armed = url, list(controls), armed
         self.boot_unanswered, self.max_sensors = boot_unanswered, max_sensors
@@ -30,6 +30,7 @@ class FakePx4(threading.Thread):
         self.foreign_every = foreign_every  # also send a heartbeat from system 42 every N sensors
         self.signing_key = signing_key
         self.given_port = port
+        self.mode = mode                    # force the mode byte (e.g. 1 with non-zero controls)
 
     def run(self):
         try:
@@ -72,7 +73,7 @@ class FakePx4(threading.Thread):
                     if self.answer and n > self.boot_unanswered and not paused:
                         c = (list(self.controls) + [0.0] * 16)[:16] if self.armed else [0.0] * 16
                         link.send(mavlink.MAVLink_hil_actuator_controls_message(
-                            m.time_usec, c, 129 if self.armed else 1, 1))
+                            m.time_usec, c, self.mode if self.mode is not None else 129 if self.armed else 1, 1))
                     if self.max_sensors and n >= self.max_sensors:
                         self.stop = True
                 elif t == "HIL_GPS":

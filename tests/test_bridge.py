@@ -181,3 +181,12 @@ def test_bad_profile_names_file_and_key(tmp_path):
         else:
             with pytest.raises(LayoutMismatch):
                 map_outputs(load_profile(p), load_airframe())
+
+
+def test_paper_profile_arms_on_nonzero_controls(logdir):
+    port = free_port()
+    sess, fc = fly(f"tcpin://127.0.0.1:{port}", f"tcpout://127.0.0.1:{port}", logdir, profile="paper",
+                   duration=0.5, lockstep=True, fc_kw={"mode": 1, "controls": (0.0, 0.0, 0.0, 0.5)})
+    # paper outputs 0..3 = M1..M4: output 3 is the front-right rotor, slot 3
+    assert sess.node.armed and sess.sim.state.rotor_speed_rad_s[3] > 300     # mode 1, yet armed
+    assert sess.sim.state.rotor_speed_rad_s[:3] == (0.0, 0.0, 0.0)

@@ -74,6 +74,7 @@ class HilNode:
         self._scale = (profile.output_min, profile.output_max, span)
         self._speed = sim.airframe.throttle_to_speed
         self._outs = [o for o, _ in pairs]
+        self._armed_by_flag = profile.armed_from == "mode_flag_128"
         self.defer_observers = False        # the scheduler runs observers off the critical path
         self._observe_pending = False
         self.sticks = None          # last pilot sticks (roll, pitch, throttle, yaw, aux)
@@ -146,7 +147,7 @@ class HilNode:
             self.heartbeat_seen = True
             self.last_heartbeat_t = self.t_s
             self.heartbeat_lost = False
-            if not msg.base_mode & codec.MODE_FLAG_SAFETY_ARMED and self.armed:
+            if self._armed_by_flag and not msg.base_mode & codec.MODE_FLAG_SAFETY_ARMED and self.armed:
                 self._set_armed(False)
             return []
         if t == "HIL_ACTUATOR_CONTROLS":
@@ -181,8 +182,9 @@ class HilNode:
         if self.failsafe:
             self.failsafe = False
             self.event("failsafe", f"actuators back at t={self.t_s:.2f} s: failsafe cleared")
-        self._set_armed(bool(msg.mode & codec.MODE_FLAG_SAFETY_ARMED))
         lo, hi, span = self._scale
+        if self._armed_by_flag:
+            self._set_armed(bool(msg.mode & codec.MODE_FLAG_SAFETY_ARMED))
         controls, mc = self.controls, msg.controls
         for k in self._outs:                # only outputs that drive a rotor can reach the state
             v = mc[k]
@@ -193,6 +195,8 @@ class HilNode:
                 c.clamped_controls += 1
                 v = lo if v < lo else hi
             controls[k] = v
+        if not self._armed_by_flag:
+            self._set_armed(any(controls[k] > lo for k in self._outs))
         self._update_commands()
 
     def _update_commands(self) -> None:

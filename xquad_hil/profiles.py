@@ -16,6 +16,7 @@ from .config import Table, data_path, load_toml
 POSITIONS = {"front-right": 45.0, "rear-right": 135.0, "rear-left": -135.0, "front-left": -45.0,
              "front": 0.0, "right": 90.0, "rear": 180.0, "left": -90.0}
 STICKS = ("none", "hil_rc_inputs_raw", "manual_control")
+ARMED_FROM = ("mode_flag_128", "nonzero_controls")
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,8 @@ class Profile:
     state_rate_hz: float            # HIL_STATE_QUATERNION rate when ground_truth
     heartbeat_rate_hz: float
     system_time_rate_hz: float
+    armed_from: str                 # mode_flag_128: HIL_ACTUATOR_CONTROLS mode & 128 (and heartbeats
+                                    # without it disarm); nonzero_controls: any motor output above min
     sticks: str                     # message carrying pilot sticks
     sticks_rate_hz: float
     wait_for_heartbeat: bool        # sensors only after the controller's first heartbeat
@@ -70,6 +73,7 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
         system_time_rate_hz=rates.num("system_time_hz", min=0.0),
         sticks_rate_hz=rates.num("sticks_hz", min=0.0),
         sticks=t.str("sticks", choices=STICKS),
+        armed_from=t.str("armed_from", choices=ARMED_FROM),
         wait_for_heartbeat=t.bool("wait_for_heartbeat"),
         heartbeat_timeout_s=t.num("heartbeat_timeout_s", min=0.0),
         actuator_timeout_s=t.num("actuator_timeout_s", positive=True),

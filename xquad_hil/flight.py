@@ -22,7 +22,7 @@ class FlightStats:
     """Summary figures gathered while flying (an observer of the HIL node)."""
 
     def __init__(self):
-        self.max_tilt_deg = 0.0
+        self._cos_min = 1.0       # cos of the largest tilt seen (z body against down)
         self.max_alt_m = 0.0
 
     def step(self, node) -> None:
@@ -32,8 +32,6 @@ class FlightStats:
             self._cos_min = c
         if -x[2] > self.max_alt_m:
             self.max_alt_m = -x[2]
-
-    _cos_min = 1.0
 
     @property
     def tilt(self) -> float:

@@ -145,3 +145,19 @@ def test_view_web_serves_on_localhost(logdir):
     finally:
         p.terminate()
         p.wait(10)
+
+
+def test_spawn_without_display_records_to_file(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    af = load_airframe()
+    prof = load_profile("px4")
+    node = HilNode(Simulator(af), prof, map_outputs(prof, af))
+    rec = Recorder(tmp_path / "s.rrd", af, meta={}, spawn=True)
+    node.observers.append(rec)
+    for _ in range(300):
+        node.step()
+    rec.close()
+    assert "no display for the Rerun viewer" in capsys.readouterr().err
+    t, _ = read_series(tmp_path / "s.rrd", "plots/pos_ned_m")
+    assert len(t) == 300

@@ -70,7 +70,11 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
     if gcs is not None:
         sess.closers.append(gcs.close)
     if recorder_factory is not None and log_dir is not None:
-        rec = recorder_factory(Path(log_dir) / f"{run}.rrd", sess)
+        try:
+            rec = recorder_factory(Path(log_dir) / f"{run}.rrd", sess)
+        except BaseException:
+            sess.close()                   # the port and the tlog opened above
+            raise
         node.observers.append(rec)
         sess.recorder = rec
         sess.closers.append(rec.close)

@@ -59,6 +59,31 @@ def static_scene(r, af, meta: dict) -> None:
         r.log(k, rr.SeriesLines(names=names), static=True)
 
 
+def _spawn_viewer(rec) -> bool:
+    """Start a viewer (the one pip installed, even from an unactivated venv); False if none can run."""
+    import os
+    import sys
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        print("xquad-hil: warning: no display for the Rerun viewer (DISPLAY unset); recording to the file "
+              "only: open it with `xquad-hil view FILE --web`", file=sys.stderr)
+        return False
+    try:
+        import rerun_cli
+        d = os.path.dirname(rerun_cli.__file__)
+        if d not in os.environ.get("PATH", "").split(os.pathsep):
+            os.environ["PATH"] = d + os.pathsep + os.environ.get("PATH", "")
+    except ImportError:
+        pass
+    try:
+        rec.spawn(connect=False)
+        return True
+    except Exception as e:       # no viewer binary, no display: keep recording to the file
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        print(f"xquad-hil: warning: cannot start the Rerun viewer ({first}); recording to the file only",
+              file=sys.stderr)
+        return False
+
+
 class Recorder:
     """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn).
 
@@ -73,8 +98,8 @@ class Recorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream("xquad-hil", recording_id=self.path.stem)
-        if spawn:        # live viewer and the file at once
-            self.rec.spawn(connect=False)
+        self.live = self.spawned = spawn and _spawn_viewer(self.rec)
+        if self.live:                                # live viewer and the file at once
             self.rec.set_sinks(rr.GrpcSink(), rr.FileSink(str(self.path)))
         else:
             self.rec.save(self.path)
@@ -176,7 +201,21 @@ class Recorder:
                 r.send_columns(ent, indexes=ix, columns=rr.Scalars.columns(scalars=v))
         for ent, v in slow.items():
             r.send_columns(ent, indexes=idx_slow, columns=rr.Scalars.columns(scalars=v))
-        r.flush()
+        self._flush()
+
+    def _flush(self) -> None:
+        """Flush to disk; a live viewer that went away must not stop (or stall) the recording."""
+        if not self.spawned:
+            self.rec.flush()
+            return
+        try:                 # with a viewer sink a flush waits on the network: never for long
+            self.rec.flush(timeout_sec=2.0 if self.live else 0.05)
+        except Exception as e:
+            if self.live:
+                import sys
+                print(f"xquad-hil: warning: live viewer unreachable ({str(e).splitlines()[0]}); "
+                      f"the file keeps recording", file=sys.stderr)
+            self.live = False
 
     def close(self) -> None:
         if self.closed:
@@ -185,8 +224,10 @@ class Recorder:
         try:
             self.flush()
         finally:
-            self.rec.flush()
-            self.rec.disconnect()
+            try:
+                self._flush()
+            finally:
+                self.rec.disconnect()
 
 
 def blueprint(n_rotors: int = 4) -> rrb.Blueprint:

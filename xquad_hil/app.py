@@ -47,7 +47,7 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
                   speed: float | None = 1.0, seed: int = 0, log_dir: Path | None = Path("logs"),
                   run: str | None = None, pilot=None, recorder_factory=None, force_layout=False,
                   noise: bool = True, airframe=None, status=None, port=None, gcs_url: str | None = None,
-                  signing_key: bytes | None = None) -> Session:
+                  signing_key: bytes | None = None, flightgear: str | None = None) -> Session:
     profile = load_profile(profile_name)
     af = airframe if airframe is not None else load_airframe(airframe_name)
     pairs = map_outputs(profile, af, force=force_layout)
@@ -69,6 +69,11 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
     sess = Session(sim, node, link, sched, tlog_path, seed=seed)
     if gcs is not None:
         sess.closers.append(gcs.close)
+    if flightgear:
+        from .flightgear import FlightGearOut
+        fg = FlightGearOut(flightgear)
+        node.observers.append(fg)
+        sess.closers.append(fg.close)
     if recorder_factory is not None and log_dir is not None:
         try:
             rec = recorder_factory(Path(log_dir) / f"{run}.rrd", sess)

@@ -194,12 +194,7 @@ def cmd_hil(args) -> int:
     sess = build_session(args.link or prof.default_link, args.profile, args.airframe, rate_hz=args.rate,
                          lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
                          recorder_factory=rec, force_layout=args.force_layout, status=_status_line,
-                         gcs_url=args.gcs, signing_key=key)
-    if args.flightgear:
-        from .flightgear import FlightGearOut
-        fg = FlightGearOut(args.flightgear)
-        sess.node.observers.append(fg)
-        sess.closers.append(fg.close)
+                         gcs_url=args.gcs, signing_key=key, flightgear=args.flightgear)
     print(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
           f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller's "
           f"heartbeat (Ctrl-C to stop)", file=sys.stderr)

@@ -28,20 +28,21 @@ def data_path(kind: str, name_or_path: str | os.PathLike, suffix: str = ".toml")
         if not p.exists():
             raise ConfigError(f"{p}: file not found")
         return p
-    base = resources.files("xquad_hil")
-    base = base / "firmware_profiles" if kind == "firmware_profiles" else base / "data" / kind
-    cand = base / f"{name_or_path}{suffix}"
+    cand = _shipped(kind) / f"{name_or_path}{suffix}"
     if not cand.is_file():
-        names = sorted(f.name[: -len(suffix)] for f in base.iterdir() if f.name.endswith(suffix))
         raise ConfigError(f"{name_or_path}: no such {kind[:-1] if kind.endswith('s') else kind}"
-                          f" (shipped: {', '.join(names)})")
+                          f" (shipped: {', '.join(shipped_names(kind, suffix))})")
     return Path(str(cand))
 
 
-def shipped_names(kind: str, suffix: str = ".toml") -> list[str]:
+def _shipped(kind: str):
+    """The package folder holding one kind of shipped file (found after a plain pip install)."""
     base = resources.files("xquad_hil")
-    base = base / "firmware_profiles" if kind == "firmware_profiles" else base / "data" / kind
-    return sorted(f.name[: -len(suffix)] for f in base.iterdir() if f.name.endswith(suffix))
+    return base / "firmware_profiles" if kind == "firmware_profiles" else base / "data" / kind
+
+
+def shipped_names(kind: str, suffix: str = ".toml") -> list[str]:
+    return sorted(f.name[: -len(suffix)] for f in _shipped(kind).iterdir() if f.name.endswith(suffix))
 
 
 def load_toml(path: Path) -> dict[str, Any]:

@@ -87,12 +87,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     sess = build_session(kk_url, "kk2", airframe=af, lockstep=not realtime,
                          speed=1.0 if realtime else None, seed=seed, log_dir=log_dir, run=run,
                          pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
-                         rate_hz=rate_hz)
-    if flightgear:
-        from .flightgear import FlightGearOut
-        fg = FlightGearOut(flightgear)
-        sess.node.observers.append(fg)
-        sess.closers.append(fg.close)
+                         rate_hz=rate_hz, flightgear=flightgear)
     stats = FlightStats()
     sess.node.observers.append(stats)
     cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--link", kk_url,

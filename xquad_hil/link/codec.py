@@ -11,7 +11,6 @@ from pymavlink.dialects.v20 import common as mavlink
 ACCEL, GYRO, MAG, BARO, DIFF_PRESSURE = 0x7, 0x38, 0x1C0, 0x1A00, 0x400
 SENSOR_FIELDS = ACCEL | GYRO | MAG | BARO        # 0x1BFF, as jMAVSim sends
 MODE_FLAG_SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED          # 128
-MODE_FLAG_HIL_ENABLED = mavlink.MAV_MODE_FLAG_HIL_ENABLED            # 32
 G_MG = 1000.0 / 9.80665
 
 HilSensor = mavlink.MAVLink_hil_sensor_message
@@ -21,7 +20,6 @@ HilRc = mavlink.MAVLink_hil_rc_inputs_raw_message
 ManualControl = mavlink.MAVLink_manual_control_message
 SystemTime = mavlink.MAVLink_system_time_message
 Heartbeat = mavlink.MAVLink_heartbeat_message
-HilActuators = mavlink.MAVLink_hil_actuator_controls_message
 
 
 def hil_sensor(time_usec: int, imu, sensor_id: int = 0, fields: int = SENSOR_FIELDS):

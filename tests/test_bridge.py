@@ -9,9 +9,9 @@ from pymavlink import mavutil
 
 from fake_px4 import FakePx4
 from xquad_hil import load_airframe
-from xquad_hil.app import build_session
-from xquad_hil.link.codec import ACCEL, BARO, GYRO, MAG
-from xquad_hil.profiles import LayoutMismatch, load_profile, map_outputs
+from xquad_hil.session import build_session
+from xquad_hil.hil.codec import ACCEL, BARO, GYRO, MAG
+from xquad_hil.hil.profiles import LayoutMismatch, load_profile, map_outputs
 
 
 def free_port(kind=socket.SOCK_STREAM):

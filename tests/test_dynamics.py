@@ -6,8 +6,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from xquad_hil import Simulator, load_airframe
-from xquad_hil.environment import G0_M_S2
-from xquad_hil.frames import dcm_frd_to_ned, dcm_ned_to_frd, euler_from_quat, quat_from_euler
+from xquad_hil.sim.environment import G0_M_S2
+from xquad_hil.sim.frames import dcm_frd_to_ned, dcm_ned_to_frd, euler_from_quat, quat_from_euler
 
 AF = load_airframe("paper-x")
 W_HOVER = math.sqrt(AF.mass_kg * G0_M_S2 / (4 * AF.rotors[0].k_thrust))

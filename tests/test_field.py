@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fake_px4 import FakePx4
 from test_bridge import free_port, fly
-from xquad_hil.app import build_session
+from xquad_hil.session import build_session
 from xquad_hil.cli import status_line
 from xquad_hil.link import Link, open_port
 from xquad_hil.link.discovery import probe
@@ -336,6 +336,6 @@ def test_sigterm_during_hil_leaves_logs_readable(tmp_path):
     while m.recv_match(type="HIL_SENSOR") is not None:
         n += 1
     assert n > 100
-    from xquad_hil.recording import read_series
+    from xquad_hil.record.recording import read_series
     t, _ = read_series(list(tmp_path.glob("*.rrd"))[0], "plots/pos_ned_m")
     assert len(t) > 100

@@ -6,8 +6,8 @@ import pytest
 from pymavlink import mavutil
 
 from xquad_hil.config import data_path
-from xquad_hil.flight import fly
-from xquad_hil.recording import read_events, read_series
+from xquad_hil.fly import fly
+from xquad_hil.record.recording import read_events, read_series
 
 
 def _fly(logdir, scenario="hover", **kw):

@@ -6,7 +6,7 @@ import sys
 def test_data_files_found_outside_the_source_tree(tmp_path):
     code = ("import xquad_hil, xquad_hil.config as c, sys;"
             "from xquad_hil import load_airframe;"
-            "from xquad_hil.profiles import load_profile;"
+            "from xquad_hil.hil.profiles import load_profile;"
             "from xquad_hil.pilot import load_scenario;"
             "assert load_airframe('paper-x').mass_kg == 1.1;"
             "assert load_airframe('paper-table2').name == 'paper-table2';"

@@ -10,12 +10,12 @@ import pytest
 from rerun.chunk import RrdReader
 
 from xquad_hil import Simulator, load_airframe
-from xquad_hil.bridge import HilNode
-from xquad_hil.flight import fly
-from xquad_hil.frames import euler_from_quat
-from xquad_hil.profiles import load_profile, map_outputs
-from xquad_hil.recording import QUANTUM, Recorder, read_events, read_series
-from xquad_hil.replay import replay
+from xquad_hil.hil.node import HilNode
+from xquad_hil.fly import fly
+from xquad_hil.sim.frames import euler_from_quat
+from xquad_hil.hil.profiles import load_profile, map_outputs
+from xquad_hil.record.recording import QUANTUM, Recorder, read_events, read_series
+from xquad_hil.record.replay import replay
 
 
 @pytest.mark.parametrize("quantize", [False, True])

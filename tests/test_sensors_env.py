@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from xquad_hil import Simulator, load_airframe
-from xquad_hil.environment import G0_M_S2, GeoFrame, Home, WindConfig, isa_altitude_m, isa_pressure_pa
-from xquad_hil.frames import quat_from_euler
-from xquad_hil.sensors import SensorConfig
+from xquad_hil.sim.environment import G0_M_S2, GeoFrame, Home, WindConfig, isa_altitude_m, isa_pressure_pa
+from xquad_hil.sim.frames import quat_from_euler
+from xquad_hil.sim.sensors import SensorConfig
 
 AF = load_airframe()
 

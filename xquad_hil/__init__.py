@@ -6,8 +6,8 @@ command line starts fast).
 __version__ = "0.1.0"
 __all__ = ["Airframe", "Rotor", "Simulator", "State", "load_airframe"]
 
-_WHERE = {"Airframe": "airframe", "Rotor": "airframe", "load_airframe": "airframe",
-          "Simulator": "simulator", "State": "simulator"}
+_WHERE = {"Airframe": "sim.airframe", "Rotor": "sim.airframe", "load_airframe": "sim.airframe",
+          "Simulator": "sim.simulator", "State": "sim.simulator"}
 
 
 def __getattr__(name):

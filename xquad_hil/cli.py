@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     from .config import ConfigError
     from .link.ports import LinkError
-    from .profiles import LayoutMismatch
+    from .hil.profiles import LayoutMismatch
     try:
         return COMMANDS[args.cmd](args)
     except KeyboardInterrupt:
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def cmd_fly(args) -> int:
-    from .flight import fly
+    from .fly import fly
     s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
             args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
             joystick=args.joystick)
@@ -180,16 +180,16 @@ def _status_line(node, sched) -> None:
 
 
 def cmd_hil(args) -> int:
-    from .app import build_session
-    from .profiles import load_profile
+    from .session import build_session
+    from .hil.profiles import load_profile
     prof = load_profile(args.profile)
     rec = None
     if not args.no_rerun:
-        from .recording import recorder_factory
+        from .record.recording import recorder_factory
         rec = recorder_factory(spawn=args.spawn)
     key = None
     if args.signing_key:
-        from .link.router import load_signing_key
+        from .link.link import load_signing_key
         key = load_signing_key(args.signing_key)
     sess = build_session(args.link or prof.default_link, args.profile, args.airframe, rate_hz=args.rate,
                          lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
@@ -261,7 +261,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from .replay import replay
+    from .record.replay import replay
     out = replay(args.file, args.out or args.file.with_suffix(".rrd"), args.airframe)
     print(f"wrote {out}")
     return 0

@@ -26,8 +26,8 @@ def _us(f, n: int) -> float:
 
 
 def sim_costs(n: int = 5000) -> dict:
-    from .airframe import load_airframe
-    from .simulator import Simulator
+    from .sim.airframe import load_airframe
+    from .sim.simulator import Simulator
     af = load_airframe()
     sim = Simulator(af, seed=0)
     w = af.hover_speed_rad_s()
@@ -152,7 +152,7 @@ def round_trips(n: int = 2000, size: int = 74) -> dict:
 
 
 def closed_loop(rate_hz: float, seconds: float, log_dir: Path) -> dict:
-    from .flight import fly
+    from .fly import fly
     s = fly("hover", link="udp", log_dir=log_dir, recorder=False, rate_hz=rate_hz, duration_s=seconds)
     return {"exchanges_per_s": s["exchanges_per_s"], "real_time_factor": s["real_time_factor"],
             "exchanges": s["exchanges"]}
@@ -160,11 +160,11 @@ def closed_loop(rate_hz: float, seconds: float, log_dir: Path) -> dict:
 
 def realtime(rate_hz: float, seconds: float) -> dict:
     """The real-time scheduler alone (sending to a port nobody reads): pacing quality."""
-    from .airframe import load_airframe
-    from .bridge import HilNode, Scheduler
+    from .sim.airframe import load_airframe
+    from .hil.node import HilNode, Scheduler
     from .link import Link, open_port
-    from .profiles import load_profile, map_outputs
-    from .simulator import Simulator
+    from .hil.profiles import load_profile, map_outputs
+    from .sim.simulator import Simulator
     prof = replace(load_profile("px4"), wait_for_heartbeat=False)
     af = load_airframe()
     probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -187,13 +187,13 @@ def realtime(rate_hz: float, seconds: float) -> dict:
 
 def logging_cost(steps: int, log_dir: Path) -> dict:
     """Recorder cost per step and size per flight-minute on a real closed-loop flight (in process)."""
-    from .airframe import load_airframe
-    from .bridge import HilNode
+    from .sim.airframe import load_airframe
+    from .hil.node import HilNode
     from .kk2.control import Kk2
     from .pilot import ScenarioPilot, load_scenario
-    from .profiles import load_profile, map_outputs
-    from .recording import Recorder
-    from .simulator import Simulator
+    from .hil.profiles import load_profile, map_outputs
+    from .record.recording import Recorder
+    from .sim.simulator import Simulator
     af = load_airframe()
     prof = load_profile("kk2")
     sim = Simulator(af, seed=0)

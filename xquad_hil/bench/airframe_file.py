@@ -7,7 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from ..airframe import Airframe, load_airframe
+from ..sim.airframe import Airframe, load_airframe
 
 
 def _fmt(v: float) -> str:

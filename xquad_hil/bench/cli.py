@@ -77,7 +77,7 @@ def run(args) -> int:
 
 
 def airframe(args) -> dict:
-    from ..airframe import load_airframe
+    from ..sim.airframe import load_airframe
     from .airframe_file import build_text, write_checked
     from .fits import motor_step, pendulum, thrust_stand
     from .inertia import analyse, load_components

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..airframe import load_airframe
+from ..sim.airframe import load_airframe
 from .airframe_file import build_text, write_checked
 
 STEPS = [

@@ -146,7 +146,7 @@ class Kk2Node:
 def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
         stop=lambda: False, spin_s: float = 0.01) -> None:
     """Serve one KK-2 on a link until stopped (or the peer goes away after talking)."""
-    from ..profiles import load_profile
+    from ..hil.profiles import load_profile
     p = load_profile(profile)
     settings, mixer = settings_from_profile(p.controller, p.source)
     if feedback is not None:

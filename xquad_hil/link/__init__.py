@@ -3,6 +3,6 @@
 The HIL node never knows which port it is on (jMAVSim's port/connection split).
 """
 from .ports import Port, open_port, parse_url
-from .router import Link
+from .link import Link
 
 __all__ = ["Link", "Port", "open_port", "parse_url"]

@@ -5,9 +5,9 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from . import codec
+from ..hil import codec
 from .ports import LinkError, SerialPort, Url
-from .router import Link
+from .link import Link
 
 AUTOPILOTS = {v: k[len("MAV_AUTOPILOT_"):] for k, v in vars(mavlink).items() if k.startswith("MAV_AUTOPILOT_")
               and isinstance(v, int)}

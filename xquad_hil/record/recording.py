@@ -16,7 +16,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from . import __version__
+from .. import __version__
 
 # Plot resolution (binary fractions, so the stored doubles compress): finer than
 # any sensor's noise or PX4's own quantisation (accel g/2048, gyro 2000 deg/s/32768).

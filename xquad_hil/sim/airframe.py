@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import Table, data_path, load_toml
+from ..config import Table, data_path, load_toml
 
 SPIN = {"cw": 1, "ccw": -1}
 

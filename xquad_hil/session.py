@@ -7,13 +7,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .airframe import load_airframe
-from .bridge import HilNode, Scheduler
+from .sim.airframe import load_airframe
+from .hil.node import HilNode, Scheduler
 from .link import Link, open_port
-from .link.router import TlogWriter
-from .profiles import load_profile, map_outputs
-from .sensors import SensorConfig
-from .simulator import Simulator
+from .link.link import TlogWriter
+from .hil.profiles import load_profile, map_outputs
+from .sim.sensors import SensorConfig
+from .sim.simulator import Simulator
 
 
 def run_name(tag: str) -> str:
@@ -70,7 +70,7 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
     if gcs is not None:
         sess.closers.append(gcs.close)
     if flightgear:
-        from .flightgear import FlightGearOut
+        from .record.flightgear import FlightGearOut
         fg = FlightGearOut(flightgear)
         node.observers.append(fg)
         sess.closers.append(fg.close)

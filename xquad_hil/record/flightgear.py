@@ -11,8 +11,8 @@ import time
 
 from pymavlink.fgFDM import fgFDM
 
-from .frames import euler_from_quat
-from .link.ports import LinkError, parse_url
+from ..sim.frames import euler_from_quat
+from ..link.ports import LinkError, parse_url
 
 
 class FlightGearOut:

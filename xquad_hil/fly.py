@@ -11,11 +11,11 @@ import time
 import tty
 from pathlib import Path
 
-from .airframe import load_airframe
-from .app import build_session, run_name
+from .sim.airframe import load_airframe
+from .session import build_session, run_name
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
-from .simulator import with_thrust_mismatch
+from .sim.simulator import with_thrust_mismatch
 
 
 class FlightStats:
@@ -82,7 +82,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     port, kk_url, closers = _loopback(link)
     rec_factory = None
     if recorder:
-        from .recording import recorder_factory
+        from .record.recording import recorder_factory
         rec_factory = recorder_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl})
     sess = build_session(kk_url, "kk2", airframe=af, lockstep=not realtime,
                          speed=1.0 if realtime else None, seed=seed, log_dir=log_dir, run=run,

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .link import codec
+from . import codec
 from .profiles import Profile
-from .simulator import Simulator
+from ..sim.simulator import Simulator
 
 HIL_ACTUATOR_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 STAGES = ("waiting for heartbeat", "heartbeat, no actuators", "actuators, disarmed",

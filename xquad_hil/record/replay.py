@@ -12,8 +12,8 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from .environment import GeoFrame, Home
-from .frames import euler_from_quat
+from ..sim.environment import GeoFrame, Home
+from ..sim.frames import euler_from_quat
 
 
 def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
@@ -86,7 +86,7 @@ def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
 
 
 def replay(tlog: Path, rrd: Path, airframe: str = "paper-x") -> Path:
-    from .airframe import load_airframe
+    from ..sim.airframe import load_airframe
     from .recording import write_series
     series = read_tlog(tlog)
     if not any(k.startswith("plots/") for k in series):

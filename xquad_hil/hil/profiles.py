@@ -10,8 +10,8 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from .airframe import SPIN, Airframe
-from .config import Table, data_path, load_toml
+from ..sim.airframe import SPIN, Airframe
+from ..config import Table, data_path, load_toml
 
 POSITIONS = {"front-right": 45.0, "rear-right": 135.0, "rear-left": -135.0, "front-left": -45.0,
              "front": 0.0, "right": 90.0, "rear": 180.0, "left": -90.0}

@@ -1,0 +1,1 @@
+"""The HIL node (split by concern), its scheduler, firmware profiles and the MAVLink codec."""

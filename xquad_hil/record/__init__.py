@@ -1,0 +1,1 @@
+"""Recordings (the only rerun import), replay of tlogs, figures, FlightGear output."""

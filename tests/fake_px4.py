@@ -95,3 +95,16 @@ class _Raw:
 
     def write(self, buf):
         self.port.write(bytes(buf))
+
+
+HANDSHAKE_S = 5.0       # tests give a controller this long to answer
+
+
+def run_until_timeout(sess, duration_s: float) -> bool:
+    """Run a session; True if it ended by --connect-timeout (no controller answered)."""
+    from xquad_hil.errors import ConnectTimeout
+    try:
+        sess.scheduler.run(duration_s=duration_s)
+    except ConnectTimeout:
+        return True
+    return False

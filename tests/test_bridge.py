@@ -7,9 +7,9 @@ import tty
 import pytest
 from pymavlink import mavutil
 
-from fake_px4 import FakePx4
+from fake_px4 import HANDSHAKE_S, FakePx4, run_until_timeout
 from xquad_hil import load_airframe
-from xquad_hil.session import build_session
+from xquad_hil.session import SessionConfig, build_session
 from xquad_hil.hil.codec import ACCEL, BARO, GYRO, MAG
 from xquad_hil.hil.profiles import LayoutMismatch, load_profile, map_outputs
 
@@ -23,13 +23,12 @@ def free_port(kind=socket.SOCK_STREAM):
 
 
 def fly(bridge_url, fc_url, logdir, profile="px4-sitl", duration=3.0, lockstep=True, speed=None,
-        fc_kw=None, seed=0, port=None):
-    sess = build_session(bridge_url, profile, seed=seed, log_dir=logdir, lockstep=lockstep,
-                         speed=speed, run="t", port=port)
+        fc_kw=None, seed=0, port=None, connect_s=HANDSHAKE_S):
+    sess = build_session(SessionConfig(profile, link_url=bridge_url, seed=seed, log_dir=logdir, lockstep=lockstep, speed=speed, tag="t", connect_timeout_s=connect_s), port=port)
     fc = FakePx4(fc_url, **(fc_kw or {}))
     fc.start()
     try:
-        sess.scheduler.run(duration_s=duration, handshake_timeout_s=10)
+        run_until_timeout(sess, duration)
     finally:
         fc.stop = True
         fc.join(5)
@@ -62,12 +61,16 @@ def test_tcp_px4_sitl_flow(logdir):
     check_sensor_stream(fc, 250)
     # GPS 10 Hz in sim time, units: degE7, mm, cm/s
     g = fc.gps
-    assert len(g) == 19           # first fix at 1 s, released 0.11 s later, then 10 Hz to 3 s
+    # 3 s of simulated time counted from PX4's first answer (its boot steps come first);
+    # first fix at 1 s, released 0.11 s later, then 10 Hz
+    t_end = (fc.sensors[-1].time_usec - fc.sensors[0].time_usec) * 1e-6
+    assert t_end == pytest.approx(3.0 + 12 * 0.004, abs=0.0041)
+    assert len(g) == int((t_end - 1.11) / 0.1 + 1e-6) + 1
     assert all(abs(m.lat - 473977420) < 100 and abs(m.lon - 85455940) < 100 for m in g[:3])
     assert all(abs(m.alt - 488000) < 2000 and m.fix_type == 3 and m.satellites_visible >= 6 for m in g)
     assert all(m.eph <= 300 and m.epv <= 500 for m in g)
     # ground truth on SITL, at the interval PX4 asked for (5000 us = 200 Hz); ack sent
-    assert len(fc.states) == pytest.approx(3.0 * 200, abs=3)
+    assert len(fc.states) == pytest.approx(t_end * 200, abs=3)
     assert fc.acks and fc.acks[0].command == 511 and fc.acks[0].result == 0
     q = fc.states[-1].attitude_quaternion
     assert abs(sum(v * v for v in q) - 1) < 1e-6
@@ -109,7 +112,7 @@ def test_realtime_mode_rates(logdir):
     wall = fc.recv_wall
     rate = (len(wall) - 1) / (wall[-1] - wall[0])
     assert rate == pytest.approx(250, rel=0.05)
-    errs = sess.node.c.period_err_s
+    errs = sess.scheduler.timing.period_err_s
     assert len(errs) == sess.node.c.sensor_msgs and len(fc.sensors) >= sess.node.c.sensor_msgs - 2
 
 

@@ -15,9 +15,9 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from fake_px4 import FakePx4
+from fake_px4 import HANDSHAKE_S, FakePx4, run_until_timeout
 from test_bridge import free_port, fly
-from xquad_hil.session import build_session
+from xquad_hil.session import SessionConfig, build_session
 from xquad_hil.cli import status_line
 from xquad_hil.link import Link, open_port
 from xquad_hil.link.discovery import probe
@@ -31,19 +31,19 @@ def _tcp(logdir, duration, fc_kw, profile="px4-sitl", **kw):
 
 
 @pytest.mark.parametrize("fc_kw, stage, hint", [
-    ({"send_heartbeat": False, "answer": False}, "waiting for heartbeat", "nothing from the controller"),
-    ({"answer": False}, "heartbeat, no actuators", "SYS_HITL=1"),
+    ({"send_heartbeat": False, "answer": False}, "waiting for heartbeat", "no PX4 yet"),
+    ({"answer": False}, "heartbeat, no actuators", "PX4 still booting"),
     ({"armed": False}, "actuators, disarmed", "arm it"),
     ({"controls": (0.0, 0.0, 0.0, 0.0)}, "armed, all motors zero", "output functions unset"),
     ({}, "armed", ""),
 ])
 def test_handshake_stages_reported(logdir, fc_kw, stage, hint):
     port = free_port()
-    sess = build_session(f"tcpin://127.0.0.1:{port}", "px4-sitl", log_dir=logdir, run="s", speed=None)
+    sess = build_session(SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", log_dir=logdir, tag="s", speed=None, connect_timeout_s=1.0))
     fc = FakePx4(f"tcpout://127.0.0.1:{port}", **fc_kw)
     fc.start()
     try:
-        sess.scheduler.run(duration_s=0.5, handshake_timeout_s=1.0)
+        run_until_timeout(sess, 0.5)
         line = status_line(sess.node, sess.scheduler)
     finally:
         fc.stop = True
@@ -92,8 +92,7 @@ def test_gcs_relay_both_ways_while_sensor_rate_holds(logdir):
     qgc = Link(open_port("udpin://127.0.0.1:0"))
     qport = qgc.port.local_port
     port = free_port()
-    sess = build_session(f"tcpin://127.0.0.1:{port}", "px4-sitl", log_dir=logdir, run="g", speed=None,
-                         gcs_url=f"udpout://127.0.0.1:{qport}")
+    sess = build_session(SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", log_dir=logdir, tag="g", speed=None, gcs_url=f"udpout://127.0.0.1:{qport}", connect_timeout_s=HANDSHAKE_S))
     fc = FakePx4(f"tcpout://127.0.0.1:{port}")
     fc.start()
     got = []
@@ -112,7 +111,7 @@ def test_gcs_relay_both_ways_while_sensor_rate_holds(logdir):
     g = threading.Thread(target=ground_station, daemon=True)
     g.start()
     try:
-        sess.scheduler.run(duration_s=2.0, handshake_timeout_s=5)
+        run_until_timeout(sess, 2.0)
     finally:
         fc.stop = True
         fc.join(5)
@@ -124,7 +123,8 @@ def test_gcs_relay_both_ways_while_sensor_rate_holds(logdir):
     assert not any(m.get_type() == "HIL_ACTUATOR_CONTROLS" for m in got)
     ps = [m for m in fc.other if m.get_type() == "PARAM_SET"]
     assert ps and ps[0].param_id == "MC_ROLL_P" and ps[0].param_value == 6.5
-    assert sess.node.k == 500 and sess.node.c.lockstep_timeouts == 0     # every step exchanged
+    flown = sess.node.t_s - sess.node.health.first_actuator_t
+    assert flown == pytest.approx(2.0, abs=1e-6) and sess.node.c.lockstep_timeouts == 0  # every step exchanged
 
 
 def test_heartbeat_loss_reported_on_hitl_profile(logdir):
@@ -146,7 +146,7 @@ def test_failsafe_on_silence_and_recovery(logdir):
 
 def test_tcp_peer_reconnect_is_accepted(logdir):
     port = free_port()
-    sess = build_session(f"tcpin://127.0.0.1:{port}", "px4-sitl", log_dir=logdir, run="r", speed=None)
+    sess = build_session(SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", log_dir=logdir, tag="r", speed=None, connect_timeout_s=HANDSHAKE_S))
     fc1 = FakePx4(f"tcpout://127.0.0.1:{port}", max_sensors=200)
     fc1.start()
     fc2 = None
@@ -160,7 +160,7 @@ def test_tcp_peer_reconnect_is_accepted(logdir):
     th = threading.Thread(target=second, daemon=True)
     th.start()
     try:
-        sess.scheduler.run(duration_s=3.0, handshake_timeout_s=5)
+        run_until_timeout(sess, 3.0)
     finally:
         th.join(10)
         if fc2 is not None:
@@ -187,7 +187,7 @@ def test_serial_device_vanishes_and_comes_back(logdir, tmp_path):
 
     m1, s1 = new_pty()
     os.close(s1)                      # only the bridge holds the slave side
-    sess = build_session(f"serial://{link_path}:921600", "px4", log_dir=logdir, run="v", speed=1.0)
+    sess = build_session(SessionConfig("px4", link_url=f"serial://{link_path}:921600", log_dir=logdir, tag="v", speed=1.0, connect_timeout_s=HANDSHAKE_S))
     fc = FakePx4("fd://0", port=FdPort(parse_url(f"fd://{m1}")))
     fc.start()
     fc2_holder = {}
@@ -205,7 +205,7 @@ def test_serial_device_vanishes_and_comes_back(logdir, tmp_path):
     th = threading.Thread(target=replug, daemon=True)
     th.start()
     try:
-        sess.scheduler.run(duration_s=3.5, handshake_timeout_s=5)
+        run_until_timeout(sess, 3.5)
     finally:
         th.join(10)
         fc2 = fc2_holder.get("fc")
@@ -215,7 +215,8 @@ def test_serial_device_vanishes_and_comes_back(logdir, tmp_path):
         sess.close()
     texts = [t for _, k, t in sess.node.events if k == "link"]
     assert any("device lost" in t for t in texts) and any("device back" in t for t in texts)
-    assert sess.node.t_s == pytest.approx(3.5, abs=0.01)        # the simulation kept going
+    flown = sess.node.t_s - sess.node.health.first_actuator_t
+    assert flown == pytest.approx(3.5, abs=0.01)                # the simulation kept going
     assert len(fc2.sensors) > 100 and sess.link.port.reopens >= 1
     assert any("failsafe cleared" in t for _, _, t in sess.node.events)
 
@@ -266,10 +267,18 @@ def test_fuzz_bytes_dropped_valid_frames_decoded():
     assert all(m.controls[0] == 0.5 for m in got)
 
 
-def test_nan_and_out_of_range_controls_never_reach_state(logdir):
-    sess, fc = _tcp(logdir, 1.0, {"controls": (float("nan"), float("inf"), -3.0, 7.0)})
+def test_nan_controls_are_dropped_whole_and_change_nothing(logdir):
+    sess, fc = _tcp(logdir, 1.0, {"controls": (float("nan"), 0.7, 0.7, float("inf")), "max_sensors": 200},
+                    connect_s=1.0)
     c = sess.node.c
-    assert c.nonfinite_controls > 100 and c.clamped_controls > 100
+    assert c.nonfinite_controls >= len(fc.sensors) - 13 > 20 and c.actuator_msgs == 0   # counted, none accepted
+    assert sess.sim.state.pos_ned_m == (0.0, 0.0, 0.0) and sess.sim.state.landed
+
+
+def test_out_of_range_controls_are_clamped(logdir):
+    sess, fc = _tcp(logdir, 1.0, {"controls": (0.6, -3.0, 7.0, 0.6)})
+    c = sess.node.c
+    assert c.clamped_controls > 100 and c.nonfinite_controls == 0
     s = sess.sim.state
     assert all(math.isfinite(v) for v in s.pos_ned_m + s.q_ned_frd + s.rotor_speed_rad_s)
     w = sess.sim.state.rotor_speed_rad_s
@@ -278,11 +287,11 @@ def test_nan_and_out_of_range_controls_never_reach_state(logdir):
 
 def test_signing_rejects_unsigned_and_wrong_key_and_foreign_system(logdir):
     key, other = b"k" * 32, b"o" * 32
-    rx = Link(open_port("udpin://127.0.0.1:0"), signing_key=key)
+    rx = Link(open_port("udpin://127.0.0.1:0"), signing_key=key, signing_unix_s=time.time())
     port = rx.port.local_port
     frames = []
     for k in (key, None, other):
-        tx = Link(open_port(f"udpout://127.0.0.1:{port}"), system_id=1, signing_key=k)
+        tx = Link(open_port(f"udpout://127.0.0.1:{port}"), system_id=1, signing_key=k, signing_unix_s=time.time())
         frames.append(tx)
     for tx in frames:
         tx.send(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3))
@@ -296,7 +305,7 @@ def test_signing_rejects_unsigned_and_wrong_key_and_foreign_system(logdir):
     rx.close()
     assert len(good) == 1 and rx.port.foreign_datagrams == 2
     # one peer sending all three kinds
-    rx = Link(open_port("udpin://127.0.0.1:0"), signing_key=key)
+    rx = Link(open_port("udpin://127.0.0.1:0"), signing_key=key, signing_unix_s=time.time())
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     for k in (key, None, other, key):
         mav = mavlink.MAVLink(None, 1, 1)

@@ -1,4 +1,5 @@
 """Rerun recordings read back; replay of a tlog; durability on SIGTERM."""
+import math
 import os
 import signal
 import subprocess
@@ -10,50 +11,62 @@ import pytest
 from rerun.chunk import RrdReader
 
 from xquad_hil import Simulator, load_airframe
-from xquad_hil.hil.node import HilNode
+from xquad_hil.hil.node import StepSample
+from xquad_hil.hil.health import Counters
 from xquad_hil.fly import fly
 from xquad_hil.sim.frames import euler_from_quat
-from xquad_hil.hil.profiles import load_profile, map_outputs
-from xquad_hil.record.recording import QUANTUM, Recorder, read_events, read_series
+from xquad_hil.record.recording import QUANTUM, SCHEMA, Recorder, schema_row, read_events, read_series, schema_slices
 from xquad_hil.record.replay import replay
+
+
+def _sample(sim, cmd, events, wall_s=0.0):
+    return StepSample(sim.truth, sim.imu, tuple(cmd), None, None, Counters(), 0.0, 0, wall_s, events)
 
 
 @pytest.mark.parametrize("quantize", [False, True])
 def test_recording_matches_simulated_states(tmp_path, quantize):
     af = load_airframe()
-    prof = load_profile("px4")
     sim = Simulator(af, seed=1)
-    node = HilNode(sim, prof, map_outputs(prof, af))
     rec = Recorder(tmp_path / "r.rrd", af, meta={"test": 1}, quantize=quantize)
-    node.observers.append(rec)
-    node.armed = True
+    events = []
     truth = []
-    for k in range(1000):                      # 4 s, not a multiple of the 250-step block
+    for k in range(1001):                      # 4 s, not a multiple of the block
         u = 0.62 + 0.02 * np.sin(k / 50)
-        node.controls[:4] = [u, u + 0.01, u, u - 0.01]
-        node._update_commands()
-        node.step()
-        truth.append((sim.t, list(sim.x), list(sim.w)))
-    node.event("arm", "test event")
-    node.step()
-    truth.append((sim.t, list(sim.x), list(sim.w)))
+        cmd = [af.throttle_to_speed(v) for v in (u, u + 0.01, u, u - 0.01)]
+        sim.step(0.004, cmd)
+        if k == 1000:
+            events.append((sim.t, "arm", "test event"))
+        rec.step(_sample(sim, cmd, events))
+        truth.append(sim.truth)
     rec.close()
     t, pos = read_series(tmp_path / "r.rrd", "plots/pos_ned_m")
     _, att = read_series(tmp_path / "r.rrd", "plots/attitude_deg")
     _, w = read_series(tmp_path / "r.rrd", "plots/rotor_speed_rad_s")
     assert len(t) == len(truth) == 1001
-    assert np.allclose(t, [a for a, _, _ in truth], atol=1e-9)        # ns timeline resolution
+    assert np.allclose(t, [tr.t_s for tr in truth], atol=1e-9)        # ns timeline resolution
     # stored exactly, or rounded to the documented plot resolution (half a quantum at most)
     qp, qa, qw = (QUANTUM[k] / 2 if quantize else 0.0 for k in
                   ("plots/pos_ned_m", "plots/attitude_deg", "plots/rotor_speed_rad_s"))
-    assert np.abs(pos - [x[0:3] for _, x, _ in truth]).max() <= qp
-    att_true = np.degrees([euler_from_quat(x[6:10]) for _, x, _ in truth])
+    assert np.abs(pos - [tr.pos_ned_m for tr in truth]).max() <= qp
+    att_true = np.degrees([euler_from_quat(tr.q_ned_frd) for tr in truth])
     assert np.abs(att - att_true).max() <= qa + 1e-12
-    assert np.abs(w - [ws for _, _, ws in truth][::4]).max() <= qw      # every 4th step
+    assert np.abs(w - [tr.rotor_speed_rad_s for tr in truth][::4]).max() <= qw      # every 4th step
     assert len(w) == 251
     assert any("test event" in e for e in read_events(tmp_path / "r.rrd"))
     reader = RrdReader(str(tmp_path / "r.rrd"))
     assert reader.blueprints()                                       # the layout is in the file
+
+
+def test_schema_offsets_are_derived():
+    sl = schema_slices(4)
+    widths = {c.name: (4 if c.width < 0 else c.width) for c in SCHEMA}
+    assert [sl[c.name].stop - sl[c.name].start for c in SCHEMA] == [widths[c.name] for c in SCHEMA]
+    assert all(a.stop == b.start for a, b in zip(list(sl.values()), list(sl.values())[1:]))
+    af = load_airframe()
+    sim = Simulator(af)
+    row = schema_row(_sample(sim, [0.0] * 4, []), (math.nan,) * 4, (math.nan,) * 11)
+    assert len(row) == list(sl.values())[-1].stop
+    assert row[sl["pos_ned_m"]] == sim.truth.pos_ned_m and row[sl["q_ned_frd"]] == sim.truth.q_ned_frd
 
 
 def test_replay_of_fly_tlog_gives_same_attitude(logdir, capsys):
@@ -151,12 +164,11 @@ def test_spawn_without_display_records_to_file(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     af = load_airframe()
-    prof = load_profile("px4")
-    node = HilNode(Simulator(af), prof, map_outputs(prof, af))
+    sim = Simulator(af)
     rec = Recorder(tmp_path / "s.rrd", af, meta={}, spawn=True)
-    node.observers.append(rec)
     for _ in range(300):
-        node.step()
+        sim.step(0.004, [0.0] * 4)
+        rec.step(_sample(sim, [0.0] * 4, []))
     rec.close()
     assert "no display for the Rerun viewer" in capsys.readouterr().err
     t, _ = read_series(tmp_path / "s.rrd", "plots/pos_ned_m")

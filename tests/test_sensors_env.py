@@ -134,7 +134,7 @@ def test_wind_is_seeded_and_pushes_the_vehicle():
         out = []
         for _ in range(500):
             sim.step(0.004, [0, 0, 0, 0])
-            out.append(sim.wind_ned_m_s)
+            out.append(sim.truth.wind_ned_m_s)
         return sim, np.array(out)
     s1, w1 = run(1)
     _, w2 = run(1)

@@ -34,7 +34,9 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--scenario", default="hover", help="shipped name (hover, open-loop, roll-step, "
                    "pitch-step, yaw-step, sticks-3d) or a TOML path")
     f.add_argument("--controller", choices=("kk2", "none"), help="override the scenario's controller")
-    f.add_argument("--link", choices=("udp", "tcp", "serial"), default="udp")
+    f.add_argument("--link", choices=("udp", "tcp", "serial", "mem"), default="udp",
+                   help="udp, tcp, serial: the KK-2 in its own process over a real loopback link; "
+                   "mem: both in this process over an in-memory link")
     f.add_argument("--realtime", action="store_true", help="real time at wall-clock speed "
                    "(default: lockstep, as fast as it goes)")
     f.add_argument("--airframe", default="paper-x")
@@ -64,7 +66,10 @@ def parser() -> argparse.ArgumentParser:
     h.add_argument("--spawn", action="store_true")
     h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
                    "do not match the profile's mixer")
-    h.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+    h.add_argument("--duration", type=float, help="stop after this much simulated time (s), counted "
+                   "from the controller's first answer")
+    h.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
+                   help="give up (exit 3) when no controller answers within S seconds (default 60)")
     h.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear, "
                    "e.g. udpout://127.0.0.1:5502")
     h.add_argument("--gcs", help="relay the controller's other traffic to a ground station, "
@@ -83,6 +88,10 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--profile", default="kk2")
     k.add_argument("--feedback", type=_onoff, default=None, help="off: sticks through the mixer only")
     k.add_argument("--self-level", type=_onoff, default=None)
+    k.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a KK-2 parameter at start "
+                   "(repeatable), e.g. ROLL_P=60")
+    k.add_argument("--connect-timeout", type=float, default=None, metavar="S",
+                   help="give up (exit 3) when no bridge talks within S seconds (default: wait forever)")
     v = sub.add_parser("view", help="open a recording in the Rerun viewer")
     v.add_argument("file", type=Path)
     v.add_argument("--web", action="store_true", help="serve the web viewer on localhost instead")
@@ -115,10 +124,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     from .config import ConfigError
+    from .errors import ConnectTimeout
     from .link.ports import LinkError
     from .hil.profiles import LayoutMismatch
     try:
         return COMMANDS[args.cmd](args)
+    except ConnectTimeout as e:
+        print(f"xquad-hil: error: {e}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         if args.cmd != "kk2":
             print("stopped; logs closed", file=sys.stderr)
@@ -164,7 +177,7 @@ def status_line(node, sched, now: float | None = None) -> str:
     if last is not None and now > last[0]:
         rate = (c.sensor_msgs - last[1]) / (now - last[0])
         bps = (port.tx_bytes + port.rx_bytes - last[2]) / (now - last[0])
-    pe = c.period_err_s[-250:]
+    pe = sched.timing.period_err_s[-250:]
     err = f", period error p99 {sorted(pe)[int(0.99 * (len(pe) - 1))] * 1e6:.0f} us" if pe else ""
     cap = port.capacity_bytes_s
     load = f", link {bps / cap * 100:.0f} % of {cap:.0f} B/s" if cap != float("inf") else f", link {bps:.0f} B/s"
@@ -172,7 +185,7 @@ def status_line(node, sched, now: float | None = None) -> str:
     if cap != float("inf") and bps > 0.9 * cap:
         stage = "link saturated"
     why = "" if stage == "armed" else f" -- {node.diagnosis(sched.link.stats())}"
-    return (f"[{node.t_s:8.1f} s] {stage}: sensors {rate:.0f} Hz{err}, overruns {c.overruns}{load}{why}")
+    return (f"[{node.t_s:8.1f} s] {stage}: sensors {rate:.0f} Hz{err}, overruns {sched.timing.overruns}{load}{why}")
 
 
 def _status_line(node, sched) -> None:
@@ -180,7 +193,7 @@ def _status_line(node, sched) -> None:
 
 
 def cmd_hil(args) -> int:
-    from .session import build_session
+    from .session import SessionConfig, build_session
     from .hil.profiles import load_profile
     prof = load_profile(args.profile)
     rec = None
@@ -191,10 +204,11 @@ def cmd_hil(args) -> int:
     if args.signing_key:
         from .link.link import load_signing_key
         key = load_signing_key(args.signing_key)
-    sess = build_session(args.link or prof.default_link, args.profile, args.airframe, rate_hz=args.rate,
-                         lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
-                         recorder_factory=rec, force_layout=args.force_layout, status=_status_line,
-                         gcs_url=args.gcs, signing_key=key, flightgear=args.flightgear)
+    cfg = SessionConfig(args.profile, link_url=args.link, airframe=args.airframe, rate_hz=args.rate,
+                        lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
+                        force_layout=args.force_layout, gcs_url=args.gcs, signing_key=key,
+                        flightgear=args.flightgear, connect_timeout_s=args.connect_timeout)
+    sess = build_session(cfg, recorder_factory=rec, status=_status_line)
     print(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
           f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller's "
           f"heartbeat (Ctrl-C to stop)", file=sys.stderr)
@@ -222,7 +236,15 @@ def cmd_ports(args) -> int:
 
 def cmd_kk2(args) -> int:
     from .kk2.node import run
-    run(args.link, args.profile, args.feedback, args.self_level)
+    board_params = {}
+    for p in args.param or []:
+        name, _, value = p.partition("=")
+        try:
+            board_params[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--param {p!r}: expected NAME=NUMBER") from None
+    run(args.link, args.profile, args.feedback, args.self_level, connect_timeout_s=args.connect_timeout,
+        params=board_params)
     return 0
 
 

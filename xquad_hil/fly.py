@@ -11,27 +11,27 @@ import time
 import tty
 from pathlib import Path
 
-from .sim.airframe import load_airframe
-from .session import build_session, run_name
+from .sim.airframe import Airframe, load_airframe
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
 from .sim.simulator import with_thrust_mismatch
 
 
 class FlightStats:
-    """Summary figures gathered while flying (an observer of the HIL node)."""
+    """Summary figures gathered while flying (an observer of the HIL node's steps)."""
 
     def __init__(self):
         self._cos_min = 1.0       # cos of the largest tilt seen (z body against down)
         self.max_alt_m = 0.0
 
-    def step(self, node) -> None:
-        x = node.sim.x
-        c = 1 - 2 * (x[7] * x[7] + x[8] * x[8])
+    def step(self, sample) -> None:
+        tr = sample.truth
+        _, qx, qy, _ = tr.q_ned_frd
+        c = 1 - 2 * (qx * qx + qy * qy)
         if c < self._cos_min:
             self._cos_min = c
-        if -x[2] > self.max_alt_m:
-            self.max_alt_m = -x[2]
+        if -tr.pos_ned_m[2] > self.max_alt_m:
+            self.max_alt_m = -tr.pos_ned_m[2]
 
     @property
     def tilt(self) -> float:
@@ -54,20 +54,30 @@ def _loopback(kind: str):
         tty.setraw(master)
         return FdPort(parse_url(f"fd://{master}")), f"serial://{os.ttyname(slave)}:921600", \
             [lambda: os.close(slave)]
-    raise ValueError(f"unknown link kind {kind!r} (udp, tcp, serial)")
+    raise ValueError(f"unknown link kind {kind!r} (udp, tcp, serial, mem)")
 
 
 def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp",
-        realtime: bool = False, airframe: str = "paper-x", seed: int = 0,
-        log_dir: Path = Path("logs"), recorder: bool = True, spawn: bool = False,
+        realtime: bool = False, airframe="paper-x", seed: int = 0,
+        log_dir: Path | None = Path("logs"), recorder: bool = True, spawn: bool = False,
         status=None, rate_hz: float | None = None, duration_s: float | None = None,
-        flightgear: str | None = None, joystick: str | None = None) -> dict:
+        flightgear: str | None = None, joystick: str | None = None, kk2_params: dict | None = None,
+        wind=None, sensors=None, observers=(), clock=None) -> dict:
+    """Fly a scenario with the emulated KK-2; returns the summary.
+
+    link: udp, tcp, serial (the KK-2 in its own process over a real loopback link) or
+    mem (the KK-2 as a node in this process, over an in-memory link, no sockets).
+    kk2_params: KK-2 parameter values set before take-off (as PARAM_SET would).
+    """
+    from .clock import Clock
+    from .session import SessionConfig, build_session
+    from .sim.environment import WindConfig
+    clock = clock or Clock()
     sc = load_scenario(scenario)
     ctrl = controller or sc.controller
-    af = load_airframe(airframe)
+    af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
     if sc.thrust_mismatch is not None:
         af = with_thrust_mismatch(af, sc.thrust_mismatch)
-    run = run_name(sc.name)
     hover_thr = af.speed_to_throttle(af.hover_speed_rad_s())
     if joystick is not None:        # "0,1,2,3": axes for roll, pitch, throttle, yaw
         from .config import ConfigError
@@ -79,40 +89,58 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         pilot = JoystickPilot(axes=axes)
     else:
         pilot = ScenarioPilot(sc, hover_thr)
-    port, kk_url, closers = _loopback(link)
+    kk_node = None
+    if link == "mem":
+        from .link import Link, mem_pair
+        from .kk2.node import Kk2Node, make_board
+        port, kk_port = mem_pair()
+        closers = []
+        kk_node = Kk2Node(make_board("kk2", ctrl == "kk2", sc.self_level))
+        for k, v in (kk2_params or {}).items():
+            if not kk_node.set_param(k, float(v)):
+                raise ValueError(f"KK-2 parameter {k}={v!r}: no such parameter or not a number")
+    else:
+        port, kk_url, closers = _loopback(link)
     rec_factory = None
-    if recorder:
+    if recorder and log_dir is not None:
         from .record.recording import recorder_factory
         rec_factory = recorder_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl})
-    sess = build_session(kk_url, "kk2", airframe=af, lockstep=not realtime,
-                         speed=1.0 if realtime else None, seed=seed, log_dir=log_dir, run=run,
-                         pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
-                         rate_hz=rate_hz, flightgear=flightgear)
     stats = FlightStats()
-    sess.node.observers.append(stats)
-    cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--link", kk_url,
-           "--feedback", "on" if ctrl == "kk2" else "off",
-           "--self-level", "on" if sc.self_level else "off"]
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    kk = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
-    t0 = time.monotonic()
+    cfg = SessionConfig("kk2", airframe=af, lockstep=not realtime, speed=1.0 if realtime else None,
+                        seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
+                        wind=wind or WindConfig(), sensors=sensors, connect_timeout_s=20.0)
+    sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
+                         clock=clock, observers=[stats, *observers])
+    kk = None
+    if kk_node is not None:
+        kk_link = Link(kk_port, system_id=1, component_id=1)
+        sess.router.attach(kk_link, kk_node)
+        kk_link.send(kk_node.heartbeat())
+    else:
+        cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--link", kk_url,
+               "--feedback", "on" if ctrl == "kk2" else "off",
+               "--self-level", "on" if sc.self_level else "off"]
+        for k, v in (kk2_params or {}).items():
+            cmd += ["--param", f"{k}={v}"]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        kk = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
+    t0 = clock.monotonic()
     try:
-        sess.scheduler.run(duration_s=duration_s or sc.duration_s, handshake_timeout_s=20)
-        if not sess.node.started:
-            raise RuntimeError(f"the emulated KK-2 never answered on {kk_url}")
+        sess.scheduler.run(duration_s=duration_s or sc.duration_s)
     finally:
-        t_end = time.monotonic()
+        t_end = clock.monotonic()
         wall = t_end - t0
         loop_wall = t_end - sess.scheduler.t_wall0 if sess.scheduler.t_wall0 else wall
-        kk.terminate()
-        try:
-            kk.wait(5)
-        except subprocess.TimeoutExpired:
-            kk.kill()
+        if kk is not None:
+            kk.terminate()
+            try:
+                kk.wait(5)
+            except subprocess.TimeoutExpired:
+                kk.kill()
         sess.close()
         for c in closers:
             c()
-    s = sess.sim.state
+    s = sess.sim.truth
     n = sess.node
     return {
         "scenario": sc.name, "controller": ctrl, "link": link, "seed": seed,
@@ -124,10 +152,12 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         "exchanges_per_s": round(n.c.exchanges / loop_wall, 1) if loop_wall > 0 else None,
         "max_tilt_deg": round(stats.tilt, 2), "max_altitude_m": round(stats.max_alt_m, 3),
         "final_pos_ned_m": [round(v, 3) for v in s.pos_ned_m],
+        "final_truth": s,
         "crashed": s.crashed, "landed": s.landed, "armed_at_end": n.armed,
         "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in n.events],
         "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
-                 "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
+                       "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
+        "run": sess.run,
         "tlog": str(sess.tlog_path) if sess.tlog_path else None,
         "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
     }

@@ -16,7 +16,6 @@ import tempfile
 import time
 import timeit
 import tty
-from dataclasses import replace
 from pathlib import Path
 
 
@@ -33,10 +32,12 @@ def sim_costs(n: int = 5000) -> dict:
     w = af.hover_speed_rad_s()
     sim.reset(pos_ned_m=(0, 0, -50), rotor_speed_rad_s=[w] * 4)
     cmd = [w * 1.001, w, w * 0.999, w]
-    m, x = sim.model, sim.x
-    dyn = _us(lambda: m.rk4(x, sim.w, cmd, 0.004, (0.0, 0.0, 0.0)), n)
-    f = sim.specific_force_frd_m_s2()
-    sens = _us(lambda: sim.sensors.imu(1.0, 0.004, x, f), n)
+    from .sim.dynamics import state_vector
+    tr = sim.truth
+    m, x = sim.model, state_vector(tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, tr.omega_frd_rad_s)
+    w0 = list(tr.rotor_speed_rad_s)
+    dyn = _us(lambda: m.rk4(x, w0, cmd, 0.004, (0.0, 0.0, 0.0)), n)
+    sens = _us(lambda: sim.sensors.imu(tr, 0.004), n)
     step = _us(lambda: sim.step(0.004, cmd), n)
     return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(step, 2)}
 
@@ -158,71 +159,81 @@ def closed_loop(rate_hz: float, seconds: float, log_dir: Path) -> dict:
             "exchanges": s["exchanges"]}
 
 
+class EchoController:
+    """A PX4-like peer in this process: one HIL_ACTUATOR_CONTROLS per HIL_SENSOR, armed."""
+
+    def __init__(self, throttle: float = 0.0):
+        from pymavlink.dialects.v20 import common as mavlink
+        self.mavlink = mavlink
+        self.controls = [throttle] * 4 + [0.0] * 12
+        self.sent_hb = False
+
+    def handle(self, msg, link=None) -> list:
+        mv = self.mavlink
+        if msg.get_type() != "HIL_SENSOR":
+            return []
+        out = [] if self.sent_hb else [mv.MAVLink_heartbeat_message(2, 12, 129, 0, 4, 3)]
+        self.sent_hb = True
+        out.append(mv.MAVLink_hil_actuator_controls_message(msg.time_usec, self.controls, 129, 1))
+        return out
+
+
+def _echo_session(rate_hz: float, lockstep: bool, speed, log_dir: Path | None, recorder=None):
+    from .link import Link, mem_pair
+    from .session import SessionConfig, build_session
+    a, b = mem_pair()
+    cfg = SessionConfig("px4", lockstep=lockstep, speed=speed, rate_hz=rate_hz, log_dir=log_dir)
+    sess = build_session(cfg, port=a, recorder_factory=recorder)
+    peer = Link(b, system_id=1, component_id=1)
+    sess.router.attach(peer, EchoController())
+    peer.send(peer.mav.heartbeat_encode(2, 12, 129, 0, 4, 3))
+    return sess
+
+
 def realtime(rate_hz: float, seconds: float) -> dict:
-    """The real-time scheduler alone (sending to a port nobody reads): pacing quality."""
-    from .sim.airframe import load_airframe
-    from .hil.node import HilNode, Scheduler
-    from .link import Link, open_port
-    from .hil.profiles import load_profile, map_outputs
-    from .sim.simulator import Simulator
-    prof = replace(load_profile("px4"), wait_for_heartbeat=False)
-    af = load_airframe()
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    link = Link(open_port(f"udpout://127.0.0.1:{port}"))
-    node = HilNode(Simulator(af), prof, map_outputs(prof, af), rate_hz=rate_hz)
-    sch = Scheduler(link, node, lockstep=False, speed=1.0)
-    sch.run(duration_s=seconds)
-    link.close()
-    probe.close()
-    e = sorted(node.c.period_err_s)
+    """The real-time scheduler against an in-process echo peer: pacing quality."""
+    sess = _echo_session(rate_hz, lockstep=False, speed=1.0, log_dir=None)
+    try:
+        sess.scheduler.run(duration_s=seconds)
+    finally:
+        sess.close()
+    tm = sess.scheduler.timing
+    e = sorted(tm.period_err_s)
     period = 1.0 / rate_hz
     return {"rate_hz": rate_hz, "seconds": seconds, "steps": len(e),
             "period_err_p50_us": round(e[len(e) // 2] * 1e6, 1),
             "period_err_p99_us": round(e[int(0.99 * (len(e) - 1))] * 1e6, 1),
-            "period_err_max_us": round(e[-1] * 1e6, 1), "overruns": node.c.overruns,
-            "longest_overrun_periods": round(node.c.max_overrun_s / period, 2)}
+            "period_err_max_us": round(e[-1] * 1e6, 1), "overruns": tm.overruns,
+            "longest_overrun_periods": round(tm.max_overrun_s / period, 2)}
+
+
+class _Timed:
+    """An observer that times another one."""
+
+    def __init__(self, inner):
+        self.inner, self.spent_s, self.steps = inner, 0.0, 0
+
+    def step(self, sample) -> None:
+        t0 = time.perf_counter()
+        self.inner.step(sample)
+        self.spent_s += time.perf_counter() - t0
+        self.steps += 1
 
 
 def logging_cost(steps: int, log_dir: Path) -> dict:
     """Recorder cost per step and size per flight-minute on a real closed-loop flight (in process)."""
-    from .sim.airframe import load_airframe
-    from .hil.node import HilNode
-    from .kk2.control import Kk2
-    from .pilot import ScenarioPilot, load_scenario
-    from .hil.profiles import load_profile, map_outputs
+    from .fly import fly
     from .record.recording import Recorder
-    from .sim.simulator import Simulator
-    af = load_airframe()
-    prof = load_profile("kk2")
-    sim = Simulator(af, seed=0)
-    node = HilNode(sim, prof, map_outputs(prof, af))
-    board = Kk2()
-    pilot = ScenarioPilot(load_scenario("sticks-3d"), af.speed_to_throttle(af.hover_speed_rad_s()))
+    from .sim.airframe import load_airframe
     path = log_dir / "perf.rrd"
-    rec = Recorder(path, af, meta={"perf": True})
-    spent = 0.0
-    node.armed = True
-    for k in range(steps):
-        t = node.t_s
-        if k % 8 == 0:
-            st = pilot.sticks(t % 22.0, sim)
-            node.sticks = st
-            board.receive(t, pilot.pulses(st))
-        out = board.loop(t, sim.imu.gyro_frd_rad_s, sim.imu.accel_frd_m_s2)
-        for o, slot in node.pairs:
-            node.controls[o] = out[o]
-        node._update_commands()
-        node.step()
-        t0 = time.perf_counter()
-        rec.step(node)
-        spent += time.perf_counter() - t0
+    rec = _Timed(Recorder(path, load_airframe(), meta={"perf": True}))
+    s = fly("sticks-3d", link="mem", log_dir=None, recorder=False, rate_hz=400.0,
+            duration_s=steps / 400.0, observers=[rec])
     t0 = time.perf_counter()
-    rec.close()
-    spent += time.perf_counter() - t0
-    minutes = steps * node.dt_s / 60.0
-    return {"us_per_step": round(spent / steps * 1e6, 2), "steps": steps,
+    rec.inner.close()
+    spent = rec.spent_s + time.perf_counter() - t0
+    minutes = s["sim_duration_s"] / 60.0
+    return {"us_per_step": round(spent / max(1, rec.steps) * 1e6, 2), "steps": rec.steps,
             "mb_per_flight_minute": round(path.stat().st_size / 1e6 / minutes, 2)}
 
 

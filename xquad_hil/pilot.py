@@ -111,7 +111,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
 
 
 class ScenarioPilot:
-    """Plays a scenario: `sticks(t, sim)` at the sticks rate, `messages(t)` for PARAM_SET."""
+    """Plays a scenario: `sticks(t, truth)` at the sticks rate, `messages(t)` for PARAM_SET."""
 
     def __init__(self, sc: Scenario, hover_throttle: float, target_system: int = 1):
         self.sc = sc
@@ -141,7 +141,7 @@ class ScenarioPilot:
                 c["rc_lost"] = s.rc_lost
             self.i += 1
 
-    def sticks(self, t: float, sim) -> Sticks | None:
+    def sticks(self, t: float, truth) -> Sticks | None:
         self._advance(t)
         c = self.cur
         if c["rc_lost"]:
@@ -153,17 +153,17 @@ class ScenarioPilot:
             yaw = 1.0 if c["gesture"] == "arm" else -1.0
             thr = 0.0
         elif thr == "hold":
-            thr = self._hold(dt, sim, c["target"])
+            thr = self._hold(dt, truth, c["target"])
         return Sticks(c["roll"], c["pitch"], float(thr), yaw)
 
-    def _hold(self, dt: float, sim, target_down_m: float) -> float:
+    def _hold(self, dt: float, truth, target_down_m: float) -> float:
         """A person on the throttle: climb-rate from height error, throttle from rate error."""
         h = self.sc.hold
-        x = sim.x
-        rate_cmd = max(-h.max_rate_m_s, min(h.max_rate_m_s, h.kp_1_s * (x[2] - target_down_m)))
-        err = rate_cmd - (-x[5])                       # climb rate wanted - climb rate
+        down_m, vd_m_s = truth.pos_ned_m[2], truth.vel_ned_m_s[2]
+        rate_cmd = max(-h.max_rate_m_s, min(h.max_rate_m_s, h.kp_1_s * (down_m - target_down_m)))
+        err = rate_cmd + vd_m_s                        # climb rate wanted - climb rate
         self.integral = max(-2.0, min(2.0, self.integral + err * dt))
-        qx, qy = x[7], x[8]
+        _, qx, qy, _ = truth.q_ned_frd
         tilt_cos = max(0.5, 1 - 2 * (qx * qx + qy * qy))    # add throttle when tilted
         return max(0.0, min(1.0, (self.hover + h.kv * err + h.ki * self.integral) / tilt_cos))
 
@@ -201,7 +201,7 @@ class JoystickPilot:
         self.js = pygame.joystick.Joystick(index)
         self.axes, self.invert = axes, invert
 
-    def sticks(self, t: float, sim) -> Sticks:
+    def sticks(self, t: float, truth) -> Sticks:
         self.pg.event.pump()
         v = [self.js.get_axis(a) * (-1 if inv else 1) for a, inv in zip(self.axes, self.invert)]
         return Sticks(roll=v[0], pitch=v[1], throttle=(v[2] + 1) / 2, yaw=v[3])

@@ -1,23 +1,46 @@
-"""Composition: build a simulator, profile mapping, link, node and scheduler
-from command-line choices. Shared by `hil` and `fly`; owns closing everything.
+"""Composition: a typed session configuration -> simulator, links, nodes, router
+and scheduler. Shared by `hil` and `fly`; owns closing everything it opened.
 """
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .sim.airframe import load_airframe
-from .hil.node import HilNode, Scheduler
-from .link import Link, open_port
-from .link.link import TlogWriter
+from .clock import Clock
+from .hil.node import HilNode
+from .hil.outputs import OutputMap
 from .hil.profiles import load_profile, map_outputs
+from .hil.scheduler import Scheduler
+from .link import Link, Router, open_port
+from .link.tlog import TlogWriter
+from .sim.airframe import Airframe, load_airframe
+from .sim.environment import WindConfig
 from .sim.sensors import SensorConfig
 from .sim.simulator import Simulator
 
 
-def run_name(tag: str) -> str:
-    return time.strftime("%Y%m%d-%H%M%S") + f"-{tag}"
+@dataclass(frozen=True)
+class SessionConfig:
+    """Everything a HIL session is built from (the command line's choices)."""
+    profile: str
+    link_url: str | None = None          # None: the profile's default link
+    airframe: str | Airframe = "paper-x"
+    rate_hz: float | None = None         # sensor rate; None: the profile's
+    lockstep: bool | None = None         # None: the profile's
+    speed: float | None = 1.0            # simulated per wall second; None: as fast as it goes
+    seed: int = 0
+    noise: bool = True
+    wind: WindConfig = WindConfig()
+    sensors: SensorConfig | None = None  # None: defaults, GPS at the profile's rate
+    log_dir: Path | None = Path("logs")  # None: no tlog, no recording
+    tag: str | None = None               # run name suffix; None: the profile's name
+    force_layout: bool = False
+    gcs_url: str | None = None
+    signing_key: bytes | None = None
+    flightgear: str | None = None
+    connect_timeout_s: float | None = None
 
 
 @dataclass
@@ -25,7 +48,9 @@ class Session:
     sim: Simulator
     node: HilNode
     link: Link
+    router: Router
     scheduler: Scheduler
+    run: str | None
     tlog_path: Path | None
     recorder: object = None
     closers: list = field(default_factory=list)
@@ -33,7 +58,7 @@ class Session:
 
     def close(self) -> None:
         errors = []
-        for c in [self.link.close, *(r for r in self.closers)]:
+        for c in [self.router.close, *self.closers]:
             try:
                 c()
             except Exception as e:     # close everything even if one fails
@@ -42,45 +67,87 @@ class Session:
             raise errors[0]
 
 
-def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-x", *,
-                  rate_hz: float | None = None, lockstep: bool | None = None,
-                  speed: float | None = 1.0, seed: int = 0, log_dir: Path | None = Path("logs"),
-                  run: str | None = None, pilot=None, recorder_factory=None, force_layout=False,
-                  noise: bool = True, airframe=None, status=None, port=None, gcs_url: str | None = None,
-                  signing_key: bytes | None = None, flightgear: str | None = None) -> Session:
-    profile = load_profile(profile_name)
-    af = airframe if airframe is not None else load_airframe(airframe_name)
-    pairs = map_outputs(profile, af, force=force_layout)
-    rate = rate_hz or profile.sensor_rate_hz
-    sim = Simulator(af, seed=seed, noise=noise,
-                    sensors=SensorConfig(gps_rate_hz=profile.gps_rate_hz))
-    tlog_path = None
-    tlog = None
-    if log_dir is not None:
-        run = run or run_name(profile.name)
-        tlog_path = Path(log_dir) / f"{run}.tlog"
-        tlog = TlogWriter(tlog_path)
-    port = port if port is not None else open_port(link_url)
-    link = Link(port, system_id=1, component_id=51, tlog=tlog, signing_key=signing_key)
-    gcs = Link(open_port(gcs_url), system_id=1, component_id=51) if gcs_url else None
-    node = HilNode(sim, profile, pairs, rate_hz=rate, pilot=pilot)
-    sched = Scheduler(link, node, lockstep=profile.lockstep if lockstep is None else lockstep,
-                      speed=speed, status=status, gcs=gcs)
-    sess = Session(sim, node, link, sched, tlog_path, seed=seed)
-    if gcs is not None:
-        sess.closers.append(gcs.close)
-    if flightgear:
-        from .record.flightgear import FlightGearOut
-        fg = FlightGearOut(flightgear)
-        node.observers.append(fg)
-        sess.closers.append(fg.close)
-    if recorder_factory is not None and log_dir is not None:
+def reserve_run(log_dir: Path, tag: str, clock: Clock) -> tuple[str, Path]:
+    """A run name no other run has: time to the millisecond plus a counter, claimed by
+    creating `<name>.tlog` exclusively (a clash takes the next counter)."""
+    t = clock.unix_s()
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(t)) + f".{int(t * 1000) % 1000:03d}"
+    for k in range(1000):
+        name = f"{stamp}-{k}-{tag}" if k else f"{stamp}-{tag}"
+        path = Path(log_dir) / f"{name}.tlog"
         try:
-            rec = recorder_factory(Path(log_dir) / f"{run}.rrd", sess)
+            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+        except FileExistsError:
+            continue
+        return name, path
+    raise FileExistsError(f"{log_dir}: no free run name for {stamp}-{tag}")
+
+
+def output_map(profile, af: Airframe, force: bool = False) -> OutputMap:
+    return OutputMap(tuple(map_outputs(profile, af, force=force)), profile.output_min,
+                     profile.output_max, len(af.rotors), profile.armed_from == "mode_flag_128")
+
+
+def _hint(profile, url: str) -> str:
+    if profile.name == "kk2":
+        return "kk2"
+    return "usb" if url.startswith("serial:") else "sitl"
+
+
+def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory=None, status=None,
+                  clock: Clock | None = None, observers=()) -> Session:
+    """Wire one session. `port`: an already open port for the controller's link (loopback
+    pairs, in-memory links); `recorder_factory(path, session)` makes the .rrd observer."""
+    clock = clock or Clock()
+    profile = load_profile(cfg.profile)
+    af = cfg.airframe if isinstance(cfg.airframe, Airframe) else load_airframe(cfg.airframe)
+    omap = output_map(profile, af, cfg.force_layout)
+    lockstep = profile.lockstep if cfg.lockstep is None else cfg.lockstep
+    sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz)
+    sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors)
+    url = cfg.link_url or profile.default_link
+    node = HilNode(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz, pilot=pilot,
+                   lockstep=lockstep, hint=_hint(profile, url))
+    run = tlog_path = tlog = None
+    closers: list = []
+    if cfg.log_dir is not None:
+        run, tlog_path = reserve_run(Path(cfg.log_dir), cfg.tag or profile.name, clock)
+        tlog = TlogWriter(tlog_path, lambda: node.time_usec, exclusive=False)
+        closers.append(tlog.close)
+    router = Router()
+    try:
+        port = port if port is not None else open_port(url)
+        link = Link(port, system_id=1, component_id=51, signing_key=cfg.signing_key,
+                    signing_unix_s=clock.unix_s())
+        link.tap = tlog
+        router.attach(link, node)
+        if cfg.gcs_url:
+            from .hil.relay import GcsRelay
+            gcs = Link(open_port(cfg.gcs_url), system_id=1, component_id=51)
+            relay = GcsRelay(link, gcs)
+            router.attach(link, relay)
+            router.attach(gcs, relay)
+    except BaseException:
+        router.close()
+        for c in closers:
+            c()
+        raise
+    sched = Scheduler(router, clock, node, link, lockstep=lockstep, speed=cfg.speed, status=status,
+                      observers=observers, connect_timeout_s=cfg.connect_timeout_s,
+                      flushers=[tlog] if tlog is not None else [])
+    sess = Session(sim, node, link, router, sched, run, tlog_path, closers=closers, seed=cfg.seed)
+    if cfg.flightgear:
+        from .record.flightgear import FlightGearOut
+        fg = FlightGearOut(cfg.flightgear)
+        sched.observers.append(fg)
+        sess.closers.insert(0, fg.close)
+    if recorder_factory is not None and cfg.log_dir is not None:
+        try:
+            rec = recorder_factory(Path(cfg.log_dir) / f"{run}.rrd", sess)
         except BaseException:
             sess.close()                   # the port and the tlog opened above
             raise
-        node.observers.append(rec)
+        sched.observers.append(rec)
         sess.recorder = rec
-        sess.closers.append(rec.close)
+        sess.closers.insert(0, rec.close)
     return sess

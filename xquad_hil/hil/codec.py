@@ -7,11 +7,13 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from ..sim.environment import G0_M_S2
+
 # HIL_SENSOR fields_updated groups (each used only when all its bits are set)
 ACCEL, GYRO, MAG, BARO, DIFF_PRESSURE = 0x7, 0x38, 0x1C0, 0x1A00, 0x400
 SENSOR_FIELDS = ACCEL | GYRO | MAG | BARO        # 0x1BFF, as jMAVSim sends
 MODE_FLAG_SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED          # 128
-G_MG = 1000.0 / 9.80665
+G_MG = 1000.0 / G0_M_S2
 
 HilSensor = mavlink.MAVLink_hil_sensor_message
 HilGps = mavlink.MAVLink_hil_gps_message
@@ -43,16 +45,44 @@ def hil_gps(time_usec: int, gps):
                   _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), cog, gps.satellites, 0, 0)
 
 
-def hil_state_quaternion(time_usec: int, sim):
-    x = sim.x
-    lat, lon, alt = sim.geo.ned_to_geodetic(x[0], x[1], x[2])
-    f = sim.specific_force_frd_m_s2()
-    speed = math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2) * 100
-    return HilState(time_usec, [x[6], x[7], x[8], x[9]], x[10], x[11], x[12],
-                    int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-                    _i16(x[3] * 100), _i16(x[4] * 100), _i16(x[5] * 100),
-                    min(65535, int(speed)), min(65535, int(speed)),
-                    _i16(f[0] * G_MG), _i16(f[1] * G_MG), _i16(f[2] * G_MG))
+def hil_state_quaternion(time_usec: int, truth):
+    """Ground truth (a Truth sample) as HIL_STATE_QUATERNION."""
+    vn, ve, vd = truth.vel_ned_m_s
+    w, f = truth.omega_frd_rad_s, truth.specific_force_frd_m_s2
+    speed = min(65535, int(math.sqrt(vn * vn + ve * ve + vd * vd) * 100))
+    return HilState(time_usec, list(truth.q_ned_frd), w[0], w[1], w[2],
+                    int(round(truth.lat_deg * 1e7)), int(round(truth.lon_deg * 1e7)),
+                    int(round(truth.alt_m * 1000)), _i16(vn * 100), _i16(ve * 100), _i16(vd * 100),
+                    speed, speed, _i16(f[0] * G_MG), _i16(f[1] * G_MG), _i16(f[2] * G_MG))
+
+
+# -- wire units -> SI (decoding what others send) -------------------------------------
+def geodetic(m) -> tuple[float, float, float]:
+    """(lat deg, lon deg, alt m) of any message with lat/lon degE7 and alt mm."""
+    return m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3
+
+
+def velocity_ned_m_s(m) -> tuple[float, float, float]:
+    """(north, east, down) m/s of a message with vx/vy/vz in cm/s (HIL_STATE_QUATERNION,
+    GLOBAL_POSITION_INT)."""
+    return m.vx * 0.01, m.vy * 0.01, m.vz * 0.01
+
+
+def specific_force_frd_m_s2(m) -> tuple[float, float, float]:
+    """HIL_STATE_QUATERNION's xacc/yacc/zacc (mG) in m/s^2."""
+    return m.xacc / G_MG, m.yacc / G_MG, m.zacc / G_MG
+
+
+def sticks_from_rc(m) -> tuple[float, float, float, float]:
+    """HIL_RC_INPUTS_RAW channels 1-4 (us) as (roll, pitch, throttle, yaw) sticks."""
+    return ((m.chan1_raw - 1500) / 500, (m.chan2_raw - 1500) / 500, (m.chan3_raw - 1000) / 1000,
+            (m.chan4_raw - 1500) / 500)
+
+
+def sticks_from_manual_control(m) -> tuple[float, float, float, float]:
+    """MANUAL_CONTROL x=pitch, y=roll, z=throttle, r=yaw (-1000..1000, z 0..1000) as
+    (roll, pitch, throttle, yaw) sticks."""
+    return m.y * 1e-3, m.x * 1e-3, m.z * 1e-3, m.r * 1e-3
 
 
 def rc_inputs_raw(time_usec: int, pulses_us: list[int]):

@@ -6,7 +6,6 @@ STATUSTEXT. `run(url)` is `xquad-hil kk2 --link URL`.
 from __future__ import annotations
 
 import math
-import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -50,13 +49,18 @@ def settings_from_profile(controller: dict | None, source: str) -> tuple[Setting
 
 
 class Kk2Node:
-    """Message handling around one Kk2 board. No sockets here."""
+    """The board's MAVLink face, as a router node. No sockets, no clock.
+
+    HEARTBEAT goes out once a second of board time while sensors arrive (so a
+    lockstep run is deterministic), and from the wall-clock timer when they do not.
+    """
 
     def __init__(self, board: Kk2, system_id: int = 1):
         self.board = board
         self.sysid = system_id
-        self.sim_link_peer = None
-        self.last_hb_t = None
+        self.last_hb_t = None            # board time of the last heartbeat (s)
+        self._hb_since_tick = True
+        self.next_hb_wall_s = 0.0
         self.t0_us = None
         self.loops = 0
 
@@ -95,17 +99,18 @@ class Kk2Node:
         return mavlink.MAVLink_param_value_message(name.encode(), plist[i][1],
                                                    mavlink.MAV_PARAM_TYPE_REAL32, len(plist), i)
 
-    def handle(self, msg) -> list:
+    def handle(self, msg, link=None) -> list:
         t = msg.get_type()
         b = self.board
         if t == "HIL_SENSOR":
             ts = self._t(msg.time_usec)
             outs = b.loop(ts, (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc))
             replies = [mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, m.encode()[:50])
-                       for m in b.messages]
+                       for m in b.messages] if b.messages else []
             b.messages.clear()
             if self.last_hb_t is None or ts - self.last_hb_t >= 1.0:
                 self.last_hb_t = ts
+                self._hb_since_tick = True
                 replies.append(self.heartbeat())
             self.loops += 1
             if self.loops % 16 == 0:         # 25 Hz: set-points, P and I terms, angle estimate
@@ -136,6 +141,17 @@ class Kk2Node:
                 mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET {msg.param_id}: rejected".encode()[:50])]
         return []
 
+    def tick(self, now_s: float) -> list:
+        """Wall-clock timer: a heartbeat when a second passed without one from board time."""
+        if self._hb_since_tick:
+            self._hb_since_tick = False
+            self.next_hb_wall_s = now_s + 1.0
+            return []
+        if now_s < self.next_hb_wall_s:
+            return []
+        self.next_hb_wall_s = now_s + 1.0
+        return [self.heartbeat()]
+
     def heartbeat(self):
         return mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
@@ -143,9 +159,9 @@ class Kk2Node:
             mavlink.MAV_STATE_ACTIVE if self.board.armed else mavlink.MAV_STATE_STANDBY, 3)
 
 
-def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
-        stop=lambda: False, spin_s: float = 0.01) -> None:
-    """Serve one KK-2 on a link until stopped (or the peer goes away after talking)."""
+def make_board(profile: str = "kk2", feedback: bool | None = None,
+               self_level: bool | None = None) -> Kk2:
+    """A KK-2 with the profile's settings and mixer, and the two switches `fly` sets."""
     from ..hil.profiles import load_profile
     p = load_profile(profile)
     settings, mixer = settings_from_profile(p.controller, p.source)
@@ -153,25 +169,36 @@ def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level
         settings.FEEDBACK = float(feedback)
     if self_level is not None:
         settings.SL_ON = float(self_level)
-    node = Kk2Node(Kk2(settings, mixer))
+    return Kk2(settings, mixer)
+
+
+def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
+        stop=lambda: False, connect_timeout_s: float | None = None, clock=None,
+        params: dict | None = None) -> None:
+    """`xquad-hil kk2 --link URL`: serve one KK-2 on a link until stopped."""
+    from ..clock import Clock
+    from ..errors import ConnectTimeout
+    from ..hil.scheduler import Scheduler
+    from ..link import Router
+    clock = clock or Clock()
+    node = Kk2Node(make_board(profile, feedback, self_level))
+    for k, v in (params or {}).items():
+        if not node.set_param(k, v):
+            raise ConfigError(f"--param {k}: no such KK-2 parameter")
     link = Link(open_port(url), system_id=1, component_id=1)
+    router = Router()
+    router.attach(link, node)
+    sched = Scheduler(router, clock)
+    t0 = clock.monotonic()
+
+    def until() -> bool:
+        if stop():
+            return True
+        if connect_timeout_s is not None and not link.rx_msgs and clock.monotonic() - t0 > connect_timeout_s:
+            raise ConnectTimeout(f"{url}: no bridge talked to the KK-2 within {connect_timeout_s:g} s")
+        return False
     try:
         link.send(node.heartbeat())        # say hello first (a udpout peer learns our address)
-        last_rx = time.monotonic()
-        last_hb = last_rx
-        while not stop():
-            msgs = link.poll()
-            now = time.monotonic()
-            if msgs:
-                last_rx = now
-                for m in msgs:
-                    for r in node.handle(m):
-                        link.send(r)
-                continue
-            if now - last_hb > 1.0 and now - last_rx > 1.0:   # idle: keep the link alive
-                link.send(node.heartbeat())
-                last_hb = now
-            if now - last_rx > spin_s:
-                link.wait(0.05)
+        sched.serve(until)
     finally:
         link.close()

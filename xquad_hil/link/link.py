@@ -1,5 +1,5 @@
-"""A MAVLink link over one port: parse every incoming byte once, dispatch every
-message, pack and send, write both directions to a tlog.
+"""A MAVLink link over one port: parse every incoming byte once, return every
+message, pack and send. A tap (the tlog writer) sees both directions.
 
 pymavlink does the framing (MAVLink 2, robust parsing: bad bytes become
 counted drops, the frames around them still decode).
@@ -7,7 +7,6 @@ counted drops, the frames around them still decode).
 from __future__ import annotations
 
 import select
-import struct
 import time
 from pathlib import Path
 
@@ -19,34 +18,6 @@ BAD_DATA = mavlink.MAVLink_bad_data
 # A frame with an id outside the dialect cannot be CRC-checked (no CRC_EXTRA): treated as bad,
 # so a false start in noise does not swallow the valid frames after it.
 UNKNOWN = mavlink.MAVLink_unknown
-_BE64 = struct.Struct(">Q").pack
-
-
-class TlogWriter:
-    """Standard tlog: 8-byte big-endian Unix time (us) + the raw frame. Flushed each second."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.f = open(self.path, "wb", buffering=1 << 16)
-        self.last_flush = time.monotonic()
-        self.records = 0
-
-    def write(self, buf: bytes, t_us: int | None = None) -> None:
-        if t_us is None:
-            t_us = int(time.time() * 1e6)
-        self.f.write(_BE64(t_us) + buf)
-        self.records += 1
-        if self.records & 255 == 0:            # look at the clock every 256 records
-            now = time.monotonic()
-            if now - self.last_flush > 1.0:
-                self.f.flush()
-                self.last_flush = now
-
-    def close(self) -> None:
-        if not self.f.closed:
-            self.f.flush()
-            self.f.close()
 
 
 class _Out:
@@ -59,26 +30,28 @@ class _Out:
         link = self.link
         link.port.write(buf)
         link.tx_msgs += 1
-        if link.tlog is not None:
-            link.tlog.write(bytes(buf))
+        if link.tap is not None:
+            link.tap.frame(bytes(buf))
 
 
 class Link:
     """Messages over a port. `poll()` returns every message now waiting (never blocks)."""
 
-    def __init__(self, port: Port, system_id: int = 1, component_id: int = 1,
-                 tlog: TlogWriter | None = None, signing_key: bytes | None = None):
+    def __init__(self, port: Port, system_id: int = 1, component_id: int = 1, *,
+                 signing_key: bytes | None = None, signing_unix_s: float | None = None):
         self.port = port
-        self.tlog = tlog
+        self.tap = None               # .frame(bytes) for every frame in either direction (tlog)
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
         self.rx_msgs = self.tx_msgs = self.bad_frames = self.bad_signatures = 0
         if signing_key is not None:
+            if signing_unix_s is None:
+                raise ValueError("signing needs the wall-clock time (signing_unix_s) for its timestamps")
             # MAVLink 2 signing: outgoing frames signed, incoming unsigned or wrongly signed
             # frames rejected (counted in bad_signatures).
             self.mav.signing.secret_key = signing_key
             self.mav.signing.link_id = 0
-            self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+            self.mav.signing.timestamp = int((signing_unix_s - 1420070400) * 1e5)
             self.mav.signing.sign_outgoing = True
             self.mav.signing.allow_unsigned_callback = None
 
@@ -110,8 +83,8 @@ class Link:
 
     def _good(self, m, out: list) -> None:
         self.rx_msgs += 1
-        if self.tlog is not None:
-            self.tlog.write(bytes(m.get_msgbuf()))
+        if self.tap is not None:
+            self.tap.frame(bytes(m.get_msgbuf()))
         out.append(m)
 
     def _bad(self, m) -> None:
@@ -147,8 +120,8 @@ class Link:
         """An already framed message (forwarded traffic keeps its own ids and signature)."""
         self.port.write(buf)
         self.tx_msgs += 1
-        if self.tlog is not None:
-            self.tlog.write(buf)
+        if self.tap is not None:
+            self.tap.frame(buf)
 
     def stats(self) -> dict:
         p = self.port
@@ -156,12 +129,13 @@ class Link:
                 "bad_signatures": self.bad_signatures,
                 "rx_bytes": p.rx_bytes, "tx_bytes": p.tx_bytes, "tx_dropped": p.tx_dropped}
 
+    @property
+    def pending(self) -> bool:
+        """Bytes already waiting in process (an in-memory port) that `wait` cannot see."""
+        return getattr(self.port, "pending", False)
+
     def close(self) -> None:
-        try:
-            self.port.close()
-        finally:
-            if self.tlog is not None:
-                self.tlog.close()
+        self.port.close()
 
 
 def load_signing_key(path: Path) -> bytes:

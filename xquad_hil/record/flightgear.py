@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import socket
-import time
 
 from pymavlink.fgFDM import fgFDM
 
@@ -29,32 +28,34 @@ class FlightGearOut:
         self.fdm = fgFDM()
         self.sent = 0
 
-    def step(self, node) -> None:
-        sim = node.sim
-        if sim.t + 1e-9 < self.next_t:
+    def step(self, sample) -> None:
+        """Send the pose of a step's truth when due (rate_hz of simulated time)."""
+        truth = sample.truth
+        if truth.t_s + 1e-9 < self.next_t:
             return
         self.next_t += self.period_s
-        x = sim.x
-        lat, lon, alt = sim.geo.ned_to_geodetic(x[0], x[1], x[2])
-        roll, pitch, yaw = euler_from_quat(x[6:10])
+        roll, pitch, yaw = euler_from_quat(truth.q_ned_frd)
+        vn, ve, vd = truth.vel_ned_m_s
+        p, q, r = truth.omega_frd_rad_s
         f = self.fdm
-        f.set("latitude", math.radians(lat))
-        f.set("longitude", math.radians(lon))
-        f.set("altitude", alt, units="meters")
-        f.set("agl", -x[2], units="meters")
+        f.set("latitude", math.radians(truth.lat_deg))
+        f.set("longitude", math.radians(truth.lon_deg))
+        f.set("altitude", truth.alt_m, units="meters")
+        f.set("agl", -truth.pos_ned_m[2], units="meters")
         f.set("phi", roll)
         f.set("theta", pitch)
         f.set("psi", yaw)
-        f.set("phidot", x[10])
-        f.set("thetadot", x[11])
-        f.set("psidot", x[12])
-        f.set("v_north", x[3], units="mps")
-        f.set("v_east", x[4], units="mps")
-        f.set("v_down", x[5], units="mps")
-        f.set("num_engines", len(sim.w))
-        for k, w in enumerate(sim.w[:4]):
-            f.set("rpm", w * 60 / (2 * math.pi), idx=k)
-        f.set("cur_time", int(time.time()))
+        f.set("phidot", p)
+        f.set("thetadot", q)
+        f.set("psidot", r)
+        f.set("v_north", vn, units="mps")
+        f.set("v_east", ve, units="mps")
+        f.set("v_down", vd, units="mps")
+        w = truth.rotor_speed_rad_s
+        f.set("num_engines", len(w))
+        for k, wk in enumerate(w[:4]):
+            f.set("rpm", wk * 60 / (2 * math.pi), idx=k)
+        f.set("cur_time", int(sample.wall_unix_s))
         try:
             self.sock.sendto(f.pack(), self.addr)
             self.sent += 1

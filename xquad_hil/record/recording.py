@@ -9,14 +9,15 @@ World: NED (view coordinates RIGHT_HAND_Z_DOWN, x north, y east, z down).
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
 from .. import __version__
+from ..sim.environment import G0_M_S2
 
 # Plot resolution (binary fractions, so the stored doubles compress): finer than
 # any sensor's noise or PX4's own quantisation (accel g/2048, gyro 2000 deg/s/32768).
@@ -31,7 +32,7 @@ NAMES = {"plots/pos_ned_m": ["north", "east", "down"], "plots/vel_ned_m_s": ["no
          "plots/controller/rate_sp_dps": ["roll", "pitch", "yaw"],
          "plots/controller/p_term": ["roll", "pitch", "yaw"], "plots/controller/i_term": ["roll", "pitch", "yaw"],
          "plots/controller/angle_est_deg": ["roll", "pitch"],
-         "plots/link": ["exchanges", "bad or foreign messages", "actuator messages"],
+         "plots/link_rates": ["sensor msgs/s", "actuator msgs/s", "drops/s"],
          "plots/timing": ["period error (us)", "overruns"]}
 
 
@@ -84,19 +85,61 @@ def _spawn_viewer(rec) -> bool:
         return False
 
 
+class Column(NamedTuple):
+    name: str
+    width: int          # -1: one per rotor
+    unit: str
+
+
+# One recorder row per step, in this order (offsets are derived from it, never written by hand).
+SCHEMA = (
+    Column("t_s", 1, "s"), Column("wall_unix_s", 1, "s"),
+    Column("pos_ned_m", 3, "m"), Column("vel_ned_m_s", 3, "m/s"), Column("q_ned_frd", 4, "1"),
+    Column("omega_frd_rad_s", 3, "rad/s"), Column("rotor_speed_rad_s", -1, "rad/s"),
+    Column("rotor_cmd_rad_s", -1, "rad/s"), Column("sticks", 4, "1"),
+    Column("accel_frd_m_s2", 3, "m/s^2"), Column("gyro_frd_rad_s", 3, "rad/s"),
+    Column("mag_frd_ga", 3, "G"), Column("baro_alt_m", 1, "m"),
+    Column("sensor_msgs", 1, "count"), Column("actuator_msgs", 1, "count"), Column("dropped_msgs", 1, "count"),
+    Column("period_err_us", 1, "us"), Column("overruns", 1, "count"),
+    Column("rate_sp_dps", 3, "deg/s"), Column("p_term", 3, "span"), Column("i_term", 3, "span"),
+    Column("angle_est_deg", 2, "deg"),
+)
+
+
+def schema_slices(n_rotors: int) -> dict[str, slice]:
+    """Column name -> slice of a row."""
+    out, k = {}, 0
+    for c in SCHEMA:
+        w = n_rotors if c.width < 0 else c.width
+        out[c.name] = slice(k, k + w)
+        k += w
+    return out
+
+
+def schema_row(s, nan_sticks, nan_dbg) -> tuple:
+    """One step as a flat tuple, in SCHEMA order."""
+    tr, imu, c, st, d = s.truth, s.imu, s.counters, s.sticks, s.controller_debug
+    return (tr.t_s, s.wall_unix_s, *tr.pos_ned_m, *tr.vel_ned_m_s, *tr.q_ned_frd, *tr.omega_frd_rad_s,
+            *tr.rotor_speed_rad_s, *s.rotor_cmd_rad_s,
+            *((st.roll, st.pitch, st.throttle, st.yaw) if st is not None else nan_sticks),
+            *imu.accel_frd_m_s2, *imu.gyro_frd_rad_s, *imu.mag_frd_ga, imu.pressure_alt_m,
+            c.sensor_msgs, c.actuator_msgs,
+            c.nonfinite_controls + c.foreign_msgs + c.surplus_actuators + c.time_backwards,
+            s.period_err_s * 1e6, s.overruns, *(d[0:11] if d is not None else nan_dbg))
+
+
 class Recorder:
     """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn).
 
-    Each step appends one flat tuple of floats; a block is sent when it holds
-    `max_block` steps or is `max_wall_s` old (so a killed process loses at most
-    that much), one `send_columns` call per entity.
+    Each step appends one flat tuple (SCHEMA); a block is sent when it holds
+    `max_block` steps or `max_wall_s` of wall time passed (so a killed process loses at
+    most that much), one `send_columns` call per entity.
     """
 
     def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False,
                  max_block: int = 2000, max_wall_s: float = 0.5, decimate: int = 8,
                  quantize: bool = True, medium: int = 4):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream("xquad-hil", recording_id=self.path.stem)
         self.live = self.spawned = spawn and _spawn_viewer(self.rec)
         if self.live:                                # live viewer and the file at once
@@ -105,37 +148,30 @@ class Recorder:
             self.rec.save(self.path)
         self.af = airframe
         self.n = len(airframe.rotors)
+        self.cols = schema_slices(self.n)
         self.rows: list[tuple] = []
         self.max_block, self.max_wall_s, self.decimate = max_block, max_wall_s, decimate
         self.quantize, self.medium = quantize, medium
-        self.last_flush = time.monotonic()
+        self.last_flush_wall = None
         self.closed = False
         self.events_sent = 0
         self.steps_sent = 0
+        self.prev_counts = None                   # (t, sensor, actuator, dropped) before this block
         self.nan_sticks = (math.nan,) * 4
         self.nan_dbg = (math.nan,) * 11
         static_scene(self.rec, airframe, meta)
         self.rec.send_blueprint(blueprint(self.n))
 
-    def step(self, node) -> None:
-        """Append one step of the HIL node: one tuple of plain floats."""
-        sim = node.sim
-        imu = sim.imu
-        c = node.c
-        s = node.sticks
-        d = node.controller_debug
-        pe = c.period_err_s
-        self.rows.append((sim.t, time.time(), *sim.x, *sim.w, *node.cmd,
-                          *((s.roll, s.pitch, s.throttle, s.yaw) if s is not None else self.nan_sticks),
-                          *imu.accel_frd_m_s2, *imu.gyro_frd_rad_s, *imu.mag_frd_ga, imu.pressure_alt_m,
-                          c.exchanges, c.nonfinite_controls + c.foreign_msgs, c.actuator_msgs,
-                          pe[-1] * 1e6 if pe else 0.0, c.overruns,
-                          *(d[0:11] if d is not None else self.nan_dbg)))
-        ev = node.events
+    def step(self, sample) -> None:
+        """Append one step (a StepSample): one tuple of plain floats."""
+        self.rows.append(schema_row(sample, self.nan_sticks, self.nan_dbg))
+        ev = sample.events
         if len(ev) > self.events_sent:
             self._events(ev)
+        if self.last_flush_wall is None:
+            self.last_flush_wall = sample.wall_unix_s
         if len(self.rows) >= self.max_block or (
-                len(self.rows) % 50 == 0 and time.monotonic() - self.last_flush > self.max_wall_s):
+                len(self.rows) % 50 == 0 and sample.wall_unix_s - self.last_flush_wall > self.max_wall_s):
             self.flush()
 
     def _events(self, ev) -> None:
@@ -146,48 +182,49 @@ class Recorder:
         self.events_sent = len(ev)
 
     def flush(self) -> None:
-        self.last_flush = time.monotonic()
         if not self.rows:
             return
         a = np.array(self.rows, dtype=float)
+        self.last_flush_wall = a[-1, self.cols["wall_unix_s"]][0]
         first = self.steps_sent                # decimate on the global step index, not per block
         self.steps_sent += len(self.rows)
         self.rows = []
+        col = {name: a[:, sl] for name, sl in self.cols.items()}
         r, n = self.rec, self.n
-        idx = [rr.TimeColumn("sim_time", duration=a[:, 0])]
+        t = col["t_s"][:, 0]
+        idx = [rr.TimeColumn("sim_time", duration=t)]
         dec = self.decimate                    # slow channels: every 8th step (50 Hz at 400 Hz)
         sl = slice((-first) % dec, None, dec)
-        idx_slow = [rr.TimeColumn("sim_time", duration=a[sl, 0]), rr.TimeColumn("wall_time", timestamp=a[sl, 1])]
-        x = a[:, 2:15]
-        pos, q = x[:, 0:3], x[:, 6:10]
+        idx_slow = [rr.TimeColumn("sim_time", duration=t[sl]),
+                    rr.TimeColumn("wall_time", timestamp=col["wall_unix_s"][sl, 0])]
+        pos, q = col["pos_ned_m"], col["q_ned_frd"]
         qw, qx, qy, qz = q.T
         att = np.degrees(np.column_stack([
             np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)),
             np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1, 1)),
             np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))]))
-        k = 15
-        w, cmd = a[:, k:k + n], a[:, k + n:k + 2 * n]
-        k += 2 * n
+        w = col["rotor_speed_rad_s"]
         # every step: position, attitude and the IMU (accel, gyro); every 4th (100 Hz at 400 Hz):
         # smooth true states (velocity, body rates), channels whose real sources are that slow
         # (mag, baro, receiver), motors and the 3D pose; every 8th: altitude, path, link, controller
-        cols = {"plots/pos_ned_m": pos, "plots/attitude_deg": att, "plots/accel_frd_m_s2": a[:, k + 4:k + 7],
-                "plots/gyro_frd_rad_s": a[:, k + 7:k + 10]}
+        cols = {"plots/pos_ned_m": pos, "plots/attitude_deg": att, "plots/accel_frd_m_s2": col["accel_frd_m_s2"],
+                "plots/gyro_frd_rad_s": col["gyro_frd_rad_s"]}
         ml = slice((-first) % self.medium, None, self.medium)
-        idx_med = [rr.TimeColumn("sim_time", duration=a[ml, 0])]
-        medium = {"plots/vel_ned_m_s": x[ml, 3:6], "plots/rates_frd_rad_s": x[ml, 10:13], "plots/rotor_speed_rad_s": w[ml], "plots/rotor_cmd_rad_s": cmd[ml],
-                  "plots/sticks": a[ml, k:k + 4], "plots/mag_frd_ga": a[ml, k + 10:k + 13],
-                  "plots/baro_alt_m": a[ml, k + 13]}
-        slow = {"plots/altitude_m": -x[sl, 2], "plots/link": a[sl, k + 14:k + 17],
-                "plots/timing": a[sl, k + 17:k + 19], "plots/controller/rate_sp_dps": a[sl, k + 19:k + 22],
-                "plots/controller/p_term": a[sl, k + 22:k + 25], "plots/controller/i_term": a[sl, k + 25:k + 28],
-                "plots/controller/angle_est_deg": a[sl, k + 28:k + 30]}
+        idx_med = [rr.TimeColumn("sim_time", duration=t[ml])]
+        medium = {"plots/vel_ned_m_s": col["vel_ned_m_s"][ml], "plots/rates_frd_rad_s": col["omega_frd_rad_s"][ml],
+                  "plots/rotor_speed_rad_s": w[ml], "plots/rotor_cmd_rad_s": col["rotor_cmd_rad_s"][ml],
+                  "plots/sticks": col["sticks"][ml], "plots/mag_frd_ga": col["mag_frd_ga"][ml],
+                  "plots/baro_alt_m": col["baro_alt_m"][ml, 0]}
+        slow = {"plots/altitude_m": -pos[sl, 2], "plots/link_rates": self._rates(col, sl),
+                "plots/timing": np.column_stack([col["period_err_us"][sl, 0], col["overruns"][sl, 0]]),
+                "plots/controller/rate_sp_dps": col["rate_sp_dps"][sl], "plots/controller/p_term": col["p_term"][sl],
+                "plots/controller/i_term": col["i_term"][sl], "plots/controller/angle_est_deg": col["angle_est_deg"][sl]}
         r.send_columns("world/vehicle", indexes=idx_med, columns=rr.Transform3D.columns(
             translation=pos[ml], quaternion=q[ml][:, [1, 2, 3, 0]]))   # rerun wants x, y, z, w
         r.send_columns("world/path", indexes=idx_slow, columns=rr.Points3D.columns(positions=pos[sl]))
         # thrust arrows per rotor: length K_T w^2 / (m g) m (1 m = the weight), along -z body
         kt = np.array([ro.k_thrust for ro in self.af.rotors])
-        th = w[sl] ** 2 * kt / (self.af.mass_kg * 9.80665)
+        th = w[sl] ** 2 * kt / (self.af.mass_kg * G0_M_S2)
         origins = np.tile(np.array([ro.position_frd_m for ro in self.af.rotors]), (len(th), 1))
         vecs = np.zeros((len(th) * n, 3))
         vecs[:, 2] = -th.reshape(-1)
@@ -195,13 +232,24 @@ class Recorder:
                        columns=rr.Arrows3D.columns(origins=origins, vectors=vecs).partition([n] * len(th)))
         for group, ix in ((cols, idx), (medium, idx_med)):
             for ent, v in group.items():
-                q = QUANTUM.get(ent)
-                if q is not None and self.quantize:
-                    v = np.round(v / q) * q
+                qn = QUANTUM.get(ent)
+                if qn is not None and self.quantize:
+                    v = np.round(v / qn) * qn
                 r.send_columns(ent, indexes=ix, columns=rr.Scalars.columns(scalars=v))
         for ent, v in slow.items():
             r.send_columns(ent, indexes=idx_slow, columns=rr.Scalars.columns(scalars=v))
         self._flush()
+
+    def _rates(self, col, sl) -> np.ndarray:
+        """Sensor, actuator and dropped messages per simulated second, at the slow rows."""
+        t = col["t_s"][:, 0]
+        counts = np.column_stack([t, col["sensor_msgs"][:, 0], col["actuator_msgs"][:, 0],
+                                  col["dropped_msgs"][:, 0]])[sl]
+        prev = self.prev_counts if self.prev_counts is not None else counts[:1]
+        self.prev_counts = counts[-1:]
+        d = np.diff(np.vstack([prev, counts]), axis=0)
+        dt = np.where(d[:, :1] > 0, d[:, :1], np.inf)
+        return d[:, 1:] / dt
 
     def _flush(self) -> None:
         """Flush to disk; a live viewer that went away must not stop (or stall) the recording."""
@@ -259,7 +307,7 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
                          ts(origin="/plots/rates_frd_rad_s", name="Body rates"),
                          ts(origin="/plots/controller", name="Controller"),
                          name="Motors"),
-                rrb.Tabs(ts(origin="/plots/link", name="Link"), ts(origin="/plots/timing", name="Timing"),
+                rrb.Tabs(ts(origin="/plots/link_rates", name="Link (msgs/s)"), ts(origin="/plots/timing", name="Timing"),
                          rrb.TextLogView(origin="/events", name="Events"),
                          rrb.TextDocumentView(origin="/meta", name="Run"),
                          name="Link health"),
@@ -271,7 +319,7 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
 
 def recorder_factory(scenario: str = "", spawn: bool = False, extra: dict | None = None):
     def make(path: Path, sess) -> Recorder:
-        meta = {"airframe": sess.sim.airframe.name, "profile": sess.node.profile.name,
+        meta = {"airframe": sess.sim.airframe.name, "profile": sess.node.profile.name, "run": sess.run,
                 "scenario": scenario, "seed": sess.seed, "rerun": rr.__version__,
                 **(extra or {})}
         return Recorder(path, sess.sim.airframe, meta=meta, spawn=spawn)

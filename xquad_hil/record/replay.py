@@ -12,6 +12,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from ..hil import codec
 from ..sim.environment import GeoFrame, Home
 from ..sim.frames import euler_from_quat
 
@@ -50,12 +51,13 @@ def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
             q = m.attitude_quaternion
             add("plots/attitude_deg", t, [math.degrees(a) for a in euler_from_quat(q)])
             add("plots/rates_frd_rad_s", t, [m.rollspeed, m.pitchspeed, m.yawspeed])
+            lla = codec.geodetic(m)
             if geo is None:
-                geo = GeoFrame(Home(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3))
-            n, e, d = geo.geodetic_to_ned(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
+                geo = GeoFrame(Home(*lla))
+            n, e, d = geo.geodetic_to_ned(*lla)
             add("plots/pos_ned_m", t, [n, e, d])
             add("plots/altitude_m", t, [-d])
-            add("plots/vel_ned_m_s", t, [m.vx * 0.01, m.vy * 0.01, m.vz * 0.01])
+            add("plots/vel_ned_m_s", t, list(codec.velocity_ned_m_s(m)))
             add("world/vehicle", t, [n, e, d, q[1], q[2], q[3], q[0]])
         elif typ == "ATTITUDE":
             add("plots/attitude_deg", t, [math.degrees(m.roll), math.degrees(m.pitch), math.degrees(m.yaw)])
@@ -65,9 +67,10 @@ def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
             add("plots/altitude_m", t, [-m.z])
             add("plots/vel_ned_m_s", t, [m.vx, m.vy, m.vz])
         elif typ == "GLOBAL_POSITION_INT" and "plots/pos_ned_m" not in out:
+            lla = codec.geodetic(m)
             if geo is None:
-                geo = GeoFrame(Home(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3))
-            n, e, d = geo.geodetic_to_ned(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
+                geo = GeoFrame(Home(*lla))
+            n, e, d = geo.geodetic_to_ned(*lla)
             add("plots/gps_pos_ned_m", t, [n, e, d])
         elif typ == "HIL_SENSOR":
             add("plots/accel_frd_m_s2", t, [m.xacc, m.yacc, m.zacc])
@@ -77,8 +80,7 @@ def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
         elif typ == "HIL_ACTUATOR_CONTROLS":
             add("plots/controls", t, list(m.controls[:4]))
         elif typ == "HIL_RC_INPUTS_RAW":
-            add("plots/sticks", t, [(m.chan1_raw - 1500) / 500, (m.chan2_raw - 1500) / 500,
-                                    (m.chan3_raw - 1000) / 1000, (m.chan4_raw - 1500) / 500])
+            add("plots/sticks", t, list(codec.sticks_from_rc(m)))
         elif typ == "STATUSTEXT":
             events.append((t, m.text))
     out["_events"] = ([t for t, _ in events], [[s] for _, s in events])

@@ -29,6 +29,12 @@ OMEGA_FRD_RAD_S = slice(10, 13)
 N_STATE = 13
 
 
+def state_vector(pos_ned_m, vel_ned_m_s, q_ned_frd, omega_frd_rad_s) -> list[float]:
+    """The integrator's flat state from named parts (the only place that knows the order)."""
+    return [*map(float, pos_ned_m), *map(float, vel_ned_m_s), *map(float, q_ned_frd),
+            *map(float, omega_frd_rad_s)]
+
+
 class RigidBodyModel:
     """Precomputed airframe constants and the derivative / RK4 step (plain floats)."""
 
@@ -96,6 +102,23 @@ class RigidBodyModel:
         d = self._d(x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], wr,
                     wind_n, wind_e, wind_d)
         return [x[3], x[4], x[5], *d]
+
+    def specific_force_frd(self, x: list[float], wr, wind, at_rest: bool) -> tuple[float, float, float]:
+        """Non-gravitational force per unit mass in FRD (m/s^2): R^T (dv/dt - g_ned).
+
+        The one formula for what an accelerometer reads, from the same derivative the
+        integrator uses; at rest on the ground dv/dt = 0 (the ground carries the weight).
+        """
+        if at_rest:
+            an = ae = ad = 0.0
+        else:
+            an, ae, ad = self._d(x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], wr,
+                                 wind[0], wind[1], wind[2])[0:3]
+        ad -= self.g
+        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+        return (an * (1 - 2 * (qy * qy + qz * qz)) + ae * 2 * (qx * qy + qw * qz) + ad * 2 * (qx * qz - qw * qy),
+                an * 2 * (qx * qy - qw * qz) + ae * (1 - 2 * (qx * qx + qz * qz)) + ad * 2 * (qy * qz + qw * qx),
+                an * 2 * (qx * qz + qw * qy) + ae * 2 * (qy * qz - qw * qx) + ad * (1 - 2 * (qx * qx + qy * qy)))
 
     def _make_deriv(self):
         """Build the derivative of (vel, q, omega) as a closure over the constants."""

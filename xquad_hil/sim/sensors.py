@@ -99,15 +99,16 @@ class Sensors:
         self.next_gps_t = cfg.gps_start_s
         self._dt = None
 
-    def imu(self, t: float, dt: float, x: list[float], f_frd: tuple[float, float, float]) -> ImuSample:
-        """IMU + mag + baro at time t from state x and true specific force f_frd (m/s^2)."""
-        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    def imu(self, truth, dt: float) -> ImuSample:
+        """IMU + mag + baro from a Truth sample, dt (s) after the previous one."""
+        qw, qx, qy, qz = truth.q_ned_frd
+        f_frd, w_frd = truth.specific_force_frd_m_s2, truth.omega_frd_rad_s
         bn, be, bd = self.geo.home.mag_ned_ga
         # R^T b: the NED field in FRD body axes.
         mx = (1 - 2 * (qy * qy + qz * qz)) * bn + 2 * (qx * qy + qw * qz) * be + 2 * (qx * qz - qw * qy) * bd
         my = 2 * (qx * qy - qw * qz) * bn + (1 - 2 * (qx * qx + qz * qz)) * be + 2 * (qy * qz + qw * qx) * bd
         mz = 2 * (qx * qz + qw * qy) * bn + 2 * (qy * qz - qw * qx) * be + (1 - 2 * (qx * qx + qy * qy)) * bd
-        alt = self.geo.altitude_m(x[0], x[1], x[2])
+        alt = truth.alt_m
         if self.on:
             if dt != self._dt:
                 r = math.sqrt(dt)
@@ -120,22 +121,23 @@ class Sensors:
             bg[0] += wg * n3; bg[1] += wg * n4; bg[2] += wg * n5
             sa, sg, sm = c.accel_noise_m_s2, c.gyro_noise_rad_s, c.mag_noise_ga
             accel = (f_frd[0] + ba[0] + sa * n6, f_frd[1] + ba[1] + sa * n7, f_frd[2] + ba[2] + sa * n8)
-            gyro = (x[10] + bg[0] + sg * n9, x[11] + bg[1] + sg * n10, x[12] + bg[2] + sg * n11)
+            gyro = (w_frd[0] + bg[0] + sg * n9, w_frd[1] + bg[1] + sg * n10, w_frd[2] + bg[2] + sg * n11)
             mag = (mx + sm * n12, my + sm * n13, mz + sm * n14)
             alt_meas = alt + c.baro_noise_m * n15
         else:
-            accel, gyro, mag, alt_meas = tuple(f_frd), (x[10], x[11], x[12]), (mx, my, mz), alt
-        return ImuSample(t, accel, gyro, mag, isa_pressure_pa(alt_meas) * 0.01,
+            accel, gyro, mag, alt_meas = f_frd, w_frd, (mx, my, mz), alt
+        return ImuSample(truth.t_s, accel, gyro, mag, isa_pressure_pa(alt_meas) * 0.01,
                          isa_temperature_c(alt), alt_meas)
 
-    def gps(self, t: float, x: list[float]) -> GpsSample | None:
+    def gps(self, truth) -> GpsSample | None:
         """Take a GPS measurement when due; return the newest one whose delay has passed."""
-        c = self.cfg
+        c, t = self.cfg, truth.t_s
         if t + 1e-9 >= self.next_gps_t:
             period = 1.0 / c.gps_rate_hz
             self.next_gps_t += period * max(1, math.floor((t - self.next_gps_t) / period) + 1)
             e = self.gps_err
-            vn, ve, vd = x[3], x[4], x[5]
+            vn, ve, vd = truth.vel_ned_m_s
+            pn, pe, pd = truth.pos_ned_m
             if self.on:
                 a = math.exp(-period / c.gps_pos_tau_s)
                 b = math.sqrt(1 - a * a)
@@ -145,7 +147,7 @@ class Sensors:
                 e[2] = a * e[2] + b * c.gps_pos_sigma_v_m * n()
                 s = c.gps_vel_noise_m_s
                 vn, ve, vd = vn + s * n(), ve + s * n(), vd + s * n()
-            lat, lon, alt = self.geo.ned_to_geodetic(x[0] + e[0], x[1] + e[1], x[2] + e[2])
+            lat, lon, alt = self.geo.ned_to_geodetic(pn + e[0], pe + e[1], pd + e[2])
             self.queue.append((t + c.gps_delay_s, GpsSample(
                 t, lat, lon, alt, (vn, ve, vd), c.gps_eph_m, c.gps_epv_m, 3, c.gps_satellites)))
         out = None

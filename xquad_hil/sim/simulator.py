@@ -4,7 +4,7 @@ Public API (fixed names, see README):
     sim = Simulator(load_airframe("paper-x"), seed=0, drag=True, ground=True, noise=True)
     sim.reset(pos_ned_m=(0, 0, -10))
     sim.step(0.004, [w1, w2, w3, w4])     # rotor speed commands, rad/s, airframe order
-    sim.state.pos_ned_m, sim.imu, sim.gps
+    sim.state.pos_ned_m, sim.imu, sim.gps    # frozen samples: Truth, ImuSample, GpsSample
 Ground: NED down = 0 at home. Resting on it the vehicle is held exactly (no
 sinking, drift or jitter) until the rotors' thrust exceeds its weight; a
 touch-down comes to rest level, keeping its heading; one faster than the
@@ -14,23 +14,32 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from .airframe import Airframe
-from .dynamics import N_STATE, RigidBodyModel
+from .dynamics import RigidBodyModel, state_vector
 from .environment import G0_M_S2, GeoFrame, Home, Wind, WindConfig
 from .sensors import GpsSample, ImuSample, Noise, SensorConfig, Sensors
 
 
-@dataclass(frozen=True)
-class State:
+class Truth(NamedTuple):
+    """Ground truth after a step: NED Earth frame, FRD body frame, SI units."""
     t_s: float
     pos_ned_m: tuple[float, float, float]
     vel_ned_m_s: tuple[float, float, float]
     q_ned_frd: tuple[float, float, float, float]     # [w, x, y, z], body-to-NED
     omega_frd_rad_s: tuple[float, float, float]
+    specific_force_frd_m_s2: tuple[float, float, float]   # what a perfect accelerometer reads
+    lat_deg: float
+    lon_deg: float
+    alt_m: float                                      # above the WGS-84 ellipsoid (~MSL here)
     rotor_speed_rad_s: tuple[float, ...]              # airframe order
+    wind_ned_m_s: tuple[float, float, float]
     landed: bool
     crashed: bool
+
+
+State = Truth       # the public name of the README's `sim.state`
 
 
 @dataclass(frozen=True)
@@ -41,6 +50,8 @@ class Event:
 
 
 class Simulator:
+    """After each `step`: `truth` (Truth), `imu` (ImuSample), `gps` (GpsSample or None)."""
+
     def __init__(self, airframe: Airframe, seed: int = 0, drag: bool = True, ground: bool = True,
                  noise: bool = True, *, home: Home = Home(), wind: WindConfig = WindConfig(),
                  sensors: SensorConfig = SensorConfig(), g_m_s2: float = G0_M_S2):
@@ -64,30 +75,38 @@ class Simulator:
         nq = math.sqrt(sum(v * v for v in q))
         if not nq > 0:
             raise ValueError("q_ned_frd must be a non-zero quaternion")
-        self.x = ([float(v) for v in pos_ned_m] + [float(v) for v in vel_ned_m_s]
-                  + [v / nq for v in q] + [float(v) for v in omega_frd_rad_s])
+        if len(pos_ned_m) != 3 or len(vel_ned_m_s) != 3 or len(q) != 4 or len(omega_frd_rad_s) != 3:
+            raise ValueError("expected 3/3/4/3 state components")
+        self._x = state_vector(pos_ned_m, vel_ned_m_s, [v / nq for v in q], omega_frd_rad_s)
         n = self.model.n
-        self.w = [0.0] * n if rotor_speed_rad_s is None else [float(v) for v in rotor_speed_rad_s]
-        if len(self.w) != n or len(self.x) != N_STATE:
-            raise ValueError(f"expected {n} rotor speeds and 3/3/4/3 state components")
+        self._w = [0.0] * n if rotor_speed_rad_s is None else [float(v) for v in rotor_speed_rad_s]
+        if len(self._w) != n:
+            raise ValueError(f"expected {n} rotor speeds")
         self.t = 0.0
-        self.wind_ned_m_s = (0.0, 0.0, 0.0)
+        self._wind = (0.0, 0.0, 0.0)
         self.landed = False
         self.crashed = False
-        if self.ground and self.x[2] >= 0.0:
+        if self.ground and self._x[2] >= 0.0:
             self._settle()
-        self.wrench = self.model.wrench(self.w, [0.0] * n)
-        self.imu: ImuSample = self.sensors.imu(0.0, 0.0, self.x, self.specific_force_frd_m_s2())
+        self._wrench = self.model.wrench(self._w, [0.0] * n)
+        self.truth = self._truth()
+        self.imu: ImuSample = self.sensors.imu(self.truth, 0.0)
         self.gps: GpsSample | None = None
 
     @property
-    def state(self) -> State:
-        x = self.x
-        return State(self.t, tuple(x[0:3]), tuple(x[3:6]), tuple(x[6:10]), tuple(x[10:13]),
-                     tuple(self.w), self.landed, self.crashed)
+    def state(self) -> Truth:
+        return self.truth
+
+    def _truth(self) -> Truth:
+        x = self._x
+        f = self.model.specific_force_frd(x, self._wrench, self._wind, self.landed)
+        lat, lon, alt = self.geo.ned_to_geodetic(x[0], x[1], x[2])
+        return Truth(self.t, (x[0], x[1], x[2]), (x[3], x[4], x[5]), (x[6], x[7], x[8], x[9]),
+                     (x[10], x[11], x[12]), f, lat, lon, alt, tuple(self._w), self._wind,
+                     self.landed, self.crashed)
 
     # -- stepping ------------------------------------------------------------
-    def step(self, dt_s: float, rotor_speed_cmd_rad_s) -> None:
+    def step(self, dt_s: float, rotor_speed_cmd_rad_s) -> Truth:
         """Advance dt_s with rotor speed commands (rad/s, airframe order), then sample sensors.
 
         Commands are limited to each rotor's [min, max] speed; 0, negative or NaN stops it.
@@ -96,53 +115,29 @@ class Simulator:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
         m = self.model
         u = m.clamp_command(rotor_speed_cmd_rad_s)
-        wind = self.wind.step(dt_s) if self.wind.cfg.enabled else (0.0, 0.0, 0.0)
-        self.wind_ned_m_s = wind
+        self._wind = self.wind.step(dt_s) if self.wind.cfg.enabled else (0.0, 0.0, 0.0)
         if self.landed:
-            (_, _), (_, _), (w_end, a_end) = m.rotor_profile(self.w, u, dt_s)
+            (_, _), (_, _), (w_end, a_end) = m.rotor_profile(self._w, u, dt_s)
             wr = m.wrench(w_end, a_end)
             if wr[0] > m.m * self.g:
                 self.landed = False
                 self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
             else:
-                self.w, self.wrench = w_end, wr
+                self._w, self._wrench = w_end, wr
         if not self.landed:
-            self.x, self.w, self.wrench = m.rk4(self.x, self.w, u, dt_s, wind)
-            if self.ground and self.x[2] > 0.0:
+            self._x, self._w, self._wrench = m.rk4(self._x, self._w, u, dt_s, self._wind)
+            if self.ground and self._x[2] > 0.0:
                 self._touchdown()
         self.t += dt_s
-        self.imu = self.sensors.imu(self.t, dt_s, self.x, self.specific_force_frd_m_s2())
-        self.gps = self.sensors.gps(self.t, self.x)
+        self.truth = truth = self._truth()
+        self.imu = self.sensors.imu(truth, dt_s)
+        self.gps = self.sensors.gps(truth)
+        return truth
 
-    def step_throttle(self, dt_s: float, throttle) -> None:
-        """Step with normalised throttles 0..1 per rotor, through the airframe's curve."""
-        f = self.airframe.throttle_to_speed
-        self.step(dt_s, [f(u) if u > 0.0 else 0.0 for u in throttle])
-
-    # -- helpers ---------------------------------------------------------------
-    def specific_force_frd_m_s2(self) -> tuple[float, float, float]:
-        """Non-gravitational force per unit mass, FRD (m/s^2): what an accelerometer reads."""
-        x = self.x
-        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-        if self.landed:
-            g = -self.g        # ground reaction holds the weight: (R^T (0, 0, -g))
-            return (g * 2 * (qx * qz - qw * qy), g * 2 * (qy * qz + qw * qx),
-                    g * (1 - 2 * (qx * qx + qy * qy)))
-        fz = -self.wrench[0] / self.model.m
-        c = self.model.c_t
-        if not c:
-            return (0.0, 0.0, fz)
-        wn, we, wd = self.wind_ned_m_s
-        ux, uy, uz = x[3] - wn, x[4] - we, x[5] - wd
-        s = -c * math.sqrt(ux * ux + uy * uy + uz * uz) / self.model.m
-        dn, de, dd = s * ux, s * uy, s * uz
-        return (dn * (1 - 2 * (qy * qy + qz * qz)) + de * 2 * (qx * qy + qw * qz) + dd * 2 * (qx * qz - qw * qy),
-                dn * 2 * (qx * qy - qw * qz) + de * (1 - 2 * (qx * qx + qz * qz)) + dd * 2 * (qy * qz + qw * qx),
-                fz + dn * 2 * (qx * qz + qw * qy) + de * 2 * (qy * qz - qw * qx) + dd * (1 - 2 * (qx * qx + qy * qy)))
-
+    # -- ground ------------------------------------------------------------------
     def _settle(self) -> None:
         """Rest on the ground: down = 0, level with the same heading, no motion."""
-        x = self.x
+        x = self._x
         qw, qx, qy, qz = x[6], x[7], x[8], x[9]
         yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
         x[2] = 0.0
@@ -152,7 +147,7 @@ class Simulator:
         self.landed = True
 
     def _touchdown(self) -> None:
-        v = self.x[5]
+        v = self._x[5]
         self._settle()
         t = self.t
         if v > self.airframe.crash_speed_m_s:

@@ -1,0 +1,109 @@
+"""The router: links on one side, nodes on the other (jMAVSim's connection).
+
+A node is anything with `handle(msg, link) -> replies`, where each reply is a
+message sent back on `link`, or a `(link, message)` pair for another link; a
+`(link, bytes)` pair forwards an already framed message untouched (its own
+ids and signature). Nodes with `tick(now_s) -> replies` get a timer call from
+the scheduler. Nodes do no I/O and read no clock; the router moves messages,
+the scheduler decides when.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Protocol
+
+from .link import Link
+
+
+class Node(Protocol):
+    def handle(self, msg, link: Link) -> Iterable: ...
+
+
+class Router:
+    def __init__(self):
+        self.links: list[Link] = []
+        self.routes: dict[int, list] = {}       # id(link) -> nodes that read it
+        self.home: dict[int, Link] = {}         # id(node) -> the link its timer replies go to
+        self.tickers: list = []
+
+    def attach(self, link: Link, *nodes) -> None:
+        """Deliver every message arriving on `link` to each node, in this order."""
+        if link not in self.links:
+            self.links.append(link)
+        self.routes.setdefault(id(link), []).extend(nodes)
+        for n in nodes:
+            if id(n) not in self.home:
+                self.home[id(n)] = link
+                if hasattr(n, "tick"):
+                    self.tickers.append(n)
+
+    def add_link(self, link: Link) -> None:
+        """A link that nodes send to but that has no reader of its own."""
+        if link not in self.links:
+            self.links.append(link)
+            self.routes.setdefault(id(link), [])
+
+    def send(self, link: Link, replies) -> None:
+        for r in replies:
+            if type(r) is tuple:
+                dest, m = r
+                if type(m) is bytes:
+                    dest.send_raw(m)
+                else:
+                    dest.send(m)
+            else:
+                link.send(r)
+
+    def pump(self, link: Link) -> int:
+        """Read `link` once and hand each message to its nodes; returns messages read."""
+        msgs = link.poll()
+        if msgs:
+            nodes = self.routes[id(link)]
+            send = self.send
+            for m in msgs:
+                for n in nodes:
+                    r = n.handle(m, link)
+                    if r:
+                        send(link, r)
+        return len(msgs)
+
+    def pump_all(self) -> int:
+        n = 0
+        for link in self.links:
+            n += self.pump(link)
+        return n
+
+    def tick(self, now_s: float) -> None:
+        for n in self.tickers:
+            r = n.tick(now_s)
+            if r:
+                self.send(self.home[id(n)], r)
+
+    @property
+    def pending(self) -> bool:
+        """Bytes waiting on an in-memory link (so blocking in the OS would stall)."""
+        return any(link.pending for link in self.links)
+
+    def wait(self, timeout_s: float) -> None:
+        """Block until any link with a descriptor has bytes, or timeout_s passes."""
+        import select
+        import time
+        if self.pending:
+            return
+        fds = [f for f in (link.port.fileno() for link in self.links) if f >= 0]
+        if not fds:
+            time.sleep(max(0.0, min(timeout_s, 0.01)))
+            return
+        try:
+            select.select(fds, [], [], max(0.0, timeout_s))
+        except (OSError, ValueError):
+            time.sleep(max(0.0, min(timeout_s, 0.01)))
+
+    def close(self) -> None:
+        errors = []
+        for link in self.links:
+            try:
+                link.close()
+            except Exception as e:         # close every link even if one fails
+                errors.append(e)
+        if errors:
+            raise errors[0]

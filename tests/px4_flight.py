@@ -1,0 +1,439 @@
+"""Fly a real PX4 SITL with either simulator and measure what a PX4 user sees.
+
+Used by tests/test_px4.py and runnable by hand to compare xquad-hil with
+jMAVSim, PX4's own simulator, on the same PX4 build:
+
+    PX4_ROOT=/path/to/PX4-Autopilot python tests/px4_flight.py xquad jmavsim
+
+The script is the one of issue 16, from a ground station on udp 14550: wait
+until PX4 is ready, sit 10 s on the ground, arm, take off to PX4's default
+2.5 m, hover 10 s, land; then a waypoint mission ending in return to launch.
+It records PX4's own LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT and
+every STATUSTEXT. For xquad-hil the simulator's truth comes from its tlog
+(HIL_STATE_QUATERNION, stamped with wall time like our own records).
+
+Heights are PX4's estimate, up positive: height_m = -z of LOCAL_POSITION_NED.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+REPO = Path(__file__).resolve().parent.parent
+JMAVSIM_JAR = Path(os.environ.get("JMAVSIM_JAR", "/tmp/jmavsim/out/production/jmavsim_run.jar"))
+GCS_URL = "udpin:127.0.0.1:14550"
+PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+# PX4 custom modes (main mode << 16 | sub mode << 24)
+PX4_AUTO, PX4_AUTO_MISSION, PX4_AUTO_LOITER = 4, 4, 3
+MISSION_OFFSETS_NE_M = ((15.0, 0.0), (15.0, 15.0), (0.0, 15.0))
+MISSION_ALT_M = 5.0
+ACCEPT_RADIUS_M = 1.0      # NAV_ACC_RAD for the waypoints: the pass error is what it says
+
+
+def px4_root() -> Path | None:
+    r = os.environ.get("PX4_ROOT")
+    if r and (Path(r) / "build/px4_sitl_default/bin/px4").exists():
+        return Path(r)
+    return None
+
+
+@dataclass
+class Record:
+    """What the ground station saw, each row stamped with wall time (s)."""
+    lpos: list = field(default_factory=list)      # (t, x, y, z, vx, vy, vz) NED m, m/s
+    att: list = field(default_factory=list)       # (t, roll, pitch) rad
+    gpos: list = field(default_factory=list)      # (t, lat deg, lon deg, alt MSL m)
+    text: list = field(default_factory=list)      # (t, severity, text)
+    armed: bool = False
+    landed_state: int = 0
+    prearm_ok: bool = False
+    home: tuple | None = None                     # (lat, lon, alt, x, y, z)
+    reached: list = field(default_factory=list)   # (t, seq)
+    mission_requests: list = field(default_factory=list)
+    acks: list = field(default_factory=list)      # (command, result)
+    mission_ack: int | None = None
+    params: dict = field(default_factory=dict)
+
+
+class Gcs:
+    """A ground station on PX4's udp 14550 link: reads every message and dispatches it."""
+
+    def __init__(self, url: str = GCS_URL):
+        self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190)
+        self.r = Record()
+        self.target = (1, 1)
+
+    def pump(self, seconds: float, until=None) -> bool:
+        """Read for up to `seconds`; stop early (True) once until() holds."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if until is not None and until():
+                return True
+            msg = self.m.recv_msg()
+            if msg is None:
+                time.sleep(0.002)
+                continue
+            self._take(msg, time.time())
+        return until() if until is not None else True
+
+    def _take(self, msg, t: float) -> None:
+        r, k = self.r, msg.get_type()
+        if msg.get_srcSystem() != self.target[0]:
+            return
+        if k == "LOCAL_POSITION_NED":
+            r.lpos.append((t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
+        elif k == "ATTITUDE":
+            r.att.append((t, msg.roll, msg.pitch))
+        elif k == "GLOBAL_POSITION_INT":
+            r.gpos.append((t, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3))
+        elif k == "STATUSTEXT":
+            r.text.append((t, msg.severity, msg.text))
+        elif k == "HEARTBEAT" and msg.get_srcComponent() == 1:
+            r.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        elif k == "SYS_STATUS":
+            r.prearm_ok = bool(msg.onboard_control_sensors_health & PREARM_BIT)
+        elif k == "EXTENDED_SYS_STATE":
+            r.landed_state = msg.landed_state
+        elif k == "HOME_POSITION":
+            r.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3, msg.x, msg.y, msg.z)
+        elif k == "MISSION_ITEM_REACHED":
+            r.reached.append((t, msg.seq))
+        elif k in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            r.mission_requests.append(msg.seq)
+        elif k == "MISSION_ACK":
+            r.mission_ack = msg.type
+        elif k == "COMMAND_ACK":
+            r.acks.append((msg.command, msg.result))
+        elif k == "PARAM_VALUE":
+            r.params[msg.param_id] = msg.param_value
+
+    # -- commands ---------------------------------------------------------------
+    def command(self, cmd: int, *p: float, wait_s: float = 3.0) -> int | None:
+        """COMMAND_LONG and its ACK result (None if none came)."""
+        p = list(p) + [0.0] * (7 - len(p))
+        n = len(self.r.acks)
+        self.m.mav.command_long_send(*self.target, cmd, 0, *p)
+        self.pump(wait_s, lambda: any(c == cmd for c, _ in self.r.acks[n:]))
+        res = [res for c, res in self.r.acks[n:] if c == cmd]
+        return res[0] if res else None
+
+    def interval(self, msg_id: int, hz: float) -> None:
+        self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz, wait_s=1.0)
+
+    def set_param(self, name: str, value: float, int_type: bool = False) -> bool:
+        t = mavlink.MAV_PARAM_TYPE_INT32 if int_type else mavlink.MAV_PARAM_TYPE_REAL32
+        v = value
+        if int_type:        # PX4 sends and takes integers bytewise in the float field
+            import struct
+            v = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        self.r.params.pop(name, None)
+        self.m.mav.param_set_send(*self.target, name.encode(), v, t)
+        return self.pump(3.0, lambda: name in self.r.params)
+
+    def upload_mission(self, items) -> bool:
+        """Mission protocol: MISSION_COUNT, answer each MISSION_REQUEST_INT, wait for the ACK."""
+        r = self.r
+        r.mission_requests.clear()
+        r.mission_ack = None
+        self.m.mav.mission_count_send(*self.target, len(items), 0)
+        sent = set()
+        end = time.monotonic() + 15
+        while r.mission_ack is None and time.monotonic() < end:
+            self.pump(0.05, lambda: bool(r.mission_requests) or r.mission_ack is not None)
+            while r.mission_requests:
+                seq = r.mission_requests.pop(0)
+                self.m.mav.send(items[seq])
+                sent.add(seq)
+        return r.mission_ack == mavlink.MAV_MISSION_ACCEPTED and len(sent) == len(items)
+
+
+# -- processes ---------------------------------------------------------------
+class Rig:
+    """PX4 SITL + a simulator, each in its own process group, in a temporary work dir."""
+
+    def __init__(self, sim: str, root: Path, work: Path, px4_params: Path | None = None,
+                 seed: int = 0, extra: tuple[str, ...] = ()):
+        self.sim_name, self.root, self.work = sim, root, work
+        self.procs: list[subprocess.Popen] = []
+        work.mkdir(parents=True, exist_ok=True)
+        if sim == "xquad":
+            env = dict(os.environ, PYTHONPATH=str(REPO))
+            cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4-sitl", "--no-rerun",
+                   "--log-dir", str(work / "logs"), "--seed", str(seed), *extra]
+            if px4_params is not None:
+                cmd += ["--px4-params", str(px4_params)]
+        elif sim == "jmavsim":
+            env = dict(os.environ)
+            cmd = ["java", "--add-exports", "java.base/java.lang=ALL-UNNAMED",
+                   "--add-exports", "java.desktop/sun.awt=ALL-UNNAMED",
+                   "--add-exports", "java.desktop/sun.java2d=ALL-UNNAMED", "-Djava.awt.headless=true",
+                   "-XX:GCTimeRatio=20", "-jar", str(JMAVSIM_JAR),
+                   "-tcp", "127.0.0.1:4560", "-r", "250", "-lockstep", "-no-gui"]
+        else:
+            raise ValueError(f"unknown simulator {sim!r}")
+        self._spawn(cmd, env, work / f"{sim}.out", cwd=JMAVSIM_JAR.parent if sim == "jmavsim" else work)
+        time.sleep(1.0 if sim == "xquad" else 3.0)       # listening on tcp 4560
+        build = root / "build/px4_sitl_default"
+        (work / "px4").mkdir(exist_ok=True)
+        env = dict(os.environ, PX4_SYS_AUTOSTART="10016", PX4_SIM_MODEL="none_iris")
+        self._spawn([str(build / "bin/px4"), "-d", str(build / "etc"), "-w", str(work / "px4")],
+                    env, work / "px4.out", cwd=work / "px4")
+
+    def _spawn(self, cmd, env, out: Path, cwd: Path) -> None:
+        f = open(out, "wb")
+        self.procs.append(subprocess.Popen(cmd, env=env, cwd=cwd, stdout=f, stderr=subprocess.STDOUT,
+                                           stdin=subprocess.DEVNULL, start_new_session=True))
+        f.close()
+
+    def close(self) -> None:
+        for p in reversed(self.procs):        # PX4 first, then the simulator
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT if p is self.procs[0] else signal.SIGTERM)
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    p.wait()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# -- the script ----------------------------------------------------------------
+def _window(rows, t0, t1):
+    return [r for r in rows if t0 <= r[0] <= t1]
+
+
+def _mean_sd(v):
+    m = sum(v) / len(v)
+    return m, math.sqrt(sum((x - m) ** 2 for x in v) / max(1, len(v) - 1))
+
+
+def _mission_items(home, gcs: Gcs):
+    lat0, lon0 = home[0], home[1]
+    r_e = 6378137.0
+    items = []
+    seq = 0
+
+    def item(cmd, lat, lon, alt, p1=0.0, p2=0.0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        nonlocal seq
+        it = mavlink.MAVLink_mission_item_int_message(
+            *gcs.target, seq, frame, cmd, 1 if seq == 0 else 0, 1,
+            p1, p2, 0.0, float("nan"), int(round(lat * 1e7)), int(round(lon * 1e7)), alt, 0)
+        items.append(it)
+        seq += 1
+
+    item(mavlink.MAV_CMD_NAV_TAKEOFF, lat0, lon0, MISSION_ALT_M)
+    wps = []
+    for n, e in MISSION_OFFSETS_NE_M:
+        lat = lat0 + math.degrees(n / r_e)
+        lon = lon0 + math.degrees(e / (r_e * math.cos(math.radians(lat0))))
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, lat, lon, MISSION_ALT_M, 0.0, ACCEPT_RADIUS_M)
+        wps.append((n, e))
+    item(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, frame=mavlink.MAV_FRAME_MISSION)
+    return items, wps
+
+
+def fly(gcs: Gcs, *, mission: bool = True, log=print) -> dict:
+    """Run the issue's script on a booted PX4; return the figures (and raw record)."""
+    r = gcs.r
+    out: dict = {}
+    t_start = time.time()
+    if not gcs.pump(60, lambda: bool(r.lpos)):
+        raise RuntimeError("no LOCAL_POSITION_NED from PX4 within 60 s")
+    for mid, hz in ((32, 50), (30, 50), (33, 50), (245, 5), (242, 1)):
+        gcs.interval(mid, hz)
+    for name, v in (("RTL_RETURN_ALT", MISSION_ALT_M), ("RTL_DESCEND_ALT", MISSION_ALT_M),
+                    ("COM_DISARM_LAND", 2.0)):
+        gcs.set_param(name, v)
+    if not gcs.pump(90, lambda: r.prearm_ok and r.home is not None):
+        raise RuntimeError("PX4 not ready to arm within 90 s: " +
+                           "; ".join(t for _, _, t in r.text[-5:]))
+    out["ready_after_s"] = time.time() - t_start
+    # On the ground, ready, 10 s: how far does the height estimate move?
+    t0 = time.time()
+    gcs.pump(10.0)
+    g = _window(r.lpos, t0, time.time())
+    zs = [-row[3] for row in g]
+    out["ground_height_first_m"], out["ground_height_last_m"] = zs[0], zs[-1]
+    out["ground_height_move_m"] = max(zs) - min(zs)
+    out["preflight_text"] = [t for _, _, t in r.text]
+    # Take-off to PX4's default (MIS_TAKEOFF_ALT 2.5 m), hover, land.
+    if gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
+        raise RuntimeError("arm refused: " + "; ".join(t for _, _, t in r.text[-5:]))
+    out["armed"] = gcs.pump(3, lambda: r.armed)
+    nan = float("nan")
+    out["takeoff_ack"] = gcs.command(mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan)
+    gcs.pump(12.0)
+    t0 = time.time()
+    gcs.pump(10.0)
+    t1 = time.time()
+    h = [-row[3] for row in _window(r.lpos, t0, t1)]
+    out["hover_window_wall_s"] = (t0, t1)
+    out["hover_height_mean_m"], out["hover_height_sd_m"] = _mean_sd(h)
+    out["hover_max_tilt_deg"] = max(math.degrees(math.acos(max(-1.0, min(1.0,
+                                    math.cos(a[1]) * math.cos(a[2])))))
+                                    for a in _window(r.att, t0, t1))
+    out["home"] = r.home
+    out["land_ack"] = gcs.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
+    out["landed_disarmed"] = gcs.pump(40, lambda: not r.armed)
+    t0 = time.time()
+    gcs.pump(5.0)
+    a = [-row[3] for row in _window(r.lpos, t0, time.time())]
+    out["after_landing_height_m"] = sum(a) / len(a)
+    if mission:
+        out.update(fly_mission(gcs, log))
+    out["all_text"] = [t for _, _, t in r.text]
+    return out
+
+
+def fly_mission(gcs: Gcs, log=print) -> dict:
+    r = gcs.r
+    out: dict = {}
+    items, wps = _mission_items(r.home, gcs)
+    out["mission_uploaded"] = gcs.upload_mission(items)
+    if not out["mission_uploaded"]:
+        return out
+    hx, hy = r.home[3], r.home[4]
+    base = 1 << 0  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    gcs.command(mavlink.MAV_CMD_DO_SET_MODE, base, PX4_AUTO, PX4_AUTO_MISSION)
+    t0 = time.time()
+    n_reached = len(r.reached)
+    if gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
+        out["mission_armed"] = False
+        return out
+    out["mission_armed"] = True
+    gcs.pump(15, lambda: r.armed)
+    done = gcs.pump(150, lambda: not r.armed)
+    out["mission_landed_disarmed"] = done
+    out["mission_s"] = time.time() - t0
+    track = _window(r.lpos, t0, time.time())
+    errs = []
+    for n, e in wps:
+        wn, we = hx + n, hy + e
+        errs.append(min(math.hypot(row[1] - wn, row[2] - we) for row in track))
+    out["waypoint_pass_error_m"] = errs
+    out["waypoint_pass_error_max_m"] = max(errs)
+    out["waypoints_reached"] = sorted({s for _, s in r.reached[n_reached:]})
+    last = track[-1]
+    out["rtl_land_from_home_m"] = math.hypot(last[1] - hx, last[2] - hy)
+    out["mission_window_wall_s"] = (t0, time.time())
+    return out
+
+
+# -- truth (xquad-hil) ---------------------------------------------------------------
+def truth_from_tlog(path: Path) -> list[tuple[float, float, float, float]]:
+    """HIL_STATE_QUATERNION rows from an xquad-hil tlog: (wall t s, lat deg, lon deg, alt m)."""
+    m = mavutil.mavlink_connection(str(path), dialect="common")
+    rows = []
+    while True:
+        msg = m.recv_match(type="HIL_STATE_QUATERNION")
+        if msg is None:
+            break
+        rows.append((msg._timestamp, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3))
+    return rows
+
+
+def estimate_vs_truth(gpos, truth, t0: float, t1: float) -> dict:
+    """PX4's GLOBAL_POSITION_INT against the simulator's truth at the same wall time."""
+    import bisect
+    tt = [row[0] for row in truth]
+    dz, dh = [], []
+    for t, lat, lon, alt in _window(gpos, t0, t1):
+        i = bisect.bisect_left(tt, t)
+        if i == 0 or i >= len(tt):
+            continue
+        tr = truth[i]
+        dz.append(alt - tr[3])
+        n = math.radians(lat - tr[1]) * 6378137.0
+        e = math.radians(lon - tr[2]) * 6378137.0 * math.cos(math.radians(lat))
+        dh.append(math.hypot(n, e))
+    if not dz:
+        return {}
+    return {"est_minus_truth_alt_mean_m": sum(dz) / len(dz),
+            "est_minus_truth_alt_max_abs_m": max(abs(v) for v in dz),
+            "est_truth_horizontal_max_m": max(dh)}
+
+
+def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: Path | None = None,
+        seed: int = 0, extra=()) -> dict:
+    gcs = Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
+    with Rig(sim, root, work, px4_params, seed, extra):
+        try:
+            res = fly(gcs, mission=mission)
+        finally:
+            gcs.m.close()
+    res["sim"] = sim
+    # PX4 reports its arming checks as events (which pymavlink does not decode) and on its console.
+    lines = (work / "px4.out").read_text(errors="replace").splitlines()
+    res["px4_warnings"] = sorted({ln.split("]", 1)[-1].strip() for ln in lines
+                                  if ln.startswith(("WARN", "ERROR")) and "param" not in ln})
+    if sim == "xquad":
+        tl = sorted((work / "logs").glob("*.tlog"))
+        if tl:
+            truth = truth_from_tlog(tl[-1])
+            res.update({f"hover_{k}": v for k, v in
+                        estimate_vs_truth(gcs.r.gpos, truth, *res["hover_window_wall_s"]).items()})
+            if "mission_window_wall_s" in res:
+                res.update({f"mission_{k}": v for k, v in
+                            estimate_vs_truth(gcs.r.gpos, truth, *res["mission_window_wall_s"]).items()})
+                last = truth[-1]
+                h = res["home"]
+                res["rtl_land_from_home_truth_m"] = math.hypot(
+                    math.radians(last[1] - h[0]) * 6378137.0,
+                    math.radians(last[2] - h[1]) * 6378137.0 * math.cos(math.radians(h[0])))
+    return res
+
+
+SUMMARY = ("ready_after_s", "ground_height_first_m", "ground_height_move_m", "hover_height_mean_m",
+           "hover_height_sd_m", "hover_max_tilt_deg", "after_landing_height_m",
+           "waypoint_pass_error_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m",
+           "hover_est_minus_truth_alt_mean_m", "hover_est_minus_truth_alt_max_abs_m",
+           "hover_est_truth_horizontal_max_m", "mission_est_minus_truth_alt_max_abs_m",
+           "mission_est_truth_horizontal_max_m")
+
+
+def main(argv: list[str]) -> int:
+    root = px4_root()
+    if root is None:
+        print("px4_flight: set PX4_ROOT to a PX4 tree with build/px4_sitl_default", file=sys.stderr)
+        return 2
+    sims = [a for a in argv if not a.startswith("--")] or ["xquad", "jmavsim"]
+    params = next((a.split("=", 1)[1] for a in argv if a.startswith("--px4-params=")), None)
+    keep = next((a.split("=", 1)[1] for a in argv if a.startswith("--out=")), None)
+    for sim in sims:
+        work = Path(tempfile.mkdtemp(prefix=f"px4-{sim}-"))
+        res = run(sim, root, work, px4_params=Path(params) if params and sim == "xquad" else None)
+        print(f"== {sim} ({work})")
+        for k in SUMMARY:
+            if k in res:
+                v = res[k]
+                print(f"  {k:40s} {v:.3f}" if isinstance(v, float) else f"  {k:40s} {v}")
+        print("  preflight STATUSTEXT:", res.get("preflight_text"))
+        print("  PX4 warnings:", res.get("px4_warnings"))
+        print("  waypoint errors:", res.get("waypoint_pass_error_m"), "reached", res.get("waypoints_reached"))
+        if keep:
+            with open(f"{keep}.{sim}.json", "w") as f:
+                json.dump({k: v for k, v in res.items()}, f, indent=1, default=str)
+        if os.environ.get("PX4_FLIGHT_KEEP") != "1":
+            shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

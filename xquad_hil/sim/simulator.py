@@ -6,9 +6,12 @@ Public API (fixed names, see README):
     sim.step(0.004, [w1, w2, w3, w4])     # rotor speed commands, rad/s, airframe order
     sim.state.pos_ned_m, sim.imu, sim.gps
 Ground: NED down = 0 at home. Resting on it the vehicle is held exactly (no
-sinking, drift or jitter) until the rotors' thrust exceeds its weight; a
-touch-down comes to rest level, keeping its heading; one faster than the
-airframe's crash speed is reported as a crash.
+sinking, drift or jitter) until the rotors' thrust exceeds its weight. A
+touch-down is stopped by the landing gear, a critically damped spring
+(GEAR_OMEGA_RAD_S), so the deceleration reaches the accelerometer as it
+would on a real vehicle (an estimator integrating it sees the vehicle stop);
+once it has stopped it rests level, keeping its heading. A touch-down faster
+than the airframe's crash speed is reported as a crash.
 """
 from __future__ import annotations
 
@@ -19,6 +22,12 @@ from .airframe import Airframe
 from .dynamics import N_STATE, RigidBodyModel
 from .environment import G0_M_S2, GeoFrame, Home, Wind, WindConfig
 from .sensors import GpsSample, ImuSample, Noise, SensorConfig, Sensors
+
+# Landing gear: natural frequency of the critically damped contact (1/s). 40 rad/s
+# stops a 0.7 m/s touch-down (PX4's MPC_LAND_SPEED) within about 0.1 s, peak
+# deceleration c v = 5.7 g, static deflection g / k = 6 mm.
+GEAR_OMEGA_RAD_S = 40.0
+GEAR_REST_SPEED_M_S = 0.02      # in contact and slower than this: at rest
 
 
 @dataclass(frozen=True)
@@ -74,6 +83,8 @@ class Simulator:
         self.wind_ned_m_s = (0.0, 0.0, 0.0)
         self.landed = False
         self.crashed = False
+        self.contact = False            # landing gear touching, not yet at rest
+        self.ground_acc_ned_z = 0.0     # ground reaction per unit mass this step (m/s^2, NED)
         if self.ground and self.x[2] >= 0.0:
             self._settle()
         self.wrench = self.model.wrench(self.w, [0.0] * n)
@@ -106,10 +117,17 @@ class Simulator:
                 self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
             else:
                 self.w, self.wrench = w_end, wr
+        self.ground_acc_ned_z = 0.0
         if not self.landed:
             self.x, self.w, self.wrench = m.rk4(self.x, self.w, u, dt_s, wind)
-            if self.ground and self.x[2] > 0.0:
-                self._touchdown()
+            if self.ground:
+                if self.x[2] > 0.0:
+                    if not self.contact:
+                        self._touchdown()
+                    if self.contact:
+                        self._gear(dt_s)
+                elif self.contact:
+                    self.contact = False     # lifted off again before coming to rest
         self.t += dt_s
         self.imu = self.sensors.imu(self.t, dt_s, self.x, self.specific_force_frd_m_s2())
         self.gps = self.sensors.gps(self.t, self.x)
@@ -124,21 +142,26 @@ class Simulator:
         """Non-gravitational force per unit mass, FRD (m/s^2): what an accelerometer reads."""
         x = self.x
         qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-        if self.landed:
+        if self.landed and not self.ground_acc_ned_z:     # (not the step that came to rest)
             g = -self.g        # ground reaction holds the weight: (R^T (0, 0, -g))
             return (g * 2 * (qx * qz - qw * qy), g * 2 * (qy * qz + qw * qx),
                     g * (1 - 2 * (qx * qx + qy * qy)))
         fz = -self.wrench[0] / self.model.m
         c = self.model.c_t
+        a = self.ground_acc_ned_z
+        if a:                  # landing gear pushing: R^T (0, 0, a)
+            gx, gy, gz = a * 2 * (qx * qz - qw * qy), a * 2 * (qy * qz + qw * qx), a * (1 - 2 * (qx * qx + qy * qy))
+        else:
+            gx = gy = gz = 0.0
         if not c:
-            return (0.0, 0.0, fz)
+            return (gx, gy, fz + gz)
         wn, we, wd = self.wind_ned_m_s
         ux, uy, uz = x[3] - wn, x[4] - we, x[5] - wd
         s = -c * math.sqrt(ux * ux + uy * uy + uz * uz) / self.model.m
         dn, de, dd = s * ux, s * uy, s * uz
-        return (dn * (1 - 2 * (qy * qy + qz * qz)) + de * 2 * (qx * qy + qw * qz) + dd * 2 * (qx * qz - qw * qy),
-                dn * 2 * (qx * qy - qw * qz) + de * (1 - 2 * (qx * qx + qz * qz)) + dd * 2 * (qy * qz + qw * qx),
-                fz + dn * 2 * (qx * qz + qw * qy) + de * 2 * (qy * qz - qw * qx) + dd * (1 - 2 * (qx * qx + qy * qy)))
+        return (gx + dn * (1 - 2 * (qy * qy + qz * qz)) + de * 2 * (qx * qy + qw * qz) + dd * 2 * (qx * qz - qw * qy),
+                gy + dn * 2 * (qx * qy - qw * qz) + de * (1 - 2 * (qx * qx + qz * qz)) + dd * 2 * (qy * qz + qw * qx),
+                gz + fz + dn * 2 * (qx * qz + qw * qy) + de * 2 * (qy * qz - qw * qx) + dd * (1 - 2 * (qx * qx + qy * qy)))
 
     def _settle(self) -> None:
         """Rest on the ground: down = 0, level with the same heading, no motion."""
@@ -150,17 +173,40 @@ class Simulator:
         x[6:10] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
         x[10:13] = [0.0, 0.0, 0.0]
         self.landed = True
+        self.contact = False
 
     def _touchdown(self) -> None:
+        """First contact: a crash stops dead; otherwise the landing gear takes over."""
         v = self.x[5]
-        self._settle()
         t = self.t
         if v > self.airframe.crash_speed_m_s:
+            self._settle()
             self.crashed = True
             self.events.append(Event(t, "crash", f"crash at t={t:.3f} s: hit the ground at "
                                      f"{v:.2f} m/s (limit {self.airframe.crash_speed_m_s:.2f})"))
         else:
+            self.contact = True
             self.events.append(Event(t, "touchdown", f"touch-down at t={t:.3f} s, {v:.2f} m/s"))
+
+    def _gear(self, dt: float) -> None:
+        """Landing-gear reaction over the step just integrated (down d = x[2] > 0 is compression).
+
+        Backward Euler on the spring-damper, stable at any dt:
+        dv = -dt (k d' + c v'), d' = d + dt dv, v' = v + dv. The gear only pushes.
+        """
+        x = self.x
+        w = GEAR_OMEGA_RAD_S
+        k, c = w * w, 2.0 * w
+        dv = -dt * (k * x[2] + c * x[5]) / (1.0 + c * dt + k * dt * dt)
+        if dv < 0.0:
+            x[5] += dv
+            x[2] += dt * dv
+            self.ground_acc_ned_z = dv / dt
+        if abs(x[5]) < GEAR_REST_SPEED_M_S and self.wrench[0] < self.model.m * self.g:
+            # the gear also takes out the last bit of speed, and the accelerometer sees it
+            self.ground_acc_ned_z -= x[5] / dt
+            self.contact = False
+            self._settle()
 
 
 def with_thrust_mismatch(af: Airframe, scale: tuple[float, ...]) -> Airframe:

@@ -54,8 +54,14 @@ class SensorConfig:
     gps_rate_hz: float = 10.0
     gps_delay_s: float = 0.11           # PX4's EKF2_GPS_DELAY default, so the estimator matches
     gps_start_s: float = 1.0            # first fix 1 s after start (jMAVSim)
-    gps_pos_sigma_h_m: float = 0.1      # Gauss-Markov position error
-    gps_pos_sigma_v_m: float = 0.15
+    # Gauss-Markov position error. jMAVSim's GPS random walk (SimpleSensors: sigma 10,
+    # decay 1/30 per 4 ms step) holds about 1 cm rms with a 0.12 s correlation: PX4
+    # SITL is tuned and tested against that. PX4 fuses GPS height by default, so this
+    # error *is* its height estimate's wander: 0.15 m here moved it 0.13 m in 10 s on
+    # the ground (issue 16). A real receiver's metre-level, minutes-long error is a
+    # different experiment: raise sigma and tau for it.
+    gps_pos_sigma_h_m: float = 0.01
+    gps_pos_sigma_v_m: float = 0.01
     gps_pos_tau_s: float = 5.0
     gps_vel_noise_m_s: float = 0.05
     gps_eph_m: float = 0.3

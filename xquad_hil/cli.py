@@ -69,8 +69,19 @@ def parser() -> argparse.ArgumentParser:
                    "e.g. udpout://127.0.0.1:5502")
     h.add_argument("--gcs", help="relay the controller's other traffic to a ground station, "
                    "e.g. udpout://127.0.0.1:14550 (QGroundControl)")
+    h.add_argument("--px4-params", nargs="?", const="derive", metavar="FILE",
+                   help="set PX4 parameters before flight: derived from --airframe, or from a "
+                   "QGroundControl .params FILE (see `xquad-hil px4-params`)")
+    h.add_argument("--px4-params-link", metavar="URL", help="where to set them (default: SITL "
+                   "udpin://127.0.0.1:14540, PX4's API link; HITL: the board's own link)")
     h.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: file with 64 hex digits "
                    "or a passphrase; unsigned or wrongly signed frames are rejected")
+
+    pp = sub.add_parser("px4-params", help="PX4 parameters that fit an airframe, as a "
+                        "QGroundControl .params file")
+    pp.add_argument("airframe", help="shipped name (paper-x, paper-table2) or a TOML path")
+    pp.add_argument("--out", type=Path, help="write here (default: print)")
+    pp.add_argument("--profile", default="px4-sitl", help="PX4 profile giving the output order")
 
     po = sub.add_parser("ports", help="list serial ports and probe each for a MAVLink heartbeat")
     po.add_argument("devices", nargs="*", help="devices to probe (default: every serial port found)")
@@ -198,12 +209,29 @@ def cmd_hil(args) -> int:
     print(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
           f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller's "
           f"heartbeat (Ctrl-C to stop)", file=sys.stderr)
+    if args.px4_params is not None:
+        from .hil.px4_params import start
+        sess.closers.insert(0, start(args.px4_params, args.airframe, prof, sess, args.px4_params_link,
+                                     report=lambda s: print("\n" + s, file=sys.stderr, flush=True)))
     try:
         sess.scheduler.run(duration_s=args.duration)
     finally:
         sess.close()
         print(f"\nlogs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""),
               file=sys.stderr)
+    return 0
+
+
+def cmd_px4_params(args) -> int:
+    from .hil.px4_params import for_airframe, format_qgc, write_qgc
+    from .sim.airframe import load_airframe
+    af = load_airframe(args.airframe)
+    text = format_qgc(for_airframe(af, args.profile), af.name)
+    if args.out:
+        write_qgc(args.out, text)
+        print(f"wrote {args.out}")
+    else:
+        print(text, end="")
     return 0
 
 
@@ -280,7 +308,8 @@ def cmd_bench(args) -> int:
 
 
 COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,
-            "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports}
+            "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports,
+            "px4-params": cmd_px4_params}
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -128,7 +128,10 @@ def format_qgc(params: list[Param], airframe_name: str, system_id: int = 1, comp
 def write_qgc(path: Path, text: str) -> None:
     """Write atomically: a temporary file in the same directory, then rename."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent if str(path.parent) else ".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as e:
+        raise ValueError(f"{path}: cannot write: {e.strerror}") from None
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
@@ -313,3 +316,30 @@ class BoardLinkTap:
     def close(self) -> None:
         if self.inner is not None:
             self.inner.close()
+
+
+def load_or_derive(arg: str, airframe: str, profile: str) -> list[Param]:
+    """`--px4-params` with no value derives from the airframe; with a path, reads that file."""
+    return for_airframe(airframe, profile) if arg == DERIVE else read_qgc(Path(arg))
+
+
+DERIVE = "derive"
+
+
+def start(arg: str, airframe: str, profile, session, link_url: str | None = None, report=print):
+    """Set the parameters before flight, beside a running session; returns a closer.
+
+    SITL (a profile on a TCP simulator link): over PX4's API link, udp 14540 by
+    default. HITL: over the board's own link, through the scheduler.
+    """
+    params = load_or_derive(arg, airframe, profile.name if profile.name.startswith("px4") else "px4-sitl")
+    sitl = profile.default_link.startswith("tcp")
+    if link_url is None and sitl:
+        link_url = SITL_API_URL
+    if link_url is not None:
+        th = SitlParamThread(params, link_url, report)
+        th.start()
+        return th.close
+    sched = session.scheduler
+    sched.gcs = BoardLinkTap(params, inner=sched.gcs, report=report)
+    return lambda: None

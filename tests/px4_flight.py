@@ -172,8 +172,8 @@ class Rig:
             env = dict(os.environ, PYTHONPATH=str(REPO))
             cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4-sitl", "--no-rerun",
                    "--log-dir", str(work / "logs"), "--seed", str(seed), *extra]
-            if px4_params is not None:
-                cmd += ["--px4-params", str(px4_params)]
+            if px4_params is not None:     # "derive": from the airframe; else a .params file
+                cmd += ["--px4-params"] + ([] if str(px4_params) == "derive" else [str(px4_params)])
         elif sim == "jmavsim":
             env = dict(os.environ)
             cmd = ["java", "--add-exports", "java.base/java.lang=ALL-UNNAMED",
@@ -265,6 +265,10 @@ def fly(gcs: Gcs, *, mission: bool = True, log=print) -> dict:
         raise RuntimeError("PX4 not ready to arm within 90 s: " +
                            "; ".join(t for _, _, t in r.text[-5:]))
     out["ready_after_s"] = time.time() - t_start
+    r.params.pop("MPC_THR_HOVER", None)
+    gcs.m.mav.param_request_read_send(*gcs.target, b"MPC_THR_HOVER", -1)
+    gcs.pump(2.0, lambda: "MPC_THR_HOVER" in r.params)
+    out["MPC_THR_HOVER"] = r.params.get("MPC_THR_HOVER")
     # On the ground, ready, 10 s: how far does the height estimate move?
     t0 = time.time()
     gcs.pump(10.0)
@@ -400,7 +404,7 @@ def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: P
     return res
 
 
-SUMMARY = ("ready_after_s", "ground_height_first_m", "ground_height_move_m", "hover_height_mean_m",
+SUMMARY = ("ready_after_s", "MPC_THR_HOVER", "ground_height_first_m", "ground_height_move_m", "hover_height_mean_m",
            "hover_height_sd_m", "hover_max_tilt_deg", "after_landing_height_m",
            "waypoint_pass_error_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m",
            "hover_est_minus_truth_alt_mean_m", "hover_est_minus_truth_alt_max_abs_m",
@@ -414,11 +418,12 @@ def main(argv: list[str]) -> int:
         print("px4_flight: set PX4_ROOT to a PX4 tree with build/px4_sitl_default", file=sys.stderr)
         return 2
     sims = [a for a in argv if not a.startswith("--")] or ["xquad", "jmavsim"]
-    params = next((a.split("=", 1)[1] for a in argv if a.startswith("--px4-params=")), None)
+    params = next((a.split("=", 1)[1] if "=" in a else "derive" for a in argv
+                   if a.startswith("--px4-params")), None)
     keep = next((a.split("=", 1)[1] for a in argv if a.startswith("--out=")), None)
     for sim in sims:
         work = Path(tempfile.mkdtemp(prefix=f"px4-{sim}-"))
-        res = run(sim, root, work, px4_params=Path(params) if params and sim == "xquad" else None)
+        res = run(sim, root, work, px4_params=params if sim == "xquad" else None)
         print(f"== {sim} ({work})")
         for k in SUMMARY:
             if k in res:

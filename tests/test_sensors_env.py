@@ -141,3 +141,28 @@ def test_wind_is_seeded_and_pushes_the_vehicle():
     assert np.array_equal(w1, w2)
     assert s1.state.vel_ned_m_s[1] > 0.1        # drag carried it east
     assert np.std(w1[:, 0]) > 0.05              # gusts present
+
+
+def test_gps_position_error_is_gauss_markov_with_its_sigma_and_tau():
+    """Stationary sd per axis and lag-one correlation exp(-T/tau), zero mean."""
+    from xquad_hil.sim.sensors import Noise, Sensors
+    cfg = SensorConfig(gps_pos_sigma_h_m=0.5, gps_pos_sigma_v_m=0.2, gps_pos_tau_s=2.0,
+                       gps_rate_hz=10.0, gps_delay_s=0.0, gps_start_s=0.0)
+    geo = GeoFrame(Home())
+    s = Sensors(cfg, geo, Noise(11))
+    x = [0.0] * 6 + [1.0, 0.0, 0.0, 0.0] + [0.0] * 3
+    err = []
+    for k in range(60000):                         # one call per 10 Hz fix
+        g = s.gps(k * 0.1 + 1e-4, x)
+        if g is not None:
+            err.append(geo.geodetic_to_ned(g.lat_deg, g.lon_deg, g.alt_m))
+    assert len(err) == pytest.approx(60000, abs=2)
+    e = np.array(err)
+    a = math.exp(-0.1 / 2.0)
+    n_eff = len(e) * (1 - a) / (1 + a)            # about 1500 independent samples
+    for axis, sigma in ((0, 0.5), (1, 0.5), (2, 0.2)):
+        v = e[:, axis]
+        assert abs(v.mean()) < 4 * sigma / math.sqrt(n_eff)
+        assert v.std() == pytest.approx(sigma, rel=4 / math.sqrt(2 * n_eff))
+        assert np.corrcoef(v[:-1], v[1:])[0, 1] == pytest.approx(a, abs=0.005)
+    assert SensorConfig().gps_pos_sigma_v_m <= 0.02     # jMAVSim's level by default (issue 16)

@@ -54,7 +54,7 @@ class Record:
     """What the ground station saw, each row stamped with wall time (s)."""
     lpos: list = field(default_factory=list)      # (t, x, y, z, vx, vy, vz) NED m, m/s
     att: list = field(default_factory=list)       # (t, roll, pitch) rad
-    gpos: list = field(default_factory=list)      # (t, lat deg, lon deg, alt MSL m)
+    gpos: list = field(default_factory=list)      # (t, lat deg, lon deg, alt MSL m, time_boot_ms)
     text: list = field(default_factory=list)      # (t, severity, text)
     armed: bool = False
     landed_state: int = 0
@@ -97,7 +97,7 @@ class Gcs:
         elif k == "ATTITUDE":
             r.att.append((t, msg.roll, msg.pitch))
         elif k == "GLOBAL_POSITION_INT":
-            r.gpos.append((t, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3))
+            r.gpos.append((t, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, msg.time_boot_ms))
         elif k == "STATUSTEXT":
             r.text.append((t, msg.severity, msg.text))
         elif k == "HEARTBEAT" and msg.get_srcComponent() == 1:
@@ -341,35 +341,44 @@ def fly_mission(gcs: Gcs, log=print) -> dict:
 
 
 # -- truth (xquad-hil) ---------------------------------------------------------------
-def truth_from_tlog(path: Path) -> list[tuple[float, float, float, float]]:
-    """HIL_STATE_QUATERNION rows from an xquad-hil tlog: (wall t s, lat deg, lon deg, alt m)."""
+def truth_from_tlog(path: Path) -> list[tuple]:
+    """HIL_STATE_QUATERNION rows from an xquad-hil tlog: (wall t s, lat deg, lon deg, alt m, time_usec)."""
     m = mavutil.mavlink_connection(str(path), dialect="common")
     rows = []
     while True:
         msg = m.recv_match(type="HIL_STATE_QUATERNION")
         if msg is None:
             break
-        rows.append((msg._timestamp, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3))
+        rows.append((msg._timestamp, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, msg.time_usec))
     return rows
 
 
 def estimate_vs_truth(gpos, truth, t0: float, t1: float) -> dict:
-    """PX4's GLOBAL_POSITION_INT against the simulator's truth at the same wall time."""
+    """PX4's GLOBAL_POSITION_INT against the simulator's truth at the same simulated time.
+
+    In lockstep PX4's clock is HIL_SENSOR's time_usec itself, so its time_boot_ms
+    is time_usec / 1000 modulo 2^32: that matches an estimate to the truth of the
+    same instant (wall-clock matching lags by PX4's stream scheduling, about 0.2 s).
+    """
     import bisect
-    tt = [row[0] for row in truth]
+    tt = [(row[4] // 1000) & 0xFFFFFFFF for row in truth]
+    order = sorted(range(len(tt)), key=tt.__getitem__)
+    keys = [tt[i] for i in order]
     dz, dh = [], []
-    for t, lat, lon, alt in _window(gpos, t0, t1):
-        i = bisect.bisect_left(tt, t)
-        if i == 0 or i >= len(tt):
+    for t, lat, lon, alt, boot_ms in _window(gpos, t0, t1):
+        j = bisect.bisect_left(keys, boot_ms)
+        best = min((k for k in (j - 1, j) if 0 <= k < len(keys)), key=lambda k: abs(keys[k] - boot_ms),
+                   default=None)
+        if best is None or abs(keys[best] - boot_ms) > 3:       # HIL_STATE_QUATERNION every 5 ms
             continue
-        tr = truth[i]
+        tr = truth[order[best]]
         dz.append(alt - tr[3])
         n = math.radians(lat - tr[1]) * 6378137.0
         e = math.radians(lon - tr[2]) * 6378137.0 * math.cos(math.radians(lat))
         dh.append(math.hypot(n, e))
     if not dz:
         return {}
-    return {"est_minus_truth_alt_mean_m": sum(dz) / len(dz),
+    return {"est_truth_matched": len(dz), "est_minus_truth_alt_mean_m": sum(dz) / len(dz),
             "est_minus_truth_alt_max_abs_m": max(abs(v) for v in dz),
             "est_truth_horizontal_max_m": max(dh)}
 

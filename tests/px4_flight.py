@@ -36,7 +36,7 @@ JMAVSIM_JAR = Path(os.environ.get("JMAVSIM_JAR", "/tmp/jmavsim/out/production/jm
 GCS_URL = "udpin:127.0.0.1:14550"
 PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 # PX4 custom modes (main mode << 16 | sub mode << 24)
-PX4_AUTO, PX4_AUTO_MISSION, PX4_AUTO_LOITER = 4, 4, 3
+PX4_AUTO, PX4_AUTO_MISSION = 4, 4
 MISSION_OFFSETS_NE_M = ((15.0, 0.0), (15.0, 15.0), (0.0, 15.0))
 MISSION_ALT_M = 5.0
 ACCEPT_RADIUS_M = 1.0      # NAV_ACC_RAD for the waypoints: the pass error is what it says

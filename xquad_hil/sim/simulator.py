@@ -150,7 +150,8 @@ class Simulator:
         c = self.model.c_t
         a = self.ground_acc_ned_z
         if a:                  # landing gear pushing: R^T (0, 0, a)
-            gx, gy, gz = a * 2 * (qx * qz - qw * qy), a * 2 * (qy * qz + qw * qx), a * (1 - 2 * (qx * qx + qy * qy))
+            gx, gy = a * 2 * (qx * qz - qw * qy), a * 2 * (qy * qz + qw * qx)
+            gz = a * (1 - 2 * (qx * qx + qy * qy))
         else:
             gx = gy = gz = 0.0
         if not c:

@@ -244,7 +244,7 @@ def test_fuzz_bytes_dropped_valid_frames_decoded():
     done = threading.Event()
 
     def reader():
-        while not done.is_set() or True:
+        while True:
             msgs = rx.poll()
             got.extend(m for m in msgs if m.get_type() == "HIL_ACTUATOR_CONTROLS")
             if done.is_set() and not msgs and rx.port.ser.in_waiting == 0:

@@ -126,7 +126,7 @@ def round_trips(n: int = 2000, size: int = 74) -> dict:
             time.sleep(0.2)
             send = lambda d: os.write(master, d)
 
-            def recv(got=[0]):
+            def recv():
                 buf = b""
                 while len(buf) < size:
                     buf += os.read(master, 65536)

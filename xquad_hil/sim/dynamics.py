@@ -103,18 +103,20 @@ class RigidBodyModel:
                     wind_n, wind_e, wind_d)
         return [x[3], x[4], x[5], *d]
 
-    def specific_force_frd(self, x: list[float], wr, wind, at_rest: bool) -> tuple[float, float, float]:
+    def specific_force_frd(self, x: list[float], wr, wind, at_rest: bool,
+                           ground_acc_d_m_s2: float = 0.0) -> tuple[float, float, float]:
         """Non-gravitational force per unit mass in FRD (m/s^2): R^T (dv/dt - g_ned).
 
         The one formula for what an accelerometer reads, from the same derivative the
-        integrator uses; at rest on the ground dv/dt = 0 (the ground carries the weight).
+        integrator uses, plus the ground's push (NED down, m/s^2) while the landing gear
+        works; at rest on the ground dv/dt = 0 (the ground carries the weight).
         """
         if at_rest:
             an = ae = ad = 0.0
         else:
             an, ae, ad = self._d(x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], wr,
                                  wind[0], wind[1], wind[2])[0:3]
-        ad -= self.g
+        ad += ground_acc_d_m_s2 - self.g
         qw, qx, qy, qz = x[6], x[7], x[8], x[9]
         return (an * (1 - 2 * (qy * qy + qz * qz)) + ae * 2 * (qx * qy + qw * qz) + ad * 2 * (qx * qz - qw * qy),
                 an * 2 * (qx * qy - qw * qz) + ae * (1 - 2 * (qx * qx + qz * qz)) + ad * 2 * (qy * qz + qw * qx),

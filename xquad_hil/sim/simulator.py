@@ -6,9 +6,12 @@ Public API (fixed names, see README):
     sim.step(0.004, [w1, w2, w3, w4])     # rotor speed commands, rad/s, airframe order
     sim.state.pos_ned_m, sim.imu, sim.gps    # frozen samples: Truth, ImuSample, GpsSample
 Ground: NED down = 0 at home. Resting on it the vehicle is held exactly (no
-sinking, drift or jitter) until the rotors' thrust exceeds its weight; a
-touch-down comes to rest level, keeping its heading; one faster than the
-airframe's crash speed is reported as a crash.
+sinking, drift or jitter) until the rotors' thrust exceeds its weight. A
+touch-down is stopped by the landing gear, a critically damped spring
+(GEAR_OMEGA_RAD_S), so the deceleration reaches the accelerometer as it
+would on a real vehicle (an estimator integrating it sees the vehicle stop);
+once it has stopped it rests level, keeping its heading. A touch-down faster
+than the airframe's crash speed is reported as a crash.
 """
 from __future__ import annotations
 
@@ -20,6 +23,12 @@ from .airframe import Airframe
 from .dynamics import RigidBodyModel, state_vector
 from .environment import G0_M_S2, GeoFrame, Home, Wind, WindConfig
 from .sensors import GpsSample, ImuSample, Noise, SensorConfig, Sensors
+
+# Landing gear: natural frequency of the critically damped contact (1/s). 40 rad/s
+# stops a 0.7 m/s touch-down (PX4's MPC_LAND_SPEED) within about 0.1 s, peak
+# deceleration c v = 5.7 g, static deflection g / k = 6 mm.
+GEAR_OMEGA_RAD_S = 40.0
+GEAR_REST_SPEED_M_S = 0.02      # in contact and slower than this: at rest
 
 
 class Truth(NamedTuple):
@@ -86,6 +95,8 @@ class Simulator:
         self._wind = (0.0, 0.0, 0.0)
         self.landed = False
         self.crashed = False
+        self.contact = False            # landing gear touching, not yet at rest
+        self._ground_acc_d = 0.0        # ground reaction per unit mass this step (m/s^2, NED down)
         if self.ground and self._x[2] >= 0.0:
             self._settle()
         self._wrench = self.model.wrench(self._w, [0.0] * n)
@@ -99,7 +110,8 @@ class Simulator:
 
     def _truth(self) -> Truth:
         x = self._x
-        f = self.model.specific_force_frd(x, self._wrench, self._wind, self.landed)
+        a = self._ground_acc_d
+        f = self.model.specific_force_frd(x, self._wrench, self._wind, self.landed and not a, a)
         lat, lon, alt = self.geo.ned_to_geodetic(x[0], x[1], x[2])
         return Truth(self.t, (x[0], x[1], x[2]), (x[3], x[4], x[5]), (x[6], x[7], x[8], x[9]),
                      (x[10], x[11], x[12]), f, lat, lon, alt, tuple(self._w), self._wind,
@@ -124,10 +136,17 @@ class Simulator:
                 self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
             else:
                 self._w, self._wrench = w_end, wr
+        self._ground_acc_d = 0.0
         if not self.landed:
             self._x, self._w, self._wrench = m.rk4(self._x, self._w, u, dt_s, self._wind)
-            if self.ground and self._x[2] > 0.0:
-                self._touchdown()
+            if self.ground:
+                if self._x[2] > 0.0:
+                    if not self.contact:
+                        self._touchdown()
+                    if self.contact:
+                        self._gear(dt_s)
+                elif self.contact:
+                    self.contact = False     # lifted off again before coming to rest
         self.t += dt_s
         self.truth = truth = self._truth()
         self.imu = self.sensors.imu(truth, dt_s)
@@ -145,17 +164,39 @@ class Simulator:
         x[6:10] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
         x[10:13] = [0.0, 0.0, 0.0]
         self.landed = True
+        self.contact = False
 
     def _touchdown(self) -> None:
+        """First contact: a crash stops dead; otherwise the landing gear takes over."""
         v = self._x[5]
-        self._settle()
         t = self.t
         if v > self.airframe.crash_speed_m_s:
+            self._settle()
             self.crashed = True
             self.events.append(Event(t, "crash", f"crash at t={t:.3f} s: hit the ground at "
                                      f"{v:.2f} m/s (limit {self.airframe.crash_speed_m_s:.2f})"))
         else:
+            self.contact = True
             self.events.append(Event(t, "touchdown", f"touch-down at t={t:.3f} s, {v:.2f} m/s"))
+
+    def _gear(self, dt: float) -> None:
+        """Landing-gear reaction over the step just integrated (down d = x[2] > 0 is compression).
+
+        Backward Euler on the spring-damper, stable at any dt:
+        dv = -dt (k d' + c v'), d' = d + dt dv, v' = v + dv. The gear only pushes.
+        """
+        x = self._x
+        w = GEAR_OMEGA_RAD_S
+        k, c = w * w, 2.0 * w
+        dv = -dt * (k * x[2] + c * x[5]) / (1.0 + c * dt + k * dt * dt)
+        if dv < 0.0:
+            x[5] += dv
+            x[2] += dt * dv
+            self._ground_acc_d = dv / dt
+        if abs(x[5]) < GEAR_REST_SPEED_M_S and self._wrench[0] < self.model.m * self.g:
+            # the gear also takes out the last bit of speed, and the accelerometer sees it
+            self._ground_acc_d -= x[5] / dt
+            self._settle()
 
 
 def with_thrust_mismatch(af: Airframe, scale: tuple[float, ...]) -> Airframe:

@@ -4,18 +4,60 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 from pathlib import Path
+
+# Exit codes: 2 for a user error (bad option, file, URL), 3 for a wait that ran out,
+# 130 for Ctrl-C, 143 for SIGTERM (128 + the signal number, as a shell reports it).
+EXIT_SIGINT, EXIT_SIGTERM = 128 + signal.SIGINT, 128 + signal.SIGTERM
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (usage is one `--help` away)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def number(kind=float, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False):
+    """An argparse type: a finite int or float in [lo, hi] ((lo, hi] with lo_open).
+    argparse names the option in front of the message."""
+    what = "an integer" if kind is int else "a number"
+    f = str if kind is int else "{:g}".format
+    rng = f"{'>' if lo_open else '>='} {f(lo)}" if lo is not None else ""
+    if hi is not None:
+        rng = f"between {f(lo)} and {f(hi)}" if lo is not None and not lo_open else \
+            (rng + " and " if rng else "") + f"<= {f(hi)}"
+
+    def conv(v: str):
+        try:
+            x = kind(v)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}{' ' + rng if rng else ''}, got {v!r}") from None
+        if kind is float and not math.isfinite(x) or lo is not None and (x <= lo if lo_open else x < lo) \
+                or hi is not None and x > hi:
+            raise argparse.ArgumentTypeError(f"must be {rng}, got {v!r}")
+        return x
+    conv.__name__ = what
+    return conv
+
+
+SEED = number(int, 0, 2 ** 32 - 1)
+BAUD = number(int, 50, 20_000_000)
+SECONDS = number(float, 0, 1e6, lo_open=True)
+COUNT = number(int, 1, 10 ** 9)
+_positive_speed = number(float, 0, 1000, lo_open=True)
 
 
 def _speed(v: str) -> float | None:
     if v == "max":
         return None
-    f = float(v)
-    if not f > 0:
-        raise argparse.ArgumentTypeError("speed must be > 0 or 'max'")
-    return f
+    try:
+        return _positive_speed(v)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be 'max' or a number > 0 and <= 1000, got {v!r}") from None
 
 
 def _onoff(v: str) -> bool:
@@ -25,7 +67,7 @@ def _onoff(v: str) -> bool:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="xquad-hil", description=(
+    p = _Parser(prog="xquad-hil", description=(
         "MAVLink hardware-in-the-loop bridge and simulator for X quadrotors. "
         "Start with `xquad-hil fly` (no hardware needed)."))
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -38,7 +80,7 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--realtime", action="store_true", help="real time at wall-clock speed "
                    "(default: lockstep, as fast as it goes)")
     f.add_argument("--airframe", default="paper-x")
-    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--seed", type=SEED, default=0)
     f.add_argument("--log-dir", type=Path, default=Path("logs"))
     f.add_argument("--no-rerun", action="store_true", help="do not write the .rrd recording")
     f.add_argument("--spawn", action="store_true", help="also stream live to a Rerun viewer")
@@ -54,17 +96,18 @@ def parser() -> argparse.ArgumentParser:
                    "(default: the profile's)")
     h.add_argument("--profile", required=True, help="px4, px4-sitl, kk2, paper, or a TOML path")
     h.add_argument("--airframe", default="paper-x")
-    h.add_argument("--rate", type=float, help="sensor rate in Hz (default: the profile's)")
+    h.add_argument("--rate", type=number(float, 0, 2000, lo_open=True),
+                   help="sensor rate in Hz, up to 2000 (default: the profile's)")
     h.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
                    help="lockstep on/off (default: the profile's)")
     h.add_argument("--speed", type=_speed, default=1.0, help="sim time per wall time: 1, 2, ... or max")
-    h.add_argument("--seed", type=int, default=0)
+    h.add_argument("--seed", type=SEED, default=0)
     h.add_argument("--log-dir", type=Path, default=Path("logs"))
     h.add_argument("--no-rerun", action="store_true")
     h.add_argument("--spawn", action="store_true")
     h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
                    "do not match the profile's mixer")
-    h.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+    h.add_argument("--duration", type=SECONDS, help="stop after this much simulated time (s)")
     h.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear, "
                    "e.g. udpout://127.0.0.1:5502")
     h.add_argument("--gcs", help="relay the controller's other traffic to a ground station, "
@@ -74,8 +117,8 @@ def parser() -> argparse.ArgumentParser:
 
     po = sub.add_parser("ports", help="list serial ports and probe each for a MAVLink heartbeat")
     po.add_argument("devices", nargs="*", help="devices to probe (default: every serial port found)")
-    po.add_argument("--baud", type=int, default=921600)
-    po.add_argument("--probe-s", type=float, default=1.5, help="how long to listen on each")
+    po.add_argument("--baud", type=BAUD, default=921600)
+    po.add_argument("--probe-s", type=number(float, 0, 600, lo_open=True), default=1.5, help="how long to listen on each")
     po.add_argument("--json", action="store_true")
 
     k = sub.add_parser("kk2", help="run the emulated KK-2 controller on a link")
@@ -86,46 +129,50 @@ def parser() -> argparse.ArgumentParser:
     v = sub.add_parser("view", help="open a recording in the Rerun viewer")
     v.add_argument("file", type=Path)
     v.add_argument("--web", action="store_true", help="serve the web viewer on localhost instead")
-    v.add_argument("--port", type=int, default=9090, help="web viewer port (with --web)")
+    v.add_argument("--port", type=number(int, 1, 65535), default=9090, help="web viewer port (with --web)")
 
     r = sub.add_parser("replay", help="turn a MAVLink tlog into a Rerun recording (same layout)")
     r.add_argument("file", type=Path)
-    r.add_argument("--out", type=Path, help="default: FILE with .rrd")
+    r.add_argument("--out", type=Path, help="default: FILE with .replay.rrd")
+    r.add_argument("--force", action="store_true", help="overwrite an existing output file")
     r.add_argument("--airframe", default="paper-x", help="airframe drawn in the 3D view")
 
     pf = sub.add_parser("perf", help="speed self-check: can this machine and link hold the rate?")
     pf.add_argument("--json", action="store_true")
-    pf.add_argument("--baud", type=int, default=921600)
-    pf.add_argument("--round-trips", type=int, default=2000)
-    pf.add_argument("--loop-seconds", type=float, default=20.0, help="simulated seconds per closed-loop run")
-    pf.add_argument("--rt-seconds", type=float, default=10.0, help="wall seconds per real-time run")
-    pf.add_argument("--log-steps", type=int, default=24000, help="steps for the logging figure")
-    pf.add_argument("--memory-minutes", type=float, default=10.0, help="simulated minutes for peak memory")
+    pf.add_argument("--baud", type=BAUD, default=921600)
+    pf.add_argument("--round-trips", type=COUNT, default=2000)
+    pf.add_argument("--loop-seconds", type=SECONDS, default=20.0, help="simulated seconds per closed-loop run")
+    pf.add_argument("--rt-seconds", type=SECONDS, default=10.0, help="wall seconds per real-time run")
+    pf.add_argument("--log-steps", type=COUNT, default=24000, help="steps for the logging figure")
+    pf.add_argument("--memory-minutes", type=SECONDS, default=10.0, help="simulated minutes for peak memory")
 
     from .bench.cli import add_parser as add_bench
     add_bench(sub)
     return p
 
 
-def _terminate_as_interrupt(*_):
-    raise KeyboardInterrupt
+class Terminated(KeyboardInterrupt):
+    """SIGTERM: unwinds like Ctrl-C (every `finally` closes its logs), exits 143."""
+
+
+def _terminate(*_):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)    # a second TERM must not cut the cleanup short
+    raise Terminated
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    signal.signal(signal.SIGTERM, _terminate_as_interrupt)
-    from .config import ConfigError
-    from .link.ports import LinkError
-    from .hil.profiles import LayoutMismatch
+    signal.signal(signal.SIGTERM, _terminate)
+    from .errors import UserError
     try:
         return COMMANDS[args.cmd](args)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         if args.cmd != "kk2":
             print("stopped; logs closed", file=sys.stderr)
-        return 130
-    except (ConfigError, LinkError, LayoutMismatch, RuntimeError, ValueError) as e:
-        print(f"xquad-hil: error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_SIGTERM if isinstance(e, Terminated) else EXIT_SIGINT
+    except UserError as e:            # only our own: anything else is a bug and keeps its traceback
+        print(f"xquad-hil: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return e.exit_code
 
 
 def cmd_fly(args) -> int:
@@ -208,7 +255,12 @@ def cmd_hil(args) -> int:
 
 
 def cmd_ports(args) -> int:
+    import os
+    from .errors import UserError
     from .link.discovery import probe_all
+    for d in args.devices:
+        if not os.path.exists(d):
+            raise UserError(f"{d}: no such device")
     res = probe_all(args.devices or None, args.baud, args.probe_s)
     if args.json:
         print(json.dumps(res))
@@ -217,7 +269,10 @@ def cmd_ports(args) -> int:
             print("no serial ports found")
         for r in res:
             print(f"{r['device']:24s} {r['description'][:30]:30s} {r['answer']}")
-    return 0
+    failed = [r for r in res if args.devices and r["answer"].startswith("cannot open")]
+    for r in failed:               # a device the user named that cannot be opened is an error
+        print(f"xquad-hil: error: {r['device']}: {r['answer']}", file=sys.stderr)
+    return 2 if failed else 0
 
 
 def cmd_kk2(args) -> int:
@@ -241,8 +296,9 @@ def _rerun_cmd() -> list[str]:
 
 def cmd_view(args) -> int:
     import subprocess
+    from .errors import UserError
     if not args.file.exists():
-        raise ValueError(f"{args.file}: file not found")
+        raise UserError(f"{args.file}: file not found")
     cmd = _rerun_cmd() + [str(args.file)]
     if args.web:
         print(f"serving the web viewer at http://127.0.0.1:{args.port} (Ctrl-C to stop)", flush=True)
@@ -262,7 +318,8 @@ def cmd_view(args) -> int:
 
 def cmd_replay(args) -> int:
     from .record.replay import replay
-    out = replay(args.file, args.out or args.file.with_suffix(".rrd"), args.airframe)
+    out = replay(args.file, args.out or args.file.with_suffix(".replay.rrd"), args.airframe,
+                 force=args.force)
     print(f"wrote {out}")
     return 0
 

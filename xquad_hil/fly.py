@@ -11,8 +11,10 @@ import time
 import tty
 from pathlib import Path
 
+from .errors import UserTimeout
 from .sim.airframe import load_airframe
-from .session import build_session, run_name
+from .runs import reserve_run
+from .session import build_session
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
 from .sim.simulator import with_thrust_mismatch
@@ -67,7 +69,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     af = load_airframe(airframe)
     if sc.thrust_mismatch is not None:
         af = with_thrust_mismatch(af, sc.thrust_mismatch)
-    run = run_name(sc.name)
+    run = reserve_run(log_dir, sc.name, (".tlog", ".rrd") if recorder else (".tlog",))[0] \
+        if log_dir is not None else None
     hover_thr = af.speed_to_throttle(af.hover_speed_rad_s())
     if joystick is not None:        # "0,1,2,3": axes for roll, pitch, throttle, yaw
         from .config import ConfigError
@@ -99,7 +102,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     try:
         sess.scheduler.run(duration_s=duration_s or sc.duration_s, handshake_timeout_s=20)
         if not sess.node.started:
-            raise RuntimeError(f"the emulated KK-2 never answered on {kk_url}")
+            raise UserTimeout(f"the emulated KK-2 never answered on {kk_url}")
     finally:
         t_end = time.monotonic()
         wall = t_end - t0

@@ -3,7 +3,6 @@ from command-line choices. Shared by `hil` and `fly`; owns closing everything.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -12,12 +11,9 @@ from .hil.node import HilNode, Scheduler
 from .link import Link, open_port
 from .link.link import TlogWriter
 from .hil.profiles import load_profile, map_outputs
+from .runs import reserve_run
 from .sim.sensors import SensorConfig
 from .sim.simulator import Simulator
-
-
-def run_name(tag: str) -> str:
-    return time.strftime("%Y%m%d-%H%M%S") + f"-{tag}"
 
 
 @dataclass
@@ -57,7 +53,7 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
     tlog_path = None
     tlog = None
     if log_dir is not None:
-        run = run or run_name(profile.name)
+        run = run or reserve_run(log_dir, profile.name, (".tlog", ".rrd") if recorder_factory else (".tlog",))[0]
         tlog_path = Path(log_dir) / f"{run}.tlog"
         tlog = TlogWriter(tlog_path)
     port = port if port is not None else open_port(link_url)

@@ -7,6 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from ..errors import UserError
 from ..sim.airframe import Airframe, load_airframe
 
 
@@ -57,8 +58,14 @@ def build_text(name: str, base: Airframe, *, mass=None, inertia=None, kt=None, k
 def write_checked(path: Path, text: str) -> Airframe:
     """Write text to path atomically, only if it loads as an airframe; returns it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".toml", dir=path.parent)
+    if not path.parent.is_dir():           # a typo in the path must not grow a directory tree
+        raise UserError(f"--out {path}: directory {path.parent} does not exist")
+    if path.is_dir():
+        raise UserError(f"--out {path}: is a directory")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".toml", dir=path.parent)
+    except OSError as e:
+        raise UserError(f"--out {path}: cannot write in {path.parent}: {e.strerror}") from None
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
@@ -67,6 +74,10 @@ def write_checked(path: Path, text: str) -> Airframe:
         af = load_airframe(tmp)
         os.replace(tmp, path)
         return af
+    except OSError as e:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise UserError(f"--out {path}: cannot write: {e.strerror}") from None
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

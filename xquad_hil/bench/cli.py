@@ -8,6 +8,7 @@ from pathlib import Path
 
 
 def add_parser(sub) -> None:
+    from ..cli import number
     b = sub.add_parser("bench", help="bench-test procedure: measurements -> airframe file")
     bs = b.add_subparsers(dest="bench_cmd", required=True)
     for name, help_, arg in (("inertia", "components (mass, shape, position) -> mass, inertia", "COMPONENTS.toml"),
@@ -25,7 +26,7 @@ def add_parser(sub) -> None:
     a.add_argument("--pendulum", type=Path, nargs="*", default=[], help="override diagonal terms")
     a.add_argument("--thrust", type=Path)
     a.add_argument("--motor-step", type=Path)
-    a.add_argument("--arm-length-m", type=float)
+    a.add_argument("--arm-length-m", type=number(float, 0, 10, lo_open=True))
     a.add_argument("--json", action="store_true")
     sub_guide = bs.add_parser("guide", help="walk through the measurements in the terminal")
     sub_guide.add_argument("--out", type=Path, required=True)
@@ -110,8 +111,6 @@ def airframe(args) -> dict:
         kw["tau"] = motor_step(args.motor_step)["time_constant_s"]["value"]
         sources["tau"] = f"bench motor-step {args.motor_step.name}"
     if args.arm_length_m is not None:
-        if not args.arm_length_m > 0:
-            raise ValueError("--arm-length-m must be > 0")
         kw["arm_length_m"] = args.arm_length_m
     text = build_text(args.name, base, sources=sources, **kw)
     af = write_checked(args.out, text)

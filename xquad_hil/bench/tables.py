@@ -89,7 +89,12 @@ def read_table(path: Path, required: tuple[str, ...], optional: tuple[str, ...] 
         text = path.read_text()
     except OSError as e:
         raise BenchError(f"{path}: cannot read: {e.strerror}") from None
-    rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#")))
+    except UnicodeDecodeError as e:
+        raise BenchError(f"{path}: not a CSV text file: not UTF-8 (byte {e.start})") from None
+    try:
+        rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#")))
+    except csv.Error as e:
+        raise BenchError(f"{path}: not a valid CSV file: {e}") from None
     if not rows:
         raise BenchError(f"{path}: empty file")
     header = rows[0]

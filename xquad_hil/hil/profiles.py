@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from ..sim.airframe import SPIN, Airframe
 from ..config import Table, data_path, load_toml
+from ..errors import UserError
 
 POSITIONS = {"front-right": 45.0, "rear-right": 135.0, "rear-left": -135.0, "front-left": -45.0,
              "front": 0.0, "right": 90.0, "rear": 180.0, "left": -90.0}
@@ -102,7 +103,7 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
     return Profile(outputs=tuple(outputs), controller=controller, **p)
 
 
-class LayoutMismatch(ValueError):
+class LayoutMismatch(UserError):
     """The airframe does not match the layout the controller's mixer assumes."""
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from ..errors import UserError
 from .ports import Port
 
 BAD_DATA = mavlink.MAVLink_bad_data
@@ -171,9 +172,11 @@ def load_signing_key(path: Path) -> bytes:
     try:
         text = Path(path).read_text().strip()
     except OSError as e:
-        raise ValueError(f"{path}: cannot read signing key: {e.strerror}") from None
+        raise UserError(f"{path}: cannot read signing key: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: signing key file is not text (64 hex digits or a passphrase)") from None
     if not text:
-        raise ValueError(f"{path}: signing key file is empty")
+        raise UserError(f"{path}: signing key file is empty")
     try:
         if len(text) == 64:
             return bytes.fromhex(text)

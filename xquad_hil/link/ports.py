@@ -14,8 +14,10 @@ import os
 import socket
 from dataclasses import dataclass
 
+from ..errors import UserError
 
-class LinkError(RuntimeError):
+
+class LinkError(UserError):
     """A port that cannot be opened; the message is one line a person can act on."""
 
 

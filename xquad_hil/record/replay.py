@@ -12,18 +12,40 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from ..errors import UserError
 from ..sim.environment import GeoFrame, Home
 from ..sim.frames import euler_from_quat
 
 
+def check_input(path: Path) -> Path:
+    """A readable regular file, or a one-line UserError naming it (pymavlink would take a
+    missing name for a serial port)."""
+    path = Path(path)
+    if not path.exists():
+        raise UserError(f"{path}: file not found")
+    if path.is_dir():
+        raise UserError(f"{path}: is a directory, not a tlog")
+    try:
+        with open(path, "rb") as f:
+            f.read(1)
+    except OSError as e:
+        raise UserError(f"{path}: cannot read: {e.strerror}") from None
+    return path
+
+
 def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
     """Entity -> (times s, rows) from a tlog."""
-    mlog = mavutil.mavlink_connection(str(path), dialect="common", robust_parsing=True)
+    check_input(path)
+    # mavlink_connection guesses from the name (a missing file is a serial port, a name with ':'
+    # a UDP address, one under /bin/ is executed): open the tlog reader itself.
+    mavutil.set_dialect("common")
+    mlog = mavutil.mavlogfile(str(path), robust_parsing=True)
     out: dict[str, tuple[list, list]] = {}
     events: list[tuple[float, str]] = []
     base_us = None
     t0 = None
     geo = None
+    n_msgs = 0
 
     def add(ent, t, row):
         ts, rows = out.setdefault(ent, ([], []))
@@ -35,6 +57,9 @@ def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
         if m is None:
             break
         typ = m.get_type()
+        if typ in ("BAD_DATA", "UNKNOWN"):
+            continue
+        n_msgs += 1
         stamp = getattr(m, "_timestamp", 0.0)
         if t0 is None:
             t0 = stamp
@@ -81,16 +106,23 @@ def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
                                     (m.chan3_raw - 1000) / 1000, (m.chan4_raw - 1500) / 500])
         elif typ == "STATUSTEXT":
             events.append((t, m.text))
+    if n_msgs == 0:
+        raise UserError(f"{path}: not a MAVLink tlog (no MAVLink frame found)")
     out["_events"] = ([t for t, _ in events], [[s] for _, s in events])
     return out
 
 
-def replay(tlog: Path, rrd: Path, airframe: str = "paper-x") -> Path:
+def replay(tlog: Path, rrd: Path, airframe: str = "paper-x", force: bool = False) -> Path:
+    """tlog -> rrd; never overwrites an existing rrd (a flight's own recording) unless forced."""
+    from ..runs import fresh_output
     from ..sim.airframe import load_airframe
     from .recording import write_series
+    check_input(tlog)
+    fresh_output(rrd, force)
+    af = load_airframe(airframe)
     series = read_tlog(tlog)
     if not any(k.startswith("plots/") for k in series):
-        raise ValueError(f"{tlog}: no messages this replay understands (ATTITUDE, LOCAL_POSITION_NED, "
-                         f"GLOBAL_POSITION_INT, HIL_*)")
-    write_series(rrd, load_airframe(airframe), series, meta={"replay of": str(tlog)})
+        raise UserError(f"{tlog}: no messages this replay understands (ATTITUDE, LOCAL_POSITION_NED, "
+                        f"GLOBAL_POSITION_INT, HIL_*)")
+    write_series(rrd, af, series, meta={"replay of": str(tlog)})
     return rrd

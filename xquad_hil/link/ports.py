@@ -5,6 +5,10 @@ URLs in the MAVSDK style:
   tcpin://127.0.0.1:4560         tcpout://HOST:PORT        fd://N (an open fd, e.g. a pty master)
 A port only moves bytes: `read()` never blocks and returns b"" when nothing is
 waiting; `write()` never raises for a peer that went away (it counts a drop).
+A write is one whole frame: on a stream (TCP, pty, serial) the part the kernel
+does not take now (EAGAIN, a partial write) waits in a bounded queue and goes
+out first on the next write or read, so the wire never carries half a frame;
+a frame that does not fit in the queue is dropped whole and counted.
 Listeners bind to the host given; a bare `udpin://:14560` means 127.0.0.1.
 """
 from __future__ import annotations
@@ -68,12 +72,73 @@ def parse_url(url: str) -> Url:
 
 
 class Port:
-    """Base: a non-blocking byte pipe. Subclasses set self.fd-like `fileno()`."""
+    """Base: a non-blocking byte pipe. Subclasses set self.fd-like `fileno()`.
+
+    tx_bytes: bytes the kernel took; tx_dropped: whole frames not sent."""
     url: Url
     capacity_bytes_s: float = float("inf")
+    max_pending: int = 1 << 18          # bytes queued behind a full stream before frames are dropped
 
     def __init__(self):
         self.rx_bytes = self.tx_bytes = self.tx_dropped = 0
+        self._pending = bytearray()     # the unsent tail of frames already started on the wire
+
+    # -- stream ports: whole frames only -------------------------------------------------------
+    def _send(self, data) -> int:
+        """Write what the kernel takes now; returns the count (0 for EAGAIN); OSError when the
+        peer is gone. Stream ports implement it and use `_write_frame`."""
+        raise NotImplementedError
+
+    def _lost(self) -> None:
+        """The stream broke: the queued tail belongs to a connection that is gone."""
+        self._pending.clear()
+
+    def _flush_pending(self) -> bool | None:
+        """Push the queued tail; True when nothing is left queued, None when the stream broke."""
+        p = self._pending
+        while p:
+            try:
+                n = self._send(p)
+            except (BlockingIOError, InterruptedError):
+                return False
+            except OSError:
+                self._lost()
+                return None
+            if n <= 0:
+                return False
+            self.tx_bytes += n
+            del p[:n]
+        return True
+
+    def _write_frame(self, data) -> None:
+        ok = self._flush_pending() if self._pending else True
+        if ok is None:
+            self.tx_dropped += 1
+            return
+        if not ok:
+            if len(self._pending) + len(data) > self.max_pending:
+                self.tx_dropped += 1           # whole frame: never a part of it
+            else:
+                self._pending += data
+            return
+        try:
+            n = self._send(data)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        except OSError:
+            self._lost()
+            self.tx_dropped += 1
+            return
+        self.tx_bytes += n
+        if n < len(data):
+            if n == 0 and len(data) > self.max_pending:
+                self.tx_dropped += 1
+            else:
+                self._pending += memoryview(data)[n:]
+
+    @property
+    def tx_queued(self) -> int:
+        return len(self._pending)
 
     def fileno(self) -> int:
         raise NotImplementedError
@@ -217,15 +282,25 @@ class TcpPort(Port):
             if self.listener is not None else -1
 
     def _drop(self) -> None:
+        self._pending.clear()             # a new client must not start with the old one's tail
         if self.conn is not None:
             self.conn.close()
             self.conn = None
             self.disconnects += 1
 
+    _lost = _drop
+
+    def _send(self, data) -> int:
+        return self.conn.send(data)
+
     def read(self) -> bytes:
         self._poll_connection()
         if self.conn is None:
             return b""
+        if self._pending:
+            self._flush_pending()
+            if self.conn is None:
+                return b""
         try:
             data = self.conn.recv(65536)
         except (BlockingIOError, InterruptedError):
@@ -245,14 +320,7 @@ class TcpPort(Port):
             if self.conn is None:
                 self.tx_dropped += 1
                 return
-        try:
-            self.conn.sendall(data)
-            self.tx_bytes += len(data)
-        except (BlockingIOError, InterruptedError):
-            self.tx_dropped += 1
-        except OSError:
-            self._drop()
-            self.tx_dropped += 1
+        self._write_frame(data)
 
     @property
     def connected(self) -> bool:
@@ -277,7 +345,12 @@ class FdPort(Port):
     def fileno(self):
         return self.fd
 
+    def _send(self, data) -> int:
+        return os.write(self.fd, data)
+
     def read(self) -> bytes:
+        if self._pending:
+            self._flush_pending()
         try:
             data = os.read(self.fd, 65536)
         except (BlockingIOError, InterruptedError):
@@ -290,13 +363,7 @@ class FdPort(Port):
         return data
 
     def write(self, data: bytes) -> None:
-        try:
-            n = os.write(self.fd, data)
-            self.tx_bytes += n
-            if n < len(data):
-                self.tx_dropped += 1
-        except OSError:
-            self.tx_dropped += 1
+        self._write_frame(data)
 
     def close(self):
         try:
@@ -337,6 +404,7 @@ class SerialPort(Port):
         self.lost = False
 
     def _lose(self) -> None:
+        self._pending.clear()
         try:
             self.ser.close()
         except Exception:
@@ -362,6 +430,10 @@ class SerialPort(Port):
             self._retry()
             if self.ser is None:
                 return b""
+        if self._pending:
+            self._flush_pending()
+            if self.ser is None:
+                return b""
         try:
             n = self.ser.in_waiting
             data = self.ser.read(n or 1)
@@ -371,18 +443,21 @@ class SerialPort(Port):
         self.rx_bytes += len(data)
         return data
 
+    def _send(self, data) -> int:
+        try:
+            return self.ser.write(bytes(data)) or 0    # non-blocking: the count the driver took
+        except self._serial_mod.SerialTimeoutException:
+            return 0
+        except self._serial_mod.SerialException as e:
+            raise OSError(str(e)) from None
+
+    _lost = _lose
+
     def write(self, data: bytes) -> None:
         if self.ser is None:
             self.tx_dropped += 1
             return
-        try:
-            self.ser.write(data)
-            self.tx_bytes += len(data)
-        except self._serial_mod.SerialTimeoutException:
-            self.tx_dropped += 1
-        except (self._serial_mod.SerialException, OSError):
-            self._lose()
-            self.tx_dropped += 1
+        self._write_frame(data)
 
     @property
     def connected(self) -> bool:

@@ -80,7 +80,7 @@ def test_sigterm_leaves_logs_readable(tmp_path):
     time.sleep(4.0)
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=20)
-    assert p.returncode == 130, err
+    assert p.returncode == 143, err                  # SIGTERM: 128 + 15, after closing the logs
     rrd = list(tmp_path.glob("*.rrd"))
     tlog = list(tmp_path.glob("*.tlog"))
     assert len(rrd) == 1 and len(tlog) == 1

@@ -24,30 +24,46 @@ _BE64 = struct.Struct(">Q").pack
 
 
 class TlogWriter:
-    """Standard tlog: 8-byte big-endian Unix time (us) + the raw frame. Flushed each second."""
+    """Standard tlog: 8-byte big-endian Unix time (us) + the raw frame. Flushed every 0.25 s
+    (a killed process loses at most that much). A write that fails (disk full) is a one-line
+    UserError naming the file; what was written before stays readable."""
+
+    flush_s = 0.25
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.f = open(self.path, "wb", buffering=1 << 16)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.f = open(self.path, "wb", buffering=1 << 16)
+        except OSError as e:
+            raise UserError(f"{self.path}: cannot create the tlog: {e.strerror}") from None
         self.last_flush = time.monotonic()
         self.records = 0
+
+    def _failed(self, e: OSError) -> UserError:
+        return UserError(f"{self.path}: cannot write the tlog: {e.strerror or e}; "
+                         f"the log up to here is kept")
 
     def write(self, buf: bytes, t_us: int | None = None) -> None:
         if t_us is None:
             t_us = int(time.time() * 1e6)
-        self.f.write(_BE64(t_us) + buf)
-        self.records += 1
-        if self.records & 255 == 0:            # look at the clock every 256 records
-            now = time.monotonic()
-            if now - self.last_flush > 1.0:
-                self.f.flush()
-                self.last_flush = now
+        try:
+            self.f.write(_BE64(t_us) + buf)
+            self.records += 1
+            if self.records & 31 == 0:            # look at the clock every 32 records
+                now = time.monotonic()
+                if now - self.last_flush > self.flush_s:
+                    self.f.flush()
+                    self.last_flush = now
+        except OSError as e:
+            raise self._failed(e) from None
 
     def close(self) -> None:
         if not self.f.closed:
-            self.f.flush()
-            self.f.close()
+            try:
+                self.f.close()                 # flushes; the file is closed even if that fails
+            except OSError as e:
+                raise self._failed(e) from None
 
 
 class _Out:

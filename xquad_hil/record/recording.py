@@ -17,6 +17,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .. import __version__
+from ..errors import UserError
 
 # Plot resolution (binary fractions, so the stored doubles compress): finer than
 # any sensor's noise or PX4's own quantisation (accel g/2048, gyro 2000 deg/s/32768).
@@ -84,6 +85,27 @@ def _spawn_viewer(rec) -> bool:
         return False
 
 
+def check_room(path: Path, rec) -> None:
+    """Stop before the disk (or the file size limit) is full: once rerun's file writer fails,
+    every later flush waits forever. The next block is taken as at most twice the largest yet."""
+    import os
+    import resource
+    size = os.path.getsize(path) if os.path.exists(path) else 0
+    grown = size - rec.file_bytes
+    rec.file_bytes = size
+    rec.max_block_bytes = max(rec.max_block_bytes, grown)
+    need = 2 * rec.max_block_bytes + (1 << 20)
+    st = os.statvfs(path.parent)
+    room = st.f_bavail * st.f_frsize
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if soft != resource.RLIM_INFINITY:
+        room = min(room, soft - size)
+    if room < need:
+        rec.stopped = "full"                   # what rerun holds still fits: closed cleanly
+        raise UserError(f"{path}: disk full (less than {need / 1e6:.1f} MB left): recording stopped; "
+                        f"the recording up to here is kept")
+
+
 class Recorder:
     """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn).
 
@@ -110,6 +132,9 @@ class Recorder:
         self.quantize, self.medium = quantize, medium
         self.last_flush = time.monotonic()
         self.closed = False
+        self.flush_timeout_s = 20.0    # a block takes milliseconds; far longer is a stuck disk
+        self.file_bytes = self.max_block_bytes = 0
+        self.stopped = None            # "full" (no room for another block) or "stuck" (writer failed)
         self.events_sent = 0
         self.steps_sent = 0
         self.nan_sticks = (math.nan,) * 4
@@ -206,7 +231,15 @@ class Recorder:
     def _flush(self) -> None:
         """Flush to disk; a live viewer that went away must not stop (or stall) the recording."""
         if not self.spawned:
-            self.rec.flush()
+            if self.stopped:
+                return
+            check_room(self.path, self)
+            try:
+                self.rec.flush(timeout_sec=self.flush_timeout_s)
+            except RuntimeError as e:          # rerun's file writer failed (e.g. a disk quota)
+                self.stopped = "stuck"         # its every later flush would hang: no more
+                raise UserError(f"{self.path}: cannot write the recording ({e}); "
+                                f"the recording up to here is kept") from None
             return
         try:                 # with a viewer sink a flush waits on the network: never for long
             self.rec.flush(timeout_sec=2.0 if self.live else 0.05)
@@ -227,7 +260,8 @@ class Recorder:
             try:
                 self._flush()
             finally:
-                self.rec.disconnect()
+                if self.stopped != "stuck":
+                    self.rec.disconnect()
 
 
 def blueprint(n_rotors: int = 4) -> rrb.Blueprint:

@@ -50,13 +50,13 @@ def build_session(link_url: str, profile_name: str, airframe_name: str = "paper-
     rate = rate_hz or profile.sensor_rate_hz
     sim = Simulator(af, seed=seed, noise=noise,
                     sensors=SensorConfig(gps_rate_hz=profile.gps_rate_hz))
+    port = port if port is not None else open_port(link_url)    # first: a bad URL leaves no empty logs
     tlog_path = None
     tlog = None
     if log_dir is not None:
         run = run or reserve_run(log_dir, profile.name, (".tlog", ".rrd") if recorder_factory else (".tlog",))[0]
         tlog_path = Path(log_dir) / f"{run}.tlog"
         tlog = TlogWriter(tlog_path)
-    port = port if port is not None else open_port(link_url)
     link = Link(port, system_id=1, component_id=51, tlog=tlog, signing_key=signing_key)
     gcs = Link(open_port(gcs_url), system_id=1, component_id=51) if gcs_url else None
     node = HilNode(sim, profile, pairs, rate_hz=rate, pilot=pilot)

@@ -149,6 +149,7 @@ def fuzz(kind: str, total: int, seed: int = 1) -> dict:
     node = HilNode(Simulator(af, seed=seed), prof, map_outputs(prof, af))
     got: set = set()
     extra = sent = 0
+    false_types: list[str] = []
     try:
         for chunk in stream.chunks(total):
             send(chunk)
@@ -163,6 +164,7 @@ def fuzz(kind: str, total: int, seed: int = 1) -> dict:
                         got.add(key)
                     else:
                         extra += 1
+                        false_types.append(key[0])
                     node.handle(m)
                     if m.get_type() == "HIL_ACTUATOR_CONTROLS":
                         node.step()
@@ -176,19 +178,21 @@ def fuzz(kind: str, total: int, seed: int = 1) -> dict:
             "valid_frames": len(stream.valid), "decoded": len(got & stream.valid),
             "decoded_pct": 100.0 * len(got & stream.valid) / len(stream.valid),
             "corruptions": stream.corruptions, "bad_frames_counted": link.bad_frames,
-            "false_frames": extra, "rx_bytes": port.rx_bytes, "steps": node.k,
+            "false_frames": extra, "false_types": false_types, "rx_bytes": port.rx_bytes, "steps": node.k,
             "nonfinite_controls": node.c.nonfinite_controls, "clamped_controls": node.c.clamped_controls,
             "state_finite": bool(np.all(np.isfinite(sim.x)) and np.all(np.isfinite(sim.w)))}
 
 
 @pytest.mark.parametrize("kind", ["udp", "tcp", "pty"])
 def test_link_survives_noise_and_decodes_the_valid_frames(kind):
-    r = fuzz(kind, FUZZ_BYTES)
+    r = fuzz(kind, FUZZ_BYTES, seed={"udp": 1, "tcp": 2, "pty": 3}[kind])
     if "XQUAD_FUZZ_BYTES" in os.environ:
         print("\nFUZZ", r)
     assert r["rx_bytes"] == r["bytes"] >= FUZZ_BYTES              # nothing lost in transport
     assert r["decoded_pct"] >= 99.0
-    assert r["false_frames"] == 0                                 # noise never became a message
+    # Noise passes MAVLink's CRC-16 now and then (a false start with a known id, 2^-16 each):
+    # about 0.2 a megabyte of this stream. More than that would be a parser bug.
+    assert r["false_frames"] <= 3 * max(1.0, r["bytes"] / 1e6), r["false_types"]
     assert r["bad_frames_counted"] >= r["corruptions"]            # every corrupt piece was counted
     assert r["nonfinite_controls"] > 0 and r["steps"] > 0         # hostile values reached the node...
     assert r["state_finite"]                                      # ...and the state stayed finite

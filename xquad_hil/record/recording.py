@@ -110,12 +110,12 @@ class Recorder:
     """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn).
 
     Each step appends one flat tuple of floats; a block is sent when it holds
-    `max_block` steps or is `max_wall_s` old (so a killed process loses at most
-    that much), one `send_columns` call per entity.
+    `max_block` steps or is `max_wall_s` old (checked every 50 steps, so a killed
+    process loses at most 0.5 s), one `send_columns` call per entity.
     """
 
     def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False,
-                 max_block: int = 2000, max_wall_s: float = 0.5, decimate: int = 8,
+                 max_block: int = 2000, max_wall_s: float = 0.35, decimate: int = 8,
                  quantize: bool = True, medium: int = 4):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -174,6 +174,11 @@ class Recorder:
         self.last_flush = time.monotonic()
         if not self.rows:
             return
+        if not self.spawned:                   # rerun writes as it is sent: check before sending
+            if self.stopped:
+                self.rows = []
+                return
+            check_room(self.path, self)
         a = np.array(self.rows, dtype=float)
         first = self.steps_sent                # decimate on the global step index, not per block
         self.steps_sent += len(self.rows)
@@ -233,7 +238,6 @@ class Recorder:
         if not self.spawned:
             if self.stopped:
                 return
-            check_room(self.path, self)
             try:
                 self.rec.flush(timeout_sec=self.flush_timeout_s)
             except RuntimeError as e:          # rerun's file writer failed (e.g. a disk quota)
@@ -312,12 +316,25 @@ def recorder_factory(scenario: str = "", spawn: bool = False, extra: dict | None
     return make
 
 
+def read_chunks(path: Path):
+    """The chunks of a recording; a file cut short (kill -9) has no footer, so it is read by
+    a whole-file scan up to its last complete chunk."""
+    import warnings
+    from rerun.chunk import RrdReader
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # "no footer": expected for a file cut short
+        reader = RrdReader(str(path))
+        try:
+            return reader.store().stream()
+        except RuntimeError:
+            return reader.stream()
+
+
 def read_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
     """(sim_time s, values (N, k)) of one scalar series in a recording, sorted by time."""
-    from rerun.chunk import RrdReader
     ent = "/" + entity.lstrip("/")
     ts, vs = [], []
-    for ch in RrdReader(str(path)).store().stream():
+    for ch in read_chunks(path):
         if ch.entity_path != ent:
             continue
         rb = ch.to_record_batch()
@@ -334,9 +351,8 @@ def read_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def read_events(path: Path) -> list[str]:
-    from rerun.chunk import RrdReader
     out = []
-    for ch in RrdReader(str(path)).store().stream():
+    for ch in read_chunks(path):
         if ch.entity_path == "/events":
             rb = ch.to_record_batch()
             for v in rb.column(rb.schema.names.index("TextLog:text")).to_pylist():

@@ -7,6 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from xquad_hil.cli import main
+from xquad_hil.errors import UserError
 from xquad_hil.hil import px4_params as pp
 from xquad_hil.sim.airframe import load_airframe
 
@@ -64,7 +65,7 @@ def test_heavier_airframe_lowers_the_mass_limits_and_too_heavy_fails():
     assert p["MPC_THR_HOVER"].value == pytest.approx(hover, abs=1e-4)
     assert p["MPC_TILTMAX_AIR"].value == pytest.approx(np.degrees(np.arccos(1.2 * hover)), abs=0.1)
     assert p["MPC_ACC_UP_MAX"].value == pytest.approx(9.80665 * (1 / (1.2 * hover) - 1), abs=0.01)
-    with pytest.raises(ValueError, match="cannot lift"):
+    with pytest.raises(UserError, match="cannot lift"):
         pp.derive(replace(AF, mass_kg=4.0), [(0, 3), (1, 1), (2, 2), (3, 0)])
 
 
@@ -82,7 +83,7 @@ def test_params_file_round_trip_atomic_and_cli(tmp_path, capsys):
     assert "Traceback" not in err and err.count("xquad-hil: error:") == 2
     bad = tmp_path / "bad.params"
     bad.write_text("1\t1\tMPC_THR_HOVER\n")
-    with pytest.raises(ValueError, match="bad.params:1"):
+    with pytest.raises(UserError, match="bad.params:1"):
         pp.read_qgc(bad)
 
 

@@ -17,6 +17,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .. import __version__
+from ..errors import UserError
 from ..sim.environment import G0_M_S2
 
 # Plot resolution (binary fractions, so the stored doubles compress): finer than
@@ -85,6 +86,27 @@ def _spawn_viewer(rec) -> bool:
         return False
 
 
+def check_room(path: Path, rec) -> None:
+    """Stop before the disk (or the file size limit) is full: once rerun's file writer fails,
+    every later flush waits forever. The next block is taken as at most twice the largest yet."""
+    import os
+    import resource
+    size = os.path.getsize(path) if os.path.exists(path) else 0
+    grown = size - rec.file_bytes
+    rec.file_bytes = size
+    rec.max_block_bytes = max(rec.max_block_bytes, grown)
+    need = 2 * rec.max_block_bytes + (1 << 20)
+    st = os.statvfs(path.parent)
+    room = st.f_bavail * st.f_frsize
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if soft != resource.RLIM_INFINITY:
+        room = min(room, soft - size)
+    if room < need:
+        rec.stopped = "full"                   # what rerun holds still fits: closed cleanly
+        raise UserError(f"{path}: disk full (less than {need / 1e6:.1f} MB left): recording stopped; "
+                        f"the recording up to here is kept")
+
+
 class Column(NamedTuple):
     name: str
     width: int          # -1: one per rotor
@@ -132,14 +154,17 @@ class Recorder:
     """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn).
 
     Each step appends one flat tuple (SCHEMA); a block is sent when it holds
-    `max_block` steps or `max_wall_s` of wall time passed (so a killed process loses at
-    most that much), one `send_columns` call per entity.
+    `max_block` steps or `max_wall_s` of wall time passed (checked every 50 steps, so a
+    killed process loses at most 0.5 s), one `send_columns` call per entity.
     """
 
     def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False,
-                 max_block: int = 2000, max_wall_s: float = 0.5, decimate: int = 8,
+                 max_block: int = 2000, max_wall_s: float = 0.35, decimate: int = 8,
                  quantize: bool = True, medium: int = 4):
         self.path = Path(path)
+        self.flush_timeout_s = 20.0    # a block takes milliseconds; far longer is a stuck disk
+        self.file_bytes = self.max_block_bytes = 0
+        self.stopped = None            # "full" (no room for another block) or "stuck" (writer failed)
         self.rec = rr.RecordingStream("xquad-hil", recording_id=self.path.stem)
         self.live = self.spawned = spawn and _spawn_viewer(self.rec)
         if self.live:                                # live viewer and the file at once
@@ -184,6 +209,11 @@ class Recorder:
     def flush(self) -> None:
         if not self.rows:
             return
+        if not self.spawned:                   # rerun writes as it is sent: check before sending
+            if self.stopped:
+                self.rows = []
+                return
+            check_room(self.path, self)
         a = np.array(self.rows, dtype=float)
         self.last_flush_wall = a[-1, self.cols["wall_unix_s"]][0]
         first = self.steps_sent                # decimate on the global step index, not per block
@@ -254,7 +284,14 @@ class Recorder:
     def _flush(self) -> None:
         """Flush to disk; a live viewer that went away must not stop (or stall) the recording."""
         if not self.spawned:
-            self.rec.flush()
+            if self.stopped:
+                return
+            try:
+                self.rec.flush(timeout_sec=self.flush_timeout_s)
+            except RuntimeError as e:          # rerun's file writer failed (e.g. a disk quota)
+                self.stopped = "stuck"         # its every later flush would hang: no more
+                raise UserError(f"{self.path}: cannot write the recording ({e}); "
+                                f"the recording up to here is kept") from None
             return
         try:                 # with a viewer sink a flush waits on the network: never for long
             self.rec.flush(timeout_sec=2.0 if self.live else 0.05)
@@ -275,7 +312,8 @@ class Recorder:
             try:
                 self._flush()
             finally:
-                self.rec.disconnect()
+                if self.stopped != "stuck":
+                    self.rec.disconnect()
 
 
 def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
@@ -326,12 +364,25 @@ def recorder_factory(scenario: str = "", spawn: bool = False, extra: dict | None
     return make
 
 
+def read_chunks(path: Path):
+    """The chunks of a recording; a file cut short (kill -9) has no footer, so it is read by
+    a whole-file scan up to its last complete chunk."""
+    import warnings
+    from rerun.chunk import RrdReader
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # "no footer": expected for a file cut short
+        reader = RrdReader(str(path))
+        try:
+            return reader.store().stream()
+        except RuntimeError:
+            return reader.stream()
+
+
 def read_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
     """(sim_time s, values (N, k)) of one scalar series in a recording, sorted by time."""
-    from rerun.chunk import RrdReader
     ent = "/" + entity.lstrip("/")
     ts, vs = [], []
-    for ch in RrdReader(str(path)).store().stream():
+    for ch in read_chunks(path):
         if ch.entity_path != ent:
             continue
         rb = ch.to_record_batch()
@@ -348,9 +399,8 @@ def read_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def read_events(path: Path) -> list[str]:
-    from rerun.chunk import RrdReader
     out = []
-    for ch in RrdReader(str(path)).store().stream():
+    for ch in read_chunks(path):
         if ch.entity_path == "/events":
             rb = ch.to_record_batch()
             for v in rb.column(rb.schema.names.index("TextLog:text")).to_pylist():

@@ -85,8 +85,17 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--self-level", type=_onoff, default=None)
     v = sub.add_parser("view", help="open a recording in the Rerun viewer")
     v.add_argument("file", type=Path)
-    v.add_argument("--web", action="store_true", help="serve the web viewer on localhost instead")
-    v.add_argument("--port", type=int, default=9090, help="web viewer port (with --web)")
+    v.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print the "
+                   "URL that opens the recording (for machines without a display)")
+    v.add_argument("--open", action="store_true", help="with --web: also open that URL in a browser")
+    v.add_argument("--port", type=int, help="with --web: HTTP port of the viewer page "
+                   "(default 9090, or any free port when it is taken)")
+    v.add_argument("--grpc-port", type=int, help="with --web: port of the gRPC proxy that streams "
+                   "the recording (default 9876, or any free port when it is taken)")
+
+    fg = sub.add_parser("figures", help="the paper's figures (Figs 8-18) as PNG files and CSV series")
+    fg.add_argument("file", type=Path, metavar="RUN.rrd|RUN.tlog")
+    fg.add_argument("--out", type=Path, required=True, help="folder for the PNGs and CSVs")
 
     r = sub.add_parser("replay", help="turn a MAVLink tlog into a Rerun recording (same layout)")
     r.add_argument("file", type=Path)
@@ -226,38 +235,20 @@ def cmd_kk2(args) -> int:
     return 0
 
 
-def _rerun_cmd() -> list[str]:
-    """The viewer binary itself (not the `rerun` wrapper script, which would outlive a kill)."""
-    import shutil
-    try:
-        import rerun_cli
-        exe = Path(rerun_cli.__file__).with_name("rerun")
-        if exe.exists():
-            return [str(exe)]
-    except ImportError:
-        pass
-    return [shutil.which("rerun") or "rerun"]
-
-
 def cmd_view(args) -> int:
-    import subprocess
-    if not args.file.exists():
-        raise ValueError(f"{args.file}: file not found")
-    cmd = _rerun_cmd() + [str(args.file)]
-    if args.web:
-        print(f"serving the web viewer at http://127.0.0.1:{args.port} (Ctrl-C to stop)", flush=True)
-        cmd = _rerun_cmd() + ["--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(args.port),
-                              str(args.file)]
-    p = subprocess.Popen(cmd)
-    try:
-        return p.wait()
-    finally:                       # Ctrl-C or SIGTERM: do not leave the viewer behind
-        if p.poll() is None:
-            p.terminate()
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
+    from .record.view import view
+    if not args.web and (args.open or args.port is not None or args.grpc_port is not None):
+        raise ValueError("--open, --port and --grpc-port go with --web")
+    return view(args.file, web=args.web, open_browser=args.open, port=args.port, grpc_port=args.grpc_port,
+                out=lambda s: print(s, flush=True))
+
+
+def cmd_figures(args) -> int:
+    from .record.figures import figures
+    written = figures(args.file, args.out)
+    for p in written:
+        print(f"wrote {p}")
+    return 0
 
 
 def cmd_replay(args) -> int:
@@ -280,7 +271,8 @@ def cmd_bench(args) -> int:
 
 
 COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,
-            "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports}
+            "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports,
+            "figures": cmd_figures}
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -35,23 +35,43 @@ NAMES = {"plots/pos_ned_m": ["north", "east", "down"], "plots/vel_ned_m_s": ["no
          "plots/timing": ["period error (us)", "overruns"]}
 
 
+PROP_RADIUS_M = 0.127          # drawn propeller disc: the paper's 10-inch propellers
+CHASE_EYE_FRD_M = (-1.1, -0.75, -0.8)   # chase camera in the body frame: behind, left, above
+
+
 def static_scene(r, af, meta: dict) -> None:
-    """Frames, ground, airframe drawing, run metadata, series names."""
+    """Frames, ground, airframe drawing, run metadata, series names.
+
+    The airframe is drawn to scale in FRD: arms, a propeller disc per rotor
+    (CW red, CCW blue) and a nose arrow. Motor labels sit on points outboard of
+    each disc, so they never cover the rotor nor each other; `world/vehicle/marker`
+    is a sphere big enough to find the vehicle in the whole-path view.
+    """
     r.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
     r.log("world/ground", rr.Boxes3D(centers=[[0, 0, 0.005]], half_sizes=[[20, 20, 0.005]],
                                      colors=[[90, 120, 90]]), static=True)
-    arms, pos, colors = [], [], []
+    n = len(af.rotors)
+    arm = max(math.hypot(*rot.position_frd_m[:2]) for rot in af.rotors)
+    rp = min(PROP_RADIUS_M, 0.9 * arm * math.sin(math.pi / n))     # discs never overlap
+    ring = [(rp * math.cos(a), rp * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 33)]
+    arms, discs, colors, label_pos, labels = [], [], [], [], []
     for rot in af.rotors:
-        p = list(rot.position_frd_m)
-        arms.append([[0, 0, 0], p])
-        pos.append(p)
+        x, y, z = rot.position_frd_m
+        arms.append([[0, 0, 0], [x, y, z]])
+        discs.append([[x + cx, y + cy, z] for cx, cy in ring])
         colors.append([220, 60, 60] if rot.spin_dir > 0 else [60, 120, 220])   # CW red, CCW blue
+        d = math.hypot(x, y) or 1.0
+        out = (d + rp * 1.25) / d
+        label_pos.append([x * out, y * out, z])
+        labels.append(f"M{rot.index} {'CW' if rot.spin_dir > 0 else 'CCW'}")
     r.log("world/vehicle", rr.ViewCoordinates.FRD, static=True)
-    r.log("world/vehicle/arms", rr.LineStrips3D(arms, colors=[[200, 200, 200]]), static=True)
-    r.log("world/vehicle/rotors", rr.Points3D(pos, colors=colors, radii=0.127,
-                                              labels=[f"M{rot.index} {'CW' if rot.spin_dir > 0 else 'CCW'}"
-                                                      for rot in af.rotors]), static=True)
-    r.log("world/vehicle/nose", rr.Arrows3D(vectors=[[0.25, 0, 0]], colors=[[255, 200, 0]]), static=True)
+    r.log("world/vehicle/arms", rr.LineStrips3D(arms, colors=[[60, 60, 60]], radii=0.008), static=True)
+    r.log("world/vehicle/rotors", rr.LineStrips3D(discs, colors=colors, radii=0.006), static=True)
+    r.log("world/vehicle/labels", rr.Points3D(label_pos, colors=colors, radii=0.012, labels=labels,
+                                              show_labels=True), static=True)
+    r.log("world/vehicle/nose", rr.Arrows3D(vectors=[[0.8 * arm, 0, 0]], colors=[[255, 200, 0]],
+                                            radii=0.01), static=True)
+    r.log("world/vehicle/marker", rr.Points3D([[0, 0, 0]], colors=[[255, 140, 0]], radii=0.25), static=True)
     text = "\n".join(f"- **{k}**: {v}" for k, v in meta.items())
     r.log("meta", rr.TextDocument(f"# xquad-hil {__version__}\n{text}", media_type="text/markdown"),
           static=True)
@@ -231,7 +251,8 @@ class Recorder:
 
 
 def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
-    """3D view beside the paper's plots (Figs 8-18), motors and link health."""
+    """A chase view that follows the vehicle beside the whole-path view, the
+    paper's plots (Figs 8-18), motors and link health."""
     all_time = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
                                     end=rrb.TimeRangeBoundary.cursor_relative())
     ts = rrb.TimeSeriesView
@@ -244,15 +265,22 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
         rrb.Vertical(ts(origin="/plots/attitude_deg", name="Pitch (Fig 13)"),
                      ts(origin="/plots/pos_ned_m", name="x drift (Fig 14)"), name="Pitch and x"),
         name="Paper figures")
+    # The chase view lives in the body frame (origin /world/vehicle): the camera rides with
+    # the vehicle, so the airframe fills the view wherever it flies and the ground tilts
+    # with the attitude. (Rerun's tracking_entity eye keeps the whole scene's framing,
+    # which leaves the vehicle a few pixels on the 40 m ground.)
+    chase = rrb.Spatial3DView(
+        origin="/world/vehicle", contents=["+ /world/**", "- /world/vehicle/marker", "- /world/path"],
+        name="Vehicle (follows it)",
+        eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=list(CHASE_EYE_FRD_M),
+                                       look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, -1.0]))
+    path = rrb.Spatial3DView(
+        origin="/world", contents=["/world/path", "/world/vehicle/marker"],   # framed on the path
+        name="3D path (Figs 16, 18)", time_ranges=[all_time])
     return rrb.Blueprint(
         rrb.Horizontal(
+            rrb.Vertical(rrb.Horizontal(chase, path), paper, row_shares=[3, 2]),
             rrb.Vertical(
-                rrb.Spatial3DView(origin="/world", name="Vehicle (NED)"),
-                rrb.Spatial3DView(origin="/world", contents=["/world/path", "/world/ground"],
-                                  name="3D path (Figs 16, 18)", time_ranges=[all_time]),
-            ),
-            rrb.Vertical(
-                paper,
                 rrb.Tabs(ts(origin="/plots/rotor_speed_rad_s", name="Rotor speeds"),
                          ts(origin="/plots/rotor_cmd_rad_s", name="Rotor commands"),
                          ts(origin="/plots/sticks", name="Sticks"),
@@ -264,6 +292,7 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
                          rrb.TextDocumentView(origin="/meta", name="Run"),
                          name="Link health"),
             ),
+            column_shares=[3, 2],
         ),
         collapse_panels=True,
     )

@@ -27,9 +27,22 @@ def _through_origin(x: np.ndarray, y: np.ndarray) -> dict:
             "residual_rms": math.sqrt(float(r @ r) / n), "n": n}
 
 
-def thrust_stand(path: Path) -> dict:
-    """K_T (N/(rad/s)^2), K_D (N m/(rad/s)^2), throttle curve and max speed from a stand log."""
-    d = read_table(path, ("speed", "thrust"), ("torque", "throttle", "pwm", "voltage", "current", "time"))
+def _provenance(d, out: dict) -> dict:
+    """Which header fed each quantity, what was ignored (listed once), notes and warnings."""
+    out["columns_used"] = dict(d.columns)
+    if d.ignored:
+        out["ignored_columns"] = list(d.ignored)
+    if d.notes:
+        out["notes"] = list(d.notes)
+    out["warnings"] = list(d.warnings) + out.get("warnings", [])
+    return out
+
+
+def thrust_stand(path: Path, motor_poles: int | None = None) -> dict:
+    """K_T (N/(rad/s)^2), K_D (N m/(rad/s)^2), throttle curve and max speed from a stand log.
+
+    motor_poles: the speed column is electrical RPM without the pole count applied."""
+    d = read_table(path, ("speed", "thrust"), ("torque", "throttle", "pwm"), motor_poles=motor_poles)
     w = np.abs(np.array(d["speed"]))
     T = np.array(d["thrust"])
     if np.count_nonzero(w > 0) < 3:
@@ -63,7 +76,7 @@ def thrust_stand(path: Path) -> dict:
             out["warnings"].append(f"throttle curve extrapolated from {u1:.2f} to 1.0")
         out["throttle_curve"] = curve
         out["max_speed_rad_s"] = max(out["max_speed_rad_s"], curve[-1][1])
-    return out
+    return _provenance(d, out)
 
 
 def _period_from_series(t: np.ndarray, a: np.ndarray, path: Path) -> tuple[float, float]:
@@ -115,9 +128,9 @@ def pendulum(path: Path) -> dict:
             "inertia_kg_m2": {"value": inertia, "ci95": [inertia - h, inertia + h]}, "warnings": []}
 
 
-def motor_step(path: Path) -> dict:
+def motor_step(path: Path, motor_poles: int | None = None) -> dict:
     """First-order fit w(t) = w1 + (w0 - w1) exp(-(t - t0)/tau) to a speed step."""
-    d = read_table(path, ("time", "speed"), ("throttle", "pwm"), min_rows=8)
+    d = read_table(path, ("time", "speed"), ("throttle", "pwm"), min_rows=8, motor_poles=motor_poles)
     t = np.array(d["time"])
     w = np.array(d["speed"])
     cmd = np.array(d.get("throttle", d.get("pwm", [])))
@@ -144,6 +157,7 @@ def motor_step(path: Path) -> dict:
     se = math.sqrt(cov[2, 2])
     h = stats.t.ppf(0.975, len(ts) - 3) * se
     r = ws - f(ts, *p)
-    return {"time_constant_s": {"value": float(p[2]), "ci95": [float(p[2] - h), float(p[2] + h)]},
-            "speed_from_rad_s": float(p[0]), "speed_to_rad_s": float(p[1]),
-            "residual_rms_rad_s": float(np.sqrt(np.mean(r * r))), "step_time_s": t0, "warnings": []}
+    return _provenance(d, {
+        "time_constant_s": {"value": float(p[2]), "ci95": [float(p[2] - h), float(p[2] + h)]},
+        "speed_from_rad_s": float(p[0]), "speed_to_rad_s": float(p[1]),
+        "residual_rms_rad_s": float(np.sqrt(np.mean(r * r))), "step_time_s": t0})

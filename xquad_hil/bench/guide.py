@@ -1,56 +1,135 @@
-"""`bench guide`: the procedure in the terminal, each entry validated as typed."""
+"""`bench guide`: the bench procedure in the terminal, in the paper's order.
+
+Each step says what to measure, with what, how many samples, and where the
+file goes (with the shipped example to copy); then it waits for the file,
+runs the step's analysis on it and shows the result. Steps can be skipped
+(the base airframe's value is kept). At the end the results are merged into
+the airframe file, exactly as `bench airframe` would. End of input or Ctrl-C
+stops with one line and writes nothing.
+"""
 from __future__ import annotations
 
-import math
+import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 
-from ..sim.airframe import load_airframe
-from .airframe_file import build_text, write_checked
-
-STEPS = [
-    ("mass_kg", "Weigh the whole vehicle, battery in (kg)", 0.05, 50.0),
-    ("arm_length_m", "Measure centre to motor shaft (m)", 0.03, 2.0),
-    ("ixx", "Roll inertia Ixx (kg m^2; from `bench pendulum` or `bench inertia`)", 1e-5, 10.0),
-    ("iyy", "Pitch inertia Iyy (kg m^2)", 1e-5, 10.0),
-    ("izz", "Yaw inertia Izz (kg m^2)", 1e-5, 10.0),
-    ("kt", "Thrust coefficient K_T (N/(rad/s)^2; from `bench thrust`)", 1e-8, 1e-2),
-    ("kd", "Torque coefficient K_D (N m/(rad/s)^2; from `bench thrust`)", 1e-11, 1e-3),
-    ("tau", "Motor time constant (s; from `bench motor-step`)", 1e-3, 1.0),
-    ("wmax", "Maximum rotor speed (rad/s)", 50.0, 10000.0),
-]
+from ..config import ConfigError, data_path
 
 
-def ask(prompt: str, lo: float, hi: float, inp=input, out=print) -> float:
-    while True:
-        raw = inp(f"{prompt} [{lo:g} .. {hi:g}]: ").strip()
-        try:
-            v = float(raw)
-        except ValueError:
-            out(f"  not a number: {raw!r}")
-            continue
-        if not math.isfinite(v) or not lo <= v <= hi:
-            out(f"  must be between {lo:g} and {hi:g}")
-            continue
-        return v
+@dataclass(frozen=True)
+class Step:
+    key: str            # `bench airframe` option it feeds
+    title: str
+    measure: str        # what, with what, how many samples
+    filename: str       # in the guide's folder
+    example: str        # shipped example (data/examples)
 
 
-def guide(out_path: Path, inp=input, out=print) -> int:
-    out("xquad-hil bench guide: answer each step; Ctrl-C stops without writing anything.")
-    v = {k: ask(p, lo, hi, inp, out) for k, p, lo, hi in STEPS}
-    if v["izz"] > v["ixx"] + v["iyy"] or v["ixx"] > v["iyy"] + v["izz"] or v["iyy"] > v["ixx"] + v["izz"]:
-        out("  inertia breaks the triangle inequality: nothing written")
+STEPS = (
+    Step("inertia", "1. Mass and components (paper sections 3 and 4, Table 1)",
+         "Weigh the whole vehicle, battery in, on a scale of 1 g resolution: 3 weighings, take the "
+         "mean. Weigh each part (motor with propeller, ESC, arm, battery, board, receiver) and measure "
+         "with a tape or caliper (1 mm) where its centre sits from the vehicle's centre (x forward, "
+         "y right, z down) and its size. One [[component]] entry per part.",
+         "components.toml", "paper-table1.toml"),
+    Step("pendulum", "2. Check the inertia on a pendulum (optional; one file per axis)",
+         "Hang the vehicle level from two parallel wires (bifilar) or three (trifilar). Measure the wire "
+         "length and separation with a tape (1 mm). Twist it a few degrees and time 10 swings with a "
+         "stopwatch; repeat 5-10 times and enter each time divided by 10 as a period.",
+         "pendulum-x.toml", "bifilar-roll.toml"),
+    Step("thrust", "3. Thrust and torque coefficients (thrust stand)",
+         "Mount one motor with its propeller on a thrust stand (RCbenchmark/Tyto or a load cell) with an "
+         "optical tachometer. Step the ESC signal 1100 to 2000 us in 100 us steps, let each settle 2 s, "
+         "record 5 samples a step. Export the CSV as the stand writes it: unneeded columns are ignored.",
+         "thrust.csv", "tyto-thrust.csv"),
+    Step("motor_step", "4. Motor time constant (throttle step)",
+         "On the stand, hold a mid throttle, then step it (for example 1400 to 1700 us) and log speed at "
+         "200 Hz or faster for 0.5 s after the step (optical tachometer). 1 step is enough; a few give "
+         "a check.",
+         "motor-step.csv", "motor-step.csv"),
+)
+
+
+class Stop(Exception):
+    """End of input or Ctrl-C."""
+
+
+def _ask(prompt: str, inp) -> str:
+    try:
+        return inp(prompt).strip()
+    except (EOFError, KeyboardInterrupt):
+        raise Stop from None
+
+
+def _analyse(step: Step, path: Path, poles: int | None) -> tuple[dict, str]:
+    from .fits import motor_step, pendulum, thrust_stand
+    from .inertia import analyse, load_components
+    if step.key == "inertia":
+        r = analyse(load_components(path))
+        d = [r["inertia_kg_m2"][k][k] for k in range(3)]
+        return r, f"mass {r['mass_kg']:.4g} kg, inertia diagonal {d[0]:.4g}, {d[1]:.4g}, {d[2]:.4g} kg m^2"
+    if step.key == "pendulum":
+        r = pendulum(path)
+        v = r["inertia_kg_m2"]
+        return r, f"I{r['axis'] * 2} {v['value']:.4g} kg m^2 (95 % {v['ci95'][0]:.4g} .. {v['ci95'][1]:.4g})"
+    if step.key == "thrust":
+        r = thrust_stand(path, poles)
+        kt = r["k_thrust_n_s2_rad2"]["value"]
+        kd = r.get("k_torque_n_m_s2_rad2", {}).get("value")
+        return r, (f"K_T {kt:.4g} N/(rad/s)^2" + (f", K_D {kd:.4g} N m/(rad/s)^2" if kd else "")
+                   + f", max speed {r['max_speed_rad_s']:.4g} rad/s")
+    r = motor_step(path, poles)
+    return r, f"time constant {r['time_constant_s']['value'] * 1e3:.3g} ms"
+
+
+def guide(out_path: Path, folder: Path = Path("bench"), inp=input, out=print, motor_poles: int | None = None) -> int:
+    """Walk the procedure; returns the exit code (0 written, 2 stopped or nothing measured)."""
+    folder, out_path = Path(folder), Path(out_path)
+    out(f"xquad-hil bench guide: {len(STEPS)} steps in the paper's order; the files go in {folder}/.")
+    out("At each step press Enter when the file is there, type a path to use another file, "
+        "or s to skip. Ctrl-C stops and writes nothing.")
+    got: dict[str, list[Path]] = {}
+    try:
+        for st in STEPS:
+            ex = Path(st.example)
+            example = data_path("examples", ex.stem, suffix=ex.suffix)
+            out("")
+            out(st.title)
+            out(textwrap.fill(st.measure, 79, initial_indent="  ", subsequent_indent="  "))
+            out(f"  file: {folder / st.filename}  (format: docs/bench.md; example to copy: {example})")
+            while True:
+                raw = _ask("  [Enter] file ready, a path, or s to skip: ", inp)
+                if raw.lower() in ("s", "skip"):
+                    out("  skipped: the base airframe's value is kept")
+                    break
+                path = Path(raw) if raw else folder / st.filename
+                if not path.exists():
+                    out(f"  {path}: not there yet")
+                    continue
+                try:
+                    _, summary = _analyse(st, path, motor_poles)
+                except (ConfigError, ValueError) as e:
+                    out(f"  {e}")
+                    continue
+                out(f"  {summary}")
+                got.setdefault(st.key, []).append(path)
+                if st.key != "pendulum":
+                    break
+                if _ask("  another pendulum axis? [y/N]: ", inp).lower() not in ("y", "yes"):
+                    break
+    except Stop:
+        out("\nbench guide: stopped; nothing written")
         return 2
-    base = load_airframe("paper-x")
-    src = {k: "entered in bench guide" for k in ("mass_kg", "inertia_kg_m2", "k_thrust", "k_torque",
-                                                   "tau", "max_speed")}
-    curve = [[0.0, 0.0], [1.0, v["wmax"]]]
-    src["throttle_curve"] = "linear to the entered maximum speed (bench guide)"
-    text = build_text(out_path.stem, base, mass=v["mass_kg"], kt=v["kt"], kd=v["kd"], tau=v["tau"],
-                      inertia=[[v["ixx"], 0, 0], [0, v["iyy"], 0], [0, 0, v["izz"]]],
-                      curve=curve, max_speed=v["wmax"], arm_length_m=v["arm_length_m"] / 1.0, sources=src)
-    af = write_checked(out_path, text)
-    hover = af.hover_speed_rad_s()
-    out(f"written {out_path}: hover at {hover:.0f} rad/s ({hover / v['wmax'] * 100:.0f} % of maximum)")
-    if hover > 0.8 * v["wmax"]:
-        out("  warning: hover above 80 % of maximum speed: little control margin")
+    if not got:
+        out("\nno step measured: nothing written")
+        return 2
+    from .cli import airframe_from
+    res = airframe_from(out_path.stem, out_path, "paper-x", inertia=got.get("inertia", [None])[0],
+                        pendulum=got.get("pendulum", []), thrust=got.get("thrust", [None])[0],
+                        motor_step=got.get("motor_step", [None])[0], motor_poles=motor_poles)
+    out(f"\nwritten {out_path}: hover at {res['hover_speed_rad_s']:.0f} rad/s")
+    cmd = ["xquad-hil bench airframe", f"--name {out_path.stem}", f"--out {out_path}"]
+    for k, paths in got.items():
+        cmd.append(f"--{k.replace('_', '-')} " + " ".join(str(p) for p in paths))
+    out("same as: " + " ".join(cmd))
     return 0

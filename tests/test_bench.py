@@ -133,20 +133,130 @@ def test_round_trip_bench_to_hover(tmp_path, capsys):
     assert max(abs(a - b) for a, b in zip(sim.state.pos_ned_m, (0, 0, -5))) < 1e-6
 
 
-def test_guide_validates_entries_and_writes(tmp_path):
-    answers = iter(["1.1", "abc", "0.225", "-1", "0.0095", "0.0095", "0.018", "1.42e-5", "2.35e-7",
-                    "0.05", "760"])
+def _examples(tmp_path):
+    """The shipped example of every step, copied under the names the guide expects."""
+    import shutil
+    d = tmp_path / "bench"
+    d.mkdir()
+    for src, dst in (("paper-table1.toml", "components.toml"), ("bifilar-roll.toml", "pendulum-x.toml"),
+                     ("tyto-thrust.csv", "thrust.csv"), ("motor-step.csv", "motor-step.csv")):
+        p = data_path("examples", src.rsplit(".", 1)[0], suffix="." + src.rsplit(".", 1)[1])
+        shutil.copy(p, d / dst)
+    return d
+
+
+def test_guide_walks_every_step_and_writes(tmp_path):
+    d = _examples(tmp_path)
+    (d / "thrust.csv").rename(d / "stand.csv")
+    answers = iter(["", "", "n", "", str(d / "stand.csv"), ""])   # Enter, Enter, no 2nd axis, missing, path
     said = []
     out = tmp_path / "g.toml"
-    assert guide(out, inp=lambda _: next(answers), out=said.append) == 0
-    assert any("not a number" in s for s in said) and any("must be between" in s for s in said)
-    assert load_airframe(out).mass_kg == 1.1
+    assert guide(out, d, inp=lambda _: next(answers), out=said.append) == 0
+    text = "\n".join(said)
+    for word in ("1. Mass", "2. Check the inertia", "3. Thrust", "4. Motor time constant", "scale", "stopwatch",
+                 "5 samples", str(d / "components.toml"), "tyto-thrust.csv", "thrust.csv: not there yet"):
+        assert word in text, word
+    assert "K_T (1.4189 ± 0.0029)e-05" in text and "time constant 50.01 ± 0.58 ms" in text
+    assert "Ixx 0.00904 ± 0.00016" in text
+    af = load_airframe(out)
+    assert af.mass_kg == 1.1 and af.rotors[0].k_thrust == pytest.approx(1.42e-5, rel=0.01)
+    assert af.inertia_kg_m2[0][0] == pytest.approx(0.009042, rel=0.03)
+    assert "--thrust " + str(d / "stand.csv") in said[-1]
+    assert all(len(line) <= 79 for s in said[:12] if not s.startswith("  file:") for line in s.splitlines())
+
+
+@pytest.mark.parametrize("exc", [EOFError, KeyboardInterrupt])
+def test_guide_stops_on_eof_and_ctrl_c(tmp_path, exc):
+    said = []
+    out = tmp_path / "g.toml"
+
+    def inp(_):
+        raise exc
+    assert guide(out, tmp_path, inp=inp, out=said.append) == 2
+    assert said[-1].strip() == "bench guide: stopped; nothing written" and not out.exists()
+
+
+def test_guide_cli_eof_no_traceback(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr("builtins.input", lambda _: (_ for _ in ()).throw(EOFError))
+    assert main(["bench", "guide", "--out", str(tmp_path / "g.toml"), "--dir", str(tmp_path)]) == 2
+    cap = capsys.readouterr()
+    assert "stopped; nothing written" in cap.out and "Traceback" not in cap.out + cap.err
+
+
+def test_every_shipped_example_runs(tmp_path, capsys):
+    for step, name, suffix in (("inertia", "paper-table1", ".toml"), ("pendulum", "bifilar-roll", ".toml"),
+                               ("thrust", "tyto-thrust", ".csv"), ("motor-step", "motor-step", ".csv")):
+        assert main(["bench", step, str(data_path("examples", name, suffix=suffix))]) == 0, step
+        out = capsys.readouterr().out
+        assert "000000" not in out and "999999" not in out, out      # no raw float noise
+        if step != "inertia":
+            assert "±" in out
+
+
+def test_full_tyto_export(capsys):
+    p = data_path("examples", "tyto-thrust", suffix=".csv")
+    r = thrust_stand(p)
+    lo, hi = r["k_thrust_n_s2_rad2"]["ci95"]
+    assert lo <= 1.42e-5 <= hi and hi - lo < 0.01 * 1.42e-5
+    lo, hi = r["k_torque_n_m_s2_rad2"]["ci95"]
+    assert lo <= 2.35e-7 <= hi
+    assert r["columns_used"]["speed"] == "Motor Optical Speed (RPM)"
+    assert r["columns_used"]["thrust"] == "Thrust (kgf)" and r["columns_used"]["pwm"] == "ESC signal (µs)"
+    for col in ("Servo 1 (µs)", "Electrical Power (W)", "Propeller Mech. Efficiency (gf/W)", "Vibration (g)",
+                "Motor Electrical Speed (RPM)", "AccX (g)"):
+        assert col in r["ignored_columns"]
+    assert len(r["ignored_columns"]) == len(set(r["ignored_columns"])) == 16
+    assert not r["warnings"]
+    assert main(["bench", "thrust", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("ignored (not needed):") == 1 and out.count("Servo 1") == 1
+    assert "(1.4189 ± 0.0029)e-05" in out
+
+
+def _two_speeds(path, electrical_factor, optical=True, n=12, kt=1.4e-5):
+    w = np.linspace(100, 760, n)
+    hdr = "ESC signal (µs),Thrust (N),Motor Electrical Speed (RPM)" + (",Motor Optical Speed (RPM)" if optical else "")
+    rows = [f"{1000 + 1000 * x / 760:.1f},{kt * x * x:.6f},{x * 60 / (2 * math.pi) * electrical_factor:.3f}"
+            + (f",{x * 60 / (2 * math.pi):.3f}" if optical else "") for x in w]
+    path.write_text(hdr + "\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    return kt
+
+
+def test_electrical_speed_and_motor_poles(tmp_path, capsys):
+    p = tmp_path / "e.csv"
+    kt = _two_speeds(p, 7.0, optical=False)            # raw electrical RPM of a 14-pole motor
+    assert thrust_stand(p, motor_poles=14)["k_thrust_n_s2_rad2"]["value"] == pytest.approx(kt, rel=1e-4)
+    r = thrust_stand(p)                                # taken as mechanical: off by 7^2, and said so
+    assert r["k_thrust_n_s2_rad2"]["value"] == pytest.approx(kt / 49, rel=1e-4)
+    assert any("--motor-poles" in n for n in r["notes"])
+    assert main(["bench", "thrust", str(p), "--motor-poles", "7"]) == 2
+    err = capsys.readouterr().err
+    assert "--motor-poles 7" in err and len(err.strip().splitlines()) == 1
+
+
+def test_electrical_optical_near_integer_factor_warns(tmp_path):
+    p = tmp_path / "two.csv"
+    kt = _two_speeds(p, 7.0)
+    r = thrust_stand(p)
+    assert r["k_thrust_n_s2_rad2"]["value"] == pytest.approx(kt, rel=1e-4)      # optical used
+    assert any("near 7" in w and "--motor-poles 14" in w for w in r["warnings"])
+    agree = lambda r: not any("optical" in w for w in r["warnings"])
+    assert agree(thrust_stand(p, motor_poles=14))                                # now they agree
+    _two_speeds(p, 1.0)
+    assert agree(thrust_stand(p))
+
+
+def test_uncertainty_format():
+    from xquad_hil.bench.cli import fmt_num, fmt_pm
+    assert fmt_pm(1.421e-5, 1.421e-5 - 2.6e-8, 1.421e-5 + 2.6e-8) == "(1.4210 ± 0.0026)e-05"
+    assert fmt_pm(0.0502, 0.049, 0.0514) == "0.0502 ± 0.0012"
+    assert fmt_pm(760.3, 755.0, 765.6) == "760.3 ± 5.3"
+    assert fmt_num(0.8190000000000002) == "0.819"
 
 
 @pytest.mark.parametrize("text, where", [
     ("speed_rpm,thrust_n\n1000,1\n2000,2\n", "need at least 3"),                       # too few
     ("speed_rpm,thrust\n1000,1\n2000,2\n3000,3\n", "line 1, column 2 ('thrust'): no unit"),
-    ("speed_rpm,thrust_n,colour\n1,1,1\n2,2,2\n3,3,3\n", "line 1, column 3 ('colour'): unknown column"),
     ("speed_rpm\n1\n2\n3\n", "missing column for thrust"),
     ("speed_rpm,thrust_n\n1000,1\n2000,nan\n3000,3\n", "line 3, column 2"),
     ("speed_rpm,thrust_n\n1000,1\n2000,x\n3000,3\n", "line 3, column 2 ('thrust_n'): not a number"),
@@ -158,6 +268,13 @@ def test_bad_stand_files(tmp_path, text, where):
     with pytest.raises(BenchError) as e:
         thrust_stand(p)
     assert where in str(e.value) and str(p) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_unknown_columns_are_ignored_not_refused(tmp_path):
+    p = tmp_path / "c.csv"
+    p.write_text("speed_rpm,thrust_n,colour\n1000,1,red\n2000,4,green\n3000,9,blue\n")
+    r = thrust_stand(p)
+    assert r["ignored_columns"] == ["colour"] and r["k_thrust_n_s2_rad2"]["value"] > 0
 
 
 def test_bad_inputs_write_nothing(tmp_path, capsys):

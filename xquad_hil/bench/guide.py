@@ -62,6 +62,7 @@ def _ask(prompt: str, inp) -> str:
 
 
 def _analyse(step: Step, path: Path, poles: int | None) -> tuple[dict, str]:
+    from .cli import fmt_pm
     from .fits import motor_step, pendulum, thrust_stand
     from .inertia import analyse, load_components
     if step.key == "inertia":
@@ -71,23 +72,26 @@ def _analyse(step: Step, path: Path, poles: int | None) -> tuple[dict, str]:
     if step.key == "pendulum":
         r = pendulum(path)
         v = r["inertia_kg_m2"]
-        return r, f"I{r['axis'] * 2} {v['value']:.4g} kg m^2 (95 % {v['ci95'][0]:.4g} .. {v['ci95'][1]:.4g})"
+        return r, f"I{r['axis'] * 2} {fmt_pm(v['value'], *v['ci95'])} kg m^2 (95 %)"
     if step.key == "thrust":
         r = thrust_stand(path, poles)
-        kt = r["k_thrust_n_s2_rad2"]["value"]
-        kd = r.get("k_torque_n_m_s2_rad2", {}).get("value")
-        return r, (f"K_T {kt:.4g} N/(rad/s)^2" + (f", K_D {kd:.4g} N m/(rad/s)^2" if kd else "")
+        kt = r["k_thrust_n_s2_rad2"]
+        kd = r.get("k_torque_n_m_s2_rad2")
+        return r, (f"K_T {fmt_pm(kt['value'], *kt['ci95'])} N/(rad/s)^2"
+                   + (f", K_D {fmt_pm(kd['value'], *kd['ci95'])} N m/(rad/s)^2" if kd else "")
                    + f", max speed {r['max_speed_rad_s']:.4g} rad/s")
     r = motor_step(path, poles)
-    return r, f"time constant {r['time_constant_s']['value'] * 1e3:.3g} ms"
+    tau = r["time_constant_s"]
+    return r, f"time constant {fmt_pm(tau['value'] * 1e3, *(x * 1e3 for x in tau['ci95']))} ms (95 %)"
 
 
-def guide(out_path: Path, folder: Path = Path("bench"), inp=input, out=print, motor_poles: int | None = None) -> int:
+def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, motor_poles: int | None = None) -> int:
     """Walk the procedure; returns the exit code (0 written, 2 stopped or nothing measured)."""
+    inp = inp or input
     folder, out_path = Path(folder), Path(out_path)
     out(f"xquad-hil bench guide: {len(STEPS)} steps in the paper's order; the files go in {folder}/.")
-    out("At each step press Enter when the file is there, type a path to use another file, "
-        "or s to skip. Ctrl-C stops and writes nothing.")
+    out(textwrap.fill("At each step press Enter when the file is there, type a path to use another "
+                      "file, or s to skip. Ctrl-C stops and writes nothing.", 79))
     got: dict[str, list[Path]] = {}
     try:
         for st in STEPS:

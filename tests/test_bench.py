@@ -162,7 +162,7 @@ def test_guide_walks_every_step_and_writes(tmp_path):
     assert af.mass_kg == 1.1 and af.rotors[0].k_thrust == pytest.approx(1.42e-5, rel=0.01)
     assert af.inertia_kg_m2[0][0] == pytest.approx(0.009042, rel=0.03)
     assert "--thrust " + str(d / "stand.csv") in said[-1]
-    assert all(len(line) <= 79 for s in said[:12] if not s.startswith("  file:") for line in s.splitlines())
+    assert all(len(line) <= 79 for s in said[:12] if str(d) not in s for line in s.splitlines())
 
 
 @pytest.mark.parametrize("exc", [EOFError, KeyboardInterrupt])

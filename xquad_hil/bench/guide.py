@@ -33,7 +33,8 @@ STEPS = (
          "y right, z down) and its size. One [[component]] entry per part.",
          "components.toml", "paper-table1.toml"),
     Step("pendulum", "2. Check the inertia on a pendulum (optional; one file per axis)",
-         "Hang the vehicle level from two parallel wires (bifilar) or three (trifilar). Measure the wire "
+         "Hang the vehicle from two parallel wires (bifilar) or three (trifilar), the axis to measure "
+         "vertical and midway between them. Measure the wire "
          "length and separation with a tape (1 mm). Twist it a few degrees and time 10 swings with a "
          "stopwatch; repeat 5-10 times and enter each time divided by 10 as a period.",
          "pendulum-x.toml", "bifilar-roll.toml"),

@@ -3,7 +3,7 @@
 Each component has a mass, a shape with dimensions, and a position of its
 centre in the body frame (FRD, m). The tensor about the centre of mass is the
 sum of each shape's own tensor plus the parallel-axis term
-m (|r|^2 E - r r^T). Shape formulas (ERRATA.md fixes the paper's slips):
+m (|r|^2 E - r r^T). Shape formulas (docs/model.md lists the paper's slips):
   point: 0
   rod of length L along unit d: m L^2 / 12 (E - d d^T)
   cylinder radius r, height h, axis d: m r^2 / 2 about d, m (3 r^2 + h^2) / 12 across

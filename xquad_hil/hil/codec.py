@@ -1,5 +1,5 @@
 """Simulator samples -> MAVLink messages, in wire units. The only place where
-degE7, mm, cm/s, cdeg and mG appear. Field meanings: HIL_CONTRACT.md.
+degE7, mm, cm/s, cdeg and mG appear. Field meanings: docs/hil-contract.md.
 """
 from __future__ import annotations
 

@@ -1,2 +1,2 @@
 """The emulated KK-2 flight controller: control law (`control`) apart from its
-MAVLink face (`node`). Behaviour from ../shared/KK2_BEHAVIOUR.md."""
+MAVLink face (`node`). Behaviour: docs/kk2.md."""

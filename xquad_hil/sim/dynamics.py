@@ -5,7 +5,7 @@ integrator states: within a step they follow the exact solution of the
 first-order motor lag, w(t) = u + (w0 - u) exp(-t / tau), so the RK4 stages
 see the right rotor speed and acceleration at their own times.
 
-Forces and moments (paper eqs 5-12, generalised to the rotor positions; ERRATA.md):
+Forces and moments (paper eqs 5-12, generalised to the rotor positions; docs/model.md):
   thrust_i = K_T w_i^2 along -z body, at r_i = (x_i, y_i, z_i):
       tau_x = -y_i thrust_i, tau_y = x_i thrust_i
   yaw drag: tau_z = -s_i K_D w_i^2 (s_i = +1 clockwise seen from above)

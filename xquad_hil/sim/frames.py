@@ -2,7 +2,7 @@
 
 Euler angles are ZYX (yaw psi, pitch theta, roll phi), radians. The DCM
 returned by `dcm_ned_to_frd` is the paper's eq (1) with its two typos fixed
-(ERRATA.md): R11 = c(theta) c(psi), R32 = c(phi) s(theta) s(psi) - s(phi) c(psi).
+(docs/model.md): R11 = c(theta) c(psi), R32 = c(phi) s(theta) s(psi) - s(phi) c(psi).
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 All randomness comes from one `Noise` source (seeded numpy generator, drawn in
 blocks): same seed, same numbers. Defaults are jMAVSim's noise levels
-(HIL_CONTRACT.md): accel 0.05 m/s^2, gyro 0.01 rad/s, mag 0.005 G, baro 0.1 m.
+(docs/hil-contract.md): accel 0.05 m/s^2, gyro 0.01 rad/s, mag 0.005 G, baro 0.1 m.
 Biases follow random walks: b += sigma_walk * sqrt(dt) * N(0, 1).
 Wire units (hPa stays hPa as MAVLink wants; degE7, cm/s, mm) belong to the codec.
 """

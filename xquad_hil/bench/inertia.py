@@ -3,7 +3,7 @@
 Each component has a mass, a shape with dimensions, and a position of its
 centre in the body frame (FRD, m). The tensor about the centre of mass is the
 sum of each shape's own tensor plus the parallel-axis term
-m (|r|^2 E - r r^T). Shape formulas (ERRATA.md fixes the paper's slips):
+m (|r|^2 E - r r^T). Shape formulas (docs/model.md lists the paper's slips):
   point: 0
   rod of length L along unit d: m L^2 / 12 (E - d d^T)
   cylinder radius r, height h, axis d: m r^2 / 2 about d, m (3 r^2 + h^2) / 12 across
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Table, load_toml
+from ..errors import UserError
 
 SHAPES = ("point", "rod", "cylinder", "box")
 
@@ -55,7 +56,7 @@ def inertia_tensor(components: list[Component]) -> tuple[float, np.ndarray, np.n
     """Total mass (kg), centre of mass (FRD, m) and inertia about it (kg m^2)."""
     m = sum(c.mass_kg for c in components)
     if m <= 0:
-        raise ValueError("total component mass must be > 0")
+        raise UserError("total component mass must be > 0")
     com = sum(c.mass_kg * np.asarray(c.position_frd_m) for c in components) / m
     inertia = np.zeros((3, 3))
     for c in components:

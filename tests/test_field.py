@@ -1,5 +1,6 @@
 """HIL in the field: handshake stages, port discovery, GCS relay, failsafe, reconnects,
 fuzzing, signing, SIGTERM. Real sockets and ptys throughout."""
+import io
 import math
 import os
 import signal
@@ -18,7 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from fake_px4 import HANDSHAKE_S, FakePx4, run_until_timeout
 from test_bridge import free_port, fly
 from xquad_hil.session import SessionConfig, build_session
-from xquad_hil.cli import status_line
+from xquad_hil.status import HilStatus, Progress
 from xquad_hil.link import Link, open_port
 from xquad_hil.link.discovery import probe
 from xquad_hil.link.ports import FdPort, parse_url
@@ -39,18 +40,23 @@ def _tcp(logdir, duration, fc_kw, profile="px4-sitl", **kw):
 ])
 def test_handshake_stages_reported(logdir, fc_kw, stage, hint):
     port = free_port()
-    sess = build_session(SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", log_dir=logdir, tag="s", speed=None, connect_timeout_s=1.0))
+    out = io.StringIO()
+    status = HilStatus(Progress(out, enabled=True))
+    sess = build_session(SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", log_dir=logdir,
+                                       tag="s", speed=None, connect_timeout_s=1.0), status=status)
     fc = FakePx4(f"tcpout://127.0.0.1:{port}", **fc_kw)
     fc.start()
     try:
         run_until_timeout(sess, 0.5)
-        line = status_line(sess.node, sess.scheduler)
+        status(sess.node, sess.scheduler, time.monotonic())
     finally:
         fc.stop = True
         fc.join(5)
         sess.close()
     assert sess.node.stage == stage
-    assert f"] {stage}:" in line and hint in line
+    live = [seg.splitlines()[0] for seg in out.getvalue().split("\r") if seg.startswith("[")]
+    assert f"] {stage}:" in live[-1] and all(len(seg) <= 79 for seg in live)
+    assert hint in out.getvalue()
 
 
 def _answering_pty():

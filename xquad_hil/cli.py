@@ -87,6 +87,7 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--no-rerun", action="store_true", help="do not write the .rrd recording")
     f.add_argument("--spawn", action="store_true", help="also stream live to a Rerun viewer")
     f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    f.add_argument("--quiet", action="store_true", help="no live status line")
     f.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
                    help="fly with a game controller (needs the joystick extra: pygame); AXES are "
                    "roll,pitch,throttle,yaw axis numbers, default 0,1,2,3; the scenario sets the duration")
@@ -106,6 +107,7 @@ def parser() -> argparse.ArgumentParser:
     h.add_argument("--seed", type=SEED, default=0)
     h.add_argument("--log-dir", type=Path, default=Path("logs"))
     h.add_argument("--no-rerun", action="store_true")
+    h.add_argument("--quiet", action="store_true", help="no live status line, hints or summary")
     h.add_argument("--spawn", action="store_true")
     h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
                    "do not match the profile's mixer")
@@ -142,6 +144,7 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--profile", default="kk2")
     k.add_argument("--feedback", type=_onoff, default=None, help="off: sticks through the mixer only")
     k.add_argument("--self-level", type=_onoff, default=None)
+    k.add_argument("--quiet", action="store_true", help="no start-up line or live status line")
     k.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a KK-2 parameter at start "
                    "(repeatable), e.g. ROLL_P=60")
     k.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S",
@@ -164,6 +167,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("file", type=Path)
     r.add_argument("--out", type=Path, help="default: FILE with .replay.rrd")
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    r.add_argument("--quiet", action="store_true", help="no live progress line")
     r.add_argument("--airframe", default="paper-x", help="airframe drawn in the 3D view")
 
     pf = sub.add_parser("perf", help="speed self-check: can this machine and link hold the rate?")
@@ -206,11 +210,16 @@ def main(argv: list[str] | None = None) -> int:
 
 def cmd_fly(args) -> int:
     from .fly import fly
+    from .status import HilStatus, Progress
+    progress = Progress(quiet=args.json or args.quiet)
     s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
             args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
-            joystick=args.joystick)
+            joystick=args.joystick, status=HilStatus(progress, hints=False))
+    progress.clear()
+    if s["interrupted"]:
+        print("stopped; logs closed. The flight so far:", file=sys.stderr)
     if args.json:
-        print(json.dumps(s))
+        print(json.dumps({**s, "final_truth": s["final_truth"]._asdict()}))
     else:
         print(f"scenario {s['scenario']} ({s['controller']}, {s['link']}, {s['mode']}, seed {s['seed']})")
         print(f"  simulated {s['sim_duration_s']:.2f} s in {s['loop_wall_s']:.2f} s after the handshake "
@@ -226,33 +235,9 @@ def cmd_fly(args) -> int:
         for e in s["events"]:
             print(f"  event {e}")
         print(f"  logs: {s['tlog']}" + (f", {s['rrd']}" if s["rrd"] else ""))
+    if s["interrupted"]:
+        return EXIT_SIGTERM if s["interrupted"] == "Terminated" else EXIT_SIGINT
     return 0 if s["sim_duration_s"] > 0 else 1
-
-
-def status_line(node, sched, now: float | None = None) -> str:
-    """One line: stage, achieved sensor rate, period error, link load, and the likely cause."""
-    import time
-    now = time.monotonic() if now is None else now
-    c, port = node.c, sched.link.port
-    last = getattr(sched, "_last_status", None)
-    sched._last_status = (now, c.sensor_msgs, port.tx_bytes + port.rx_bytes)
-    rate = bps = 0.0
-    if last is not None and now > last[0]:
-        rate = (c.sensor_msgs - last[1]) / (now - last[0])
-        bps = (port.tx_bytes + port.rx_bytes - last[2]) / (now - last[0])
-    pe = sched.timing.period_err_s[-250:]
-    err = f", period error p99 {sorted(pe)[int(0.99 * (len(pe) - 1))] * 1e6:.0f} us" if pe else ""
-    cap = port.capacity_bytes_s
-    load = f", link {bps / cap * 100:.0f} % of {cap:.0f} B/s" if cap != float("inf") else f", link {bps:.0f} B/s"
-    stage = node.stage
-    if cap != float("inf") and bps > 0.9 * cap:
-        stage = "link saturated"
-    why = "" if stage == "armed" else f" -- {node.diagnosis(sched.link.stats())}"
-    return (f"[{node.t_s:8.1f} s] {stage}: sensors {rate:.0f} Hz{err}, overruns {sched.timing.overruns}{load}{why}")
-
-
-def _status_line(node, sched) -> None:
-    print("\r" + status_line(node, sched) + "   ", end="", file=sys.stderr, flush=True)
 
 
 def cmd_hil(args) -> int:
@@ -271,10 +256,12 @@ def cmd_hil(args) -> int:
                         lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
                         force_layout=args.force_layout, gcs_url=args.gcs, signing_key=key,
                         flightgear=args.flightgear, connect_timeout_s=args.connect_timeout)
-    sess = build_session(cfg, recorder_factory=rec, status=_status_line)
-    print(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
-          f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller's "
-          f"heartbeat (Ctrl-C to stop)", file=sys.stderr)
+    from .status import HilStatus, Progress
+    progress = Progress(quiet=args.quiet)
+    sess = build_session(cfg, recorder_factory=rec, status=HilStatus(progress))
+    progress.line(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
+                  f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller "
+                  f"(Ctrl-C to stop)")
     if args.px4_params is not None:
         from .hil.px4_params import start
         start(args.px4_params, args.airframe, prof, sess, args.px4_params_link,
@@ -283,9 +270,24 @@ def cmd_hil(args) -> int:
         sess.scheduler.run(duration_s=args.duration)
     finally:
         sess.close()
-        print(f"\nlogs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""),
-              file=sys.stderr)
+        progress.clear()
+        if not args.quiet:
+            print(hil_summary(sess), file=sys.stderr)
     return 0
+
+
+def hil_summary(sess) -> str:
+    """The run so far, in a few lines (also after Ctrl-C)."""
+    n, c, tm = sess.node, sess.node.c, sess.scheduler.timing
+    drops = c.nonfinite_controls + c.foreign_msgs + c.surplus_actuators + c.time_backwards
+    lines = [f"simulated {n.t_s:.2f} s: {c.exchanges} steps, {c.actuator_msgs} actuator messages, "
+             f"stage {n.stage}",
+             f"  {c.failsafes} failsafes, {c.lockstep_timeouts} lockstep timeouts, {drops} dropped messages "
+             f"({c.nonfinite_controls} non-finite, {c.surplus_actuators} surplus, {c.time_backwards} "
+             f"time backwards, {c.foreign_msgs} foreign), {tm.overruns} overruns"]
+    lines += [f"  event {t:.2f} {k}: {txt}" for t, k, txt in n.events[-10:]]
+    lines.append(f"  logs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""))
+    return "\n".join(lines)
 
 
 def cmd_px4_params(args) -> int:
@@ -332,8 +334,14 @@ def cmd_kk2(args) -> int:
             board_params[name] = float(value)
         except ValueError:
             raise UserError(f"--param {p!r}: expected NAME=NUMBER") from None
-    run(args.link, args.profile, args.feedback, args.self_level, connect_timeout_s=args.connect_timeout,
-        params=board_params)
+    from .status import Kk2Status, Progress
+    progress = Progress(quiet=args.quiet)
+    try:
+        run(args.link, args.profile, args.feedback, args.self_level, connect_timeout_s=args.connect_timeout,
+            params=board_params, status=Kk2Status(progress),
+            ready=lambda: progress.line(f"xquad-hil kk2: the emulated KK-2 on {args.link} (Ctrl-C to stop)"))
+    finally:
+        progress.clear()
     return 0
 
 
@@ -356,8 +364,13 @@ def cmd_figures(args) -> int:
 
 def cmd_replay(args) -> int:
     from .record.replay import replay
-    out = replay(args.file, args.out or args.file.with_suffix(".replay.rrd"), args.airframe,
-                 force=args.force)
+    from .status import Progress
+    progress = Progress(quiet=args.quiet)
+    try:
+        out = replay(args.file, args.out or args.file.with_suffix(".replay.rrd"), args.airframe,
+                     force=args.force, progress=lambda f: progress.show(f"replay {args.file.name}: {f:4.0%} read"))
+    finally:
+        progress.clear()
     print(f"wrote {out}")
     return 0
 

@@ -118,7 +118,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         sess.router.attach(kk_link, kk_node)
         kk_link.send(kk_node.heartbeat())
     else:
-        cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--link", kk_url,
+        cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--quiet", "--link", kk_url,
                "--feedback", "on" if ctrl == "kk2" else "off",
                "--self-level", "on" if sc.self_level else "off"]
         for k, v in (kk2_params or {}).items():
@@ -126,8 +126,11 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         kk = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
     t0 = clock.monotonic()
+    interrupted = None
     try:
         sess.scheduler.run(duration_s=duration_s or sc.duration_s)
+    except KeyboardInterrupt as e:      # Ctrl-C or SIGTERM: the summary so far, logs closed
+        interrupted = e
     finally:
         t_end = clock.monotonic()
         wall = t_end - t0
@@ -161,4 +164,5 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         "run": sess.run,
         "tlog": str(sess.tlog_path) if sess.tlog_path else None,
         "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
+        "interrupted": type(interrupted).__name__ if interrupted is not None else None,
     }

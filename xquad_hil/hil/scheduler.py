@@ -67,7 +67,7 @@ class Scheduler:
         if now >= self.next_status:
             self.next_status = now + 1.0
             if self.status is not None:
-                self.status(node, self)
+                self.status(node, self, now)
 
     def _observe(self) -> None:
         if self._pending_obs:

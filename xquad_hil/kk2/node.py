@@ -174,7 +174,7 @@ def make_board(profile: str = "kk2", feedback: bool | None = None,
 
 def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
         stop=lambda: False, connect_timeout_s: float | None = None, clock=None,
-        params: dict | None = None) -> None:
+        params: dict | None = None, status=None, ready=None) -> None:
     """`xquad-hil kk2 --link URL`: serve one KK-2 on a link until stopped."""
     from ..clock import Clock
     from ..errors import ConnectTimeout
@@ -186,9 +186,11 @@ def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level
         if not node.set_param(k, v):
             raise ConfigError(f"--param {k}: no such KK-2 parameter")
     link = Link(open_port(url), system_id=1, component_id=1)
+    if ready is not None:
+        ready()
     router = Router()
     router.attach(link, node)
-    sched = Scheduler(router, clock)
+    sched = Scheduler(router, clock, status=(lambda _n, sc, now: status(node, link, now)) if status else None)
     t0 = clock.monotonic()
 
     def until() -> bool:

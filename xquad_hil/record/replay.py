@@ -34,9 +34,9 @@ def check_input(path: Path) -> Path:
     return path
 
 
-def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
-    """Entity -> (times s, rows) from a tlog."""
-    check_input(path)
+def read_tlog(path: Path, progress=None) -> dict[str, tuple[list[float], list[list[float]]]]:
+    """Entity -> (times s, rows) from a tlog; `progress(fraction)` now and then."""
+    path = check_input(path)
     # mavlink_connection guesses from the name (a missing file is a serial port, a name with ':'
     # a UDP address, one under /bin/ is executed): open the tlog reader itself.
     mavutil.set_dialect("common")
@@ -53,8 +53,11 @@ def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
         ts.append(t)
         rows.append(row)
 
+    size = max(1, path.stat().st_size) if progress else 1
     while True:
         m = mlog.recv_match()
+        if progress is not None and n_msgs % 4096 == 0:
+            progress(mlog.f.tell() / size)
         if m is None:
             break
         typ = m.get_type()
@@ -114,7 +117,7 @@ def read_tlog(path: Path) -> dict[str, tuple[list[float], list[list[float]]]]:
     return out
 
 
-def replay(tlog: Path, rrd: Path, airframe: str = "paper-x", force: bool = False) -> Path:
+def replay(tlog: Path, rrd: Path, airframe: str = "paper-x", force: bool = False, progress=None) -> Path:
     """tlog -> rrd; never overwrites an existing rrd (a flight's own recording) unless forced."""
     from ..runs import fresh_output
     from ..sim.airframe import load_airframe
@@ -122,7 +125,7 @@ def replay(tlog: Path, rrd: Path, airframe: str = "paper-x", force: bool = False
     check_input(tlog)
     fresh_output(rrd, force)
     af = load_airframe(airframe)
-    series = read_tlog(tlog)
+    series = read_tlog(tlog, progress)
     if not any(k.startswith("plots/") for k in series):
         raise UserError(f"{tlog}: no messages this replay understands (ATTITUDE, LOCAL_POSITION_NED, "
                         f"GLOBAL_POSITION_INT, HIL_*)")

@@ -175,6 +175,16 @@ def parser() -> argparse.ArgumentParser:
     pf.add_argument("--log-steps", type=COUNT, default=24000, help="steps for the logging figure")
     pf.add_argument("--memory-minutes", type=SECONDS, default=10.0, help="simulated minutes for peak memory")
 
+    sw = sub.add_parser("sweep", help="fly a campaign (grid x seeds) from a SPEC.toml on a Dask cluster")
+    sw.add_argument("spec", nargs="?", type=Path, help="the SPEC (see the README's sweep section)")
+    sw.add_argument("--out", type=Path, help="results folder (default logs/sweep-<name>); a rerun resumes")
+    sw.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
+    sw.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")
+    sw.add_argument("--record", action="store_true", help="also one .rrd per flight in DIR/flights")
+    sw.add_argument("--rank", default="rms_att_err_deg", metavar="METRIC", help="best/worst by this")
+    sw.add_argument("--json", action="store_true", help="the summary as JSON on the last line")
+    sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
+
     from .bench.cli import add_parser as add_bench
     add_bench(sub)
     return p
@@ -369,6 +379,11 @@ def cmd_perf(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep.run import main as sweep
+    return sweep(args)
+
+
 def cmd_bench(args) -> int:
     from .bench.cli import run
     return run(args)
@@ -376,7 +391,7 @@ def cmd_bench(args) -> int:
 
 COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,
             "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports,
-            "px4-params": cmd_px4_params, "figures": cmd_figures}
+            "px4-params": cmd_px4_params, "figures": cmd_figures, "sweep": cmd_sweep}
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -460,3 +460,30 @@ def write_series(path: Path, af, series: dict, meta: dict) -> None:
             rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(scalars=np.asarray(rows, dtype=float)))
     rec.flush()
     rec.disconnect()
+
+
+def write_sweep(path: Path, name: str, axes: list[str], metrics: list[str], rows: list[dict]) -> None:
+    """A sweep's .rrd: each metric against each grid axis. Every flight is one point on
+    entity `sweep/<metric>`; every axis (and the seed, and the flight number) is a timeline
+    whose value is the axis value (a duration timeline: read 1.1s as 1.1), so choosing the
+    timeline in the viewer plots each metric against that axis. Failed flights are left out."""
+    rec = rr.RecordingStream("xquad-hil-sweep", recording_id=Path(path).stem)
+    rec.save(path)
+    rec.log("meta", rr.TextDocument(f"# sweep {name}\nOne point per flight; pick a timeline "
+                                    f"({', '.join(axes) or 'flight'}) to plot against it.",
+                                    media_type="text/markdown"), static=True)
+    ok = [r for r in rows if r["status"] == "ok"]
+    for m in metrics:
+        rec.log(f"sweep/{m}", rr.SeriesPoints(names=[m], marker_sizes=[3.0]), static=True)
+        have = [r for r in ok if r.get(m, "") != ""]
+        if not have:
+            continue
+        idx = [rr.TimeColumn("flight", sequence=[int(r["flight"]) for r in have]),
+               rr.TimeColumn("seed", sequence=[int(r["seed"]) for r in have])]
+        idx += [rr.TimeColumn(a, duration=[float(r[a]) for r in have]) for a in axes]
+        rec.send_columns(f"sweep/{m}", indexes=idx,
+                         columns=rr.Scalars.columns(scalars=np.array([float(r[m]) for r in have])))
+    rec.send_blueprint(rrb.Blueprint(rrb.Grid(*[rrb.TimeSeriesView(origin=f"/sweep/{m}", name=m)
+                                                for m in metrics]), collapse_panels=True))
+    rec.flush()
+    rec.disconnect()

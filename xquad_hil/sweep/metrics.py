@@ -1,0 +1,166 @@
+"""Figures of merit for one flight: an observer of the HIL node's steps.
+
+Every metric is "lower is better", so a sweep ranks by any of them:
+- crashed: the simulator's crash flag at the end (1/0).
+- max_tilt_deg: the largest angle between body z and down (as `fly` reports it).
+- rms_att_err_deg: RMS over airborne steps of the roll and pitch error against the
+  KK-2's self-level set-point, stick * 45 deg * STK/30 (the stick as the receiver
+  pulse carries it, 2 us steps); sqrt(mean(e_roll^2 + e_pitch^2)). Empty without self-level.
+- rms_alt_err_m: RMS of down - target_down over steps where the pilot holds altitude.
+- settling_s, overshoot_pct: the first stick step of the scenario (roll, pitch or yaw to a
+  new non-zero value). The response is the angle (self-level roll/pitch, deg) or the body
+  rate (yaw, or no self-level, deg/s), normalised y = (x - sp0) / (sp1 - sp0).
+  overshoot_pct = 100 * max(0, max(y) - 1); settling_s = time from the step to the last
+  sample outside 1 +- SETTLE_BAND in the window (until that axis moves again or the
+  flight ends); empty when it never settles or the flight ends before the step.
+- energy_j: rotor shaft energy, sum over rotors and steps of K_Q w^3 dt (J): the
+  aerodynamic drag torque K_Q w^2 times the speed w. Motor and ESC losses are not in it.
+"""
+from __future__ import annotations
+
+import math
+
+from ..kk2.control import ANGLE, RATE_PITCH, RATE_ROLL, RATE_YAW
+
+SETTLE_BAND = 0.05          # settling band, fraction of the step size
+METRICS = ("crashed", "max_tilt_deg", "rms_att_err_deg", "rms_alt_err_m", "settling_s",
+           "overshoot_pct", "energy_j")
+DEG = 180.0 / math.pi
+
+
+def _stick(v: float) -> float:
+    """A stick value as the KK-2 sees it: the pulse is rounded to 1 us of +-500."""
+    return round(500.0 * v) * 0.002
+
+
+def set_point(axis: str, stick: float, self_level: bool, stk: dict[str, float]) -> tuple[float, str]:
+    """(reference, kind) the KK-2 makes of one stick: angle (deg) or rate (deg/s)."""
+    if self_level and axis in ("roll", "pitch"):
+        return _stick(stick) * ANGLE * stk[axis], "angle"
+    per = {"roll": RATE_ROLL, "pitch": RATE_PITCH, "yaw": RATE_YAW}[axis]
+    return _stick(stick) * per * stk[axis], "rate"
+
+
+def first_step(scenario) -> tuple[str, float, float, float, float] | None:
+    """(axis, t_step s, stick before, stick after, t_end s) of the scenario's first stick step."""
+    cur = {"roll": 0.0, "pitch": 0.0, "yaw": 0.0}
+    found = None
+    for st in scenario.steps:
+        for ax in ("roll", "pitch", "yaw"):
+            v = getattr(st, ax)
+            if v is None or v == cur[ax]:
+                continue
+            if found is None and v != 0.0:
+                found = (ax, st.t_s, cur[ax], v)
+            elif found is not None and ax == found[0]:
+                return (*found, st.t_s)
+            cur[ax] = v
+    return None if found is None else (*found, math.inf)
+
+
+def _roll_pitch_deg(q) -> tuple[float, float]:
+    w, x, y, z = q
+    return (math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)) * DEG,
+            math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))) * DEG)
+
+
+class FlightMetrics:
+    """Observer: `.step(StepSample)` each step, `.result()` the metrics at the end.
+
+    scenario: pilot.Scenario; airframe: the one flown (for K_Q); stk: the KK-2's stick
+    scaling in effect ({"roll": STK_ROLL, "pitch": STK_PITCH, "yaw": STK_YAW}).
+    """
+
+    def __init__(self, scenario, airframe, stk: dict[str, float]):
+        self.self_level = scenario.self_level
+        self.stk = stk
+        self.k_q = [r.k_torque for r in airframe.rotors]
+        self.step_in = first_step(scenario)
+        if self.step_in is not None:
+            ax, t0, s0, s1, t1 = self.step_in
+            sp0, self.step_kind = set_point(ax, s0, self.self_level, stk)
+            sp1, _ = set_point(ax, s1, self.self_level, stk)
+            self.sp0, self.span = sp0, sp1 - sp0
+        self._hold = [(s.t_s, s.throttle, s.target_down_m) for s in scenario.steps
+                      if s.throttle is not None or s.target_down_m is not None]
+        self._hold_i, self._holding, self._target = 0, False, -2.0   # the pilot's starting target
+        self._cos_min = 1.0
+        self.att_sq, self.att_n = 0.0, 0
+        self.alt_sq, self.alt_n = 0.0, 0
+        self.energy_j = 0.0
+        self.t_prev = None
+        self.y_max = -math.inf
+        self.t_last_out = None        # last time the step response was outside the band
+        self.step_seen = False
+        self.t_win_last = None
+        self.crashed = False
+
+    def step(self, s) -> None:
+        tr = s.truth
+        t = tr.t_s
+        q = tr.q_ned_frd
+        _, qx, qy, _ = q
+        c = 1 - 2 * (qx * qx + qy * qy)
+        if c < self._cos_min:
+            self._cos_min = c
+        if self.t_prev is not None:
+            dt = t - self.t_prev
+            e = 0.0
+            for k, w in zip(self.k_q, tr.rotor_speed_rad_s):
+                e += k * w * w * w
+            self.energy_j += e * dt
+        self.t_prev = t
+        self.crashed = tr.crashed
+        st = s.sticks
+        airborne = not tr.landed
+        roll = pitch = None
+        if self.self_level and airborne and st is not None:
+            roll, pitch = _roll_pitch_deg(q)
+            er = roll - _stick(st.roll) * ANGLE * self.stk["roll"]
+            ep = pitch - _stick(st.pitch) * ANGLE * self.stk["pitch"]
+            self.att_sq += er * er + ep * ep
+            self.att_n += 1
+        hs = self._hold
+        while self._hold_i < len(hs) and hs[self._hold_i][0] <= t + 1e-9:
+            _, thr, tgt = hs[self._hold_i]
+            if thr is not None:
+                self._holding = thr == "hold"
+            if tgt is not None:
+                self._target = tgt
+            self._hold_i += 1
+        if self._holding:
+            e = tr.pos_ned_m[2] - self._target
+            self.alt_sq += e * e
+            self.alt_n += 1
+        if self.step_in is not None:
+            ax, t0, _, _, t1 = self.step_in
+            if t0 <= t + 1e-9 and t < t1 - 1e-9:
+                self.step_seen = True
+                self.t_win_last = t
+                if self.step_kind == "angle":
+                    if roll is None:
+                        roll, pitch = _roll_pitch_deg(q)
+                    x = roll if ax == "roll" else pitch
+                else:
+                    x = tr.omega_frd_rad_s[("roll", "pitch", "yaw").index(ax)] * DEG
+                y = (x - self.sp0) / self.span
+                if y > self.y_max:
+                    self.y_max = y
+                if abs(y - 1.0) > SETTLE_BAND or self.t_last_out is None:
+                    self.t_last_out = t
+
+    def result(self) -> dict:
+        nan = math.nan
+        settle = over = nan
+        if self.step_seen:
+            over = 100.0 * max(0.0, self.y_max - 1.0)
+            # settled: the last sample outside the band is not the window's last sample
+            if self.t_last_out < self.t_win_last:
+                settle = self.t_last_out - self.step_in[1]
+        return {
+            "crashed": int(self.crashed),
+            "max_tilt_deg": math.degrees(math.acos(max(-1.0, min(1.0, self._cos_min)))),
+            "rms_att_err_deg": math.sqrt(self.att_sq / self.att_n) if self.att_n else nan,
+            "rms_alt_err_m": math.sqrt(self.alt_sq / self.alt_n) if self.alt_n else nan,
+            "settling_s": settle, "overshoot_pct": over, "energy_j": self.energy_j,
+        }

@@ -1,0 +1,141 @@
+"""One sweep flight, as it runs inside a Dask worker (or anywhere: no Dask here).
+
+A task is a plain dict (see `task`): the scenario and airframe file *contents*,
+the flight's grid values and seed. The worker writes the contents to its own
+temporary folder once per process, then flies through `fly.fly` with the KK-2 in
+this process over the in-memory link: the same flight `fly` would fly.
+A flight that raises, or runs past its wall limit, comes back as a failed row.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from .metrics import FlightMetrics
+
+_FILES: dict[str, Path] = {}          # content hash -> file in this process's temp folder
+_DIR: list[str] = []
+
+
+class FlightTimeout(Exception):
+    """The flight ran past the sweep's per-flight wall limit."""
+
+
+class WallLimit:
+    """Observer that stops a flight after `limit_s` of wall time (checked every 64 steps)."""
+
+    def __init__(self, limit_s: float, clock=time.monotonic):
+        self.limit_s, self.clock = limit_s, clock
+        self.t0 = clock()
+        self.n = 0
+
+    def step(self, s) -> None:
+        self.n += 1
+        if self.n & 63 == 0 and self.clock() - self.t0 > self.limit_s:
+            raise FlightTimeout(f"timed out: wall limit {self.limit_s:g} s passed at "
+                                f"t={s.truth.t_s:.2f} s simulated")
+
+
+def task(spec, flight, record: bool = False) -> dict:
+    """Everything a worker needs for one flight (plain, picklable, no paths)."""
+    return {"index": flight.index, "id": flight.id, "values": list(flight.values), "seed": flight.seed,
+            "scenario": (spec.scenario_name, spec.scenario_text),
+            "airframe": (spec.airframe_name, spec.airframe_text),
+            "duration_s": spec.duration_s, "rate_hz": spec.rate_hz, "wall_s": spec.wall_s,
+            "record": record}
+
+
+def _file(name: str, text: str) -> Path:
+    h = hashlib.sha1(text.encode()).hexdigest()[:12]
+    p = _FILES.get(h)
+    if p is None or not p.exists():
+        if not _DIR or not os.path.isdir(_DIR[0]):
+            _DIR[:] = [tempfile.mkdtemp(prefix="xquad-sweep-")]
+        d = Path(_DIR[0]) / h
+        d.mkdir(exist_ok=True)
+        p = d / f"{name}.toml"
+        p.write_text(text)
+        _FILES[h] = p
+    return p
+
+
+def flight_inputs(t: dict):
+    """(scenario path, Airframe, kk2 params, WindConfig, SensorConfig or None) of a task."""
+    from ..hil.profiles import load_profile
+    from ..sim.airframe import load_airframe
+    from ..sim.environment import WindConfig
+    from ..sim.sensors import SensorConfig
+    from .spec import axis_fields
+    sc_path = _file(*t["scenario"])
+    af = load_airframe(_file(*t["airframe"]))
+    fields = axis_fields()
+    groups: dict[str, dict] = {"airframe": {}, "airframe.rotors": {}, "wind": {}, "sensors": {}}
+    kk2 = {}
+    for k, v in t["values"]:
+        group, _, field = k.rpartition(".")
+        if not group:
+            kk2[k] = v
+        else:
+            groups[group][field] = int(v) if fields[group][field] == "int" else float(v)
+    if groups["airframe.rotors"]:
+        af = dataclasses.replace(af, rotors=tuple(dataclasses.replace(r, **groups["airframe.rotors"])
+                                                  for r in af.rotors))
+    if groups["airframe"]:
+        af = dataclasses.replace(af, **groups["airframe"])
+    wind = WindConfig(**groups["wind"])
+    sensors = None
+    if groups["sensors"]:      # the same base `fly` uses without overrides: GPS at the profile's rate
+        sensors = SensorConfig(gps_rate_hz=load_profile("kk2").gps_rate_hz, **groups["sensors"])
+    return sc_path, af, kk2, wind, sensors
+
+
+def stick_scaling(kk2: dict) -> dict[str, float]:
+    """STK_ROLL, STK_PITCH, STK_YAW in effect: the profile's board with the overrides."""
+    from ..kk2.node import Kk2Node, make_board
+    node = Kk2Node(make_board("kk2"))
+    for k, v in kk2.items():
+        node.set_param(k, float(v))
+    s = node.board.s
+    return {"roll": s.STK_ROLL, "pitch": s.STK_PITCH, "yaw": s.STK_YAW}
+
+
+def fly_one(t: dict) -> dict:
+    """Fly one task; returns its row (metrics, status, error, wall_s) and, with record,
+    the .rrd bytes under "rrd" (the client writes them: the worker may be another machine)."""
+    from ..fly import fly
+    from ..pilot import load_scenario
+    t0 = time.monotonic()
+    row = {"index": t["index"], "id": t["id"], "status": "ok", "error": ""}
+    rec_dir = tempfile.mkdtemp(prefix="xquad-sweep-rec-") if t["record"] else None
+    try:
+        sc_path, af, kk2, wind, sensors = flight_inputs(t)
+        metrics = FlightMetrics(load_scenario(sc_path), af, stick_scaling(kk2))
+        obs = [metrics] + ([WallLimit(t["wall_s"])] if t["wall_s"] else [])
+        fly(str(sc_path), link="mem", airframe=af, seed=t["seed"], log_dir=rec_dir,
+            recorder=bool(rec_dir), duration_s=t["duration_s"], rate_hz=t["rate_hz"],
+            kk2_params=kk2, wind=wind, sensors=sensors, observers=obs)
+        row.update(metrics.result())
+    except FlightTimeout as e:
+        row.update(status="timeout", error=str(e))
+    except Exception as e:     # the sweep goes on: the row carries the error
+        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        row.update(status="failed", error=f"{type(e).__name__}: {first}" if first else type(e).__name__)
+    row["wall_s"] = time.monotonic() - t0
+    if rec_dir is not None:
+        rrds = sorted(Path(rec_dir).glob("*.rrd"))
+        if rrds:
+            row["rrd"] = rrds[0].read_bytes()
+        for p in Path(rec_dir).iterdir():
+            p.unlink()
+        os.rmdir(rec_dir)
+    return row
+
+
+def probe() -> str:
+    """What a worker runs first: proves it can import this package, and its version."""
+    from .. import __version__
+    return __version__

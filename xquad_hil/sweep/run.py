@@ -75,12 +75,14 @@ def _check_folder(out: Path, spec: Spec) -> None:
 
 
 def local_cluster(n_workers: int | None):
-    """One worker process per core, one thread each; quiet; no dashboard."""
+    """One worker process per core, one thread each; quiet; on 127.0.0.1 only; no dashboard
+    (the scheduler's small HTTP server, which it always starts, on a free port)."""
     import dask
     from distributed import LocalCluster
     n = n_workers or os.cpu_count() or 1
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
                             silence_logs=logging.CRITICAL)
 
 
@@ -120,10 +122,11 @@ def _check_workers(client, scheduler: str | None) -> int:
 
 
 def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: str | None = None,
-              record: bool = False, rank: str = "rms_att_err_deg", progress=None) -> dict:
+              record: bool = False, rank: str = "rms_att_err_deg", progress=None, client=None) -> dict:
     """Fly every flight of the plan not already in out/results.csv; returns the summary.
 
     progress: None, or a factory progress(total) -> callable(done, final=False).
+    client: a distributed.Client to use (left open) instead of connecting.
     """
     if rank not in RANKABLE:
         raise SweepError(f"--rank {rank}: not a metric (have {', '.join(RANKABLE)})")
@@ -139,18 +142,22 @@ def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: s
     todo = [f for f in flights if f.id not in rows]
     resumed = len(rows)
     t0 = time.monotonic()
-    n_workers = 0
+    n_workers = retried = 0
     if todo:
         if record:
             (out / "flights").mkdir(exist_ok=True)
-        client, cluster = connect(scheduler, workers)
+        own = client is None
+        cluster = None
+        if own:
+            client, cluster = connect(scheduler, workers)
         try:
             n_workers = _check_workers(client, scheduler)
-            _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress)
+            retried = _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress)
         finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            if own:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
     elif not csv_path.exists():
         write_csv(csv_path, cols, [])
     ordered = sorted(rows.values(), key=lambda r: int(r["flight"]))
@@ -161,14 +168,15 @@ def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: s
     os.replace(tmp, rrd)
     wall = time.monotonic() - t0
     s = summarize(ordered, rank, sweep=spec.name, axes=spec.axes, flown=len(todo), resumed=resumed,
-                  workers=n_workers, wall_s=round(wall, 3),
+                  workers=n_workers, retried=retried, wall_s=round(wall, 3),
                   flights_per_s=round(len(todo) / wall, 3) if todo and wall > 0 else None,
                   results=str(csv_path), rrd=str(rrd))
     write_atomic(out / "summary.json", json.dumps(s, indent=1) + "\n")
     return s
 
 
-def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress) -> None:
+def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress) -> int:
+    """Submit, collect, rewrite results.csv per batch; returns how many were resubmitted."""
     from distributed import as_completed
     by_key, retried = {}, set()
 
@@ -204,6 +212,7 @@ def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress) ->
             progress(done)
     if progress is not None:
         progress(done, final=True)
+    return len(retried)
 
 
 def _error_text(fut) -> str:

@@ -416,3 +416,11 @@ def test_local_cluster_flies_a_lost_flight_once_more_on_another_worker(tmp_path)
         cl.close()
     assert killed.get("tasks") and s["retried"] >= 1 and s["failures"] == 0 and s["count"] == 8
     assert all(r["status"] == "ok" for r in _rows(tmp_path / "out" / "results.csv"))
+
+
+def test_the_readme_spec_is_a_valid_spec(tmp_path):
+    text = (ROOT / "README.md").read_text().split("## Sweep", 1)[1]
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    spec = load_spec(_write_spec(tmp_path, block))
+    assert len(plan(spec)) == 20 * 3 and spec.wall_s == 60.0
+    assert spec.axes == ["ROLL_P", "airframe.mass_kg", "wind.gust_sigma_m_s", "ROLL_I"]

@@ -132,6 +132,7 @@ def test_random_sampling_and_limits(tmp_path):
     (SPEC8.replace('"short-roll.toml"', '"no-such.toml"'), "scenario"),
     (SPEC8.replace('"paper-x"', '"paper-y"'), "airframe"),
     (SPEC8 + "[limits]\nwall = 3\n", "limits.wall"),
+    (SPEC8 + '"sensors.gps_satellites" = [7.5]\n', "grid.sensors.gps_satellites"),
 ])
 def test_bad_spec_is_one_line_naming_file_and_key_and_exit_2(tmp_path, capsys, text, key):
     p = _write_spec(tmp_path, text)

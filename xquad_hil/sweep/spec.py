@@ -103,18 +103,20 @@ def kk2_param_names() -> list[str]:
     return [n for n, _ in Kk2Node(make_board("kk2")).params()]
 
 
-def check_axis(t: Table, k: str, fields: dict, kk2: list[str]) -> None:
+def check_axis(t: Table, k: str, fields: dict, kk2: list[str]) -> str:
+    """The axis's value type ("float" or "int"), or a ConfigError naming it."""
     group, _, field = k.rpartition(".")
     if not group:
         if k not in kk2:
             raise t.fail(k, f"not a KK-2 parameter (have {', '.join(kk2[:6])}, ...); "
                          f"other axes are airframe.<field>, airframe.rotors.<field>, wind.<field>, "
                          f"sensors.<field>")
-        return
+        return "float"
     if group not in fields:
         raise t.fail(k, f"unknown group {group!r} (use airframe, airframe.rotors, wind, sensors)")
     if field not in fields[group]:
         raise t.fail(k, f"{group} has no number field {field!r} (have {', '.join(fields[group])})")
+    return fields[group][field]
 
 
 def _number_list(t: Table, k: str) -> tuple[float, ...]:
@@ -168,8 +170,11 @@ def load_spec(path: str | Path) -> Spec:
     g = t.sub("grid", {})
     grid = []
     for k in list(g.data):
-        check_axis(g, k, fields, kk2)
-        grid.append((k, _number_list(g, k)))
+        kind = check_axis(g, k, fields, kk2)
+        vals = _number_list(g, k)
+        if kind == "int" and not all(isinstance(v, int) for v in vals):
+            raise g.fail(k, f"expected integers, got {list(vals)!r}")
+        grid.append((k, vals))
     g.done()
     count, rseed, uniform = None, 0, []
     if t.has("random"):
@@ -178,7 +183,8 @@ def load_spec(path: str | Path) -> Spec:
         rseed = r.int("seed", 0, min=0)
         u = r.sub("uniform", {})
         for k in list(u.data):
-            check_axis(u, k, fields, kk2)
+            if check_axis(u, k, fields, kk2) == "int":
+                raise u.fail(k, "an integer field: sample it from a [grid] list")
             lo, hi = u.vec(k, 2)
             if not lo < hi:
                 raise u.fail(k, f"expected [low, high] with low < high, got {[lo, hi]}")

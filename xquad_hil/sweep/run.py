@@ -208,7 +208,7 @@ def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress) ->
             rows[f.id] = make_row(f, res)
             done += 1
         write_csv(csv_path, cols, list(rows.values()))
-        if progress is not None:
+        if progress is not None and done < len(todo):      # the last one is drawn as final
             progress(done)
     if progress is not None:
         progress(done, final=True)

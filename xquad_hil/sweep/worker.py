@@ -54,7 +54,10 @@ def _file(name: str, text: str) -> Path:
     p = _FILES.get(h)
     if p is None or not p.exists():
         if not _DIR or not os.path.isdir(_DIR[0]):
+            import atexit
+            import shutil
             _DIR[:] = [tempfile.mkdtemp(prefix="xquad-sweep-")]
+            atexit.register(shutil.rmtree, _DIR[0], True)
         d = Path(_DIR[0]) / h
         d.mkdir(exist_ok=True)
         p = d / f"{name}.toml"

@@ -245,7 +245,7 @@ def _free_port() -> int:
 
 class Cluster:
     def __init__(self, tmp: Path):
-        self.env = dict(os.environ, PYTHONPATH=str(ROOT))
+        self.env = dict(os.environ, PYTHONPATH=str(ROOT), TMPDIR=str(tmp))   # worker temp files here
         self.tmp = tmp
         self.addr = f"tcp://127.0.0.1:{_free_port()}"
         self.procs = [self._start([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",

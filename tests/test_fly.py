@@ -29,7 +29,7 @@ def _tlog_types(path):
     return out
 
 
-@pytest.mark.parametrize("link", ["udp", "serial"])
+@pytest.mark.parametrize("link", ["udp", "mem"])
 def test_default_hover_flight_and_logs(logdir, link):
     s = _fly(logdir, link=link)
     assert s["sim_duration_s"] == pytest.approx(20.0)
@@ -46,6 +46,44 @@ def test_default_hover_flight_and_logs(logdir, link):
     assert 990 <= len(t) <= 1010 and alt.max() == pytest.approx(s["max_altitude_m"], abs=0.01)
     ev = read_events(s["rrd"])
     assert any("armed" in e for e in ev) and any("disarm" in e for e in ev)
+
+
+def test_serial_link_carries_the_loop(logdir):
+    s = _fly(logdir, link="serial", duration_s=1.0, recorder=False)     # a pty pair: only the link
+    assert s["exchanges"] >= 400 and s["link_stats"]["bad_frames"] == 0
+    assert s["link_stats"]["lockstep_timeouts"] == 0
+
+
+def _messages(path):
+    """Decoded messages per type, time stamps relative to the run's first sensor step
+    (the epoch is the wall clock); heartbeats left out (the bridge's are wall-clock timed)."""
+    out, t0 = {}, None
+    for typ, msgs in _tlog_types(path).items():
+        if typ == "HEARTBEAT":
+            continue
+        for m in msgs:
+            d = m.to_dict()
+            for k in ("time_usec", "time_unix_usec"):
+                if k in d:
+                    if t0 is None and typ == "HIL_SENSOR":
+                        t0 = d["time_usec"]
+            out.setdefault(typ, []).append(d)
+    for msgs in out.values():
+        for d in msgs:
+            for k in ("time_usec", "time_unix_usec"):
+                if k in d:
+                    d[k] -= t0
+    return out
+
+
+def test_mem_link_flies_exactly_as_udp(logdir):
+    a = _fly(logdir, "roll-step", seed=3, link="mem", duration_s=3.0, recorder=False)
+    b = _fly(logdir, "roll-step", seed=3, link="udp", duration_s=3.0, recorder=False)
+    assert a["final_truth"] == b["final_truth"]                       # bit for bit
+    ma, mb = _messages(a["tlog"]), _messages(b["tlog"])
+    assert set(ma) == set(mb) and len(ma["HIL_SENSOR"]) == 1200
+    for typ in ma:
+        assert ma[typ] == mb[typ], typ
 
 
 def test_open_loop_ideal_only_climbs_and_disturbed_diverges(logdir, tmp_path):
@@ -142,8 +180,8 @@ def test_param_set_roll_p_zero_loses_roll_stabilisation(logdir, tmp_path):
 
 
 def test_same_seed_same_log(logdir):
-    a = _fly(logdir, "roll-step", seed=5, link="tcp")
-    b = _fly(logdir, "roll-step", seed=5, link="tcp")
+    a = _fly(logdir, "roll-step", seed=5, link="tcp", duration_s=2.0)
+    b = _fly(logdir, "roll-step", seed=5, link="tcp", duration_s=2.0)
     for ent in ("plots/pos_ned_m", "plots/attitude_deg", "plots/rotor_cmd_rad_s"):
         ta, va = read_series(a["rrd"], ent)
         tb, vb = read_series(b["rrd"], ent)

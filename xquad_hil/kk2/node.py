@@ -9,7 +9,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..config import ConfigError
+from ..config import ConfigError, Table
 from ..link import Link, open_port
 from .control import Kk2, MixerRow, Settings
 
@@ -19,32 +19,24 @@ MIXER_ATTR = {"THR": "throttle", "AIL": "aileron", "ELE": "elevator", "RUD": "ru
 LINKED = {"ROLL_P": "PITCH_P", "ROLL_P_LIM": "PITCH_P_LIM", "ROLL_I": "PITCH_I", "ROLL_I_LIM": "PITCH_I_LIM"}
 
 
-def settings_from_profile(controller: dict | None, source: str) -> tuple[Settings, list[MixerRow]]:
-    """The [controller] table of kk2.toml -> Settings and mixer rows (strict)."""
+def settings_from_profile(controller: dict | None, source: str) -> tuple[Settings, list[MixerRow] | None]:
+    """The [controller] table of kk2.toml -> Settings and mixer rows, through the strict reader."""
     s = Settings()
+    t = Table(controller or {}, source, "controller.")
+    for name in Settings.names():
+        if t.has(name):
+            v = t.raw(name)
+            setattr(s, name, float(v) if isinstance(v, bool) else t.num(name))
     mixer = None
-    for k, v in (controller or {}).items():
-        if k == "mixer":
-            mixer = []
-            for i, row in enumerate(v):
-                extra = set(row) - {"throttle", "aileron", "elevator", "rudder", "offset", "type", "rate"}
-                if extra:
-                    raise ConfigError(f"{source}: controller.mixer[{i}].{sorted(extra)[0]}: unknown key")
-                try:
-                    mixer.append(MixerRow(float(row["throttle"]), float(row["aileron"]),
-                                          float(row["elevator"]), float(row["rudder"]),
-                                          float(row.get("offset", 0.0)), row.get("type", "esc") == "esc",
-                                          row.get("rate", "high") == "high"))
-                except KeyError as e:
-                    raise ConfigError(f"{source}: controller.mixer[{i}].{e.args[0]}: missing key") from None
-            continue
-        if k not in Settings.names():
-            raise ConfigError(f"{source}: controller.{k}: unknown key")
-        if isinstance(v, bool):
-            v = float(v)
-        if not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ConfigError(f"{source}: controller.{k}: expected a number, got {v!r}")
-        setattr(s, k, float(v))
+    if t.has("mixer"):
+        mixer = []
+        for row in t.subs("mixer"):
+            mixer.append(MixerRow(row.num("throttle"), row.num("aileron"), row.num("elevator"),
+                                  row.num("rudder"), row.num("offset", 0.0),
+                                  row.str("type", "esc", choices=("esc", "servo")) == "esc",
+                                  row.str("rate", "high", choices=("high", "low")) == "high"))
+            row.done()
+    t.done()
     return s, mixer
 
 

@@ -32,7 +32,7 @@ def parser() -> argparse.ArgumentParser:
 
     f = sub.add_parser("fly", help="fly a scenario with the emulated KK-2 over a real loopback link")
     f.add_argument("--scenario", default="hover", help="shipped name (hover, open-loop, roll-step, "
-                   "pitch-step, yaw-step, sticks-3d) or a TOML path")
+                   "pitch-step, yaw-step, sticks-3d, manual) or a TOML path")
     f.add_argument("--controller", choices=("kk2", "none"), help="override the scenario's controller")
     f.add_argument("--link", choices=("udp", "tcp", "serial", "mem"), default="udp",
                    help="udp, tcp, serial: the KK-2 in its own process over a real loopback link; "
@@ -50,6 +50,9 @@ def parser() -> argparse.ArgumentParser:
                    "roll,pitch,throttle,yaw axis numbers, default 0,1,2,3; the scenario sets the duration")
     f.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear (native FDM), "
                    "e.g. udpout://127.0.0.1:5502")
+    f.add_argument("--gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
+                   "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
+                   "its MANUAL_CONTROL as the sticks")
 
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
     h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
@@ -72,8 +75,13 @@ def parser() -> argparse.ArgumentParser:
                    help="give up (exit 3) when no controller answers within S seconds (default 60)")
     h.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear, "
                    "e.g. udpout://127.0.0.1:5502")
-    h.add_argument("--gcs", help="relay the controller's other traffic to a ground station, "
-                   "e.g. udpout://127.0.0.1:14550 (QGroundControl)")
+    h.add_argument("--gcs", help="a ground station's link, e.g. udpout://127.0.0.1:14550 (QGroundControl): "
+                   "PX4's own traffic relayed; with kk2, the vehicle's telemetry, parameters and "
+                   "MANUAL_CONTROL as sticks")
+    h.add_argument("--scenario", help="pilot sticks from a scenario (kk2, paper); stops at its end "
+                   "unless --duration")
+    h.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
+                   help="pilot sticks from a game controller, like fly --joystick")
     h.add_argument("--px4-params", nargs="?", const="derive", metavar="FILE",
                    help="set PX4 parameters before flight: derived from --airframe, or from a "
                    "QGroundControl .params FILE (see `xquad-hil px4-params`)")
@@ -156,7 +164,7 @@ def cmd_fly(args) -> int:
     from .fly import fly
     s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
             args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
-            joystick=args.joystick)
+            joystick=args.joystick, gcs=args.gcs)
     if args.json:
         print(json.dumps(s))
     else:
@@ -219,7 +227,16 @@ def cmd_hil(args) -> int:
                         lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
                         force_layout=args.force_layout, gcs_url=args.gcs, signing_key=key,
                         flightgear=args.flightgear, connect_timeout_s=args.connect_timeout)
-    sess = build_session(cfg, recorder_factory=rec, status=_status_line)
+    pilot, scenario_s = None, None
+    if args.scenario is not None or args.joystick is not None:
+        from .config import ConfigError
+        from .pilot import pilot_from_args
+        from .sim.airframe import load_airframe
+        if prof.sticks == "none":
+            raise ConfigError(f"the {prof.name} profile takes no sticks from the bridge "
+                              f"(arm and fly it from its ground station)")
+        pilot, scenario_s = pilot_from_args(args.scenario, args.joystick, load_airframe(args.airframe))
+    sess = build_session(cfg, recorder_factory=rec, status=_status_line, pilot=pilot)
     print(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
           f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller's "
           f"heartbeat (Ctrl-C to stop)", file=sys.stderr)
@@ -228,7 +245,7 @@ def cmd_hil(args) -> int:
         start(args.px4_params, args.airframe, prof, sess, args.px4_params_link,
               report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
     try:
-        sess.scheduler.run(duration_s=args.duration)
+        sess.scheduler.run(duration_s=args.duration or scenario_s)
     finally:
         sess.close()
         print(f"\nlogs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""),

@@ -62,12 +62,16 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         log_dir: Path | None = Path("logs"), recorder: bool = True, spawn: bool = False,
         status=None, rate_hz: float | None = None, duration_s: float | None = None,
         flightgear: str | None = None, joystick: str | None = None, kk2_params: dict | None = None,
-        wind=None, sensors=None, observers=(), clock=None) -> dict:
+        wind=None, sensors=None, observers=(), clock=None, gcs: str | None = None,
+        speed: float | None = None) -> dict:
     """Fly a scenario with the emulated KK-2; returns the summary.
 
     link: udp, tcp, serial (the KK-2 in its own process over a real loopback link) or
     mem (the KK-2 as a node in this process, over an in-memory link, no sockets).
     kk2_params: KK-2 parameter values set before take-off (as PARAM_SET would).
+    gcs: a ground station's link URL (QGroundControl: udpout://127.0.0.1:14550); it sees the
+    vehicle, its parameters and STATUSTEXT, and its MANUAL_CONTROL takes over the sticks.
+    speed: lockstep pacing, simulated seconds per wall second (None: as fast as it goes).
     """
     from .clock import Clock
     from .session import SessionConfig, build_session
@@ -80,13 +84,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         af = with_thrust_mismatch(af, sc.thrust_mismatch)
     hover_thr = af.speed_to_throttle(af.hover_speed_rad_s())
     if joystick is not None:        # "0,1,2,3": axes for roll, pitch, throttle, yaw
-        from .config import ConfigError
-        from .pilot import JoystickPilot
-        try:
-            axes = tuple(int(a) for a in joystick.split(","))
-        except ValueError:
-            raise ConfigError(f"--joystick {joystick!r}: expected axis numbers like 0,1,2,3") from None
-        pilot = JoystickPilot(axes=axes)
+        from .pilot import JoystickPilot, parse_axes
+        pilot = JoystickPilot(*parse_axes(joystick))
     else:
         pilot = ScenarioPilot(sc, hover_thr)
     kk_node = None
@@ -106,9 +105,9 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         from .record.recording import recorder_factory
         rec_factory = recorder_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl})
     stats = FlightStats()
-    cfg = SessionConfig("kk2", airframe=af, lockstep=not realtime, speed=1.0 if realtime else None,
+    cfg = SessionConfig("kk2", airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
-                        wind=wind or WindConfig(), sensors=sensors, connect_timeout_s=20.0)
+                        wind=wind or WindConfig(), sensors=sensors, connect_timeout_s=20.0, gcs_url=gcs)
     sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
                          clock=clock, observers=[stats, *observers])
     kk = None
@@ -160,4 +159,5 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         "run": sess.run,
         "tlog": str(sess.tlog_path) if sess.tlog_path else None,
         "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
+        "gcs": {**sess.gcs_face.counts, **sess.gcs_link.stats()} if sess.gcs_face is not None else None,
     }

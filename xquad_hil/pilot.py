@@ -182,31 +182,89 @@ class ScenarioPilot:
         return out
 
 
-class JoystickPilot:
-    """Sticks from a game controller (SDL through pygame, the `joystick` extra)."""
+def parse_axes(spec: str) -> tuple[tuple[int, ...], tuple[bool, ...]]:
+    """`--joystick` AXES: "roll,pitch,throttle,yaw" axis numbers, each with an optional
+    `r` suffix to reverse it ("0,1,2r,3"). Returns (axes, reversed flags)."""
+    items = [a.strip() for a in spec.split(",")]
+    try:
+        axes = tuple(int(a[:-1] if a.endswith("r") else a) for a in items)
+    except ValueError:
+        raise ConfigError(f"--joystick {spec!r}: expected axis numbers like 0,1,2,3 "
+                          f"(an r after a number reverses that axis)") from None
+    if len(axes) != 4 or min(axes) < 0:
+        raise ConfigError(f"--joystick {spec!r}: need 4 axis numbers >= 0 (roll, pitch, throttle, yaw)")
+    return axes, tuple(a.endswith("r") for a in items)
 
-    def __init__(self, axes=(0, 1, 2, 3), invert=(False, True, False, False), index: int = 0):
+
+def sticks_from_axes(values, axes=(0, 1, 2, 3), reverse=(False, False, False, False)) -> Sticks:
+    """SDL axis values (-1..1; a stick pushed forward or right reads +1 on most
+    transmitters in joystick mode, -1 forward on game pads) as sticks:
+      roll  = axis[0]          right = roll right
+      pitch = -axis[1]         forward = nose down (pitch is positive nose up)
+      throttle = (axis[2] + 1) / 2   -1 (low) .. +1 (high) -> 0..1
+      yaw   = axis[3]          right = nose right
+    each axis negated first when reversed. Values outside -1..1 are clamped."""
+    v = []
+    for a, rev in zip(axes, reverse):
+        x = float(values[a]) * (-1.0 if rev else 1.0)
+        v.append(-1.0 if x < -1.0 else 1.0 if x > 1.0 else x)
+    return Sticks(roll=v[0], pitch=-v[1], throttle=(v[2] + 1.0) / 2.0, yaw=v[3])
+
+
+class JoystickPilot:
+    """Sticks from a game controller or a transmitter in joystick mode (SDL through
+    pygame, the `joystick` extra); mapping in `sticks_from_axes`. A device that
+    vanishes stops the receiver frames (the KK-2 then treats it as signal loss)."""
+
+    def __init__(self, axes=(0, 1, 2, 3), reverse=(False, False, False, False), index: int = 0,
+                 device=None):
         if len(axes) != 4:
             raise ConfigError(f"joystick axes: need 4 (roll, pitch, throttle, yaw), got {list(axes)}")
-        try:
-            os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-            import pygame
-        except ImportError:
-            raise ConfigError("joystick input needs pygame: pip install 'xquad-hil[joystick]'") from None
-        pygame.init()
-        pygame.joystick.init()
-        if pygame.joystick.get_count() <= index:
-            raise ConfigError(f"no joystick {index} found (SDL sees {pygame.joystick.get_count()})")
-        self.pg = pygame
-        self.js = pygame.joystick.Joystick(index)
-        self.axes, self.invert = axes, invert
+        self.axes, self.reverse = tuple(axes), tuple(reverse)
+        self.pg = None
+        if device is None:
+            try:
+                os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+                import pygame
+            except ImportError:
+                raise ConfigError("joystick input needs pygame: pip install '.[joystick]' "
+                                  "(from the checkout; pip install pygame works too)") from None
+            pygame.init()
+            pygame.joystick.init()
+            if pygame.joystick.get_count() <= index:
+                raise ConfigError(f"no joystick {index} found (SDL sees {pygame.joystick.get_count()})")
+            self.pg = pygame
+            device = pygame.joystick.Joystick(index)
+        n = device.get_numaxes()
+        if max(self.axes) >= n:
+            raise ConfigError(f"joystick {device.get_name()!r} has {n} axes (0..{n - 1}); "
+                              f"--joystick asked for axis {max(self.axes)}")
+        self.js = device
 
-    def sticks(self, t: float, truth) -> Sticks:
-        self.pg.event.pump()
-        v = [self.js.get_axis(a) * (-1 if inv else 1) for a, inv in zip(self.axes, self.invert)]
-        return Sticks(roll=v[0], pitch=v[1], throttle=(v[2] + 1) / 2, yaw=v[3])
+    def sticks(self, t: float, truth) -> Sticks | None:
+        if self.pg is not None:
+            self.pg.event.pump()
+        try:
+            values = [self.js.get_axis(a) for a in range(self.js.get_numaxes())]
+        except Exception:               # unplugged (SDL raises): receiver silent
+            return None
+        if len(values) <= max(self.axes):
+            return None
+        return sticks_from_axes(values, self.axes, self.reverse)
 
     pulses = staticmethod(ScenarioPilot.pulses)
 
     def messages(self, t: float) -> list:
         return []
+
+
+def pilot_from_args(scenario: str | None, joystick: str | None, airframe) -> tuple[object, float | None]:
+    """`--scenario` / `--joystick` of `hil` as (pilot or None, the scenario's duration or None)."""
+    if scenario is not None and joystick is not None:
+        raise ConfigError("--scenario and --joystick: choose one stick source")
+    if joystick is not None:
+        return JoystickPilot(*parse_axes(joystick)), None
+    if scenario is not None:
+        sc = load_scenario(scenario)
+        return ScenarioPilot(sc, airframe.speed_to_throttle(airframe.hover_speed_rad_s())), sc.duration_s
+    return None, None

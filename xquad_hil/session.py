@@ -55,6 +55,8 @@ class Session:
     recorder: object = None
     closers: list = field(default_factory=list)
     seed: int = 0
+    gcs_link: Link | None = None
+    gcs_face: object = None              # hil.gcs.GcsFace when the profile's gcs = "telemetry"
 
     def close(self) -> None:
         errors = []
@@ -106,6 +108,11 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz)
     sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors)
     url = cfg.link_url or profile.default_link
+    face = None
+    if cfg.gcs_url and profile.gcs == "telemetry":
+        from .hil.gcs import GcsFace
+        face = GcsFace()
+        pilot = face.pilot(fallback=pilot)     # the ground station's MANUAL_CONTROL takes over
     node = HilNode(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz, pilot=pilot,
                    lockstep=lockstep, hint=_hint(profile, url))
     run = tlog_path = tlog = None
@@ -115,13 +122,20 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
         tlog = TlogWriter(tlog_path, lambda: node.time_usec, exclusive=False)
         closers.append(tlog.close)
     router = Router()
+    gcs = None
     try:
         port = port if port is not None else open_port(url)
         link = Link(port, system_id=1, component_id=51, signing_key=cfg.signing_key,
                     signing_unix_s=clock.unix_s())
         link.tap = tlog
         router.attach(link, node)
-        if cfg.gcs_url:
+        if face is not None:
+            gcs = Link(open_port(cfg.gcs_url), system_id=face.sysid, component_id=1)
+            face.connect(link, gcs)
+            router.attach(link, face)
+            router.attach(gcs, face)
+            observers = [*observers, face]
+        elif cfg.gcs_url:
             from .hil.relay import GcsRelay
             gcs = Link(open_port(cfg.gcs_url), system_id=1, component_id=51)
             relay = GcsRelay(link, gcs)
@@ -135,7 +149,8 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     sched = Scheduler(router, clock, node, link, lockstep=lockstep, speed=cfg.speed, status=status,
                       observers=observers, connect_timeout_s=cfg.connect_timeout_s,
                       flushers=[tlog] if tlog is not None else [])
-    sess = Session(sim, node, link, router, sched, run, tlog_path, closers=closers, seed=cfg.seed)
+    sess = Session(sim, node, link, router, sched, run, tlog_path, closers=closers, seed=cfg.seed,
+                   gcs_link=gcs, gcs_face=face)
     if cfg.flightgear:
         from .record.flightgear import FlightGearOut
         fg = FlightGearOut(cfg.flightgear)

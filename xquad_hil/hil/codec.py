@@ -8,6 +8,7 @@ import math
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..sim.environment import G0_M_S2
+from ..sim.frames import euler_from_quat
 
 # HIL_SENSOR fields_updated groups (each used only when all its bits are set)
 ACCEL, GYRO, MAG, BARO, DIFF_PRESSURE = 0x7, 0x38, 0x1C0, 0x1A00, 0x400
@@ -79,10 +80,17 @@ def sticks_from_rc(m) -> tuple[float, float, float, float]:
             (m.chan4_raw - 1500) / 500)
 
 
+def _unit(v: float, lo: float = -1.0) -> float:
+    return lo if v < lo else 1.0 if v > 1.0 else v
+
+
 def sticks_from_manual_control(m) -> tuple[float, float, float, float]:
-    """MANUAL_CONTROL x=pitch, y=roll, z=throttle, r=yaw (-1000..1000, z 0..1000) as
-    (roll, pitch, throttle, yaw) sticks."""
-    return m.y * 1e-3, m.x * 1e-3, m.z * 1e-3, m.r * 1e-3
+    """MANUAL_CONTROL as (roll, pitch, throttle, yaw) sticks (pitch positive = nose up).
+
+    x is the pitch stick, forward (+1000) = nose down, as on a transmitter and in
+    QGroundControl's virtual joystick; y roll (right +), z throttle 0..1000, r yaw
+    (right +). Out-of-range values are clamped."""
+    return (_unit(m.y * 1e-3), _unit(-m.x * 1e-3), _unit(m.z * 1e-3, 0.0), _unit(m.r * 1e-3))
 
 
 def rc_inputs_raw(time_usec: int, pulses_us: list[int]):
@@ -91,11 +99,79 @@ def rc_inputs_raw(time_usec: int, pulses_us: list[int]):
 
 
 def manual_control(target: int, roll: float, pitch: float, throttle: float, yaw: float):
-    """Sticks -1..1 (throttle 0..1) as MANUAL_CONTROL x=pitch, y=roll, z=throttle, r=yaw."""
-    return ManualControl(target, int(pitch * 1000), int(roll * 1000), int(throttle * 1000),
-                         int(yaw * 1000), 0)
+    """Sticks -1..1 (throttle 0..1, pitch positive = nose up) as MANUAL_CONTROL: x pitch
+    stick (forward = nose down, so x = -pitch), y roll, z throttle 0..1000, r yaw."""
+    return ManualControl(target, int(round(-pitch * 1000)), int(round(roll * 1000)),
+                         int(round(throttle * 1000)), int(round(yaw * 1000)), 0)
 
 
 def heartbeat(type_=mavlink.MAV_TYPE_GENERIC, autopilot=mavlink.MAV_AUTOPILOT_INVALID,
               base_mode=0, state=mavlink.MAV_STATE_ACTIVE):
     return Heartbeat(type_, autopilot, base_mode, 0, state, 3)
+
+
+# -- what a ground station sees (the GCS face, `gcs.py`) --------------------------------
+def _cdeg_heading(yaw_rad: float) -> int:
+    return int(round(math.degrees(yaw_rad) % 360.0 * 100)) % 36000
+
+
+def vehicle_heartbeat(base_mode: int, system_status: int):
+    """The emulated vehicle as a ground station sees it: a quadrotor, generic autopilot."""
+    return Heartbeat(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, base_mode, 0,
+                     system_status, 3)
+
+
+def attitude(time_boot_ms: int, truth):
+    """ATTITUDE: ZYX Euler angles (rad) of q_ned_frd and body rates (rad/s, FRD)."""
+    roll, pitch, yaw = euler_from_quat(truth.q_ned_frd)
+    p, q, r = truth.omega_frd_rad_s
+    return mavlink.MAVLink_attitude_message(time_boot_ms, roll, pitch, yaw, p, q, r)
+
+
+def global_position_int(time_boot_ms: int, truth):
+    """GLOBAL_POSITION_INT: lat/lon degE7, alt and height above home (mm), velocity cm/s."""
+    vn, ve, vd = truth.vel_ned_m_s
+    yaw = euler_from_quat(truth.q_ned_frd)[2]
+    return mavlink.MAVLink_global_position_int_message(
+        time_boot_ms, int(round(truth.lat_deg * 1e7)), int(round(truth.lon_deg * 1e7)),
+        int(round(truth.alt_m * 1000)), int(round(-truth.pos_ned_m[2] * 1000)),
+        _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), _cdeg_heading(yaw))
+
+
+def local_position_ned(time_boot_ms: int, truth):
+    x, y, z = truth.pos_ned_m
+    vn, ve, vd = truth.vel_ned_m_s
+    return mavlink.MAVLink_local_position_ned_message(time_boot_ms, x, y, z, vn, ve, vd)
+
+
+def vfr_hud(truth, throttle: float):
+    """VFR_HUD: air and ground speed (m/s), heading (deg), throttle 0..1 as %, alt (m), climb."""
+    vn, ve, vd = truth.vel_ned_m_s
+    wn, we, wd = truth.wind_ned_m_s
+    air = math.sqrt((vn - wn) ** 2 + (ve - we) ** 2 + (vd - wd) ** 2)
+    heading = int(math.degrees(euler_from_quat(truth.q_ned_frd)[2]) % 360.0) % 360
+    return mavlink.MAVLink_vfr_hud_message(air, math.hypot(vn, ve), heading,
+                                           int(round(max(0.0, min(1.0, throttle)) * 100)),
+                                           truth.alt_m, -vd)
+
+
+def gps_raw_int(time_usec: int, truth, satellites: int = 10, hdop: float = 0.8):
+    """GPS_RAW_INT from truth (a KK-2 has no GPS: the map shows where the vehicle is)."""
+    vn, ve, vd = truth.vel_ned_m_s
+    ground = math.hypot(vn, ve)
+    cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.1 else 65535
+    return mavlink.MAVLink_gps_raw_int_message(
+        time_usec, mavlink.GPS_FIX_TYPE_3D_FIX, int(round(truth.lat_deg * 1e7)),
+        int(round(truth.lon_deg * 1e7)), int(round(truth.alt_m * 1000)), int(round(hdop * 100)),
+        int(round(hdop * 100)), min(65535, int(round(ground * 100))), cog, satellites)
+
+
+def sys_status(present: int, enabled: int, health: int):
+    """SYS_STATUS with the sensor bit masks; battery unknown (no battery model)."""
+    return mavlink.MAVLink_sys_status_message(present, enabled, health, 0, 65535, -1, -1, 0, 0, 0, 0,
+                                              0, 0)
+
+
+def autopilot_version(capabilities: int, uid: int = 0):
+    return mavlink.MAVLink_autopilot_version_message(capabilities, 0, 0, 0, 0, [0] * 8, [0] * 8,
+                                                     [0] * 8, 0, 0, uid)

@@ -17,6 +17,7 @@ POSITIONS = {"front-right": 45.0, "rear-right": 135.0, "rear-left": -135.0, "fro
              "front": 0.0, "right": 90.0, "rear": 180.0, "left": -90.0}
 STICKS = ("none", "hil_rc_inputs_raw", "manual_control")
 ARMED_FROM = ("mode_flag_128", "nonzero_controls")
+GCS = ("relay", "telemetry")
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,8 @@ class Profile:
     heartbeat_timeout_s: float      # 0: never time out on missing heartbeats (PX4 SITL)
     actuator_timeout_s: float       # silence longer than this: motors to zero (failsafe)
     lockstep_timeout_s: float
+    gcs: str                        # relay: pass the controller's own traffic to a ground station
+                                    # (PX4); telemetry: the bridge shows the vehicle (GcsFace)
     output_min: float
     output_max: float
     outputs: tuple[Output, ...]
@@ -78,6 +81,7 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
         heartbeat_timeout_s=t.num("heartbeat_timeout_s", min=0.0),
         actuator_timeout_s=t.num("actuator_timeout_s", positive=True),
         lockstep_timeout_s=t.num("lockstep_timeout_s", positive=True),
+        gcs=t.str("gcs", choices=GCS),
         output_min=outs.num("min"), output_max=outs.num("max"),
     )
     rates.done()

@@ -39,6 +39,8 @@ def parser() -> argparse.ArgumentParser:
                    "mem: both in this process over an in-memory link")
     f.add_argument("--realtime", action="store_true", help="real time at wall-clock speed "
                    "(default: lockstep, as fast as it goes)")
+    f.add_argument("--speed", type=_speed, default=None, help="lockstep paced at this much simulated "
+                   "time per wall second: 1 (flying by hand, with --gcs), 2, ... (default: max)")
     f.add_argument("--airframe", default="paper-x")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--log-dir", type=Path, default=Path("logs"))
@@ -164,7 +166,7 @@ def cmd_fly(args) -> int:
     from .fly import fly
     s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
             args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
-            joystick=args.joystick, gcs=args.gcs)
+            joystick=args.joystick, gcs=args.gcs, speed=args.speed)
     if args.json:
         print(json.dumps(s))
     else:

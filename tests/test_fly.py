@@ -159,7 +159,7 @@ def test_joystick_without_pygame_says_how_to_get_it(logdir, capsys):
     from xquad_hil.cli import main
     assert main(["fly", "--joystick", "--log-dir", str(logdir)]) == 2
     err = capsys.readouterr().err
-    assert "pip install 'xquad-hil[joystick]'" in err and err.count("\n") == 1
+    assert "pip install '.[joystick]'" in err and err.count("\n") == 1
     assert main(["fly", "--joystick", "a,b", "--log-dir", str(logdir)]) == 2
     assert "expected axis numbers" in capsys.readouterr().err
     assert not list(logdir.iterdir())          # nothing written

@@ -281,3 +281,42 @@ def test_fly_without_gcs_is_bit_identical_in_process_and_over_udp():
     fly("roll-step", link="udp", seed=3, log_dir=None, observers=[b], duration_s=6.0)
     assert len(a.rows) == len(b.rows) == 2400
     assert a.rows == b.rows                        # every step, exactly
+
+
+def test_hil_kk2_profile_takes_a_scenario_and_arms(logdir, tmp_path, capsys):
+    import subprocess
+    import sys
+    from pymavlink import mavutil
+    from xquad_hil.cli import main
+    sc = tmp_path / "up.toml"
+    sc.write_text('name = "up"\nduration_s = 4.0\ncontroller = "kk2"\nself_level = true\n'
+                  '[altitude_hold]\nkp_1_s = 1.0\nmax_rate_m_s = 1.0\nkv = 0.15\nki = 0.05\n'
+                  '[[step]]\nt_s = 0.0\ngesture = "arm"\n'
+                  '[[step]]\nt_s = 1.5\nthrottle = "hold"\ntarget_down_m = -1.0\n')
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    kk = subprocess.Popen([sys.executable, "-m", "xquad_hil", "kk2", "--link", f"udpout://127.0.0.1:{port}"],
+                          stdin=subprocess.DEVNULL)
+    try:
+        rc = main(["hil", "--profile", "kk2", "--link", f"udpin://127.0.0.1:{port}", "--scenario", str(sc),
+                   "--speed", "max", "--no-rerun", "--log-dir", str(logdir), "--connect-timeout", "20"])
+    finally:
+        kk.terminate()
+        kk.wait(5)
+    assert rc == 0
+    mlog = mavutil.mavlink_connection(str(next(logdir.glob("*.tlog"))))
+    texts, alt_m = [], []
+    while (m := mlog.recv_match()) is not None:
+        if m.get_type() == "STATUSTEXT":
+            texts.append(m.text)
+        elif m.get_type() == "HIL_STATE_QUATERNION":
+            alt_m.append(m.alt * 1e-3)
+    assert "armed" in texts
+    assert 0.7 < max(alt_m) - alt_m[0] < 1.3            # took off towards 1 m
+    assert len(alt_m) == pytest.approx(4.0 * 50, abs=2)  # stopped at the scenario's end
+    capsys.readouterr()
+    assert main(["hil", "--profile", "px4", "--scenario", "hover", "--log-dir", str(logdir)]) == 2
+    err = capsys.readouterr().err
+    assert "px4 profile takes no sticks" in err and err.count("\n") == 1

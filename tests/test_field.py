@@ -338,7 +338,7 @@ def test_sigterm_during_hil_leaves_logs_readable(tmp_path):
     out, err = p.communicate(timeout=20)
     fc.stop = True
     fc.join(5)
-    assert p.returncode == 130, err
+    assert p.returncode == 143, err
     tlog = list(tmp_path.glob("*.tlog"))[0]
     m = mavutil.mavlink_connection(str(tlog))
     n = 0

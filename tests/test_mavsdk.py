@@ -87,10 +87,34 @@ def test_mavsdk_finds_the_kk2_alone_within_2_s_and_tunes_it(ground_station, proc
     assert kk.poll() is None
 
 
-def test_mavsdk_on_a_fly_gcs_run_tunes_and_sees_it_move(ground_station, procs, logdir):
+ROLL_STEP = """name = "short-roll-step"
+duration_s = 5.5
+controller = "kk2"
+self_level = true
+[altitude_hold]
+kp_1_s = 1.0
+max_rate_m_s = 1.0
+kv = 0.15
+ki = 0.05
+[[step]]
+t_s = 0.0
+gesture = "arm"
+[[step]]
+t_s = 1.0
+throttle = "hold"
+target_down_m = -2.0
+[[step]]
+t_s = 3.0
+roll = 0.2222
+"""
+
+
+def test_mavsdk_on_a_fly_gcs_run_tunes_and_sees_it_move(ground_station, procs, logdir, tmp_path):
     port = _free_udp_port()
+    scenario = tmp_path / "roll.toml"
+    scenario.write_text(ROLL_STEP)
     t0 = time.monotonic()
-    fly = subprocess.Popen([sys.executable, "-m", "xquad_hil", "fly", "--scenario", "roll-step",
+    fly = subprocess.Popen([sys.executable, "-m", "xquad_hil", "fly", "--scenario", str(scenario),
                             "--speed", "4", "--no-rerun", "--json", "--log-dir", str(logdir),
                             "--gcs", f"udpout://127.0.0.1:{port}"],
                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
@@ -118,14 +142,14 @@ def test_mavsdk_on_a_fly_gcs_run_tunes_and_sees_it_move(ground_station, procs, l
     print(f"parameters listed and set {t_params - t0:.2f} s, flight over {time.monotonic() - t0:.2f} s "
           f"after the start")
     summary = json.loads(out)
-    assert summary["sim_duration_s"] == pytest.approx(9.0) and not summary["crashed"]
+    assert summary["sim_duration_s"] == pytest.approx(5.5) and not summary["crashed"]
     with lock:
         pos = [(p.relative_altitude_m, p.longitude_deg) for p in seen["pos"]]
         roll = [a.roll_deg for a in seen["att"]]
-    # GLOBAL_POSITION_INT at 10 Hz and ATTITUDE at 20 Hz of simulated time: most of 9 s
-    assert len(pos) > 50 and len(roll) > 100, (len(pos), len(roll))
+    # GLOBAL_POSITION_INT at 10 Hz and ATTITUDE at 20 Hz of simulated time: most of 5.5 s
+    assert len(pos) > 35 and len(roll) > 70, (len(pos), len(roll))
     alt = [a for a, _ in pos]
-    assert 2.5 < max(alt) < 3.5                            # the scenario holds 3 m
+    assert 1.5 < max(alt) < 2.5                            # the scenario holds 2 m
     assert 9.0 < max(roll) < 11.0 and min(roll) > -2.0     # the 10 deg roll step
     east_m = (pos[-1][1] - pos[0][1]) * 111_320 * 0.677   # lon deg -> m at 47.4 deg N
     assert east_m > 1.0                                    # rolled right, drifted east

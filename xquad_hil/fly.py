@@ -11,6 +11,7 @@ import time
 import tty
 from pathlib import Path
 
+from .errors import UserError
 from .sim.airframe import Airframe, load_airframe
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
@@ -97,7 +98,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         kk_node = Kk2Node(make_board("kk2", ctrl == "kk2", sc.self_level))
         for k, v in (kk2_params or {}).items():
             if not kk_node.set_param(k, float(v)):
-                raise ValueError(f"KK-2 parameter {k}={v!r}: no such parameter or not a number")
+                raise UserError(f"KK-2 parameter {k}={v!r}: no such parameter or not a number")
     else:
         port, kk_url, closers = _loopback(link)
     rec_factory = None

@@ -3,8 +3,6 @@ and scheduler. Shared by `hil` and `fly`; owns closing everything it opened.
 """
 from __future__ import annotations
 
-import os
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,6 +13,7 @@ from .hil.profiles import load_profile, map_outputs
 from .hil.scheduler import Scheduler
 from .link import Link, Router, open_port
 from .link.tlog import TlogWriter
+from .runs import reserve_run
 from .sim.airframe import Airframe, load_airframe
 from .sim.environment import WindConfig
 from .sim.sensors import SensorConfig
@@ -69,22 +68,6 @@ class Session:
             raise errors[0]
 
 
-def reserve_run(log_dir: Path, tag: str, clock: Clock) -> tuple[str, Path]:
-    """A run name no other run has: time to the millisecond plus a counter, claimed by
-    creating `<name>.tlog` exclusively (a clash takes the next counter)."""
-    t = clock.unix_s()
-    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(t)) + f".{int(t * 1000) % 1000:03d}"
-    for k in range(1000):
-        name = f"{stamp}-{k}-{tag}" if k else f"{stamp}-{tag}"
-        path = Path(log_dir) / f"{name}.tlog"
-        try:
-            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
-        except FileExistsError:
-            continue
-        return name, path
-    raise FileExistsError(f"{log_dir}: no free run name for {stamp}-{tag}")
-
-
 def output_map(profile, af: Airframe, force: bool = False) -> OutputMap:
     return OutputMap(tuple(map_outputs(profile, af, force=force)), profile.output_min,
                      profile.output_max, len(af.rotors), profile.armed_from == "mode_flag_128")
@@ -115,33 +98,43 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
         pilot = face.pilot(fallback=pilot)     # the ground station's MANUAL_CONTROL takes over
     node = HilNode(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz, pilot=pilot,
                    lockstep=lockstep, hint=_hint(profile, url))
+    port = port if port is not None else open_port(url)    # first: a bad URL leaves no empty logs
+    try:
+        gcs_port = open_port(cfg.gcs_url) if cfg.gcs_url else None
+    except BaseException:
+        port.close()
+        raise
     run = tlog_path = tlog = None
     closers: list = []
-    if cfg.log_dir is not None:
-        run, tlog_path = reserve_run(Path(cfg.log_dir), cfg.tag or profile.name, clock)
-        tlog = TlogWriter(tlog_path, lambda: node.time_usec, exclusive=False)
-        closers.append(tlog.close)
     router = Router()
     gcs = None
     try:
-        port = port if port is not None else open_port(url)
+        if cfg.log_dir is not None:
+            run, paths = reserve_run(Path(cfg.log_dir), cfg.tag or profile.name,
+                                     (".tlog", ".rrd") if recorder_factory else (".tlog",), now=clock.unix_s())
+            tlog_path = paths[".tlog"]
+            tlog = TlogWriter(tlog_path, lambda: node.time_usec, exclusive=False)
+            closers.append(tlog.close)
         link = Link(port, system_id=1, component_id=51, signing_key=cfg.signing_key,
                     signing_unix_s=clock.unix_s())
         link.tap = tlog
         router.attach(link, node)
         if face is not None:
-            gcs = Link(open_port(cfg.gcs_url), system_id=face.sysid, component_id=1)
+            gcs = Link(gcs_port, system_id=face.sysid, component_id=1)
             face.connect(link, gcs)
             router.attach(link, face)
             router.attach(gcs, face)
             observers = [*observers, face]
         elif cfg.gcs_url:
             from .hil.relay import GcsRelay
-            gcs = Link(open_port(cfg.gcs_url), system_id=1, component_id=51)
+            gcs = Link(gcs_port, system_id=1, component_id=51)
             relay = GcsRelay(link, gcs)
             router.attach(link, relay)
             router.attach(gcs, relay)
     except BaseException:
+        port.close()
+        if gcs_port is not None:
+            gcs_port.close()
         router.close()
         for c in closers:
             c()

@@ -33,6 +33,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from ..errors import UserError
 from ..sim.airframe import Airframe
 from ..sim.environment import G0_M_S2
 
@@ -75,7 +76,7 @@ def derive(af: Airframe, pairs: list[tuple[int, int]], g_m_s2: float = G0_M_S2) 
     weight = af.mass_kg * g_m_s2
     hover = weight / sum(t_full)
     if hover >= 1.0:
-        raise ValueError(f"airframe {af.name}: {sum(t_full):.2f} N of full thrust cannot lift "
+        raise UserError(f"airframe {af.name}: {sum(t_full):.2f} N of full thrust cannot lift "
                          f"{weight:.2f} N of weight")
     out = [Param("MPC_THR_HOVER", round(hover, 4), REAL32,
                  f"m g {weight:.3f} N / full thrust {sum(t_full):.3f} N"),
@@ -129,7 +130,7 @@ def write_qgc(path: Path, text: str) -> None:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     except OSError as e:
-        raise ValueError(f"{path}: cannot write: {e.strerror}") from None
+        raise UserError(f"{path}: cannot write: {e.strerror}") from None
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
@@ -148,7 +149,7 @@ def read_qgc(path: Path) -> list[Param]:
     try:
         text = Path(path).read_text()
     except OSError as e:
-        raise ValueError(f"{path}: {e.strerror}") from None
+        raise UserError(f"{path}: {e.strerror}") from None
     for n, line in enumerate(text.splitlines(), 1):
         if not line.strip() or line.startswith("#"):
             continue
@@ -157,9 +158,9 @@ def read_qgc(path: Path) -> list[Param]:
             name, typ = f[2], int(f[4])
             value = float(f[3])
         except (IndexError, ValueError):
-            raise ValueError(f"{path}:{n}: expected 'sys comp NAME VALUE TYPE'") from None
+            raise UserError(f"{path}:{n}: expected 'sys comp NAME VALUE TYPE'") from None
         if typ not in (REAL32, INT32) or len(name) > 16:
-            raise ValueError(f"{path}:{n}: {name}: unsupported type {typ} or name longer than 16")
+            raise UserError(f"{path}:{n}: {name}: unsupported type {typ} or name longer than 16")
         out.append(Param(name, value, typ))
     return out
 

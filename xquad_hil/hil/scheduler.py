@@ -39,6 +39,7 @@ class Scheduler:
         self.t_wall0 = None
         self.t_start = None
         self.next_status = 0.0
+        self.next_flush = 0.0
         self._port_gen = 0
         self._port_lost = False
         self._disengaged_at = 0
@@ -59,10 +60,12 @@ class Scheduler:
                 self._port_gen = gen
                 node.reconnected(now)
         self.router.tick(now)
-        if now >= self.next_status:
-            self.next_status = now + 1.0
+        if now >= self.next_flush:
+            self.next_flush = now + 0.25          # a killed process loses at most this much log
             for f in self.flushers:
                 f.flush()
+        if now >= self.next_status:
+            self.next_status = now + 1.0
             if self.status is not None:
                 self.status(node, self)
 
@@ -111,6 +114,9 @@ class Scheduler:
         node.start(int(self.clock.unix_s() * 1e6))
         if not self.wait_handshake():
             return
+        # time_usec (and the tlog's clock) count from the first sensor step: in real time
+        # at 1x, simulated time then keeps to the wall clock
+        node.start(int(self.clock.unix_s() * 1e6))
         try:
             self._loop(duration_s)
         finally:

@@ -4,13 +4,17 @@ Standard tlog: 8-byte big-endian Unix time (us) + the raw frame, as pymavlink's
 `mavlink_connection` and MAVExplorer read it. Time stamps follow the simulated
 clock (run start + simulated time, from `clock_us`), so a 22 s flight spans 22 s
 whatever the speed. The file is created exclusively, flushed every second of
-simulated time and closed on exit.
+0.25 s of wall time by the scheduler (a killed process loses at most that much) and
+closed on exit. A failed write (disk full) is a one-line UserError naming the file;
+what was written before stays readable.
 """
 from __future__ import annotations
 
 import struct
 from pathlib import Path
 from typing import Callable
+
+from ..errors import UserError
 
 _BE64 = struct.Struct(">Q").pack
 
@@ -20,26 +24,33 @@ class TlogWriter:
 
     def __init__(self, path: Path, clock_us: Callable[[], int], *, exclusive: bool = True):
         self.path = Path(path)
-        self.f = open(self.path, "xb" if exclusive else "wb", buffering=1 << 16)
+        try:
+            self.f = open(self.path, "xb" if exclusive else "wb", buffering=1 << 16)
+        except OSError as e:
+            raise UserError(f"{self.path}: cannot create the tlog: {e.strerror}") from None
         self.clock_us = clock_us
-        self.last_flush_us = None
         self.records = 0
 
+    def _failed(self, e: OSError) -> UserError:
+        return UserError(f"{self.path}: cannot write the tlog: {e.strerror or e}; the log up to here is kept")
+
     def frame(self, buf: bytes) -> None:
-        t_us = self.clock_us()
-        self.f.write(_BE64(t_us) + buf)
+        try:
+            self.f.write(_BE64(self.clock_us()) + buf)
+        except OSError as e:
+            raise self._failed(e) from None
         self.records += 1
-        if self.last_flush_us is None:
-            self.last_flush_us = t_us
-        elif t_us - self.last_flush_us > 500_000 and self.records & 63 == 0:
-            self.f.flush()
-            self.last_flush_us = t_us
 
     def flush(self) -> None:
         if not self.f.closed:
-            self.f.flush()
+            try:
+                self.f.flush()
+            except OSError as e:
+                raise self._failed(e) from None
 
     def close(self) -> None:
         if not self.f.closed:
-            self.f.flush()
-            self.f.close()
+            try:
+                self.f.close()                 # flushes; the file is closed even if that fails
+            except OSError as e:
+                raise self._failed(e) from None

@@ -17,6 +17,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .. import __version__
+from ..errors import UserError
 from ..sim.environment import G0_M_S2
 
 # Plot resolution (binary fractions, so the stored doubles compress): finer than
@@ -36,23 +37,43 @@ NAMES = {"plots/pos_ned_m": ["north", "east", "down"], "plots/vel_ned_m_s": ["no
          "plots/timing": ["period error (us)", "overruns"]}
 
 
+PROP_RADIUS_M = 0.127          # drawn propeller disc: the paper's 10-inch propellers
+CHASE_EYE_FRD_M = (-1.1, -0.75, -0.8)   # chase camera in the body frame: behind, left, above
+
+
 def static_scene(r, af, meta: dict) -> None:
-    """Frames, ground, airframe drawing, run metadata, series names."""
+    """Frames, ground, airframe drawing, run metadata, series names.
+
+    The airframe is drawn to scale in FRD: arms, a propeller disc per rotor
+    (CW red, CCW blue) and a nose arrow. Motor labels sit on points outboard of
+    each disc, so they never cover the rotor nor each other; `world/vehicle/marker`
+    is a sphere big enough to find the vehicle in the whole-path view.
+    """
     r.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
     r.log("world/ground", rr.Boxes3D(centers=[[0, 0, 0.005]], half_sizes=[[20, 20, 0.005]],
                                      colors=[[90, 120, 90]]), static=True)
-    arms, pos, colors = [], [], []
+    n = len(af.rotors)
+    arm = max(math.hypot(*rot.position_frd_m[:2]) for rot in af.rotors)
+    rp = min(PROP_RADIUS_M, 0.9 * arm * math.sin(math.pi / n))     # discs never overlap
+    ring = [(rp * math.cos(a), rp * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 33)]
+    arms, discs, colors, label_pos, labels = [], [], [], [], []
     for rot in af.rotors:
-        p = list(rot.position_frd_m)
-        arms.append([[0, 0, 0], p])
-        pos.append(p)
+        x, y, z = rot.position_frd_m
+        arms.append([[0, 0, 0], [x, y, z]])
+        discs.append([[x + cx, y + cy, z] for cx, cy in ring])
         colors.append([220, 60, 60] if rot.spin_dir > 0 else [60, 120, 220])   # CW red, CCW blue
+        d = math.hypot(x, y) or 1.0
+        out = (d + rp * 1.25) / d
+        label_pos.append([x * out, y * out, z])
+        labels.append(f"M{rot.index} {'CW' if rot.spin_dir > 0 else 'CCW'}")
     r.log("world/vehicle", rr.ViewCoordinates.FRD, static=True)
-    r.log("world/vehicle/arms", rr.LineStrips3D(arms, colors=[[200, 200, 200]]), static=True)
-    r.log("world/vehicle/rotors", rr.Points3D(pos, colors=colors, radii=0.127,
-                                              labels=[f"M{rot.index} {'CW' if rot.spin_dir > 0 else 'CCW'}"
-                                                      for rot in af.rotors]), static=True)
-    r.log("world/vehicle/nose", rr.Arrows3D(vectors=[[0.25, 0, 0]], colors=[[255, 200, 0]]), static=True)
+    r.log("world/vehicle/arms", rr.LineStrips3D(arms, colors=[[60, 60, 60]], radii=0.008), static=True)
+    r.log("world/vehicle/rotors", rr.LineStrips3D(discs, colors=colors, radii=0.006), static=True)
+    r.log("world/vehicle/labels", rr.Points3D(label_pos, colors=colors, radii=0.012, labels=labels,
+                                              show_labels=True), static=True)
+    r.log("world/vehicle/nose", rr.Arrows3D(vectors=[[0.8 * arm, 0, 0]], colors=[[255, 200, 0]],
+                                            radii=0.01), static=True)
+    r.log("world/vehicle/marker", rr.Points3D([[0, 0, 0]], colors=[[255, 140, 0]], radii=0.25), static=True)
     text = "\n".join(f"- **{k}**: {v}" for k, v in meta.items())
     r.log("meta", rr.TextDocument(f"# xquad-hil {__version__}\n{text}", media_type="text/markdown"),
           static=True)
@@ -83,6 +104,27 @@ def _spawn_viewer(rec) -> bool:
         print(f"xquad-hil: warning: cannot start the Rerun viewer ({first}); recording to the file only",
               file=sys.stderr)
         return False
+
+
+def check_room(path: Path, rec) -> None:
+    """Stop before the disk (or the file size limit) is full: once rerun's file writer fails,
+    every later flush waits forever. The next block is taken as at most twice the largest yet."""
+    import os
+    import resource
+    size = os.path.getsize(path) if os.path.exists(path) else 0
+    grown = size - rec.file_bytes
+    rec.file_bytes = size
+    rec.max_block_bytes = max(rec.max_block_bytes, grown)
+    need = 2 * rec.max_block_bytes + (1 << 20)
+    st = os.statvfs(path.parent)
+    room = st.f_bavail * st.f_frsize
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if soft != resource.RLIM_INFINITY:
+        room = min(room, soft - size)
+    if room < need:
+        rec.stopped = "full"                   # what rerun holds still fits: closed cleanly
+        raise UserError(f"{path}: disk full (less than {need / 1e6:.1f} MB left): recording stopped; "
+                        f"the recording up to here is kept")
 
 
 class Column(NamedTuple):
@@ -132,14 +174,17 @@ class Recorder:
     """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn).
 
     Each step appends one flat tuple (SCHEMA); a block is sent when it holds
-    `max_block` steps or `max_wall_s` of wall time passed (so a killed process loses at
-    most that much), one `send_columns` call per entity.
+    `max_block` steps or `max_wall_s` of wall time passed (checked every 50 steps, so a
+    killed process loses at most 0.5 s), one `send_columns` call per entity.
     """
 
     def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False,
-                 max_block: int = 2000, max_wall_s: float = 0.5, decimate: int = 8,
+                 max_block: int = 2000, max_wall_s: float = 0.35, decimate: int = 8,
                  quantize: bool = True, medium: int = 4):
         self.path = Path(path)
+        self.flush_timeout_s = 20.0    # a block takes milliseconds; far longer is a stuck disk
+        self.file_bytes = self.max_block_bytes = 0
+        self.stopped = None            # "full" (no room for another block) or "stuck" (writer failed)
         self.rec = rr.RecordingStream("xquad-hil", recording_id=self.path.stem)
         self.live = self.spawned = spawn and _spawn_viewer(self.rec)
         if self.live:                                # live viewer and the file at once
@@ -184,6 +229,11 @@ class Recorder:
     def flush(self) -> None:
         if not self.rows:
             return
+        if not self.spawned:                   # rerun writes as it is sent: check before sending
+            if self.stopped:
+                self.rows = []
+                return
+            check_room(self.path, self)
         a = np.array(self.rows, dtype=float)
         self.last_flush_wall = a[-1, self.cols["wall_unix_s"]][0]
         first = self.steps_sent                # decimate on the global step index, not per block
@@ -254,7 +304,14 @@ class Recorder:
     def _flush(self) -> None:
         """Flush to disk; a live viewer that went away must not stop (or stall) the recording."""
         if not self.spawned:
-            self.rec.flush()
+            if self.stopped:
+                return
+            try:
+                self.rec.flush(timeout_sec=self.flush_timeout_s)
+            except RuntimeError as e:          # rerun's file writer failed (e.g. a disk quota)
+                self.stopped = "stuck"         # its every later flush would hang: no more
+                raise UserError(f"{self.path}: cannot write the recording ({e}); "
+                                f"the recording up to here is kept") from None
             return
         try:                 # with a viewer sink a flush waits on the network: never for long
             self.rec.flush(timeout_sec=2.0 if self.live else 0.05)
@@ -275,11 +332,13 @@ class Recorder:
             try:
                 self._flush()
             finally:
-                self.rec.disconnect()
+                if self.stopped != "stuck":
+                    self.rec.disconnect()
 
 
 def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
-    """3D view beside the paper's plots (Figs 8-18), motors and link health."""
+    """A chase view that follows the vehicle beside the whole-path view, the
+    paper's plots (Figs 8-18), motors and link health."""
     all_time = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
                                     end=rrb.TimeRangeBoundary.cursor_relative())
     ts = rrb.TimeSeriesView
@@ -292,15 +351,22 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
         rrb.Vertical(ts(origin="/plots/attitude_deg", name="Pitch (Fig 13)"),
                      ts(origin="/plots/pos_ned_m", name="x drift (Fig 14)"), name="Pitch and x"),
         name="Paper figures")
+    # The chase view lives in the body frame (origin /world/vehicle): the camera rides with
+    # the vehicle, so the airframe fills the view wherever it flies and the ground tilts
+    # with the attitude. (Rerun's tracking_entity eye keeps the whole scene's framing,
+    # which leaves the vehicle a few pixels on the 40 m ground.)
+    chase = rrb.Spatial3DView(
+        origin="/world/vehicle", contents=["+ /world/**", "- /world/vehicle/marker", "- /world/path"],
+        name="Vehicle (follows it)",
+        eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=list(CHASE_EYE_FRD_M),
+                                       look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, -1.0]))
+    path = rrb.Spatial3DView(
+        origin="/world", contents=["/world/path", "/world/vehicle/marker"],   # framed on the path
+        name="3D path (Figs 16, 18)", time_ranges=[all_time])
     return rrb.Blueprint(
         rrb.Horizontal(
+            rrb.Vertical(rrb.Horizontal(chase, path), paper, row_shares=[3, 2]),
             rrb.Vertical(
-                rrb.Spatial3DView(origin="/world", name="Vehicle (NED)"),
-                rrb.Spatial3DView(origin="/world", contents=["/world/path", "/world/ground"],
-                                  name="3D path (Figs 16, 18)", time_ranges=[all_time]),
-            ),
-            rrb.Vertical(
-                paper,
                 rrb.Tabs(ts(origin="/plots/rotor_speed_rad_s", name="Rotor speeds"),
                          ts(origin="/plots/rotor_cmd_rad_s", name="Rotor commands"),
                          ts(origin="/plots/sticks", name="Sticks"),
@@ -312,6 +378,7 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
                          rrb.TextDocumentView(origin="/meta", name="Run"),
                          name="Link health"),
             ),
+            column_shares=[3, 2],
         ),
         collapse_panels=True,
     )
@@ -326,12 +393,25 @@ def recorder_factory(scenario: str = "", spawn: bool = False, extra: dict | None
     return make
 
 
+def read_chunks(path: Path):
+    """The chunks of a recording; a file cut short (kill -9) has no footer, so it is read by
+    a whole-file scan up to its last complete chunk."""
+    import warnings
+    from rerun.chunk import RrdReader
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # "no footer": expected for a file cut short
+        reader = RrdReader(str(path))
+        try:
+            return reader.store().stream()
+        except RuntimeError:
+            return reader.stream()
+
+
 def read_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
     """(sim_time s, values (N, k)) of one scalar series in a recording, sorted by time."""
-    from rerun.chunk import RrdReader
     ent = "/" + entity.lstrip("/")
     ts, vs = [], []
-    for ch in RrdReader(str(path)).store().stream():
+    for ch in read_chunks(path):
         if ch.entity_path != ent:
             continue
         rb = ch.to_record_batch()
@@ -348,9 +428,8 @@ def read_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def read_events(path: Path) -> list[str]:
-    from rerun.chunk import RrdReader
     out = []
-    for ch in RrdReader(str(path)).store().stream():
+    for ch in read_chunks(path):
         if ch.entity_path == "/events":
             rb = ch.to_record_batch()
             for v in rb.column(rb.schema.names.index("TextLog:text")).to_pylist():

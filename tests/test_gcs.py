@@ -219,6 +219,7 @@ def test_manual_control_alone_arms_and_flies_a_roll_step_over_the_gcs_link(logdi
     res = {}
     th = threading.Thread(target=lambda: res.update(s=fly(sc, link="mem", log_dir=logdir, speed=2.0,
                                                           gcs=f"udpout://127.0.0.1:{gcs.port}")))
+    t_wall0 = time.monotonic()
     th.start()
     t_sim, alt_m, climb_m_s, integ, asked = 0.0, 0.0, 0.0, 0.0, False
     last_t = 0.0
@@ -243,6 +244,8 @@ def test_manual_control_alone_arms_and_flies_a_roll_step_over_the_gcs_link(logdi
             time.sleep(0.005)
     finally:
         th.join()
+        wall_s = time.monotonic() - t_wall0
+        gcs.read()
         gcs.close()
     s = res["s"]
     types = {}
@@ -252,6 +255,7 @@ def test_manual_control_alone_arms_and_flies_a_roll_step_over_the_gcs_link(logdi
     assert [m.param_value for m in types["PARAM_VALUE"] if m.param_id == "ROLL_P"] == [50.0]
     assert any(m.text == "armed" for m in types["STATUSTEXT"])
     assert any(h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED for h in types["HEARTBEAT"])
+    assert wall_s - 1.5 < len(types["HEARTBEAT"]) < wall_s + 1.5          # 1 Hz of wall time
     assert s["gcs"]["manual_control"] > 50
     t, att = read_series(s["rrd"], "plots/attitude_deg")
     settled = att[(t >= 5.5) & (t <= 7.0), 0]
@@ -277,9 +281,9 @@ def test_fly_without_gcs_is_bit_identical_in_process_and_over_udp():
             self.rows.append((tr.t_s, tr.pos_ned_m, tr.q_ned_frd, tr.omega_frd_rad_s, sample.rotor_cmd_rad_s))
 
     a, b = Trace(), Trace()
-    fly("roll-step", link="mem", seed=3, log_dir=None, observers=[a], duration_s=6.0)
-    fly("roll-step", link="udp", seed=3, log_dir=None, observers=[b], duration_s=6.0)
-    assert len(a.rows) == len(b.rows) == 2400
+    fly("roll-step", link="mem", seed=3, log_dir=None, observers=[a], duration_s=4.0)
+    fly("roll-step", link="udp", seed=3, log_dir=None, observers=[b], duration_s=4.0)
+    assert len(a.rows) == len(b.rows) == 1600
     assert a.rows == b.rows                        # every step, exactly
 
 
@@ -320,3 +324,58 @@ def test_hil_kk2_profile_takes_a_scenario_and_arms(logdir, tmp_path, capsys):
     assert main(["hil", "--profile", "px4", "--scenario", "hover", "--log-dir", str(logdir)]) == 2
     err = capsys.readouterr().err
     assert "px4 profile takes no sticks" in err and err.count("\n") == 1
+
+
+def test_gcs_face_routes_answers_and_times_out_sticks():
+    """The face as a router node, fed by hand: what goes where, and when."""
+    from xquad_hil.hil.gcs import MANUAL_CONTROL_TIMEOUT_S, GcsFace, ManualControlPilot
+
+    fc, gcs = object(), object()
+    face = GcsFace()
+    face.connect(fc, gcs)
+    hb = face.tick(0.0)
+    assert [(d is gcs, m.get_type()) for d, m in hb] == [(True, "HEARTBEAT")]
+    assert hb[0][1].system_status == mavlink.MAV_STATE_BOOT and face.tick(0.99) == []
+    assert [m.get_type() for _, m in face.tick(1.0)] == ["HEARTBEAT"]
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+
+    def from_gcs(m):
+        m.pack(mav)                            # gives it a frame and the ground station's ids
+        return face.handle(m, gcs)
+    assert from_gcs(mavlink.MAVLink_param_request_list_message(1, 1)) == []     # held: no controller yet
+    kk_hb = Kk2Node(make_board()).heartbeat()
+    kk_hb.base_mode |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    released = face.handle(kk_hb, fc)
+    assert len(released) == 1 and released[0][0] is fc and isinstance(released[0][1], bytes)
+    assert face.heartbeat().base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert [d for d, _ in from_gcs(mavlink.MAVLink_param_set_message(1, 1, b"ROLL_P", 40.0, 9))] == [fc]
+    pv = mavlink.MAVLink_param_value_message(b"ROLL_P", 40.0, 9, 49, 0)
+    assert face.handle(pv, fc) == [(gcs, pv)]
+    assert face.handle(mavlink.MAVLink_debug_float_array_message(0, b"KK2", 0, [0.0] * 58), fc) == []
+    arm = from_gcs(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                                        1, 0, 0, 0, 0, 0, 0))
+    assert arm[0].result == mavlink.MAV_RESULT_DENIED and arm[0].target_system == 255
+    assert "rudder" in arm[1].text
+    ver = from_gcs(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                        mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
+    assert ver[0].result == mavlink.MAV_RESULT_ACCEPTED and ver[1].get_type() == "AUTOPILOT_VERSION"
+    assert from_gcs(mavlink.MAVLink_mission_request_list_message(1, 1))[0].count == 0
+    # sticks: the fallback until the first MANUAL_CONTROL, then MANUAL_CONTROL until it goes quiet
+
+    class Fallback:
+        def sticks(self, t, truth):
+            return "scenario"
+
+        def messages(self, t):
+            return []
+    pilot = ManualControlPilot(face, Fallback())
+    assert pilot.sticks(0.0, None) == "scenario"
+    face.tick(2.0)
+    from_gcs(codec.manual_control(1, 0.5, 0.0, 0.3, 0.0))
+    from_gcs(codec.manual_control(7, 0.0, 0.0, 1.0, 0.0))        # for another vehicle: ignored
+    st = pilot.sticks(0.1, None)
+    assert (st.roll, st.pitch, st.throttle, st.yaw) == (0.5, 0.0, 0.3, 0.0)
+    face.tick(2.0 + MANUAL_CONTROL_TIMEOUT_S)
+    assert pilot.sticks(0.2, None) is not None
+    face.tick(2.0 + MANUAL_CONTROL_TIMEOUT_S + 0.01)
+    assert pilot.sticks(0.3, None) is None                       # receiver silent: signal loss

@@ -136,9 +136,7 @@ class GcsFace:
     # -- timer: heartbeat and the telemetry made since the last call ------------------
     def tick(self, now_s: float) -> list:
         self.now_s = now_s
-        out = self.queue
-        if out:
-            self.queue = []
+        out, self.queue = self.queue, []
         if self.next_heartbeat_s is None or now_s >= self.next_heartbeat_s:
             self.next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S
             out.append((self.gcs, self.heartbeat()))

@@ -68,9 +68,12 @@ def test_kk2_heartbeat_says_armed_after_the_rudder_gesture():
             node.handle(mavlink.MAVLink_hil_rc_inputs_raw_message(t_us, 1500, 1500, 1000, 2000, 0,
                                                                   *[0] * 7, 255))
         states += [(k * 2.5e-3, r) for r in node.handle(_sensor(t_us)) if r.get_type() == "HEARTBEAT"]
+    for k in range(800, 1600):                 # then the receiver goes quiet for 2 s
+        states += [(k * 2.5e-3, r) for r in node.handle(_sensor(k * 2500)) if r.get_type() == "HEARTBEAT"]
     armed = [(t, bool(h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), h.system_status) for t, h in states]
     assert armed[0] == (0.0, False, mavlink.MAV_STATE_STANDBY)
     assert armed[1] == (1.0, True, mavlink.MAV_STATE_ACTIVE)          # armed at 0.64 s
+    assert armed[2:] == [(2.0, True, mavlink.MAV_STATE_ACTIVE), (3.0, True, mavlink.MAV_STATE_CRITICAL)]
 
 
 # -- wire units and signs of what a ground station sees -----------------------------------

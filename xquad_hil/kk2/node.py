@@ -153,10 +153,14 @@ class Kk2Node:
         return [self.heartbeat()]
 
     def heartbeat(self):
+        """Quadrotor, generic autopilot, the armed flag; status active (armed), standby, or
+        critical after a receiver signal loss (the board refuses to arm until restarted)."""
+        b = self.board
+        state = mavlink.MAV_STATE_CRITICAL if b.rx_error else \
+            mavlink.MAV_STATE_ACTIVE if b.armed else mavlink.MAV_STATE_STANDBY
         return mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
-            (ARMED if self.board.armed else 0) | mavlink.MAV_MODE_FLAG_HIL_ENABLED, 0,
-            mavlink.MAV_STATE_ACTIVE if self.board.armed else mavlink.MAV_STATE_STANDBY, 3)
+            (ARMED if b.armed else 0) | mavlink.MAV_MODE_FLAG_HIL_ENABLED, 0, state, 3)
 
 
 def make_board(profile: str = "kk2", feedback: bool | None = None,

@@ -54,6 +54,8 @@ class Session:
     recorder: object = None
     closers: list = field(default_factory=list)
     seed: int = 0
+    gcs_link: Link | None = None
+    gcs_face: object = None              # hil.gcs.GcsFace when the profile's gcs = "telemetry"
 
     def close(self) -> None:
         errors = []
@@ -89,12 +91,23 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz)
     sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors)
     url = cfg.link_url or profile.default_link
+    face = None
+    if cfg.gcs_url and profile.gcs == "telemetry":
+        from .hil.gcs import GcsFace
+        face = GcsFace()
+        pilot = face.pilot(fallback=pilot)     # the ground station's MANUAL_CONTROL takes over
     node = HilNode(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz, pilot=pilot,
                    lockstep=lockstep, hint=_hint(profile, url))
     port = port if port is not None else open_port(url)    # first: a bad URL leaves no empty logs
+    try:
+        gcs_port = open_port(cfg.gcs_url) if cfg.gcs_url else None
+    except BaseException:
+        port.close()
+        raise
     run = tlog_path = tlog = None
     closers: list = []
     router = Router()
+    gcs = None
     try:
         if cfg.log_dir is not None:
             run, paths = reserve_run(Path(cfg.log_dir), cfg.tag or profile.name,
@@ -106,14 +119,22 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
                     signing_unix_s=clock.unix_s())
         link.tap = tlog
         router.attach(link, node)
-        if cfg.gcs_url:
+        if face is not None:
+            gcs = Link(gcs_port, system_id=face.sysid, component_id=1)
+            face.connect(link, gcs)
+            router.attach(link, face)
+            router.attach(gcs, face)
+            observers = [*observers, face]
+        elif cfg.gcs_url:
             from .hil.relay import GcsRelay
-            gcs = Link(open_port(cfg.gcs_url), system_id=1, component_id=51)
+            gcs = Link(gcs_port, system_id=1, component_id=51)
             relay = GcsRelay(link, gcs)
             router.attach(link, relay)
             router.attach(gcs, relay)
     except BaseException:
         port.close()
+        if gcs_port is not None:
+            gcs_port.close()
         router.close()
         for c in closers:
             c()
@@ -121,7 +142,8 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     sched = Scheduler(router, clock, node, link, lockstep=lockstep, speed=cfg.speed, status=status,
                       observers=observers, connect_timeout_s=cfg.connect_timeout_s,
                       flushers=[tlog] if tlog is not None else [])
-    sess = Session(sim, node, link, router, sched, run, tlog_path, closers=closers, seed=cfg.seed)
+    sess = Session(sim, node, link, router, sched, run, tlog_path, closers=closers, seed=cfg.seed,
+                   gcs_link=gcs, gcs_face=face)
     if cfg.flightgear:
         from .record.flightgear import FlightGearOut
         fg = FlightGearOut(cfg.flightgear)

@@ -62,9 +62,9 @@ def test_hil_state_quaternion_saturates_int16():
 
 
 def test_manual_control_axis_order():
-    # MAVLink: x = pitch (forward), y = roll (right), z = throttle, r = yaw
+    # MAVLink: x = pitch stick (forward = nose down), y = roll (right), z = throttle, r = yaw
     got = frame(codec.manual_control(1, roll=0.25, pitch=-0.5, throttle=0.75, yaw=1.0))
-    assert got == frame(mavlink.MAVLink_manual_control_message(1, -500, 250, 750, 1000, 0))
+    assert got == frame(mavlink.MAVLink_manual_control_message(1, 500, 250, 750, 1000, 0))
     m = mavlink.MAVLink(None).decode(bytearray(got))
     assert codec.sticks_from_manual_control(m) == (0.25, -0.5, 0.75, 1.0)
 

@@ -1,4 +1,4 @@
-"""A small flight controller that behaves as HIL_CONTRACT.md describes PX4 SITL.
+"""A small flight controller that behaves as docs/hil-contract.md describes PX4 SITL.
 
 Heartbeat first plus SET_MESSAGE_INTERVAL(115, 5000 us); the first 12
 HIL_SENSOR messages unanswered (boot); then exactly one HIL_ACTUATOR_CONTROLS

@@ -63,7 +63,7 @@ def test_constant_yaw_torque_spins_up_at_tau_over_izz():
     cmd = [a, b, a, b]
     sim.reset(pos_ned_m=(0, 0, -1000), rotor_speed_rad_s=cmd)
     kd = AF.rotors[0].k_torque
-    tau = kd * (-a * a + b * b - a * a + b * b)     # ERRATA eq (11), sign corrected
+    tau = kd * (-a * a + b * b - a * a + b * b)     # eq (11), sign corrected (docs/model.md)
     for _ in range(1000):
         sim.step(0.004, cmd)
     r = sim.state.omega_frd_rad_s[2]

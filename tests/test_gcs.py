@@ -259,7 +259,7 @@ def test_manual_control_alone_arms_and_flies_a_roll_step_over_the_gcs_link(logdi
     assert any(m.text == "armed" for m in types["STATUSTEXT"])
     assert any(h.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED for h in types["HEARTBEAT"])
     assert wall_s - 1.5 < len(types["HEARTBEAT"]) < wall_s + 1.5          # 1 Hz of wall time
-    assert s["gcs"]["manual_control"] > 50
+    assert s["gcs"]["manual_control"] > 50, s["gcs"]
     t, att = read_series(s["rrd"], "plots/attitude_deg")
     settled = att[(t >= 5.5) & (t <= 7.0), 0]
     assert np.all(np.abs(settled - 10.0) < 1.0), (settled.min(), settled.max())

@@ -9,9 +9,10 @@ import numpy as np
 from scipy import optimize, stats
 
 from ..config import Table, load_toml
+from ..sim.environment import G0_M_S2
 from .tables import BenchError, read_table
 
-G = 9.80665
+G = G0_M_S2
 
 
 def _through_origin(x: np.ndarray, y: np.ndarray) -> dict:

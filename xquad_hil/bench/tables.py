@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..config import ConfigError
+from ..sim.environment import G0_M_S2
 
 
 class BenchError(ConfigError):
@@ -25,7 +26,7 @@ class BenchError(ConfigError):
 # quantity -> {unit: factor to SI}
 UNITS = {
     "speed": {"rpm": 2 * math.pi / 60, "rad/s": 1.0, "rad_s": 1.0, "hz": 2 * math.pi, "rps": 2 * math.pi},
-    "thrust": {"n": 1.0, "g": 9.80665e-3, "gf": 9.80665e-3, "kgf": 9.80665, "kg": 9.80665},
+    "thrust": {"n": 1.0, "g": G0_M_S2 * 1e-3, "gf": G0_M_S2 * 1e-3, "kgf": G0_M_S2, "kg": G0_M_S2},
     "torque": {"n·m": 1.0, "n m": 1.0, "nm": 1.0, "n_m": 1.0, "n.m": 1.0, "n*m": 1.0},
     "throttle": {"1": 1.0, "frac": 1.0, "%": 0.01, "pct": 0.01, "percent": 0.01},
     "pwm": {"us": 1.0, "µs": 1.0, "μs": 1.0},

@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from ..sim.environment import G0_M_S2
+
 KP = 1.0e-4        # span per (deg/s * gain): stock P 50 -> 0.0025 span per deg/s
 KI = 1.0e-4        # span per loop per (deg/s / 256 * gain)
 KSL = 0.05         # deg/s per (deg * gain): stock SL 100 -> 5 deg/s per deg
@@ -93,7 +95,7 @@ class Kk2:
         self.p_term = [0.0, 0.0, 0.0]
         self.rate_sp = [0.0, 0.0, 0.0]
         self.up = [0.0, 0.0, 1.0]                    # estimated gravity direction, FRD
-        self.acc_lp = [0.0, 0.0, -9.80665]
+        self.acc_lp = [0.0, 0.0, -G0_M_S2]
         self.gyro_bias = [0.0, 0.0, 0.0]
         self._gyro_sum = [0.0, 0.0, 0.0, 0]
         self.gesture_t = None
@@ -167,7 +169,7 @@ class Kk2:
         uy = u[1] - dt * (r * u[0] - p * u[2])
         uz = u[2] - dt * (p * u[1] - q * u[0])
         na = math.sqrt(lp[0] ** 2 + lp[1] ** 2 + lp[2] ** 2)
-        if 0.5 * 9.80665 < na < 1.5 * 9.80665:        # skip the correction outside 0.5-1.5 g
+        if 0.5 * G0_M_S2 < na < 1.5 * G0_M_S2:        # skip the correction outside 0.5-1.5 g
             b = s.ACC_BLEND
             ux += b * (-lp[0] / na - ux)
             uy += b * (-lp[1] / na - uy)
@@ -234,7 +236,7 @@ class Kk2:
         else:                                           # "joystick only, no controller"
             cmd = (sr * 0.25, sp_ * 0.25, sy * 0.25)
         if s.HD_GAIN:
-            az = accel_m_s2[2] + 9.80665                  # vertical specific force deviation
+            az = accel_m_s2[2] + G0_M_S2                  # vertical specific force deviation
             self.vz_f += 0.05 * (az - self.vz_f)
             thr -= _clamp(self.vz_f * s.HD_GAIN * 1e-3, s.HD_LIM / 100.0)
         roll_in, pitch_in, yaw_in = -cmd[0], cmd[1], -cmd[2]

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Table, data_path, load_toml
+from .environment import G0_M_S2
 
 SPIN = {"cw": 1, "ccw": -1}
 
@@ -76,7 +77,7 @@ class Airframe:
                 return u0 + (u1 - u0) * (w - w0) / (w1 - w0) if w1 > w0 else u0
         return 1.0
 
-    def hover_speed_rad_s(self, g: float = 9.80665) -> float:
+    def hover_speed_rad_s(self, g: float = G0_M_S2) -> float:
         """sqrt(m g / sum K_T): the speed at which equal rotors carry the weight."""
         return math.sqrt(self.mass_kg * g / sum(r.k_thrust for r in self.rotors))
 

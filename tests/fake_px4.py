@@ -5,12 +5,14 @@ HIL_SENSOR messages unanswered (boot); then exactly one HIL_ACTUATOR_CONTROLS
 per HIL_SENSOR with the same time_usec, mode 129 armed / 1 disarmed, flags 1,
 PX4 quad-X order (0 front-right, 1 rear-left, 2 front-left, 3 rear-right).
 """
+import socket
 import threading
 import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from xquad_hil.link import Link, open_port
+from xquad_hil.session import SessionConfig, build_session
 
 
 class FakePx4(threading.Thread):
@@ -108,3 +110,26 @@ def run_until_timeout(sess, duration_s: float) -> bool:
     except ConnectTimeout:
         return True
     return False
+
+
+def free_port(kind=socket.SOCK_STREAM):
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def fly(bridge_url, fc_url, logdir, profile="px4-sitl", duration=3.0, lockstep=True, speed=None,
+        fc_kw=None, seed=0, port=None, connect_s=HANDSHAKE_S):
+    sess = build_session(SessionConfig(profile, link_url=bridge_url, seed=seed, log_dir=logdir, lockstep=lockstep, speed=speed, tag="t", connect_timeout_s=connect_s), port=port)
+    fc = FakePx4(fc_url, **(fc_kw or {}))
+    fc.start()
+    try:
+        run_until_timeout(sess, duration)
+    finally:
+        fc.stop = True
+        fc.join(5)
+        sess.close()
+    assert fc.error is None, fc.error
+    return sess, fc

@@ -1,6 +1,6 @@
 """Fly a real PX4 SITL with either simulator and measure what a PX4 user sees.
 
-Used by tests/test_px4.py and runnable by hand to compare xquad-hil with
+Used by tests/hil/test_px4.py and runnable by hand to compare xquad-hil with
 jMAVSim, PX4's own simulator, on the same PX4 build:
 
     PX4_ROOT=/path/to/PX4-Autopilot python tests/px4_flight.py xquad jmavsim

@@ -18,25 +18,32 @@ ENV = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
 CMD = [sys.executable, "-m", "xquad_hil"]
 
 
-def _tlog_last_wall(path) -> tuple[float, int]:
+def _tlog_last_sim(path) -> tuple[float, int]:
+    """Simulated time (s) of the last record: tlog stamps are the run's start + simulated time,
+    counted from the first sensor step."""
     m = mavutil.mavlink_connection(str(path))
-    last, n = 0.0, 0
+    t0, last, n = None, 0.0, 0
     while (msg := m.recv_match()) is not None:
+        if t0 is None and msg.get_type() == "HIL_SENSOR":
+            t0 = msg._timestamp
         last = msg._timestamp
         n += 1
-    return last, n
+    return last - (t0 or last), n
 
 
-def _rrd_last_wall(path) -> float:
-    """The newest wall_time stamp in the recording (s since the epoch)."""
-    last = 0.0
+def _rrd_last(path) -> tuple[float, float]:
+    """(wall_time s since the epoch, sim_time s) of the newest row in the recording."""
+    best = (0.0, 0.0)
     for ch in read_chunks(path):
         rb = ch.to_record_batch()
-        if "wall_time" in rb.schema.names:
-            col = rb.column(rb.schema.names.index("wall_time")).cast("int64").to_numpy()
-            if len(col):
-                last = max(last, col.max() * 1e-9)
-    return last
+        names = rb.schema.names
+        if "wall_time" in names and "sim_time" in names:
+            wall = rb.column(names.index("wall_time")).cast("int64").to_numpy() * 1e-9
+            sim = rb.column(names.index("sim_time")).cast("int64").to_numpy() * 1e-9
+            if len(wall) and wall.max() > best[0]:
+                k = wall.argmax()
+                best = (wall[k], sim[k])
+    return best
 
 
 def _kill9_when_flying(p, tlog_dir, min_bytes=200_000, timeout=30) -> float:
@@ -56,9 +63,11 @@ def _kill9_when_flying(p, tlog_dir, min_bytes=200_000, timeout=30) -> float:
 def _check_kept(logdir: Path, t_kill: float) -> None:
     tlog, = logdir.glob("*.tlog")
     rrd, = logdir.glob("*.rrd")
-    last, n = _tlog_last_wall(tlog)
-    assert n > 100 and t_kill - last <= 0.5, t_kill - last
-    assert t_kill - _rrd_last_wall(rrd) <= 0.5
+    wall, sim = _rrd_last(rrd)
+    assert t_kill - wall <= 0.5, t_kill - wall                    # the recording, by the wall clock
+    sim_at_kill = sim + (t_kill - wall)                           # real time at 1x: 1 s per s
+    last, n = _tlog_last_sim(tlog)
+    assert n > 100 and sim_at_kill - last <= 0.5, sim_at_kill - last
     t, pos = read_series(rrd, "plots/pos_ned_m")
     assert len(t) > 100 and np.all(np.isfinite(pos))
 
@@ -111,7 +120,7 @@ def test_disk_full_stops_the_flight_with_one_line_and_readable_logs(tmp_path):
         assert len(lines) == 1, p.stderr                         # one line, naming the full file
         line = lines[0]
         assert line.startswith("xquad-hil: error: ") and full in line and "Traceback" not in p.stderr
-        _, n = _tlog_last_wall(next(d.glob("*.tlog")))
+        _, n = _tlog_last_sim(next(d.glob("*.tlog")))
         assert n > 100
         if full == ".rrd":
             t, _ = read_series(next(d.glob("*.rrd")), "plots/pos_ned_m")

@@ -16,8 +16,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from fake_px4 import HANDSHAKE_S, FakePx4, run_until_timeout
-from test_bridge import free_port, fly
+from fake_px4 import HANDSHAKE_S, FakePx4, fly, free_port, run_until_timeout
 from xquad_hil.session import SessionConfig, build_session
 from xquad_hil.status import HilStatus, Progress
 from xquad_hil.link import Link, open_port

@@ -25,7 +25,7 @@ from xquad_hil.sweep.worker import flight_inputs, fly_one, stick_scaling, task
 
 distributed = pytest.importorskip("distributed")
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 
 # A roll step in 2 s: arm at 0, hold 1 m from 0.7 s, roll 10 deg at 1.2 s.

@@ -7,34 +7,11 @@ import tty
 import pytest
 from pymavlink import mavutil
 
-from fake_px4 import HANDSHAKE_S, FakePx4, run_until_timeout
+from fake_px4 import FakePx4, fly, free_port
 from xquad_hil import load_airframe
 from xquad_hil.session import SessionConfig, build_session
 from xquad_hil.hil.codec import ACCEL, BARO, GYRO, MAG
 from xquad_hil.hil.profiles import LayoutMismatch, load_profile, map_outputs
-
-
-def free_port(kind=socket.SOCK_STREAM):
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
-
-
-def fly(bridge_url, fc_url, logdir, profile="px4-sitl", duration=3.0, lockstep=True, speed=None,
-        fc_kw=None, seed=0, port=None, connect_s=HANDSHAKE_S):
-    sess = build_session(SessionConfig(profile, link_url=bridge_url, seed=seed, log_dir=logdir, lockstep=lockstep, speed=speed, tag="t", connect_timeout_s=connect_s), port=port)
-    fc = FakePx4(fc_url, **(fc_kw or {}))
-    fc.start()
-    try:
-        run_until_timeout(sess, duration)
-    finally:
-        fc.stop = True
-        fc.join(5)
-        sess.close()
-    assert fc.error is None, fc.error
-    return sess, fc
 
 
 def check_sensor_stream(fc, rate_hz):

@@ -132,6 +132,9 @@ def parser() -> argparse.ArgumentParser:
     h.add_argument("--px4-params", nargs="?", const="derive", metavar="FILE",
                    help="set PX4 parameters before flight: derived from --airframe, or from a "
                    "QGroundControl .params FILE (see `xquad-hil px4-params`)")
+    h.add_argument("--px4-estimate", nargs="?", const="auto", metavar="URL",
+                   help="record PX4's own estimate beside the truth (plots/px4/*): from PX4's onboard "
+                   "link, SITL default udpin://127.0.0.1:14540; HITL: the board's own link")
     h.add_argument("--px4-params-link", metavar="URL", help="where to set them (default: SITL "
                    "udpin://127.0.0.1:14540, PX4's API link; HITL: the board's own link)")
     h.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: file with 64 hex digits "
@@ -292,11 +295,13 @@ def cmd_hil(args) -> int:
     progress.line(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
                   f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller "
                   f"(Ctrl-C to stop)")
-    if args.px4_params is not None:
-        from .hil.px4_params import start
-        start(args.px4_params, args.airframe, prof, sess, args.px4_params_link,
-              report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
     try:
+        if args.px4_params is not None:
+            from .hil.px4_params import start
+            start(args.px4_params, args.airframe, prof, sess, args.px4_params_link,
+                  report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
+        if args.px4_estimate is not None:
+            _px4_estimate(sess, prof, args.px4_estimate)
         sess.scheduler.run(duration_s=args.duration or scenario_s)
     finally:
         sess.close()
@@ -304,6 +309,18 @@ def cmd_hil(args) -> int:
         if not args.quiet:
             print(hil_summary(sess), file=sys.stderr)
     return 0
+
+
+def _px4_estimate(sess, prof, url: str) -> None:
+    """Attach PX4's estimate to the recording (SITL: its onboard link; HITL: the board link)."""
+    from .errors import UserError
+    from .hil.estimate import EstimateTap
+    if sess.recorder is None:
+        raise UserError("--px4-estimate records into the .rrd: leave out --no-rerun")
+    if url == "auto":
+        url = "udpin://127.0.0.1:14540" if prof.default_link.startswith("tcp") else None
+    tap = EstimateTap(sess.node, sess.recorder.series)
+    sess.router.attach(sess.extra_link(url) if url else sess.link, tap)
 
 
 def hil_summary(sess) -> str:

@@ -54,6 +54,16 @@ class Session:
     recorder: object = None
     closers: list = field(default_factory=list)
     seed: int = 0
+    extra_links: dict = field(default_factory=dict)
+
+    def extra_link(self, url: str) -> Link:
+        """A link to the controller's other MAVLink face (PX4's API port), opened once,
+        as a ground station would; nodes attach to it through the router."""
+        link = self.extra_links.get(url)
+        if link is None:
+            link = self.extra_links[url] = Link(open_port(url), system_id=255, component_id=190)
+            self.router.add_link(link)
+        return link
     gcs_link: Link | None = None
     gcs_face: object = None              # hil.gcs.GcsFace when the profile's gcs = "telemetry"
 

@@ -283,6 +283,4 @@ def start(arg: str, airframe: str, profile, session, link_url: str | None = None
     if link_url is None:
         session.router.attach(session.link, node)
         return
-    from ..link import Link, open_port
-    link = Link(open_port(link_url), system_id=255, component_id=190)   # as a ground station
-    session.router.attach(link, node)
+    session.router.attach(session.extra_link(link_url), node)

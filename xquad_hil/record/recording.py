@@ -202,6 +202,7 @@ class Recorder:
         self.events_sent = 0
         self.steps_sent = 0
         self.prev_counts = None                   # (t, sensor, actuator, dropped) before this block
+        self.extra: dict[str, tuple[list, list]] = {}   # entity -> (t_s, rows): other sources
         self.nan_sticks = (math.nan,) * 4
         self.nan_dbg = (math.nan,) * 11
         static_scene(self.rec, airframe, meta)
@@ -219,6 +220,12 @@ class Recorder:
                 len(self.rows) % 50 == 0 and sample.wall_unix_s - self.last_flush_wall > self.max_wall_s):
             self.flush()
 
+    def series(self, entity: str, t_s: float, values) -> None:
+        """Rows from another source (a controller's own estimate), sent with the next block."""
+        ts, rows = self.extra.setdefault(entity, ([], []))
+        ts.append(t_s)
+        rows.append(values)
+
     def _events(self, ev) -> None:
         for t, kind, text in ev[self.events_sent:]:
             self.rec.set_time("sim_time", duration=t)
@@ -227,13 +234,17 @@ class Recorder:
         self.events_sent = len(ev)
 
     def flush(self) -> None:
-        if not self.rows:
+        if not self.rows and not any(ts for ts, _ in self.extra.values()):
             return
         if not self.spawned:                   # rerun writes as it is sent: check before sending
             if self.stopped:
                 self.rows = []
                 return
             check_room(self.path, self)
+        self._send_extra()
+        if not self.rows:
+            self._flush()
+            return
         a = np.array(self.rows, dtype=float)
         self.last_flush_wall = a[-1, self.cols["wall_unix_s"]][0]
         first = self.steps_sent                # decimate on the global step index, not per block
@@ -289,6 +300,14 @@ class Recorder:
         for ent, v in slow.items():
             r.send_columns(ent, indexes=idx_slow, columns=rr.Scalars.columns(scalars=v))
         self._flush()
+
+    def _send_extra(self) -> None:
+        for ent, (ts, rows) in self.extra.items():
+            if ts:
+                self.rec.send_columns(ent, indexes=[rr.TimeColumn("sim_time", duration=np.asarray(ts))],
+                                      columns=rr.Scalars.columns(scalars=np.asarray(rows, dtype=float)))
+                ts.clear()
+                rows.clear()
 
     def _rates(self, col, sl) -> np.ndarray:
         """Sensor, actuator and dropped messages per simulated second, at the slow rows."""

@@ -120,6 +120,31 @@ def test_geodetic_round_trip_and_distances():
     assert geo.ned_to_geodetic(0, 0, 0) == pytest.approx((Home().lat_deg, Home().lon_deg, 488.0), abs=1e-9)
 
 
+def _geodetic_iterated(x, y, z, iterations=8):
+    """Reference: fixed-point iteration on latitude (converges to round-off)."""
+    a, e2 = 6378137.0, 0.00669437999014
+    p = math.hypot(x, y)
+    lat = math.atan2(z, p * (1 - e2))
+    for _ in range(iterations):
+        n = a / math.sqrt(1 - e2 * math.sin(lat) ** 2)
+        lat = math.atan2(z, p * (1 - e2 * n / (n + p / math.cos(lat) - n)))
+    n = a / math.sqrt(1 - e2 * math.sin(lat) ** 2)
+    return math.degrees(lat), math.degrees(math.atan2(y, x)), p / math.cos(lat) - n
+
+
+def test_ecef_to_geodetic_closed_form_matches_iteration():
+    from xquad_hil.sim.environment import ecef_to_geodetic, geodetic_to_ecef
+    rng = np.random.default_rng(1)
+    worst_deg = worst_m = 0.0
+    for lat, lon, alt in zip(rng.uniform(-85, 85, 2000), rng.uniform(-180, 180, 2000),
+                             rng.uniform(-1000, 20000, 2000)):
+        xyz = geodetic_to_ecef(lat, lon, alt)
+        got, ref = ecef_to_geodetic(*xyz), _geodetic_iterated(*xyz)
+        worst_deg = max(worst_deg, abs(got[0] - ref[0]), abs(got[1] - ref[1]))
+        worst_m = max(worst_m, abs(got[2] - ref[2]))
+    assert worst_deg < 1e-9 and worst_m < 1e-4
+
+
 def test_isa():
     assert isa_pressure_pa(0) == pytest.approx(101325.0)
     assert isa_pressure_pa(1000) == pytest.approx(89874.6, rel=1e-4)   # ISA table

@@ -4,8 +4,12 @@ It drives a router (links <-> nodes). With a HIL node it steps the simulation,
 in lockstep (each sensor step waits for the controller's answer) or in real
 time, paced by `speed` (None = as fast as it goes). Without one it serves:
 reads, dispatches and runs node timers until stopped (the KK-2's own process).
-Between events it blocks in the OS (select), spinning only briefly before a
-deadline or while an answer is due any moment.
+
+Between events it blocks in the OS (select on the links, with a timeout to the
+next deadline); it never spins while waiting for a message. Before a deadline
+it blocks until a short calibrated margin before it and spins only that margin:
+the margin follows the 90th percentile of how late the OS woke us recently, so
+most steps start on time while the spin costs tens of microseconds, not a core.
 """
 from __future__ import annotations
 
@@ -13,26 +17,57 @@ from dataclasses import dataclass, field
 
 from ..errors import ConnectTimeout
 
+IDLE_WAIT_S = 0.1           # longest block while idle (timers are 1 Hz; stop flags are polled)
+
 
 @dataclass
 class Timing:
-    """Real-time pacing figures (seconds); empty in lockstep."""
+    """Real-time pacing figures (seconds); the period errors stay empty in lockstep."""
     period_err_s: list = field(default_factory=list)
     overruns: int = 0
     max_overrun_s: float = 0.0
     last_err_s: float = 0.0
+    wait_s: float = 0.0            # wall time spent waiting for the controller's answers (lockstep)
+    waits: int = 0
+    spin_margin_s: float = 0.0     # the calibrated spin before a deadline, as it is now
+
+
+class SpinMargin:
+    """How long before a deadline to stop blocking and spin (s).
+
+    `late(s)` records how late a timed wait woke up; every `window` samples the margin
+    becomes their 90th percentile plus 10 us, limited to [lo, hi]."""
+
+    def __init__(self, lo_s: float, hi_s: float, window: int = 64):
+        self.lo, self.hi, self.window = lo_s, max(lo_s, hi_s), window
+        self.margin_s = self.hi          # conservative until measured
+        self._late: list[float] = []
+
+    def late(self, s: float) -> None:
+        lat = self._late
+        lat.append(s)
+        if len(lat) >= self.window:
+            lat.sort()
+            m = lat[int(0.9 * (len(lat) - 1))] + 10e-6
+            self.margin_s = self.lo if m < self.lo else self.hi if m > self.hi else m
+            lat.clear()
 
 
 class Scheduler:
     def __init__(self, router, clock, node=None, link=None, *, lockstep: bool = True,
-                 speed: float | None = 1.0, status=None, observers=(), spin_s: float = 0.01,
+                 speed: float | None = 1.0, status=None, observers=(), spin_s: float | None = None,
                  boot_wait_s: float = 0.02, connect_timeout_s: float | None = None, flushers=()):
+        """spin_s: the longest spin before a deadline (default: a tenth of the step period,
+        at most 200 us); the spin actually used is calibrated below that."""
         self.router, self.clock, self.node, self.link = router, clock, node, link
         self.lockstep, self.speed = lockstep, speed
         self.status = status                 # callable(node, scheduler) once a second
         self.observers = list(observers)     # .step(StepSample) after each step
         self.flushers = list(flushers)       # .flush() once a second (tlogs)
-        self.spin_s, self.boot_wait_s = spin_s, boot_wait_s
+        step_wall = node.dt_s / speed if node is not None and speed else 0.0
+        hi = spin_s if spin_s is not None else min(200e-6, 0.1 * step_wall) if step_wall else 200e-6
+        self.spin = SpinMargin(min(20e-6, hi), hi)
+        self.boot_wait_s = boot_wait_s
         self.connect_timeout_s = connect_timeout_s
         self.timing = Timing()
         self.stop = False
@@ -76,18 +111,14 @@ class Scheduler:
 
     # -- serving (no simulation in this process) ---------------------------------
     def serve(self, until=lambda: False) -> None:
-        """Dispatch and run timers until `stop` or `until()`; block between events."""
+        """Dispatch and run timers until `stop` or `until()`; block in the OS between messages."""
         clock, router = self.clock, self.router
         self.t_start = clock.monotonic()
-        last_rx = self.t_start
         while not self.stop and not until():
             now = clock.monotonic()
             self._service(now)
-            if router.pump_all():
-                last_rx = now
-                continue
-            if now - last_rx > self.spin_s:
-                router.wait(max(0.0, min(0.05, self.next_status - now)))
+            if not router.pump_all():
+                router.wait(max(0.0, min(IDLE_WAIT_S, self.next_status - now)))
 
     # -- the HIL loop ----------------------------------------------------------------
     def wait_handshake(self) -> bool:
@@ -97,18 +128,22 @@ class Scheduler:
         while not node.started and not self.stop:
             now = clock.monotonic()
             self._service(now)
-            self.router.pump_all()
+            if self.router.pump_all():
+                continue
             if self.connect_timeout_s is not None and now - t0 > self.connect_timeout_s:
                 raise ConnectTimeout(f"no controller after {self.connect_timeout_s:g} s: "
                                      f"{node.stage} -- {node.diagnosis(self.link.stats())}")
             if not node.started:
-                self.router.wait(0.02)
+                nxt = min(self.next_status, node.next_heartbeat_s)
+                self.router.wait(max(0.0, min(IDLE_WAIT_S, nxt - now)))
         return node.started
 
     def run(self, duration_s: float | None = None) -> None:
         """Step until `duration_s` of simulated time after the controller's first answer."""
         node = self.node
         node.start(int(self.clock.unix_s() * 1e6))
+        if self.speed:
+            self.clock.precise_wakeups()
         if not self.wait_handshake():
             return
         try:
@@ -123,17 +158,19 @@ class Scheduler:
         next_tick = self.t_wall0
         tm = self.timing
         errs = tm.period_err_s
+        health = node.health
+        lockstep = self.lockstep
+        timeout = self.connect_timeout_s
         while not self.stop:
-            t_answer = node.health.first_actuator_t
-            if duration_s is not None and t_answer is not None and node.t_s - t_answer >= duration_s - 1e-9:
+            t_answer = health.first_actuator_t
+            if t_answer is None:
+                if timeout is not None and clock.monotonic() - self.t_wall0 > timeout:
+                    raise ConnectTimeout(f"no actuator message after {timeout:g} s: "
+                                         f"{node.stage} -- {node.diagnosis(link.stats())}")
+            elif duration_s is not None and node.t_s - t_answer >= duration_s - 1e-9:
                 return
-            now = clock.monotonic()
-            self._service(now)
-            if self.connect_timeout_s is not None and t_answer is None and \
-                    now - self.t_wall0 > self.connect_timeout_s:
-                raise ConnectTimeout(f"no actuator message after {self.connect_timeout_s:g} s: "
-                                     f"{node.stage} -- {node.diagnosis(link.stats())}")
-            if not self.lockstep and step_wall:
+            self._service(clock.monotonic())
+            if not lockstep and step_wall:
                 now = self._sleep_until(next_tick)
                 err = now - next_tick
                 tm.last_err_s = err
@@ -141,16 +178,17 @@ class Scheduler:
                     errs.append(err)
                 if err > step_wall:
                     tm.overruns += 1
-                    tm.max_overrun_s = max(tm.max_overrun_s, err)
+                    if err > tm.max_overrun_s:
+                        tm.max_overrun_s = err
                     if err > 10 * step_wall:          # fell far behind: do not try to catch up
                         next_tick = now
                 next_tick += step_wall
             router.pump_all()
-            before = node.answered
+            before = node.c.actuator_msgs
             for m in node.sensor_messages():
                 link.send(m)
             self._observe()            # log the last step while the controller computes
-            if self.lockstep:
+            if lockstep:
                 # Before the first answer (controller booting) wait only briefly per step,
                 # so the step the first answer lands on does not depend on wall timing.
                 self._wait_answer(before, None if self.engaged else self.boot_wait_s)
@@ -158,7 +196,7 @@ class Scheduler:
                 router.pump_all()
             node.step()
             self._pending_obs = True
-            if self.lockstep and step_wall:
+            if lockstep and step_wall:
                 self._sleep_until(self.t_wall0 + node.t_s / self.speed)
 
     @property
@@ -167,36 +205,51 @@ class Scheduler:
         return self.node.answered > self._disengaged_at
 
     def _wait_answer(self, before: int, grace_s: float | None) -> None:
-        """Wait for an accepted actuator message after `before`; grace_s: short quiet wait (boot)."""
+        """Wait for an accepted actuator message after `before`; grace_s: short quiet wait (boot).
+        Blocks in the OS while nothing has arrived (no spinning)."""
         node, router, clock = self.node, self.router, self.clock
-        timeout = node.profile.lockstep_timeout_s
+        c = node.c
         t0 = clock.monotonic()
-        deadline = t0 + (grace_s if grace_s is not None else timeout)
-        spin_until = t0 + self.spin_s
-        while node.answered == before:
-            if router.pump_all():
-                continue
-            now = clock.monotonic()
-            if now > deadline:
-                if grace_s is not None:
+        tm = self.timing
+        try:
+            while c.actuator_msgs == before:
+                if router.pump_all():
+                    continue
+                now = clock.monotonic()
+                timeout = node.profile.lockstep_timeout_s
+                deadline = t0 + (grace_s if grace_s is not None else timeout)
+                if now > deadline:
+                    if grace_s is not None:
+                        return
+                    c.lockstep_timeouts += 1
+                    self._disengaged_at = node.answered
+                    node.enter_failsafe(f"no answer in lockstep for {timeout:.1f} s")
+                    node.event("lockstep", f"lockstep: no HIL_ACTUATOR_CONTROLS for HIL_SENSOR "
+                               f"time_usec={node.time_usec} within {timeout:.1f} s "
+                               f"(controller stopped, or not answering each sensor step?)")
                     return
-                node.c.lockstep_timeouts += 1
-                self._disengaged_at = node.answered
-                node.enter_failsafe(f"no answer in lockstep for {timeout:.1f} s")
-                node.event("lockstep", f"lockstep: no HIL_ACTUATOR_CONTROLS for HIL_SENSOR "
-                           f"time_usec={node.time_usec} within {timeout:.1f} s "
-                           f"(controller stopped, or not answering each sensor step?)")
-                return
-            if now > spin_until:
-                router.wait(min(0.002, deadline - now))
+                router.wait(deadline - now)
+        finally:
+            tm.wait_s += clock.monotonic() - t0
+            tm.waits += 1
 
     def _sleep_until(self, t: float) -> float:
-        """Block to just before the deadline, then spin the last stretch."""
-        clock = self.clock
-        now = clock.monotonic()
-        if t - now > 0.0015:
-            clock.sleep(t - now - 0.001)
+        """Block in the OS (reading whatever arrives) until the calibrated margin before
+        `t`, then spin the margin. Returns the time it returned at (>= t)."""
+        clock, router, spin = self.clock, self.router, self.spin
+        mono = clock.monotonic
         while True:
-            now = clock.monotonic()
-            if now >= t:
-                return now
+            now = mono()
+            margin = spin.margin_s
+            if t - now <= margin:
+                break
+            target = t - margin
+            router.wait(target - now)
+            woke = mono()
+            if woke >= target:
+                spin.late(woke - target)
+            router.pump_all()
+        self.timing.spin_margin_s = spin.margin_s
+        while now < t:
+            now = mono()
+        return now

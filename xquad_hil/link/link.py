@@ -72,7 +72,8 @@ class Link:
                         self._bad(m)
                     else:
                         self._good(m, out)
-                    m = mav.parse_char(b"")
+                    # pymavlink empties its buffer when it used every byte: nothing left to parse
+                    m = mav.parse_char(b"") if mav.buf else None
                 return out
             except Exception:    # pymavlink raising on malformed input: drop a byte, rescan
                 self.bad_frames += 1

@@ -9,6 +9,8 @@ the scheduler decides when.
 """
 from __future__ import annotations
 
+import select
+import time
 from typing import Iterable, Protocol
 
 from .link import Link
@@ -58,18 +60,25 @@ class Router:
         msgs = link.poll()
         if msgs:
             nodes = self.routes[id(link)]
-            send = self.send
             for m in msgs:
                 for n in nodes:
                     r = n.handle(m, link)
                     if r:
-                        send(link, r)
+                        self.send(link, r)
         return len(msgs)
 
     def pump_all(self) -> int:
         n = 0
         for link in self.links:
-            n += self.pump(link)
+            msgs = link.poll()
+            if msgs:
+                n += len(msgs)
+                nodes = self.routes[id(link)]
+                for m in msgs:
+                    for node in nodes:
+                        r = node.handle(m, link)
+                        if r:
+                            self.send(link, r)
         return n
 
     def tick(self, now_s: float) -> None:
@@ -85,18 +94,22 @@ class Router:
 
     def wait(self, timeout_s: float) -> None:
         """Block until any link with a descriptor has bytes, or timeout_s passes."""
-        import select
-        import time
-        if self.pending:
+        if timeout_s <= 0.0:
             return
-        fds = [f for f in (link.port.fileno() for link in self.links) if f >= 0]
+        fds = []
+        for link in self.links:
+            if link.pending:
+                return
+            f = link.port.fileno()
+            if f >= 0:
+                fds.append(f)
         if not fds:
-            time.sleep(max(0.0, min(timeout_s, 0.01)))
+            time.sleep(min(timeout_s, 0.01))
             return
         try:
-            select.select(fds, [], [], max(0.0, timeout_s))
+            select.select(fds, [], [], timeout_s)
         except (OSError, ValueError):
-            time.sleep(max(0.0, min(timeout_s, 0.01)))
+            time.sleep(min(timeout_s, 0.01))
 
     def close(self) -> None:
         errors = []

@@ -1,35 +1,144 @@
-"""`xquad-hil perf` runs and reports every figure (no timing assertions: figures are benchmarks)."""
+"""`xquad-hil perf`: the table, the JSON and `--strict` on canned figures (the benchmark
+itself is not run here: it takes minutes and its figures depend on the machine)."""
+import io
 import json
 
+import pytest
+
+from xquad_hil import perf
 from xquad_hil.cli import main
 
-FIGURES = {
-    "sim": ["dynamics_us", "sensors_us", "sim_step_us"],
-    "codec": ["hil_sensor_pack_us", "hil_sensor_parse_us", "hil_actuator_pack_us", "hil_actuator_parse_us"],
-    "round_trip": ["udp", "tcp", "pty"],
-    "closed_loop": ["250hz", "400hz"],
-    "realtime": ["250hz", "1000hz"],
-    "logging": ["us_per_step", "mb_per_flight_minute"],
-    "startup": ["help_s"],
-    "memory": ["peak_rss_mb", "rss_first_fifth_mb", "rss_last_fifth_mb"],
-    "serial": ["max_sensor_rate_hz", "bytes_per_step_to_fc", "bytes_per_step_from_fc"],
-}
+
+def canned(**over) -> dict:
+    """Results as `perf.run` returns them, every target met."""
+    r = {
+        "machine_before": {"cpus": 2, "load_avg_1_5_15": [0.5, 0.4, 0.3], "python": "3.11"},
+        "machine_after": {"cpus": 2, "load_avg_1_5_15": [0.6, 0.4, 0.3], "python": "3.11"},
+        "sim": {"dynamics_us": 10.0, "sensors_us": 2.5, "sim_step_us": 20.0, "dyn_plus_sensors_us": 12.5},
+        "codec": {"hil_sensor_pack_us": 3.0, "hil_sensor_parse_us": 7.0, "hil_actuator_pack_us": 3.0,
+                  "hil_actuator_parse_us": 7.0, "hil_sensor_bytes": 76, "hil_actuator_bytes": 93},
+        "round_trip": {k: {"median_us": 60.0, "p99_us": 120.0} for k in ("udp", "tcp", "pty")},
+        "closed_loop": {
+            "udp_400hz": {"exchanges_per_s": 6500.0, "runs": [6400.0, 6500.0, 6600.0],
+                          "floor_exchanges_per_s": 9000.0, "floor_runs": [9000.0] * 3, "ratio_to_floor": 0.722},
+            "mem_400hz": {"exchanges_per_s": 12500.0, "runs": [12400.0, 12500.0, 12600.0]}},
+        "lockstep": {"own_work_us_per_step": 40.0, "own_work_min_us": 38.0, "cpu_us_per_step": 90.0,
+                     "exchanges_per_s": 7000.0, "runs": 3, "logging": True},
+        "paced": {"lockstep_250hz": {"cpu_us_per_step": 120.0, "steps": 2500, "cpu_pct_core": 3.0},
+                  "realtime_250hz": {"cpu_us_per_step": 130.0, "steps": 2500, "cpu_pct_core": 3.25}},
+        "realtime": {k: {"rate_hz": hz, "seconds": 10, "steps": 2500, "period_err_p50_us": 5.0,
+                         "period_err_p99_us": 150.0, "period_err_max_us": 900.0, "overruns": 0,
+                         "longest_overrun_periods": 0.0, "spin_margin_us": 60.0}
+                     for k, hz in (("250hz", 250.0), ("1000hz", 1000.0))},
+        "logging": {"us_per_step": 8.0, "steps": 24000, "mb_per_flight_minute": 3.0},
+        "startup": {"hil_answering_s": 0.3, "hil_runs_s": [0.3] * 3, "help_s": 0.1},
+        "idle": {"hil_cpu_pct": 0.4, "kk2_cpu_pct": 0.3, "seconds": 3.0},
+        "memory": {"flight_minutes": 10.0, "peak_rss_mb": 150.0, "rss_first_fifth_mb": 140.0,
+                   "rss_last_fifth_mb": 145.0},
+        "serial": perf.serial_capacity(57600, {"hil_sensor_bytes": 76, "hil_actuator_bytes": 93}),
+    }
+    for path, v in over.items():
+        *head, last = path.split("__")
+        d = r
+        for k in head:
+            d = d[k]
+        d[last] = v
+    r["verdicts"] = perf.verdicts(r)
+    return r
 
 
-def test_perf_reports_every_figure(capsys):
-    args = ["perf", "--loop-seconds", "1", "--rt-seconds", "0.5", "--log-steps", "800",
-            "--memory-minutes", "0.05", "--round-trips", "100", "--baud", "57600"]
-    assert main(args + ["--json"]) == 0
-    r = json.loads(capsys.readouterr().out)
-    for group, keys in FIGURES.items():
-        for k in keys:
-            assert r[group][k] is not None, (group, k)
-    assert r["closed_loop"]["400hz"]["exchanges"] == 400
-    assert r["realtime"]["1000hz"]["steps"] >= 400
-    # 57600 baud: 5760 B/s over ~76 B per step: well under 100 Hz
-    assert 50 < r["serial"]["max_sensor_rate_hz"] < 100
-    assert main(args) == 0
-    text = capsys.readouterr().out
-    for word in ("dynamics step", "round trip udp", "closed loop 400hz", "real time 1000hz", "logging",
-                 "--help", "memory", "serial 57600"):
+def by_key(r):
+    return {v["key"]: v for v in r["verdicts"]}
+
+
+def test_every_target_has_a_verdict_with_figure_and_target_side_by_side():
+    r = canned()
+    v = by_key(r)
+    assert set(v) == {t.key for t in perf.TARGETS}
+    assert all(x["met"] for x in v.values())
+    assert v["mem_loop"]["figure"] == 12500.0 and v["mem_loop"]["target"] == 12000.0
+    assert v["mem_loop"]["margin"] == pytest.approx(500.0)
+    assert v["paced_cpu_lockstep"]["op"] == "<=" and v["paced_cpu_lockstep"]["margin"] == pytest.approx(20.0)
+    assert perf.missed(r) == []
+
+
+def test_misses_say_by_how_much():
+    r = canned(paced__lockstep_250hz__cpu_us_per_step=180.0, closed_loop__mem_400hz__exchanges_per_s=9000.0,
+               realtime__1000hz__overruns=2)
+    v = by_key(r)
+    assert v["paced_cpu_lockstep"]["met"] is False and v["paced_cpu_lockstep"]["margin"] == pytest.approx(-40.0)
+    assert v["mem_loop"]["met"] is False and v["mem_loop"]["margin"] == pytest.approx(-3000.0)
+    assert v["rt_1k_overruns"]["met"] is False
+    assert {m["key"] for m in perf.missed(r)} == {"paced_cpu_lockstep", "mem_loop", "rt_1k_overruns"}
+    text = perf.table(r)
+    assert "MISSED by 40 us" in text and "MISSED by 3,000/s" in text
+    assert "targets: 14 of 17 met, 3 missed" in text
+
+
+def test_udp_loop_below_target_is_judged_by_its_ratio_to_the_floor():
+    r = canned(closed_loop__udp_400hz__exchanges_per_s=4000.0, closed_loop__udp_400hz__ratio_to_floor=0.8)
+    v = by_key(r)
+    assert v["udp_loop"]["met"] is True and "floor" in v["udp_loop"]["note"]
+    r = canned(closed_loop__udp_400hz__exchanges_per_s=4000.0, closed_loop__udp_400hz__ratio_to_floor=0.5)
+    v = by_key(r)
+    assert v["udp_loop"]["met"] is False and v["udp_vs_floor"]["met"] is False
+
+
+def test_unmeasured_figure_is_neither_met_nor_missed():
+    r = canned(idle__kk2_cpu_pct=None)
+    assert by_key(r)["idle_kk2"]["met"] is None
+    assert perf.missed(r) == []
+    assert "not measured" in perf.table(r)
+
+
+def test_table_lines_fit_a_terminal_and_name_every_figure():
+    text = perf.table(canned())
+    for word in ("dynamics step", "round trip udp", "closed loop udp_400hz", "closed loop mem_400hz",
+                 "bare pymavlink ping-pong", "lockstep max", "paced 1x", "real time 1000hz", "logging",
+                 "hil start to answering", "idle CPU", "memory", "serial 57600", "machine"):
         assert word in text
+    for r in (canned(), canned(closed_loop__mem_400hz__exchanges_per_s=9000.0)):
+        for v in r["verdicts"]:
+            assert len(perf.verdict_line(v)) <= 79, perf.verdict_line(v)
+
+
+def _cli(monkeypatch, capsys, results, *flags):
+    monkeypatch.setattr(perf, "run", lambda args, progress=None: results)
+    code = main(["perf", *flags])
+    return code, capsys.readouterr().out
+
+
+def test_json_carries_figures_and_verdicts(monkeypatch, capsys):
+    code, out = _cli(monkeypatch, capsys, canned(), "--json")
+    assert code == 0
+    r = json.loads(out)
+    assert r["closed_loop"]["mem_400hz"]["exchanges_per_s"] == 12500.0
+    assert {v["key"] for v in r["verdicts"]} == {t.key for t in perf.TARGETS}
+    assert all({"figure", "target", "op", "met", "margin"} <= set(v) for v in r["verdicts"])
+
+
+def test_strict_exit_codes(monkeypatch, capsys):
+    assert _cli(monkeypatch, capsys, canned(), "--strict")[0] == 0
+    bad = canned(startup__hil_answering_s=0.9)
+    assert _cli(monkeypatch, capsys, bad)[0] == 0               # reporting only
+    code, out = _cli(monkeypatch, capsys, bad, "--strict")
+    assert code == 1 and "MISSED by 0.4 s" in out
+    assert _cli(monkeypatch, capsys, bad, "--strict", "--json")[0] == 1
+
+
+def test_progress_only_on_a_terminal_and_within_79_columns():
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+    s = Tty()
+    p = perf.Progress(stream=s)
+    p.total = 3
+    p.step("closed loop 400 Hz, run 1/3: ping-pong floor " + "x" * 100)
+    lines = [x for x in s.getvalue().split("\r") if x]
+    assert lines and all(len(x) <= 79 for x in lines) and "[1/3]" in lines[0]
+    p.done()
+    quiet = io.StringIO()                  # piped: nothing written
+    q = perf.Progress(stream=quiet)
+    q.step("anything")
+    q.done()
+    assert quiet.getvalue() == ""

@@ -114,11 +114,15 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--airframe", default="paper-x", help="airframe drawn in the 3D view")
 
     pf = sub.add_parser("perf", help="speed self-check: can this machine and link hold the rate?")
-    pf.add_argument("--json", action="store_true")
+    pf.add_argument("--json", action="store_true", help="one JSON object: figures, targets and verdicts")
+    pf.add_argument("--strict", action="store_true", help="exit 1 if any target is missed (for CI)")
     pf.add_argument("--baud", type=int, default=921600)
     pf.add_argument("--round-trips", type=int, default=2000)
     pf.add_argument("--loop-seconds", type=float, default=20.0, help="simulated seconds per closed-loop run")
-    pf.add_argument("--rt-seconds", type=float, default=10.0, help="wall seconds per real-time run")
+    pf.add_argument("--loop-runs", type=int, default=3, help="closed-loop runs (the median is judged)")
+    pf.add_argument("--rt-seconds", type=float, default=10.0, help="wall seconds per paced 250 Hz run")
+    pf.add_argument("--rt-long-seconds", type=float, default=60.0, help="wall seconds of the 1 kHz run")
+    pf.add_argument("--idle-seconds", type=float, default=3.0, help="wall seconds per idle-CPU figure")
     pf.add_argument("--log-steps", type=int, default=24000, help="steps for the logging figure")
     pf.add_argument("--memory-minutes", type=float, default=10.0, help="simulated minutes for peak memory")
 
@@ -208,9 +212,9 @@ def cmd_hil(args) -> int:
     from .hil.profiles import load_profile
     prof = load_profile(args.profile)
     rec = None
-    if not args.no_rerun:
-        from .record.recording import recorder_factory
-        rec = recorder_factory(spawn=args.spawn)
+    if not args.no_rerun:             # Rerun's import (0.5 s) runs beside the link coming up
+        from .record.background import background_factory
+        rec = background_factory(spawn=args.spawn)
     key = None
     if args.signing_key:
         from .link.link import load_signing_key
@@ -318,10 +322,10 @@ def cmd_replay(args) -> int:
 
 
 def cmd_perf(args) -> int:
-    from .perf import run, table
-    r = run(args)
+    from .perf import Progress, missed, run, table
+    r = run(args, Progress(False if args.json else None))
     print(json.dumps(r) if args.json else table(r))
-    return 0
+    return 1 if args.strict and missed(r) else 0
 
 
 def cmd_bench(args) -> int:

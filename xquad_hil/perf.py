@@ -1,9 +1,12 @@
 """`xquad-hil perf`: can this machine and this link hold the rate?
 
-Every figure is measured here, now; nothing is a constant. Targets (issue 7):
-dynamics + sensors <= 30 us per step; closed loop over UDP >= 6000 exchanges/s;
-real time at 1 kHz p99 period error <= 200 us; logging <= 10 us per step and
-<= 5 MB per flight-minute; `--help` <= 0.2 s; a 10-minute flight <= 300 MB.
+Every figure is measured here, now; nothing is a constant. Each target (issues
+7, 11 and 12) gets a verdict, met or missed and by how much, in the table and
+in `--json`; `--strict` exits 1 when any target is missed.
+
+Peers that stand for PX4 run in their own process (`python -m xquad_hil.perf
+peer URL` answers one HIL_ACTUATOR_CONTROLS per HIL_SENSOR, as PX4 SITL does),
+so the CPU figures are the bridge process's own.
 """
 from __future__ import annotations
 
@@ -16,9 +19,120 @@ import tempfile
 import time
 import timeit
 import tty
+from dataclasses import dataclass
 from pathlib import Path
 
+PX4_ARMED = 129           # MAV_MODE_FLAG_SAFETY_ARMED | MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+ECHO_THROTTLE = 0.52      # near hover for paper-x through PX4's output mapping: the physics flies
 
+
+# -- targets and verdicts -------------------------------------------------------------
+@dataclass(frozen=True)
+class Target:
+    key: str
+    what: str
+    path: tuple               # where the figure sits in the results
+    op: str                   # "<=" or ">="
+    limit: float
+    unit: str
+    issue: int
+
+
+TARGETS = (
+    Target("sim_step", "dynamics + sensors per step", ("sim", "dyn_plus_sensors_us"), "<=", 30.0, "us", 7),
+    Target("udp_loop", "UDP loop 400 Hz (median of runs)",
+           ("closed_loop", "udp_400hz", "exchanges_per_s"), ">=", 6000.0, "/s", 12),
+    Target("udp_vs_floor", "UDP loop / bare ping-pong floor",
+           ("closed_loop", "udp_400hz", "ratio_to_floor"), ">=", 0.6, "", 12),
+    Target("mem_loop", "mem loop 400 Hz (median)",
+           ("closed_loop", "mem_400hz", "exchanges_per_s"), ">=", 12000.0, "/s", 11),
+    Target("paced_cpu_lockstep", "paced lockstep 250 Hz, CPU/step",
+           ("paced", "lockstep_250hz", "cpu_us_per_step"), "<=", 140.0, "us", 12),
+    Target("paced_cpu_realtime", "paced real time 250 Hz, CPU/step",
+           ("paced", "realtime_250hz", "cpu_us_per_step"), "<=", 140.0, "us", 12),
+    Target("rt_250_p99", "250 Hz p99 |period error|", ("realtime", "250hz", "period_err_p99_us"),
+           "<=", 200.0, "us", 7),
+    Target("rt_1k_p99", "1 kHz p99 |period error|", ("realtime", "1000hz", "period_err_p99_us"),
+           "<=", 200.0, "us", 7),
+    Target("rt_1k_overruns", "1 kHz steps late > 1 period",
+           ("realtime", "1000hz", "overruns"), "<=", 0.0, "", 12),
+    Target("lockstep_own", "lockstep max: own work per step",
+           ("lockstep", "own_work_us_per_step"), "<=", 45.0, "us", 12),
+    Target("log_cost", "recorder cost per step", ("logging", "us_per_step"), "<=", 10.0, "us", 7),
+    Target("log_size", "recording per flight-minute", ("logging", "mb_per_flight_minute"),
+           "<=", 5.0, "MB", 7),
+    Target("help", "xquad-hil --help", ("startup", "help_s"), "<=", 0.2, "s", 7),
+    Target("hil_start", "hil start to link answering", ("startup", "hil_answering_s"),
+           "<=", 0.5, "s", 12),
+    Target("idle_hil", "idle: hil waiting for controller", ("idle", "hil_cpu_pct"), "<", 1.0, "% core", 12),
+    Target("idle_kk2", "idle: kk2 waiting for a bridge", ("idle", "kk2_cpu_pct"), "<", 1.0, "% core", 12),
+    Target("memory", "peak memory, long flight", ("memory", "peak_rss_mb"), "<=", 300.0, "MB", 7),
+)
+
+
+def _get(r: dict, path: tuple):
+    for k in path:
+        if not isinstance(r, dict) or k not in r:
+            return None
+        r = r[k]
+    return r
+
+
+def verdict(t: Target, figure) -> dict:
+    """{key, what, figure, op, target, unit, met, margin}; margin > 0 is headroom,
+    < 0 is by how much it missed (in the figure's unit); met None when not measured."""
+    v = {"key": t.key, "what": t.what, "figure": figure, "op": t.op, "target": t.limit, "unit": t.unit,
+         "issue": t.issue, "met": None, "margin": None}
+    if figure is None:
+        return v
+    margin = t.limit - figure if t.op in ("<=", "<") else figure - t.limit
+    v["margin"] = round(margin, 3)
+    v["met"] = margin > 0 if t.op in ("<", ">") else margin >= 0
+    return v
+
+
+def verdicts(r: dict) -> list[dict]:
+    out = [verdict(t, _get(r, t.path)) for t in TARGETS]
+    by = {v["key"]: v for v in out}
+    udp, ratio = by["udp_loop"], by["udp_vs_floor"]
+    if udp["met"] is False and ratio["met"]:
+        # issue 12: a loop held back by a floor it cannot pass is judged by its ratio to it
+        udp["met"] = True
+        udp["note"] = (f"below {udp['target']:.0f}/s, but {ratio['figure']:.2f} of the bare "
+                       f"ping-pong floor on this machine")
+    return out
+
+
+def missed(r: dict) -> list[dict]:
+    return [v for v in r.get("verdicts", verdicts(r)) if v["met"] is False]
+
+
+# -- progress on a terminal ------------------------------------------------------------
+class Progress:
+    """One self-overwriting line on stderr (<= 79 columns); silent unless stderr is a terminal."""
+
+    def __init__(self, enabled: bool | None = None, stream=None):
+        self.stream = stream or sys.stderr
+        self.on = self.stream.isatty() if enabled is None else enabled
+        self.n, self.total = 0, 0
+
+    def __call__(self, text: str) -> None:
+        if self.on:
+            line = f"perf [{self.n}/{self.total}] {text}"[:79]
+            self.stream.write("\r" + line.ljust(79))
+            self.stream.flush()
+
+    def step(self, text: str) -> None:
+        self.n += 1
+        self(text)
+
+    def done(self) -> None:
+        if self.on:
+            self.stream.write("\r" + " " * 79 + "\r")
+            self.stream.flush()
+
+
+# -- the measurements ------------------------------------------------------------------
 def _us(f, n: int) -> float:
     f()
     return min(timeit.repeat(f, number=n, repeat=3)) / n * 1e6
@@ -26,29 +140,34 @@ def _us(f, n: int) -> float:
 
 def sim_costs(n: int = 5000) -> dict:
     from .sim.airframe import load_airframe
+    from .sim.dynamics import state_vector
     from .sim.simulator import Simulator
     af = load_airframe()
     sim = Simulator(af, seed=0)
     w = af.hover_speed_rad_s()
     sim.reset(pos_ned_m=(0, 0, -50), rotor_speed_rad_s=[w] * 4)
     cmd = [w * 1.001, w, w * 0.999, w]
-    from .sim.dynamics import state_vector
     tr = sim.truth
     m, x = sim.model, state_vector(tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, tr.omega_frd_rad_s)
     w0 = list(tr.rotor_speed_rad_s)
     dyn = _us(lambda: m.rk4(x, w0, cmd, 0.004, (0.0, 0.0, 0.0)), n)
     sens = _us(lambda: sim.sensors.imu(tr, 0.004), n)
     step = _us(lambda: sim.step(0.004, cmd), n)
-    return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(step, 2)}
+    return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(step, 2),
+            "dyn_plus_sensors_us": round(dyn + sens, 2)}
+
+
+def _sensor_msg(mavlink, time_usec: int = 1):
+    return mavlink.MAVLink_hil_sensor_message(time_usec, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.01, 0.4,
+                                              955.0, 0, 488.0, 12.0, 0x1BFF, 0)
 
 
 def codec_costs(n: int = 5000) -> dict:
     from pymavlink.dialects.v20 import common as mavlink
     mav = mavlink.MAVLink(None, 1, 51)
     rx = mavlink.MAVLink(None)
-    s = mavlink.MAVLink_hil_sensor_message(1, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.01, 0.4, 955.0, 0,
-                                           488.0, 12.0, 0x1BFF, 0)
-    a = mavlink.MAVLink_hil_actuator_controls_message(1, [0.5] * 4 + [0.0] * 12, 129, 1)
+    s = _sensor_msg(mavlink)
+    a = mavlink.MAVLink_hil_actuator_controls_message(1, [0.5] * 4 + [0.0] * 12, PX4_ARMED, 1)
     bs, ba = s.pack(mav), a.pack(mav)
     return {"hil_sensor_pack_us": round(_us(lambda: s.pack(mav), n), 2),
             "hil_sensor_parse_us": round(_us(lambda: rx.parse_buffer(bs), n), 2),
@@ -85,35 +204,59 @@ def _echo(kind: str, addr) -> None:
             os.write(fd, d)
 
 
+def _free_udp_addr() -> tuple[str, int]:
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    addr = probe.getsockname()
+    probe.close()
+    return addr
+
+
+def _free_tcp_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
 def round_trips(n: int = 2000, size: int = 74) -> dict:
-    """Loopback round trip of one HIL_SENSOR-sized frame between two processes."""
+    """Loopback round trip of one HIL_SENSOR-sized frame between two processes (forked
+    before anything in this process starts a thread)."""
     out = {}
     payload = b"\xfd" + b"x" * (size - 1)
     for kind in ("udp", "tcp", "pty"):
+        closers = []
         if kind == "udp":
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            probe.bind(("127.0.0.1", 0))
-            addr = probe.getsockname()
-            probe.close()
+            addr = _free_udp_addr()
             pid = os.fork()
             if pid == 0:
                 _echo("udp", addr)
                 os._exit(0)
             time.sleep(0.2)
-            send, recv = (lambda d: s.sendto(d, addr)), (lambda: s.recv(65536))
+            closers.append(s.close)
+
+            def send(d, s=s, addr=addr):
+                s.sendto(d, addr)
+
+            def read(s=s):
+                return s.recv(65536)
         elif kind == "tcp":
             ls = socket.socket()
             ls.bind(("127.0.0.1", 0))
             ls.listen(1)
-            addr = ls.getsockname()
             pid = os.fork()
             if pid == 0:
-                _echo("tcp", addr)
+                _echo("tcp", ls.getsockname())
                 os._exit(0)
             s, _ = ls.accept()
             s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            send, recv = s.sendall, (lambda: s.recv(65536))
+            closers += [s.close, ls.close]
+            send = s.sendall
+
+            def read(s=s):
+                return s.recv(65536)
         else:
             master, slave = os.openpty()
             tty.setraw(slave)
@@ -124,87 +267,256 @@ def round_trips(n: int = 2000, size: int = 74) -> dict:
                 _echo("pty", name)
                 os._exit(0)
             time.sleep(0.2)
-            send = lambda d: os.write(master, d)
+            closers += [lambda: os.close(master), lambda: os.close(slave)]
 
-            def recv():
-                buf = b""
-                while len(buf) < size:
-                    buf += os.read(master, 65536)
-                return buf
+            def send(d, fd=master):
+                os.write(fd, d)
+
+            def read(fd=master):
+                return os.read(fd, 65536)
         ts = []
         for k in range(n + 50):
             t0 = time.perf_counter()
             send(payload)
-            d = recv()
-            while len(d) < size:
-                d += recv()
+            got = len(read())
+            while got < size:
+                got += len(read())
             if k >= 50:
                 ts.append(time.perf_counter() - t0)
         send(b"q")
         os.waitpid(pid, 0)
+        for c in closers:
+            c()
         ts.sort()
-        out[kind] = {"median_us": round(ts[len(ts) // 2] * 1e6, 1), "p99_us": round(ts[int(0.99 * len(ts))] * 1e6, 1)}
-        if kind == "pty":
-            os.close(master)
-            os.close(slave)
-        else:
-            s.close()
+        out[kind] = {"median_us": round(ts[len(ts) // 2] * 1e6, 1),
+                     "p99_us": round(ts[int(0.99 * len(ts))] * 1e6, 1)}
     return out
 
 
-def closed_loop(rate_hz: float, seconds: float, log_dir: Path) -> dict:
-    from .fly import fly
-    s = fly("hover", link="udp", log_dir=log_dir, recorder=False, rate_hz=rate_hz, duration_s=seconds)
-    return {"exchanges_per_s": s["exchanges_per_s"], "real_time_factor": s["real_time_factor"],
-            "exchanges": s["exchanges"]}
+# -- a PX4-like peer and the bare floor, each in its own process ---------------------------
+def _pong(port_out) -> None:
+    """Child of `pingpong_floor`: pymavlink only, blocking reads; parse every HIL_SENSOR and
+    answer one HIL_ACTUATOR_CONTROLS."""
+    from pymavlink.dialects.v20 import common as mavlink
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port_out.write(f"{s.getsockname()[1]}\n")
+    port_out.flush()
+    mav = mavlink.MAVLink(None, 1, 1)
+    mav.robust_parsing = True
+    controls = [ECHO_THROTTLE] * 4 + [0.0] * 12
+    while True:
+        d, a = s.recvfrom(65536)
+        if d == b"q":
+            return
+        for m in mav.parse_buffer(d) or ():
+            if m.get_type() == "HIL_SENSOR":
+                s.sendto(mavlink.MAVLink_hil_actuator_controls_message(
+                    m.time_usec, controls, PX4_ARMED, 1).pack(mav), a)
 
 
-class EchoController:
-    """A PX4-like peer in this process: one HIL_ACTUATOR_CONTROLS per HIL_SENSOR, armed."""
-
-    def __init__(self, throttle: float = 0.0):
-        from pymavlink.dialects.v20 import common as mavlink
-        self.mavlink = mavlink
-        self.controls = [throttle] * 4 + [0.0] * 12
-        self.sent_hb = False
-
-    def handle(self, msg, link=None) -> list:
-        mv = self.mavlink
-        if msg.get_type() != "HIL_SENSOR":
-            return []
-        out = [] if self.sent_hb else [mv.MAVLink_heartbeat_message(2, 12, 129, 0, 4, 3)]
-        self.sent_hb = True
-        out.append(mv.MAVLink_hil_actuator_controls_message(msg.time_usec, self.controls, 129, 1))
-        return out
+def _child(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "xquad_hil.perf", *args], stdout=subprocess.PIPE,
+                            stdin=subprocess.DEVNULL, text=True)
 
 
-def _echo_session(rate_hz: float, lockstep: bool, speed, log_dir: Path | None, recorder=None):
-    from .link import Link, mem_pair
+def pingpong_floor(seconds: float = 1.5) -> dict:
+    """Bare pymavlink over UDP between two processes: HIL_SENSOR packed and sent, the
+    answer received and parsed, nothing else. What no bridge can beat on this machine."""
+    from pymavlink.dialects.v20 import common as mavlink
+    p = _child("pong")
+    try:
+        port = int(p.stdout.readline())
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.connect(("127.0.0.1", port))
+        mav = mavlink.MAVLink(None, 1, 51)
+        mav.robust_parsing = True
+        n, t_end = 0, None
+        t0 = time.perf_counter()
+        while True:
+            s.send(_sensor_msg(mavlink, n + 1).pack(mav))
+            while not mav.parse_buffer(s.recv(65536)):
+                pass
+            n += 1
+            if t_end is None:
+                if n == 200:                    # warmed up: start counting
+                    t0, n = time.perf_counter(), 0
+                    t_end = t0 + seconds
+            elif n % 100 == 0 and time.perf_counter() >= t_end:
+                break
+        rate = n / (time.perf_counter() - t0)
+        s.send(b"q")
+        s.close()
+    finally:
+        p.wait(5)
+    return {"exchanges_per_s": round(rate, 1)}
+
+
+def peer(url: str, throttle: float = ECHO_THROTTLE) -> None:
+    """A PX4-like controller (own process): heartbeat, SET_MESSAGE_INTERVAL for ground
+    truth at 200 Hz as PX4 SITL asks, then one armed HIL_ACTUATOR_CONTROLS per HIL_SENSOR
+    with its time_usec. Blocks in select between messages; ends when the link closes."""
+    import select
+    from pymavlink.dialects.v20 import common as mavlink
+    from .link import Link, open_port
+    for _ in range(500):
+        port = open_port(url)
+        if port.connected:
+            break
+        port.close()
+        time.sleep(0.01)
+    link = Link(port, system_id=1, component_id=1)
+    link.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                                PX4_ARMED, 0, mavlink.MAV_STATE_ACTIVE, 3))
+    link.send(mavlink.MAVLink_command_long_message(0, 0, 511, 0, 115, 5000, 0, 0, 0, 0, 0))
+    controls = [throttle] * 4 + [0.0] * 12
+    while True:
+        msgs = link.poll()
+        if not msgs:
+            fd = port.fileno()
+            if fd < 0:                       # the bridge closed the link: done
+                return
+            select.select([fd], [], [], 0.5)
+            continue
+        for m in msgs:
+            if m.get_type() == "HIL_SENSOR":
+                link.send(mavlink.MAVLink_hil_actuator_controls_message(m.time_usec, controls, PX4_ARMED, 1))
+
+
+def process_cpu_s() -> float:
+    """CPU time of this process, all threads (s). Linux: the scheduler's exact run time
+    (/proc/self/task/*/schedstat, ns); the tick-sampled process_time() misjudges a
+    loop that wakes on the timer tick. Elsewhere: process_time()."""
+    try:
+        tot = 0
+        for t in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{t}/schedstat") as f:
+                tot += int(f.read().split()[0])
+        return tot * 1e-9
+    except (OSError, ValueError, IndexError):
+        return time.process_time()
+
+
+class _CpuMeter:
+    """An observer: process CPU and wall time from the first step it sees to the last
+    (read every 50 steps, at the end of the run, so reading costs nothing per step)."""
+
+    def __init__(self):
+        self.steps = 0
+        self.cpu0 = self.cpu1 = self.wall0 = self.wall1 = 0.0
+        self._cpu_steps = 0
+
+    def step(self, sample) -> None:
+        if not self.steps:
+            self.cpu0, self.wall0 = process_cpu_s(), time.perf_counter()
+        self.steps += 1
+        self.wall1 = time.perf_counter()
+        if self.steps % 50 == 1:
+            self.cpu1, self._cpu_steps = process_cpu_s(), self.steps
+
+    @property
+    def cpu_us_per_step(self) -> float | None:
+        n = self._cpu_steps - 1
+        return round((self.cpu1 - self.cpu0) / n * 1e6, 1) if n > 0 else None
+
+
+def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log_dir: Path | None,
+                   logging: bool = True) -> tuple:
+    """A px4-sitl bridge in this process against `peer` in another, over TCP. Runs for
+    `seconds` of simulated time; returns (session, cpu meter)."""
     from .session import SessionConfig, build_session
-    a, b = mem_pair()
-    cfg = SessionConfig("px4", lockstep=lockstep, speed=speed, rate_hz=rate_hz, log_dir=log_dir)
-    sess = build_session(cfg, port=a, recorder_factory=recorder)
-    peer = Link(b, system_id=1, component_id=1)
-    sess.router.attach(peer, EchoController())
-    peer.send(peer.mav.heartbeat_encode(2, 12, 129, 0, 4, 3))
-    return sess
-
-
-def realtime(rate_hz: float, seconds: float) -> dict:
-    """The real-time scheduler against an in-process echo peer: pacing quality."""
-    sess = _echo_session(rate_hz, lockstep=False, speed=1.0, log_dir=None)
+    port = _free_tcp_port()
+    rec = None
+    if logging and log_dir is not None:
+        from .record.recording import recorder_factory
+        rec = recorder_factory(scenario="perf")
+    meter = _CpuMeter()
+    cfg = SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", rate_hz=rate_hz, lockstep=lockstep,
+                        speed=speed, log_dir=log_dir if logging else None, tag="perf",
+                        connect_timeout_s=20.0)
+    sess = build_session(cfg, recorder_factory=rec, observers=[meter])
+    p = _child("peer", f"tcpout://127.0.0.1:{port}")
     try:
         sess.scheduler.run(duration_s=seconds)
     finally:
         sess.close()
+        try:
+            p.wait(5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    return sess, meter
+
+
+def _timing(sess, rate_hz: float, seconds: float) -> dict:
     tm = sess.scheduler.timing
-    e = sorted(tm.period_err_s)
+    e = sorted(abs(x) for x in tm.period_err_s)
     period = 1.0 / rate_hz
+    if not e:
+        return {"rate_hz": rate_hz, "seconds": seconds, "steps": 0}
     return {"rate_hz": rate_hz, "seconds": seconds, "steps": len(e),
             "period_err_p50_us": round(e[len(e) // 2] * 1e6, 1),
             "period_err_p99_us": round(e[int(0.99 * (len(e) - 1))] * 1e6, 1),
             "period_err_max_us": round(e[-1] * 1e6, 1), "overruns": tm.overruns,
-            "longest_overrun_periods": round(tm.max_overrun_s / period, 2)}
+            "longest_overrun_periods": round(tm.max_overrun_s / period, 2),
+            "spin_margin_us": round(tm.spin_margin_s * 1e6, 1)}
+
+
+def paced(rate_hz: float, seconds: float, lockstep: bool, log_dir: Path) -> dict:
+    """Paced at 1x against the peer, full logging (tlog + recording): CPU per step and timing."""
+    sess, meter = bridge_vs_peer(rate_hz, seconds, lockstep=lockstep, speed=1.0, log_dir=log_dir)
+    out = {"cpu_us_per_step": meter.cpu_us_per_step, "steps": meter.steps,
+           "cpu_pct_core": round(meter.cpu_us_per_step * rate_hz / 1e4, 2) if meter.steps > 1 else None}
+    if not lockstep:
+        out.update(_timing(sess, rate_hz, seconds))
+    return out
+
+
+def realtime(rate_hz: float, seconds: float, log_dir: Path) -> dict:
+    """Real-time pacing quality against the peer in another process, logging on."""
+    sess, meter = bridge_vs_peer(rate_hz, seconds, lockstep=False, speed=1.0, log_dir=log_dir)
+    return {**_timing(sess, rate_hz, seconds), "cpu_us_per_step": meter.cpu_us_per_step}
+
+
+def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
+    """Lockstep as fast as it goes against the peer: the bridge's own work per step (wall
+    time outside the wait for the answer), median of `runs`."""
+    own, cpu, rate = [], [], []
+    for _ in range(runs):
+        sess, meter = bridge_vs_peer(250.0, seconds, lockstep=True, speed=None, log_dir=log_dir)
+        tm = sess.scheduler.timing
+        steps = sess.node.c.exchanges
+        wall = meter.wall1 - meter.wall0
+        own.append((wall - tm.wait_s) / steps * 1e6)
+        cpu.append(meter.cpu_us_per_step)
+        rate.append(steps / wall)
+    return {"own_work_us_per_step": round(statistics.median(own), 1),
+            "own_work_min_us": round(min(own), 1),
+            "cpu_us_per_step": round(statistics.median(cpu), 1),
+            "exchanges_per_s": round(statistics.median(rate), 1), "runs": runs, "logging": True}
+
+
+def closed_loop(rate_hz: float, seconds: float, log_dir: Path, runs: int = 3, progress=None) -> dict:
+    """`fly` in lockstep: UDP (KK-2 in its own process) with a bare ping-pong floor beside
+    each run, and mem (one process), `runs` of each, medians."""
+    from .fly import fly
+    udp, floor, mem = [], [], []
+    for k in range(runs):
+        if progress:
+            progress(f"closed loop {int(rate_hz)} Hz, run {k + 1}/{runs}: ping-pong floor")
+        floor.append(pingpong_floor()["exchanges_per_s"])
+        if progress:
+            progress(f"closed loop {int(rate_hz)} Hz, run {k + 1}/{runs}: UDP")
+        udp.append(fly("hover", link="udp", log_dir=log_dir, recorder=False, rate_hz=rate_hz,
+                       duration_s=seconds)["exchanges_per_s"])
+        if progress:
+            progress(f"closed loop {int(rate_hz)} Hz, run {k + 1}/{runs}: mem")
+        mem.append(fly("hover", link="mem", log_dir=log_dir, recorder=False, rate_hz=rate_hz,
+                       duration_s=seconds)["exchanges_per_s"])
+    u, f = statistics.median(udp), statistics.median(floor)
+    return {f"udp_{int(rate_hz)}hz": {"exchanges_per_s": u, "runs": udp, "floor_exchanges_per_s": f,
+                                      "floor_runs": floor, "ratio_to_floor": round(u / f, 3) if f else None},
+            f"mem_{int(rate_hz)}hz": {"exchanges_per_s": statistics.median(mem), "runs": mem}}
 
 
 class _Timed:
@@ -237,13 +549,95 @@ def logging_cost(steps: int, log_dir: Path) -> dict:
             "mb_per_flight_minute": round(path.stat().st_size / 1e6 / minutes, 2)}
 
 
-def startup() -> dict:
+def _cpu_s(pid: int) -> float:
+    """CPU time of a process, all threads (s): the scheduler's run time in ns (exact),
+    else utime + stime in clock ticks."""
+    try:
+        tot = 0
+        for t in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{t}/schedstat") as f:
+                tot += int(f.read().split()[0])
+        return tot * 1e-9
+    except (OSError, ValueError, IndexError):
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _idle_pct(pid: int, seconds: float) -> float | None:
+    try:
+        c0, t0 = _cpu_s(pid), time.perf_counter()
+        time.sleep(seconds)
+        return round((_cpu_s(pid) - c0) / (time.perf_counter() - t0) * 100, 3)
+    except OSError:
+        return None
+
+
+def _stop(p: subprocess.Popen) -> None:
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def hil_startup(log_dir: Path, runs: int = 3, idle_s: float = 3.0) -> tuple[dict, float | None]:
+    """Time from starting `xquad-hil hil --profile px4-sitl` (recording on) until its TCP
+    link accepts and sends the first heartbeat; then its CPU while it waits for PX4."""
+    ts, idle = [], None
+    for k in range(runs):
+        port = _free_tcp_port()
+        t0 = time.perf_counter()
+        p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4-sitl", "--link",
+                              f"tcpin://127.0.0.1:{port}", "--log-dir", str(log_dir)],
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            got = None
+            while got is None and time.perf_counter() - t0 < 10 and p.poll() is None:
+                try:
+                    c = socket.create_connection(("127.0.0.1", port), timeout=1.0)
+                except OSError:
+                    time.sleep(0.002)
+                    continue
+                c.settimeout(5.0)
+                try:
+                    if c.recv(1):
+                        got = time.perf_counter() - t0
+                except OSError:
+                    pass
+                c.close()
+            if got is not None:
+                ts.append(got)
+            if k == runs - 1:
+                time.sleep(1.0)              # the recorder finishes starting in the background
+                idle = _idle_pct(p.pid, idle_s)
+        finally:
+            _stop(p)
+    return {"hil_answering_s": round(statistics.median(ts), 3) if ts else None,
+            "hil_runs_s": [round(t, 3) for t in ts]}, idle
+
+
+def kk2_idle(idle_s: float = 3.0) -> float | None:
+    """CPU of `xquad-hil kk2` waiting for a bridge that never comes (% of one core)."""
+    host, port = _free_udp_addr()
+    p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "kk2", "--link", f"udpout://{host}:{port}"],
+                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        return _idle_pct(p.pid, idle_s)
+    finally:
+        _stop(p)
+
+
+def help_time() -> float:
     ts = []
     for _ in range(5):
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "xquad_hil", "--help"], stdout=subprocess.DEVNULL, check=True)
         ts.append(time.perf_counter() - t0)
-    return {"help_s": round(statistics.median(ts), 3)}
+    return round(statistics.median(ts), 3)
 
 
 def memory(minutes: float, log_dir: Path) -> dict:
@@ -256,20 +650,21 @@ def memory(minutes: float, log_dir: Path) -> dict:
     p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "fly", "--scenario", str(sc), "--log-dir",
                           str(log_dir), "--json"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     samples = []
+    peak = 0.0
     while p.poll() is None:
         try:
             with open(f"/proc/{p.pid}/status") as f:
                 for line in f:
                     if line.startswith("VmRSS:"):
                         samples.append(int(line.split()[1]) / 1024)
+                    elif line.startswith("VmHWM:"):
+                        peak = max(peak, int(line.split()[1]) / 1024)
         except OSError:
             pass
         time.sleep(0.25)
     p.communicate()
-    import resource
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     k = max(1, len(samples) // 5)
-    return {"flight_minutes": minutes, "peak_rss_mb": round(peak, 1),
+    return {"flight_minutes": minutes, "peak_rss_mb": round(peak, 1) if peak else None,
             "rss_first_fifth_mb": round(max(samples[:k]), 1) if samples else None,
             "rss_last_fifth_mb": round(max(samples[-k:]), 1) if samples else None}
 
@@ -284,42 +679,138 @@ def serial_capacity(baud: int, codec: dict, gps_hz: float = 10.0, rate_hz: float
             "bytes_per_step_from_fc": down, "max_sensor_rate_hz": int(cap / worst)}
 
 
-def run(args) -> dict:
+def machine() -> dict:
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        load = None
+    return {"cpus": os.cpu_count(), "load_avg_1_5_15": load, "python": sys.version.split()[0]}
+
+
+def run(args, progress: Progress | None = None) -> dict:
+    progress = progress or Progress(False)
+    progress.total = 11
     tmp = Path(tempfile.mkdtemp(prefix="xquad-perf-"))
-    res = {"sim": sim_costs(), "codec": codec_costs()}
-    res["round_trip"] = round_trips(args.round_trips)
-    res["closed_loop"] = {f"{int(r)}hz": closed_loop(r, args.loop_seconds, tmp) for r in (250.0, 400.0)}
-    res["realtime"] = {f"{int(r)}hz": realtime(r, args.rt_seconds) for r in (250.0, 1000.0)}
+    res = {"machine_before": machine()}
+    progress.step("dynamics, sensors and codec costs")
+    res["sim"], res["codec"] = sim_costs(), codec_costs()
+    progress.step("loopback round trips (udp, tcp, pty)")
+    res["round_trip"] = round_trips(args.round_trips)     # forks: before any thread starts
+    progress.step("closed loop 400 Hz: floor, UDP, mem")
+    res["closed_loop"] = closed_loop(400.0, args.loop_seconds, tmp, args.loop_runs, progress)
+    progress.step("lockstep as fast as it goes, against a PX4-like peer")
+    res["lockstep"] = lockstep_max(args.loop_seconds / 2, tmp, args.loop_runs)
+    progress.step(f"paced 1x, 250 Hz, logging on: lockstep ({args.rt_seconds:g} s)")
+    res["paced"] = {"lockstep_250hz": paced(250.0, args.rt_seconds, True, tmp)}
+    progress.step(f"paced 1x, 250 Hz, logging on: real time ({args.rt_seconds:g} s)")
+    res["paced"]["realtime_250hz"] = rt250 = paced(250.0, args.rt_seconds, False, tmp)
+    res["realtime"] = {"250hz": {k: v for k, v in rt250.items() if k not in ("cpu_pct_core",)}}
+    progress.step(f"real time 1 kHz ({args.rt_long_seconds:g} s)")
+    res["realtime"]["1000hz"] = realtime(1000.0, args.rt_long_seconds, tmp)
+    progress.step("recorder cost and size")
     res["logging"] = logging_cost(args.log_steps, tmp)
-    res["startup"] = startup()
+    progress.step("start-up and idle CPU (hil, kk2)")
+    res["startup"], hil_idle = hil_startup(tmp, idle_s=args.idle_seconds)
+    res["startup"]["help_s"] = help_time()
+    res["idle"] = {"hil_cpu_pct": hil_idle, "kk2_cpu_pct": kk2_idle(args.idle_seconds),
+                   "seconds": args.idle_seconds}
+    progress.step(f"memory of a {args.memory_minutes:g}-minute flight")
     res["memory"] = memory(args.memory_minutes, tmp)
+    progress.step("done")
     res["serial"] = serial_capacity(args.baud, res["codec"])
+    res["machine_after"] = machine()
+    res["verdicts"] = verdicts(res)
+    progress.done()
     return res
+
+
+# -- the report -------------------------------------------------------------------------
+def _fmt(x) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float) and (abs(x) >= 100 or x == int(x)):
+        return f"{x:,.0f}"
+    if isinstance(x, float):
+        return f"{x:.3g}" if abs(x) < 10 else f"{x:.1f}"
+    return str(x)
+
+
+def verdict_line(v: dict) -> str:
+    u = v["unit"]
+    unit = "" if not u else u if u.startswith("/") else f" {u}"
+    if v["met"] is None:
+        word = "not measured"
+    elif v["met"]:
+        word = "met" if "note" not in v else "met by floor"
+    else:
+        word = f"MISSED by {_fmt(abs(v['margin']))}{unit.strip() if unit.startswith('/') else unit}"
+    return f"  {v['what'][:34]:34s} {_fmt(v['figure']):>7s} {v['op']:>2s} {_fmt(v['target']):>6s}{unit:6s} {word}"
 
 
 def table(r: dict) -> str:
     s, c, L = r["sim"], r["codec"], []
-    L.append(f"dynamics step                 {s['dynamics_us']:8.2f} us   (target: dynamics + sensors <= 30)")
-    L.append(f"sensor step                   {s['sensors_us']:8.2f} us   (whole sim.step {s['sim_step_us']:.2f} us)")
+    L.append(f"dynamics step                 {s['dynamics_us']:8.2f} us   (sensors {s['sensors_us']:.2f} us, "
+             f"whole sim.step {s['sim_step_us']:.2f} us)")
     L.append(f"HIL_SENSOR pack / parse       {c['hil_sensor_pack_us']:8.2f} / {c['hil_sensor_parse_us']:.2f} us")
     L.append(f"HIL_ACTUATOR pack / parse     {c['hil_actuator_pack_us']:8.2f} / {c['hil_actuator_parse_us']:.2f} us")
     for k, v in r["round_trip"].items():
         L.append(f"round trip {k:4s}               {v['median_us']:8.1f} us median, {v['p99_us']:.1f} us p99")
     for k, v in r["closed_loop"].items():
-        L.append(f"closed loop {k:6s} lockstep UDP {v['exchanges_per_s']:8.0f} exchanges/s, "
-                 f"{v['real_time_factor']}x real time   (target >= 6000/s)")
+        runs = ", ".join(f"{x:.0f}" for x in v["runs"])
+        L.append(f"closed loop {k:9s}         {v['exchanges_per_s']:8.0f} exchanges/s (runs {runs})")
+        if "floor_exchanges_per_s" in v:
+            L.append(f"  bare pymavlink ping-pong     {v['floor_exchanges_per_s']:8.0f} exchanges/s: "
+                     f"loop at {v['ratio_to_floor']} of it")
+    ls = r["lockstep"]
+    L.append(f"lockstep max, PX4-like peer   {ls['own_work_us_per_step']:8.1f} us/step own work outside the wait "
+             f"(CPU {ls['cpu_us_per_step']} us/step, {ls['exchanges_per_s']:.0f}/s)")
+    for k, v in r["paced"].items():
+        L.append(f"paced 1x {k:15s}      {_fmt(v['cpu_us_per_step']):>8s} us CPU/step "
+                 f"({_fmt(v['cpu_pct_core'])} % of a core, logging on)")
     for k, v in r["realtime"].items():
-        L.append(f"real time {k:6s}  period error p50 {v['period_err_p50_us']} us, p99 {v['period_err_p99_us']} us, "
-                 f"max {v['period_err_max_us']} us, {v['overruns']} overruns "
-                 f"(longest {v['longest_overrun_periods']} periods) over {v['seconds']} s")
+        if not v.get("steps"):
+            L.append(f"real time {k:6s}  no steps")
+            continue
+        L.append(f"real time {k:6s}  |period error| p50 {v['period_err_p50_us']} us, p99 {v['period_err_p99_us']} "
+                 f"us, max {v['period_err_max_us']} us, {v['overruns']} overruns (longest "
+                 f"{v['longest_overrun_periods']} periods), spin {v['spin_margin_us']} us, over {v['seconds']} s")
     g = r["logging"]
     L.append(f"logging                       {g['us_per_step']:8.2f} us/step, {g['mb_per_flight_minute']} MB "
-             f"per flight-minute at 400 Hz (targets 10 us, 5 MB)")
-    L.append(f"xquad-hil --help              {r['startup']['help_s']:8.3f} s   (target <= 0.2)")
+             f"per flight-minute at 400 Hz")
+    st = r["startup"]
+    L.append(f"hil start to answering        {_fmt(st['hil_answering_s']):>8s} s   (--help {st['help_s']} s)")
+    i = r["idle"]
+    L.append(f"idle CPU                      hil {_fmt(i['hil_cpu_pct'])} %, kk2 {_fmt(i['kk2_cpu_pct'])} % "
+             f"of a core over {i['seconds']} s")
     m = r["memory"]
     L.append(f"memory, {m['flight_minutes']} min flight      peak {m['peak_rss_mb']} MB, "
-             f"RSS first/last fifth {m['rss_first_fifth_mb']} / {m['rss_last_fifth_mb']} MB (target <= 300)")
+             f"RSS first/last fifth {m['rss_first_fifth_mb']} / {m['rss_last_fifth_mb']} MB")
     sc = r["serial"]
     L.append(f"serial {sc['baud']} baud          {sc['bytes_per_step_to_fc']} B/step to FC, "
              f"{sc['bytes_per_step_from_fc']} B/step back: max {sc['max_sensor_rate_hz']} Hz sensor rate")
+    mb, ma = r.get("machine_before", {}), r.get("machine_after", {})
+    if mb:
+        L.append(f"machine                       {mb.get('cpus')} CPUs, load average {mb.get('load_avg_1_5_15')} "
+                 f"before, {ma.get('load_avg_1_5_15')} after")
+    vs = r.get("verdicts") or verdicts(r)
+    n_missed = sum(1 for v in vs if v["met"] is False)
+    L.append("")
+    L.append(f"targets: {len(vs) - n_missed} of {len(vs)} met" + (f", {n_missed} missed" if n_missed else ""))
+    L += [verdict_line(v) for v in vs]
     return "\n".join(L)
+
+
+def main(argv: list[str]) -> int:
+    """Children: `python -m xquad_hil.perf peer URL` and `python -m xquad_hil.perf pong`."""
+    if argv[:1] == ["peer"]:
+        peer(argv[1])
+        return 0
+    if argv[:1] == ["pong"]:
+        _pong(sys.stdout)
+        return 0
+    print("usage: python -m xquad_hil.perf peer URL | pong (helpers of `xquad-hil perf`)", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

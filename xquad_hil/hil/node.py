@@ -18,6 +18,7 @@ from .outgoing import Outgoing
 from .outputs import OutputMap, armed_by_outputs, check_controls, rotor_commands
 
 HIL_ACTUATOR_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+NO_REPLY: tuple = ()
 __all__ = ["HilNode", "StepSample", "STAGES", "Counters", "HIL_ACTUATOR_ID"]
 
 
@@ -106,11 +107,11 @@ class HilNode:
         """Take one message from the controller's link; returns replies for that link."""
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if not self.health.accept_source(src):
-            return []
+            return NO_REPLY
         t = msg.get_type()
         if t == "HIL_ACTUATOR_CONTROLS":
             self._actuators(msg, src)
-            return []
+            return NO_REPLY
         if t == "HEARTBEAT":
             self.health.heartbeat(self.t_s, src, msg)
             if self.map.armed_by_flag and self.armed and not msg.base_mode & codec.MODE_FLAG_SAFETY_ARMED:
@@ -140,16 +141,19 @@ class HilNode:
         if ctl.nonfinite:
             c.nonfinite_controls += 1         # hold the last good controls
             return
-        c.clamped_controls += ctl.clamped
+        if ctl.clamped:
+            c.clamped_controls += ctl.clamped
         self._last_act_us = msg.time_usec
         self._answered_k = self.k
         c.actuator_msgs += 1
-        self.health.actuators(self.t_s, src)
+        self.health.actuators(self.k * self.dt_s, src)
         self.values = ctl.values
         if self.map.armed_by_flag:
-            self._set_armed(bool(msg.mode & codec.MODE_FLAG_SAFETY_ARMED))
+            armed = bool(msg.mode & codec.MODE_FLAG_SAFETY_ARMED)
         else:
-            self._set_armed(armed_by_outputs(ctl.values, self.map))
+            armed = armed_by_outputs(ctl.values, self.map)
+        if armed != self.armed:
+            self._set_armed(armed)
         self._update_commands()
 
     def _set_armed(self, armed: bool) -> None:
@@ -192,12 +196,13 @@ class HilNode:
 
     def step(self) -> None:
         """Advance physics from t_k to t_k+1 with the current commands."""
-        if self.health.check_timeouts(self.t_s):
+        sim = self.sim
+        if self.health.check_timeouts(self.k * self.dt_s):
             self._update_commands()
-        self.sim.step(self.dt_s, self.cmd)
+        sim.step(self.dt_s, self.cmd)
         self.k += 1
         self.c.exchanges += 1
-        ev = self.sim.events
+        ev = sim.events
         if len(ev) > self._sim_events:
             for e in ev[self._sim_events:]:
                 self.events.append((e.t_s, e.kind, e.text))

@@ -36,15 +36,17 @@ def check_controls(raw: Sequence[float], m: OutputMap) -> Controls:
     (the caller drops a message holding any, rather than stopping a motor)."""
     lo, hi = m.output_min, m.output_max
     vals, bad, clamped = {}, 0, 0
+    n = len(raw)
     for k, _ in m.pairs:
-        v = raw[k] if k < len(raw) else lo
+        v = raw[k] if k < n else lo
+        if lo <= v <= hi:                 # the usual case (False for NaN)
+            vals[k] = v
+            continue
         if not math.isfinite(v):
             bad += 1
             continue
-        if v < lo or v > hi:
-            clamped += 1
-            v = lo if v < lo else hi
-        vals[k] = v
+        clamped += 1
+        vals[k] = lo if v < lo else hi
     return Controls(vals, bad, clamped)
 
 
@@ -57,7 +59,9 @@ def rotor_commands(values: dict[int, float], m: OutputMap,
     """Rotor speed commands (rad/s, airframe order) from mapped output values."""
     lo, span = m.output_min, m.output_max - m.output_min
     cmd = [0.0] * m.n_rotors
+    get = values.get
     for out, slot in m.pairs:
-        u = (values.get(out, lo) - lo) / span
-        cmd[slot] = throttle_to_speed(u) if u > 0.0 else 0.0
+        u = (get(out, lo) - lo) / span
+        if u > 0.0:
+            cmd[slot] = throttle_to_speed(u)
     return cmd

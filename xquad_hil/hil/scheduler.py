@@ -185,10 +185,14 @@ class Scheduler:
                 next_tick += step_wall
             router.pump_all()
             before = node.c.actuator_msgs
-            for m in node.sensor_messages():
-                link.send(m)
+            link.send_all(node.sensor_messages())
             self._observe()            # log the last step while the controller computes
             if lockstep:
+                if step_wall:
+                    # Paced lockstep: sleep to the next step's deadline first; the answer
+                    # arrives meanwhile, so one wake-up per step. The clock here is
+                    # time_usec, not the wall: no spin, a late wake-up changes nothing.
+                    self._sleep_until(self.t_wall0 + (node.k + 1) * step_wall, spin=False)
                 # Before the first answer (controller booting) wait only briefly per step,
                 # so the step the first answer lands on does not depend on wall timing.
                 self._wait_answer(before, None if self.engaged else self.boot_wait_s)
@@ -196,8 +200,6 @@ class Scheduler:
                 router.pump_all()
             node.step()
             self._pending_obs = True
-            if lockstep and step_wall:
-                self._sleep_until(self.t_wall0 + node.t_s / self.speed)
 
     @property
     def engaged(self) -> bool:
@@ -233,23 +235,26 @@ class Scheduler:
             tm.wait_s += clock.monotonic() - t0
             tm.waits += 1
 
-    def _sleep_until(self, t: float) -> float:
-        """Block in the OS (reading whatever arrives) until the calibrated margin before
-        `t`, then spin the margin. Returns the time it returned at (>= t)."""
-        clock, router, spin = self.clock, self.router, self.spin
+    def _sleep_until(self, t: float, spin: bool = True) -> float:
+        """Sleep in the OS until the calibrated margin before `t`, then spin the margin
+        (spin=False: sleep to `t` itself; the OS may wake us a few us early). Returns the
+        time it returned at.
+
+        The sleep does not watch the links: on a VM each wake-up costs 25-40 us of CPU, and
+        an answer arriving mid-period would wake us once more per step. Whatever arrives
+        waits in the socket buffer until the step reads it."""
+        clock, sm = self.clock, self.spin
         mono = clock.monotonic
-        while True:
+        margin = sm.margin_s if spin else 0.0
+        now = mono()
+        target = t - margin
+        if target - now > 20e-6:
+            clock.sleep(target - now)
             now = mono()
-            margin = spin.margin_s
-            if t - now <= margin:
-                break
-            target = t - margin
-            router.wait(target - now)
-            woke = mono()
-            if woke >= target:
-                spin.late(woke - target)
-            router.pump_all()
-        self.timing.spin_margin_s = spin.margin_s
-        while now < t:
-            now = mono()
+            if now >= target:
+                sm.late(now - target)
+        if spin:
+            self.timing.spin_margin_s = margin
+            while now < t:
+                now = mono()
         return now

@@ -14,6 +14,7 @@ from ..link import Link, open_port
 from .control import Kk2, MixerRow, Settings
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+ZEROS_16 = [0.0] * 16
 MIXER_COLS = ("THR", "AIL", "ELE", "RUD", "OFS")
 MIXER_ATTR = {"THR": "throttle", "AIL": "aileron", "ELE": "elevator", "RUD": "rudder", "OFS": "offset"}
 LINKED = {"ROLL_P": "PITCH_P", "ROLL_P_LIM": "PITCH_P_LIM", "ROLL_I": "PITCH_I", "ROLL_I_LIM": "PITCH_I_LIM"}
@@ -117,7 +118,7 @@ class Kk2Node:
                 dbg = [*b.rate_sp, *b.p_term, *b.i_term, *b.angles_deg()]
                 replies.append(mavlink.MAVLink_debug_float_array_message(
                     msg.time_usec, b"KK2", 0, dbg + [0.0] * (58 - len(dbg))))
-            controls = (list(outs) + [0.0] * 16)[:16]
+            controls = list(outs) + ZEROS_16[len(outs):] if len(outs) < 16 else list(outs[:16])
             replies.append(mavlink.MAVLink_hil_actuator_controls_message(
                 msg.time_usec, controls, (ARMED if b.armed else 0) | mavlink.MAV_MODE_FLAG_HIL_ENABLED, 1))
             return replies

@@ -18,6 +18,7 @@ BAD_DATA = mavlink.MAVLink_bad_data
 # A frame with an id outside the dialect cannot be CRC-checked (no CRC_EXTRA): treated as bad,
 # so a false start in noise does not swallow the valid frames after it.
 UNKNOWN = mavlink.MAVLink_unknown
+NOTHING: tuple = ()           # what an idle poll returns (no list built per empty read)
 
 
 class _Out:
@@ -28,7 +29,10 @@ class _Out:
 
     def write(self, buf) -> None:
         link = self.link
-        link.port.write(buf)
+        if link._batch is not None:
+            link._batch.append(buf)
+        else:
+            link.port.write(buf)
         link.tx_msgs += 1
         if link.tap is not None:
             link.tap.frame(bytes(buf))
@@ -43,7 +47,9 @@ class Link:
         self.tap = None               # .frame(bytes) for every frame in either direction (tlog)
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
+        self.send = self.mav.send     # hot path: pack and write, no extra call frame
         self.rx_msgs = self.tx_msgs = self.bad_frames = self.bad_signatures = 0
+        self._batch: list | None = None
         if signing_key is not None:
             if signing_unix_s is None:
                 raise ValueError("signing needs the wall-clock time (signing_unix_s) for its timestamps")
@@ -59,7 +65,7 @@ class Link:
         """Every message now waiting. Bad bytes are dropped and counted; after a frame that
         fails its CRC only its first byte is dropped, so valid frames inside it still decode."""
         data = self.port.read()
-        return self._parse(data) if data else []
+        return self._parse(data) if data else NOTHING
 
     def _parse(self, data: bytes) -> list:
         mav = self.mav
@@ -71,7 +77,10 @@ class Link:
                     if isinstance(m, (BAD_DATA, UNKNOWN)):
                         self._bad(m)
                     else:
-                        self._good(m, out)
+                        self.rx_msgs += 1
+                        if self.tap is not None:
+                            self.tap.frame(bytes(m.get_msgbuf()))
+                        out.append(m)
                     # pymavlink empties its buffer when it used every byte: nothing left to parse
                     m = mav.parse_char(b"") if mav.buf else None
                 return out
@@ -82,11 +91,6 @@ class Link:
                 if not data:
                     return out
 
-    def _good(self, m, out: list) -> None:
-        self.rx_msgs += 1
-        if self.tap is not None:
-            self.tap.frame(bytes(m.get_msgbuf()))
-        out.append(m)
 
     def _bad(self, m) -> None:
         self.bad_frames += 1
@@ -115,7 +119,23 @@ class Link:
             time.sleep(min(timeout_s, 0.01))
 
     def send(self, msg) -> None:
+        """Pack and write one message (bound to pymavlink's send in __init__)."""
         self.mav.send(msg)
+
+    def send_all(self, msgs) -> None:
+        """Several messages in one write: one system call (and one wake-up of the peer)
+        instead of one per frame, which on a VM costs 25-45 us of CPU each."""
+        if len(msgs) == 1:
+            self.mav.send(msgs[0])
+            return
+        self._batch = batch = []
+        try:
+            for m in msgs:
+                self.mav.send(m)
+        finally:
+            self._batch = None
+            if batch:
+                self.port.write(b"".join(batch))
 
     def send_raw(self, buf: bytes) -> None:
         """An already framed message (forwarded traffic keeps its own ids and signature)."""

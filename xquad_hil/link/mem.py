@@ -28,7 +28,11 @@ class MemPort(Port):
         q = self.q
         if not q:
             return b""
-        data = q.popleft() if len(q) == 1 else b"".join([q.popleft() for _ in range(len(q))])
+        if len(q) == 1:
+            data = q.popleft()
+        else:
+            data = b"".join(q)
+            q.clear()
         self.rx_bytes += len(data)
         return data
 
@@ -38,7 +42,7 @@ class MemPort(Port):
             self.tx_dropped += 1
             return
         self.tx_bytes += len(data)
-        peer.q.append(bytes(data))
+        peer.q.append(data if type(data) is bytes else bytes(data))
 
     def close(self) -> None:
         if self.peer is not None:

@@ -45,6 +45,10 @@ class Router:
             self.routes.setdefault(id(link), [])
 
     def send(self, link: Link, replies) -> None:
+        if all(type(r) is not tuple for r in replies):
+            link.send_all(replies)             # the usual case: one write for all of them
+            return
+        send = link.send
         for r in replies:
             if type(r) is tuple:
                 dest, m = r
@@ -53,7 +57,7 @@ class Router:
                 else:
                     dest.send(m)
             else:
-                link.send(r)
+                send(r)
 
     def pump(self, link: Link) -> int:
         """Read `link` once and hand each message to its nodes; returns messages read."""

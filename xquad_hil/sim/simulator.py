@@ -71,6 +71,7 @@ class Simulator:
         self.geo = GeoFrame(home)
         self.noise = Noise(seed)
         self.wind = Wind(wind, Noise(seed + 7919))   # own stream: wind on/off keeps sensor noise equal
+        self._wind_on = wind.enabled                 # WindConfig is frozen
         self.sensors = Sensors(sensors, self.geo, self.noise, noise)
         self.events: list[Event] = []
         self.reset()
@@ -127,7 +128,7 @@ class Simulator:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
         m = self.model
         u = m.clamp_command(rotor_speed_cmd_rad_s)
-        self._wind = self.wind.step(dt_s) if self.wind.cfg.enabled else (0.0, 0.0, 0.0)
+        self._wind = self.wind.step(dt_s) if self._wind_on else (0.0, 0.0, 0.0)
         if self.landed:
             (_, _), (_, _), (w_end, a_end) = m.rotor_profile(self._w, u, dt_s)
             wr = m.wrench(w_end, a_end)

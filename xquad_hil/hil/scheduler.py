@@ -57,15 +57,15 @@ class Scheduler:
     def __init__(self, router, clock, node=None, link=None, *, lockstep: bool = True,
                  speed: float | None = 1.0, status=None, observers=(), spin_s: float | None = None,
                  boot_wait_s: float = 0.02, connect_timeout_s: float | None = None, flushers=()):
-        """spin_s: the longest spin before a deadline (default: a tenth of the step period,
-        at most 200 us); the spin actually used is calibrated below that."""
+        """spin_s: the longest spin before a real-time deadline (default: a fifth of the
+        step period, at most 200 us); the spin actually used is calibrated below that."""
         self.router, self.clock, self.node, self.link = router, clock, node, link
         self.lockstep, self.speed = lockstep, speed
         self.status = status                 # callable(node, scheduler) once a second
         self.observers = list(observers)     # .step(StepSample) after each step
         self.flushers = list(flushers)       # .flush() once a second (tlogs)
         step_wall = node.dt_s / speed if node is not None and speed else 0.0
-        hi = spin_s if spin_s is not None else min(200e-6, 0.1 * step_wall) if step_wall else 200e-6
+        hi = spin_s if spin_s is not None else min(200e-6, 0.2 * step_wall) if step_wall else 200e-6
         self.spin = SpinMargin(min(20e-6, hi), hi)
         self.boot_wait_s = boot_wait_s
         self.connect_timeout_s = connect_timeout_s

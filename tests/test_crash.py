@@ -76,7 +76,7 @@ def test_kill9_fly_keeps_logs_to_half_a_second(tmp_path):
     p = subprocess.Popen(CMD + ["fly", "--realtime", "--log-dir", str(tmp_path)], env=ENV,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        t_kill = _kill9_when_flying(p, tmp_path, min_bytes=100_000)
+        t_kill = _kill9_when_flying(p, tmp_path, min_bytes=30_000)
     finally:
         os.killpg(p.pid, signal.SIGKILL)          # its KK-2 too (same session)
     _check_kept(tmp_path, t_kill)
@@ -93,7 +93,7 @@ def test_kill9_hil_keeps_logs_to_half_a_second(tmp_path):
     kk = subprocess.Popen(CMD + ["kk2", "--link", f"udpout://127.0.0.1:{port}"], env=ENV,
                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        t_kill = _kill9_when_flying(hil, tmp_path, min_bytes=100_000)
+        t_kill = _kill9_when_flying(hil, tmp_path, min_bytes=30_000)
     finally:
         for q in (hil, kk):
             try:

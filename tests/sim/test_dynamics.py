@@ -146,11 +146,12 @@ def test_independent_integration_agrees():
     sim.reset(pos_ned_m=(0, 0, -50), rotor_speed_rad_s=w0)
     y = np.array([0, 0, -50, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0] + w0, float)
     rng = np.random.default_rng(42)
-    dt = 0.004
-    for _ in range(1250):
+    dt, hold = 0.004, 25                    # a new random command every 0.1 s, for 5 s
+    for _ in range(50):
         u = W_HOVER * (1 + 0.1 * rng.uniform(-1, 1, 4))
-        sim.step(dt, list(u))
-        y = solve_ivp(_reference_rhs, (0, dt), y, args=(u, AF, G0_M_S2), method="DOP853",
+        for _ in range(hold):
+            sim.step(dt, list(u))
+        y = solve_ivp(_reference_rhs, (0, hold * dt), y, args=(u, AF, G0_M_S2), method="DOP853",
                       rtol=1e-10, atol=1e-12).y[:, -1]
     s = sim.state
     flown = max(np.linalg.norm(y[0:3] - (0, 0, -50)), 1e-3)

@@ -7,7 +7,7 @@ import pytest
 from xquad_hil import Simulator, load_airframe
 from xquad_hil.sim.environment import G0_M_S2, GeoFrame, Home, WindConfig, isa_altitude_m, isa_pressure_pa
 from xquad_hil.sim.frames import quat_from_euler
-from xquad_hil.sim.sensors import SensorConfig
+from xquad_hil.sim.sensors import Noise, SensorConfig, Sensors
 
 AF = load_airframe()
 
@@ -54,13 +54,14 @@ def test_bias_random_walk_grows_as_sqrt_t():
     cfg = SensorConfig(accel_bias_walk_m_s2_sqrt_s=walk)
     seeds, steps, dt = 300, 1000, 0.004
     b1, b2 = [], []
+    truth = Simulator(AF).truth                       # the sensors alone, on a vehicle at rest
     for s in range(seeds):
-        sim = Simulator(AF, seed=s, sensors=cfg)
+        sens = Sensors(cfg, GeoFrame(Home()), Noise(s))
         for k in range(steps):
-            sim.step(dt, [0, 0, 0, 0])
+            sens.imu(truth, dt)
             if k == steps // 4 - 1:
-                b1.append(sim.sensors.ba[0])
-        b2.append(sim.sensors.ba[0])
+                b1.append(sens.ba[0])
+        b2.append(sens.ba[0])
     v1, v2 = np.var(b1), np.var(b2)
     t1, t2 = steps // 4 * dt, steps * dt
     # var = walk^2 t; sample variance of 300 normals has relative sigma sqrt(2/300) = 8 %

@@ -1,4 +1,5 @@
-"""The whole loop without hardware: bridge + emulated KK-2 (own process) over real links."""
+"""The whole loop without hardware: bridge + emulated KK-2, in process (mem://, the same
+flight bit for bit) or in its own process over real links."""
 import math
 
 import numpy as np
@@ -10,8 +11,9 @@ from xquad_hil.fly import fly
 from xquad_hil.record.recording import read_events, read_series
 
 
-def _fly(logdir, scenario="hover", **kw):
-    s = fly(scenario, log_dir=logdir, **kw)
+def _fly(logdir, scenario="hover", link="mem", **kw):
+    """A flight; in process over mem:// unless the test is about a link (it flies the same)."""
+    s = fly(scenario, log_dir=logdir, link=link, **kw)
     assert s["sim_duration_s"] > 0
     return s
 

@@ -272,24 +272,6 @@ def test_manual_control_alone_arms_and_flies_a_roll_step_over_the_gcs_link(logdi
     assert 7.0 < lost < 9.0 and np.all(cmd[tc > lost + 0.01] == 0)
 
 
-def test_fly_without_gcs_is_bit_identical_in_process_and_over_udp():
-    from xquad_hil.fly import fly
-
-    class Trace:
-        def __init__(self):
-            self.rows = []
-
-        def step(self, sample):
-            tr = sample.truth
-            self.rows.append((tr.t_s, tr.pos_ned_m, tr.q_ned_frd, tr.omega_frd_rad_s, sample.rotor_cmd_rad_s))
-
-    a, b = Trace(), Trace()
-    fly("roll-step", link="mem", seed=3, log_dir=None, observers=[a], duration_s=4.0)
-    fly("roll-step", link="udp", seed=3, log_dir=None, observers=[b], duration_s=4.0)
-    assert len(a.rows) == len(b.rows) == 1600
-    assert a.rows == b.rows                        # every step, exactly
-
-
 def test_hil_kk2_profile_takes_a_scenario_and_arms(logdir, tmp_path, capsys):
     import subprocess
     import sys

@@ -7,9 +7,8 @@ import tty
 import pytest
 from pymavlink import mavutil
 
-from fake_px4 import FakePx4, fly, free_port
+from fake_px4 import fly, free_port
 from xquad_hil import load_airframe
-from xquad_hil.session import SessionConfig, build_session
 from xquad_hil.hil.codec import ACCEL, BARO, GYRO, MAG
 from xquad_hil.hil.profiles import LayoutMismatch, load_profile, map_outputs
 

@@ -8,7 +8,6 @@ full size (a million bytes per transport) and prints the figures.
 import math
 import os
 import random
-import select
 import socket
 import tty
 

@@ -133,3 +133,14 @@ def fly(bridge_url, fc_url, logdir, profile="px4-sitl", duration=3.0, lockstep=T
         sess.close()
     assert fc.error is None, fc.error
     return sess, fc
+
+
+def wait_for_flight(log_dir, min_bytes=20_000, then_s=0.8, timeout_s=30.0):
+    """Until a run's tlog in log_dir holds about half a second of flight, then a little more."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        tl = list(log_dir.glob("*.tlog"))
+        if tl and tl[0].stat().st_size > min_bytes:
+            break
+        time.sleep(0.05)
+    time.sleep(then_s)

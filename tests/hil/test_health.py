@@ -16,7 +16,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from fake_px4 import HANDSHAKE_S, FakePx4, fly, free_port, run_until_timeout
+from fake_px4 import HANDSHAKE_S, FakePx4, fly, free_port, run_until_timeout, wait_for_flight
 from xquad_hil.session import SessionConfig, build_session
 from xquad_hil.status import HilStatus, Progress
 from xquad_hil.link import Link, open_port
@@ -338,7 +338,7 @@ def test_sigterm_during_hil_leaves_logs_readable(tmp_path):
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     fc = FakePx4(f"tcpout://127.0.0.1:{port}")
     fc.start()
-    _wait_for_flight(tmp_path)
+    wait_for_flight(tmp_path)
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=20)
     fc.stop = True
@@ -353,14 +353,3 @@ def test_sigterm_during_hil_leaves_logs_readable(tmp_path):
     from xquad_hil.record.recording import read_series
     t, _ = read_series(list(tmp_path.glob("*.rrd"))[0], "plots/pos_ned_m")
     assert len(t) > 100
-
-
-def _wait_for_flight(log_dir, min_bytes=20_000, then_s=0.8, timeout_s=30.0):
-    """Until the run's tlog holds about half a second of flight, then a little more."""
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        tl = list(log_dir.glob("*.tlog"))
-        if tl and tl[0].stat().st_size > min_bytes:
-            break
-        time.sleep(0.05)
-    time.sleep(then_s)

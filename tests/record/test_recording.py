@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
+from fake_px4 import wait_for_flight
 from xquad_hil import Simulator, load_airframe
 from xquad_hil.hil.node import StepSample
 from xquad_hil.hil.health import Counters
@@ -90,7 +91,7 @@ def test_sigterm_leaves_logs_readable(tmp_path):
     env = dict(os.environ)
     p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "fly", "--realtime", "--log-dir", str(tmp_path)],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    _wait_for_flight(tmp_path)
+    wait_for_flight(tmp_path)
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=20)
     assert p.returncode == 143, err                  # SIGTERM: 128 + 15, after closing the logs
@@ -174,14 +175,3 @@ def test_spawn_without_display_records_to_file(tmp_path, monkeypatch, capsys):
     assert "no display for the Rerun viewer" in capsys.readouterr().err
     t, _ = read_series(tmp_path / "s.rrd", "plots/pos_ned_m")
     assert len(t) == 300
-
-
-def _wait_for_flight(log_dir, min_bytes=20_000, then_s=0.8, timeout_s=30.0):
-    """Until the run's tlog holds about half a second of flight, then a little more."""
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        tl = list(log_dir.glob("*.tlog"))
-        if tl and tl[0].stat().st_size > min_bytes:
-            break
-        time.sleep(0.05)
-    time.sleep(then_s)

@@ -18,7 +18,7 @@ from xquad_hil.session import SessionConfig, build_session
 class FakePx4(threading.Thread):
     def __init__(self, url, controls=(0.6, 0.0, 0.0, 0.0), armed=True, boot_unanswered=12,
                  max_sensors=None, send_heartbeat=True, answer=True, system_id=1, pause=None,
-                 foreign_every=0, signing_key=None, port=None, mode=None):
+                 foreign_every=0, signing_key=None, port=None, mode=None, hostile=None):
         super().__init__(daemon=True)
         self.url, self.controls, self.armed = url, list(controls), armed
         self.boot_unanswered, self.max_sensors = boot_unanswered, max_sensors
@@ -33,6 +33,9 @@ class FakePx4(threading.Thread):
         self.signing_key = signing_key
         self.given_port = port
         self.mode = mode                    # force the mode byte (e.g. 1 with non-zero controls)
+        # a hostile controller: "flood" (9 more actuator messages per answer, other controls),
+        # "backwards" (each answer preceded by one with time_usec 1 s back, other controls)
+        self.hostile = hostile
 
     def run(self):
         try:
@@ -74,8 +77,16 @@ class FakePx4(threading.Thread):
                         foreign.send(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3))
                     if self.answer and n > self.boot_unanswered and not paused:
                         c = (list(self.controls) + [0.0] * 16)[:16] if self.armed else [0.0] * 16
-                        link.send(mavlink.MAVLink_hil_actuator_controls_message(
-                            m.time_usec, c, self.mode if self.mode is not None else 129 if self.armed else 1, 1))
+                        mode = self.mode if self.mode is not None else 129 if self.armed else 1
+                        other = [0.95, 0.1, 0.95, 0.1] + [0.0] * 12
+                        if self.hostile == "backwards":
+                            link.send(mavlink.MAVLink_hil_actuator_controls_message(
+                                m.time_usec - 1_000_000, other, 129, 1))
+                        link.send(mavlink.MAVLink_hil_actuator_controls_message(m.time_usec, c, mode, 1))
+                        if self.hostile == "flood":
+                            for _ in range(9):
+                                link.send(mavlink.MAVLink_hil_actuator_controls_message(
+                                    m.time_usec, other, 129, 1))
                     if self.max_sensors and n >= self.max_sensors:
                         self.stop = True
                 elif t == "HIL_GPS":

@@ -310,7 +310,7 @@ def cmd_hil(args) -> int:
     finally:
         sess.close()
         progress.clear()
-        if not args.quiet:
+        if not args.quiet and sess.node.c.exchanges:      # nothing flew: the error says it all
             print(hil_summary(sess), file=sys.stderr)
     return 0
 
@@ -440,7 +440,16 @@ def cmd_sweep(args) -> int:
 
 def cmd_bench(args) -> int:
     from .bench.cli import run
-    return run(args)
+    from .status import Progress
+    if args.bench_cmd == "guide":              # a dialogue: its prompts are the progress
+        return run(args)
+    progress = Progress(quiet=getattr(args, "json", False))
+    what = getattr(args, "file", None) or getattr(args, "out", None) or ""
+    progress.show(f"bench {args.bench_cmd}: reading and fitting {getattr(what, 'name', what)} ...")
+    try:
+        return run(args)
+    finally:
+        progress.clear()
 
 
 COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,

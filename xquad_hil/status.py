@@ -29,8 +29,8 @@ class Progress:
         self.drawn = len(text)
 
     def line(self, text: str) -> None:
-        """A permanent line (a hint, an event): clears the live line first."""
-        if self.quiet:
+        """A permanent line (a banner, a hint): on a terminal only, like the live line."""
+        if not self.enabled:
             return
         self.clear()
         self.stream.write(text + "\n")

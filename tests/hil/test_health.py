@@ -353,3 +353,29 @@ def test_sigterm_during_hil_leaves_logs_readable(tmp_path):
     from xquad_hil.record.recording import read_series
     t, _ = read_series(list(tmp_path.glob("*.rrd"))[0], "plots/pos_ned_m")
     assert len(t) > 100
+
+
+@pytest.mark.parametrize("hostile, counter", [("flood", "surplus_actuators"), ("backwards", "time_backwards")])
+def test_hostile_controller_is_counted_and_changes_nothing(logdir, hostile, counter):
+    kw = {"controls": (0.62, 0.6, 0.6, 0.61)}
+    clean, _ = _tcp(logdir, 1.0, kw, seed=2)
+    bad, fc = _tcp(logdir, 1.0, {**kw, "hostile": hostile}, seed=2)
+    c = bad.node.c
+    answers = len(fc.sensors) - fc.boot_unanswered
+    assert getattr(c, counter) >= (9 if hostile == "flood" else 1) * (answers - 2)   # every one counted
+    assert c.actuator_msgs == clean.node.c.actuator_msgs
+    assert bad.sim.truth == clean.sim.truth                            # the same flight, bit for bit
+
+
+@pytest.mark.parametrize("args", [
+    ["hil", "--profile", "px4-sitl", "--link", "tcpin://127.0.0.1:{port}", "--connect-timeout", "1"],
+    ["kk2", "--link", "udpin://127.0.0.1:{port}", "--connect-timeout", "1"]])
+def test_connect_timeout_ends_the_wait_with_the_diagnosis_and_exit_3(tmp_path, args):
+    port = free_port()
+    cmd = [a.format(port=port) for a in args] + (["--log-dir", str(tmp_path)] if args[0] == "hil" else [])
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, "-m", "xquad_hil", *cmd], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 3 and time.monotonic() - t0 < 10
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr
+    assert ("no PX4 yet" in lines[0]) if args[0] == "hil" else ("no bridge" in lines[0])

@@ -131,12 +131,13 @@ class HilNode:
 
     def _actuators(self, msg, src) -> None:
         c = self.c
-        if msg.time_usec < self._last_act_us:
-            c.time_backwards += 1
+        if msg.time_usec < self._last_act_us or (self.lockstep and msg.time_usec < self.epoch_us):
+            c.time_backwards += 1             # before the last answer, or before this run began
             return
-        if self.lockstep and self._answered_k == self.k:
-            c.surplus_actuators += 1          # one answer per sensor step; the rest change nothing
-            return
+        if self.lockstep and (self._answered_k == self.k or
+                              (c.actuator_msgs and msg.time_usec < self.time_usec)):
+            c.surplus_actuators += 1          # one answer per sensor step (late ones for an earlier
+            return                            # step included); the rest change nothing
         ctl = check_controls(msg.controls, self.map)
         if ctl.nonfinite:
             c.nonfinite_controls += 1         # hold the last good controls

@@ -170,8 +170,10 @@ class Rig:
         work.mkdir(parents=True, exist_ok=True)
         if sim == "xquad":
             env = dict(os.environ, PYTHONPATH=str(REPO))
-            cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4-sitl", "--no-rerun",
+            cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4-sitl",
                    "--log-dir", str(work / "logs"), "--seed", str(seed), *extra]
+            cmd += ["--px4-estimate"] if "--record" in extra else ["--no-rerun"]
+            cmd = [c for c in cmd if c != "--record"]
             if px4_params is not None:     # "derive": from the airframe; else a .params file
                 cmd += ["--px4-params"] + ([] if str(px4_params) == "derive" else [str(px4_params)])
         elif sim == "jmavsim":

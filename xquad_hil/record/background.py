@@ -13,13 +13,14 @@ from pathlib import Path
 
 
 class BackgroundRecorder:
-    """An observer with the Recorder's face (`step`, `close`, `path`, `spawned`)."""
+    """An observer with the Recorder's face (`step`, `series`, `close`, `path`, `spawned`)."""
 
     def __init__(self, make, path: Path, sess):
         self.path = Path(path)
         self._rec = None
         self._error: BaseException | None = None
         self._early: list = []
+        self._early_series: list = []
         self._thread = threading.Thread(target=self._build, args=(make, path, sess),
                                         name="xquad-recorder-start", daemon=True)
         self._thread.start()
@@ -35,10 +36,13 @@ class BackgroundRecorder:
             e, self._error = self._error, None
             raise e
         rec = self._rec
-        if rec is not None and self._early:
+        if rec is not None and (self._early or self._early_series):
             early, self._early = self._early, []
             for s in early:
                 rec.step(s)
+            series, self._early_series = self._early_series, []
+            for row in series:
+                rec.series(*row)
         return rec
 
     def step(self, sample) -> None:
@@ -47,6 +51,13 @@ class BackgroundRecorder:
             self._early.append(sample._replace(counters=copy.copy(sample.counters)))
         else:
             rec.step(sample)
+
+    def series(self, entity: str, t_s: float, values) -> None:
+        rec = self._ready()
+        if rec is None:
+            self._early_series.append((entity, t_s, values))
+        else:
+            rec.series(entity, t_s, values)
 
     @property
     def spawned(self) -> bool:

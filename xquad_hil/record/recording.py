@@ -441,6 +441,12 @@ def read_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
         vs.append(np.array(rb.column(names.index("Scalars:scalars")).to_pylist(), dtype=float))
     if not ts:
         raise KeyError(f"{path}: no scalar series {entity}")
+    ts = [a for a, b in zip(ts, vs) if len(b)]
+    vs = [b for b in vs if len(b)]
+    if not vs:
+        raise KeyError(f"{path}: no scalar series {entity}")
+    if len({a.ndim for a in vs}) > 1:            # a one-row block of a scalar series reads back flat
+        vs = [a.reshape(len(a), -1) for a in vs]
     t, v = np.concatenate(ts), np.concatenate(vs)
     order = np.argsort(t, kind="stable")
     return t[order], v[order]

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from ..errors import ConnectTimeout
 
 IDLE_WAIT_S = 0.1           # longest block while idle (timers are 1 Hz; stop flags are polled)
+HOT_SPIN_S = 0.001          # at full speed, poll this long for the next message before blocking
+HOT_GAP_S = 0.002           # a peer whose messages come this close together is at full speed
 
 
 @dataclass
@@ -117,11 +119,19 @@ class Scheduler:
         """Dispatch and run timers until `stop` or `until()`; block in the OS between messages."""
         clock, router = self.clock, self.router
         self.t_start = clock.monotonic()
+        last_rx = gap = -1.0
         while not self.stop and not until():
             now = clock.monotonic()
             self._service(now)
-            if not router.pump_all():
-                router.wait(max(0.0, min(IDLE_WAIT_S, self.next_status - now)))
+            if router.pump_all():
+                gap, last_rx = now - last_rx, now
+                continue
+            # A peer stepping as fast as it goes sends again within a fraction of a ms: wait
+            # for that briefly in user space (a wake-up from select costs more than the wait);
+            # otherwise block in the OS.
+            if 0.0 <= gap < HOT_GAP_S and now - last_rx < HOT_SPIN_S:
+                continue
+            router.wait(max(0.0, min(IDLE_WAIT_S, self.next_status - now)))
 
     # -- the HIL loop ----------------------------------------------------------------
     def wait_handshake(self) -> bool:
@@ -214,16 +224,20 @@ class Scheduler:
 
     def _wait_answer(self, before: int, grace_s: float | None) -> None:
         """Wait for an accepted actuator message after `before`; grace_s: short quiet wait (boot).
-        Blocks in the OS while nothing has arrived (no spinning)."""
+        Blocks in the OS while nothing has arrived; at --speed max it first polls for at most
+        HOT_SPIN_S, since the answer usually comes sooner than a wake-up from select."""
         node, router, clock = self.node, self.router, self.clock
         c = node.c
         t0 = clock.monotonic()
         tm = self.timing
         try:
+            hot = self.speed is None          # as fast as it goes: the answer is due any moment
             while c.actuator_msgs == before:
                 if router.pump_all():
                     continue
                 now = clock.monotonic()
+                if hot and now - t0 < HOT_SPIN_S:
+                    continue
                 timeout = node.profile.lockstep_timeout_s
                 deadline = t0 + (grace_s if grace_s is not None else timeout)
                 if now > deadline:

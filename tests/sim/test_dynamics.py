@@ -213,3 +213,30 @@ def test_ground_rest_liftoff_landing_crash():
     for _ in range(1000):
         sim.step(0.004, [0, 0, 0, 0])
     assert sim.state.crashed and any(e.kind == "crash" for e in sim.events)
+
+
+def test_accelerometer_reads_the_integrators_specific_force_with_drag_and_wind():
+    """Noise off: accel == R^T (dv/dt - g) with dv/dt from the integrator's own derivative at
+    the end of each step (end-of-step rotor speeds and accelerations, the step's wind)."""
+    from xquad_hil.sim.dynamics import state_vector
+    from xquad_hil.sim.environment import WindConfig
+    from xquad_hil.sim.frames import dcm_frd_to_ned
+    sim = Simulator(AF, seed=4, drag=True, ground=False, noise=False,
+                    wind=WindConfig(mean_ned_m_s=(3.0, -2.0, 0.5), gust_sigma_m_s=1.5))
+    sim.reset(pos_ned_m=(0, 0, -30), rotor_speed_rad_s=[W_HOVER] * 4)
+    m = sim.model
+    rng = np.random.default_rng(8)
+    dt, worst, checked = 0.004, 0.0, 0
+    for k in range(500):
+        w_prev = list(sim.truth.rotor_speed_rad_s)
+        cmd = list(W_HOVER * (1 + 0.08 * rng.uniform(-1, 1, 4)))
+        tr = sim.step(dt, cmd)
+        _, _, (w_end, a_end) = m.rotor_profile(w_prev, m.clamp_command(cmd), dt)
+        x = state_vector(tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, tr.omega_frd_rad_s)
+        dv = np.array(m.deriv(x, m.wrench(w_end, a_end), *tr.wind_ned_m_s)[3:6])
+        f_ned = dv - np.array([0.0, 0.0, G0_M_S2])
+        expect = np.array(dcm_frd_to_ned(tr.q_ned_frd)).T @ f_ned
+        worst = max(worst, float(np.abs(np.array(sim.imu.accel_frd_m_s2) - expect).max()))
+        checked += 1
+    assert checked == 500 and worst < 1e-9
+    assert np.linalg.norm(sim.truth.vel_ned_m_s) > 0.5            # the wind and drag did act

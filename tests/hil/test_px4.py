@@ -55,7 +55,8 @@ def test_hover_tilt_within_half_a_degree(xq):
     assert xq["hover_max_tilt_deg"] <= 0.5
 
 
-@pytest.mark.xfail(reason=MISSED + "sd 0.013-0.015 m against jMAVSim's 0.009-0.014", strict=False)
+@pytest.mark.xfail(reason=MISSED + "sd 0.013-0.015 m against jMAVSim's 0.009-0.014 (met in the "
+                   "last paired run, 0.013 vs 0.014): run-to-run noise decides", strict=False)
 def test_hover_as_quiet_as_jmavsim(xq, jm):
     assert xq["hover_height_sd_m"] <= jm["hover_height_sd_m"]
 

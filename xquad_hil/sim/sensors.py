@@ -2,7 +2,7 @@
 
 All randomness comes from one `Noise` source (seeded numpy generator, drawn in
 blocks): same seed, same numbers. Defaults are jMAVSim's noise levels
-(docs/hil-contract.md): accel 0.05 m/s^2, gyro 0.01 rad/s, mag 0.005 G, baro 0.01 m, GPS velocity exact.
+(docs/hil-contract.md): accel 0.05 m/s^2, gyro 0.01 rad/s, mag 0.005 G, baro 0.1 m, GPS velocity exact.
 Biases follow random walks: b += sigma_walk * sqrt(dt) * N(0, 1).
 Wire units (hPa stays hPa as MAVLink wants; degE7, cm/s, mm) belong to the codec.
 """
@@ -50,10 +50,7 @@ class SensorConfig:
     gyro_noise_rad_s: float = 0.01
     gyro_bias_walk_rad_s_sqrt_s: float = 0.0001
     mag_noise_ga: float = 0.005
-    # jMAVSim's levels as its code has them (SimpleSensors: noise_Prs 0.01 m; GPS velocity
-    # exact): with 0.1 m baro and 0.05 m/s GPS velocity noise PX4's hover tilted 0.6-0.8 deg
-    # chasing the noise (0.34 deg without), against jMAVSim's 0.24-0.47 (issue 16).
-    baro_noise_m: float = 0.01
+    baro_noise_m: float = 0.1
     gps_rate_hz: float = 10.0
     gps_delay_s: float = 0.11           # PX4's EKF2_GPS_DELAY default, so the estimator matches
     gps_start_s: float = 1.0            # first fix 1 s after start (jMAVSim)
@@ -66,7 +63,10 @@ class SensorConfig:
     gps_pos_sigma_h_m: float = 0.01
     gps_pos_sigma_v_m: float = 0.01
     gps_pos_tau_s: float = 5.0
-    gps_vel_noise_m_s: float = 0.0      # a real receiver: about 0.05-0.1 m/s
+    # GPS velocity exact, as jMAVSim (its default quad passes the true velocity): with 0.05 m/s
+    # of white noise on it PX4's position controller chased the noise and its hover tilted
+    # 0.6-0.8 deg against jMAVSim's 0.24-0.47 (issue 16). A real receiver: about 0.05-0.1 m/s.
+    gps_vel_noise_m_s: float = 0.0
     gps_eph_m: float = 0.3
     gps_epv_m: float = 0.5
     gps_satellites: int = 10

@@ -158,6 +158,9 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--feedback", type=_onoff, default=None, help="off: sticks through the mixer only")
     k.add_argument("--self-level", type=_onoff, default=None)
     k.add_argument("--quiet", action="store_true", help="no start-up line or live status line")
+    k.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S",
+                   help="leave when the bridge that talked to it has been silent S seconds "
+                   "(`fly` starts its KK-2 so; default: serve until stopped)")
     k.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a KK-2 parameter at start "
                    "(repeatable), e.g. ROLL_P=60")
     k.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S",
@@ -389,7 +392,7 @@ def cmd_kk2(args) -> int:
     progress = Progress(quiet=args.quiet)
     try:
         run(args.link, args.profile, args.feedback, args.self_level, connect_timeout_s=args.connect_timeout,
-            params=board_params, status=Kk2Status(progress),
+            params=board_params, status=Kk2Status(progress), exit_after_silence_s=args.exit_after_silence,
             ready=lambda: progress.line(f"xquad-hil kk2: the emulated KK-2 on {args.link} (Ctrl-C to stop)"))
     finally:
         progress.clear()

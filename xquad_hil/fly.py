@@ -116,7 +116,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         sess.router.attach(kk_link, kk_node)
         kk_link.send(kk_node.heartbeat())
     else:
-        cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--quiet", "--link", kk_url,
+        cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--quiet", "--exit-after-silence", "5",
+               "--link", kk_url,
                "--feedback", "on" if ctrl == "kk2" else "off",
                "--self-level", "on" if sc.self_level else "off"]
         for k, v in (kk2_params or {}).items():

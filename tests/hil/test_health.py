@@ -379,3 +379,20 @@ def test_connect_timeout_ends_the_wait_with_the_diagnosis_and_exit_3(tmp_path, a
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr
     assert ("no PX4 yet" in lines[0]) if args[0] == "hil" else ("no bridge" in lines[0])
+
+
+def test_kk2_leaves_when_its_bridge_has_gone_silent(tmp_path):
+    """`fly` starts its KK-2 with --exit-after-silence: a killed bridge leaves no orphan."""
+    port = free_port(socket.SOCK_DGRAM)
+    p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "kk2", "--link", f"udpin://127.0.0.1:{port}",
+                          "--exit-after-silence", "0.5", "--quiet"], stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)
+        assert p.poll() is None                          # nobody talked yet: it waits
+        bridge = Link(open_port(f"udpout://127.0.0.1:{port}"))
+        bridge.send(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3))
+        bridge.close()
+        assert p.wait(10) == 0 and not p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.kill()

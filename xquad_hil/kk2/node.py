@@ -171,6 +171,7 @@ def make_board(profile: str = "kk2", feedback: bool | None = None,
 
 def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
         stop=lambda: False, connect_timeout_s: float | None = None, clock=None,
+        exit_after_silence_s: float | None = None,
         params: dict | None = None, status=None, ready=None) -> None:
     """`xquad-hil kk2 --link URL`: serve one KK-2 on a link until stopped."""
     from ..clock import Clock
@@ -190,12 +191,18 @@ def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level
     sched = Scheduler(router, clock, status=(lambda _n, sc, now: status(node, link, now)) if status else None)
     t0 = clock.monotonic()
 
+    heard = [0, t0]                        # messages seen, when the count last moved
+
     def until() -> bool:
         if stop():
             return True
-        if connect_timeout_s is not None and not link.rx_msgs and clock.monotonic() - t0 > connect_timeout_s:
+        now = clock.monotonic()
+        if connect_timeout_s is not None and not link.rx_msgs and now - t0 > connect_timeout_s:
             raise ConnectTimeout(f"{url}: no bridge talked to the KK-2 within {connect_timeout_s:g} s")
-        return False
+        if link.rx_msgs != heard[0]:
+            heard[0], heard[1] = link.rx_msgs, now
+        # the bridge that talked to us is gone (killed): do not outlive it
+        return exit_after_silence_s is not None and heard[0] > 0 and now - heard[1] > exit_after_silence_s
     try:
         link.send(node.heartbeat())        # say hello first (a udpout peer learns our address)
         sched.serve(until)

@@ -11,6 +11,7 @@ import tty
 from pathlib import Path
 
 from .errors import UserError
+from .proc import stop_process
 from .sim.airframe import Airframe, load_airframe
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
@@ -135,11 +136,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         wall = t_end - t0
         loop_wall = t_end - sess.scheduler.t_wall0 if sess.scheduler.t_wall0 else wall
         if kk is not None:
-            kk.terminate()
-            try:
-                kk.wait(5)
-            except subprocess.TimeoutExpired:
-                kk.kill()
+            stop_process(kk)
         sess.close()
         for c in closers:
             c()

@@ -22,6 +22,8 @@ import tty
 from dataclasses import dataclass
 from pathlib import Path
 
+from .proc import stop_process
+
 PX4_ARMED = 129           # MAV_MODE_FLAG_SAFETY_ARMED | MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 ECHO_THROTTLE = 0.52      # near hover for paper-x through PX4's output mapping: the physics flies
 
@@ -573,16 +575,6 @@ def _idle_pct(pid: int, seconds: float) -> float | None:
         return None
 
 
-def _stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
 def hil_startup(log_dir: Path, runs: int = 3, idle_s: float = 3.0) -> tuple[dict, float | None]:
     """Time from starting `xquad-hil hil --profile px4-sitl` (recording on) until its TCP
     link accepts and sends the first heartbeat; then its CPU while it waits for PX4."""
@@ -614,7 +606,7 @@ def hil_startup(log_dir: Path, runs: int = 3, idle_s: float = 3.0) -> tuple[dict
                 time.sleep(1.0)              # the recorder finishes starting in the background
                 idle = _idle_pct(p.pid, idle_s)
         finally:
-            _stop(p)
+            stop_process(p)
     return {"hil_answering_s": round(statistics.median(ts), 3) if ts else None,
             "hil_runs_s": [round(t, 3) for t in ts]}, idle
 
@@ -628,7 +620,7 @@ def kk2_idle(idle_s: float = 3.0) -> float | None:
         time.sleep(1.0)
         return _idle_pct(p.pid, idle_s)
     finally:
-        _stop(p)
+        stop_process(p)
 
 
 def help_time() -> float:

@@ -19,6 +19,7 @@ try:
 except (ImportError, OSError) as e:          # not installed, the old gRPC API, or no native library
     pytest.skip(f"MAVSDK v4 not usable: {e}", allow_module_level=True)
 
+from xquad_hil.proc import stop_process
 from xquad_hil.kk2.node import Kk2Node, make_board
 
 
@@ -45,13 +46,7 @@ def procs():
     started = []
     yield started
     for p in started:
-        if p.poll() is None:
-            p.terminate()
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_process(p)
 
 
 def _f32(v: float) -> float:

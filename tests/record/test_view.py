@@ -10,6 +10,7 @@ import urllib.parse
 import numpy as np
 import pytest
 
+from xquad_hil.proc import stop_process
 from xquad_hil import load_airframe
 from xquad_hil.cli import main
 from xquad_hil.record import view as v
@@ -69,9 +70,9 @@ def test_two_web_viewers_at_once(tmp_path):
             assert url1 != url2
             assert p1.poll() is None and p2.poll() is None
         finally:
-            v._stop(p2)
+            stop_process(p2)
     finally:
-        v._stop(p1)
+        stop_process(p1)
 
 
 def _colour_stats(png: str) -> tuple[float, float]:
@@ -116,7 +117,7 @@ def test_printed_url_shows_the_recording_in_a_real_browser(tmp_path):
             finally:
                 ctx.close()
     finally:
-        v._stop(proc)
+        stop_process(proc)
     keep = os.environ.get("XQUAD_VIEW_SCREENSHOT")   # to look at it: a path outside the tests' tmp
     if keep:
         shutil.copy(shot, keep)

@@ -10,13 +10,10 @@ from .node import HIL_ACTUATOR_ID
 class GcsRelay:
     def __init__(self, controller_link, gcs_link):
         self.fc, self.gcs = controller_link, gcs_link
-        self.to_gcs = self.to_fc = 0
 
     def handle(self, msg, link) -> list:
         if link is self.fc:
             if msg.get_msgId() == HIL_ACTUATOR_ID:
                 return []
-            self.to_gcs += 1
             return [(self.gcs, bytes(msg.get_msgbuf()))]
-        self.to_fc += 1
         return [(self.fc, bytes(msg.get_msgbuf()))]

@@ -30,7 +30,6 @@ class Timing:
     max_overrun_s: float = 0.0
     last_err_s: float = 0.0
     wait_s: float = 0.0            # wall time spent waiting for the controller's answers (lockstep)
-    waits: int = 0
     spin_margin_s: float = 0.0     # the calibrated spin before a deadline, as it is now
 
 
@@ -74,7 +73,6 @@ class Scheduler:
         self.timing = Timing()
         self.stop = False
         self.t_wall0 = None
-        self.t_start = None
         self.next_status = 0.0
         self.next_flush = 0.0
         self._port_gen = 0
@@ -118,7 +116,6 @@ class Scheduler:
     def serve(self, until=lambda: False) -> None:
         """Dispatch and run timers until `stop` or `until()`; block in the OS between messages."""
         clock, router = self.clock, self.router
-        self.t_start = clock.monotonic()
         last_rx = gap = -1.0
         while not self.stop and not until():
             now = clock.monotonic()
@@ -137,7 +134,7 @@ class Scheduler:
     def wait_handshake(self) -> bool:
         """Heartbeats out, read until the controller's first heartbeat (if the profile waits)."""
         clock, node = self.clock, self.node
-        t0 = self.t_start = clock.monotonic()
+        t0 = clock.monotonic()
         while not node.started and not self.stop:
             now = clock.monotonic()
             self._service(now)
@@ -253,7 +250,6 @@ class Scheduler:
                 router.wait(deadline - now)
         finally:
             tm.wait_s += clock.monotonic() - t0
-            tm.waits += 1
 
     def _sleep_until(self, t: float, spin: bool = True) -> float:
         """Sleep in the OS until the calibrated margin before `t`, then spin the margin

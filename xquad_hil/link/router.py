@@ -59,19 +59,9 @@ class Router:
             else:
                 send(r)
 
-    def pump(self, link: Link) -> int:
-        """Read `link` once and hand each message to its nodes; returns messages read."""
-        msgs = link.poll()
-        if msgs:
-            nodes = self.routes[id(link)]
-            for m in msgs:
-                for n in nodes:
-                    r = n.handle(m, link)
-                    if r:
-                        self.send(link, r)
-        return len(msgs)
-
     def pump_all(self) -> int:
+        """Read every link once and hand each message to that link's nodes, in order;
+        returns the messages read."""
         n = 0
         for link in self.links:
             msgs = link.poll()

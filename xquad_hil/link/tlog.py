@@ -29,7 +29,6 @@ class TlogWriter:
         except OSError as e:
             raise UserError(f"{self.path}: cannot create the tlog: {e.strerror}") from None
         self.clock_us = clock_us
-        self.records = 0
 
     def _failed(self, e: OSError) -> UserError:
         return UserError(f"{self.path}: cannot write the tlog: {e.strerror or e}; the log up to here is kept")
@@ -39,7 +38,6 @@ class TlogWriter:
             self.f.write(_BE64(self.clock_us()) + buf)
         except OSError as e:
             raise self._failed(e) from None
-        self.records += 1
 
     def flush(self) -> None:
         if not self.f.closed:

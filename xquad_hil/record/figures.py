@@ -20,8 +20,6 @@ import numpy as np
 
 from ..errors import UserError
 
-AXES_NED = ("north (x)", "east (y)", "down (z)")
-
 
 @dataclass(frozen=True)
 class Figure:

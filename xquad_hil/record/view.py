@@ -18,6 +18,7 @@ import urllib.parse
 from pathlib import Path
 
 from ..errors import UserError
+from ..proc import stop_process
 
 HOST = "127.0.0.1"
 DEFAULT_WEB_PORT = 9090
@@ -103,15 +104,6 @@ def _wait_listening(proc: subprocess.Popen, port: int, timeout_s: float) -> bool
     return False
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
 
 def start_web(path: Path, port: int | None = None, grpc_port: int | None = None,
               timeout_s: float = 20.0) -> tuple[subprocess.Popen, str]:
@@ -128,7 +120,7 @@ def start_web(path: Path, port: int | None = None, grpc_port: int | None = None,
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, env=env)
     if not (_wait_listening(proc, web, timeout_s) and _wait_listening(proc, grpc, timeout_s)):
         code = proc.poll()
-        _stop(proc)
+        stop_process(proc)
         raise ViewError(f"{path}: the Rerun web viewer did not start on {HOST}:{web} / {grpc}"
                         + (f" (exit {code})" if code is not None else " (timed out)"))
     return proc, web_url(web, grpc)
@@ -158,4 +150,4 @@ def view(path: Path, *, web: bool = False, open_browser: bool = False, port: int
         out("viewer stopped")
         return 130
     finally:                       # Ctrl-C or SIGTERM: do not leave the viewer behind
-        _stop(proc)
+        stop_process(proc)

@@ -75,6 +75,22 @@ def test_misses_say_by_how_much():
     assert "targets: 14 of 17 met, 3 missed" in text
 
 
+def test_a_target_below_the_machines_floor_is_missed_and_says_so():
+    r = canned(paced__lockstep_250hz__cpu_us_per_step=300.0,
+               paced__floor_250hz={"cpu_us_per_step": 160.0, "rate_hz": 250.0, "steps": 1950},
+               closed_loop__mem_400hz__exchanges_per_s=13000.0,
+               closed_loop__mem_400hz__floor_exchanges_per_s=14000.0,
+               closed_loop__mem_400hz__ratio_to_floor=0.929)
+    v = by_key(r)
+    pc = v["paced_cpu_lockstep"]
+    assert pc["met"] is False and pc["floor"] == 160.0 and pc["floor_met"] is False
+    assert v["mem_loop"]["met"] is True and v["mem_loop"]["floor_met"] is True   # a floor never passes a miss
+    text = perf.table(r)
+    assert "MISSED; floor 160 too" in text
+    assert "floor: bare pymavlink + physics" in text
+    assert "paced_cpu_lockstep" in {m["key"] for m in perf.missed(r)}
+
+
 def test_udp_loop_below_target_is_judged_by_its_ratio_to_the_floor():
     r = canned(closed_loop__udp_400hz__exchanges_per_s=4000.0, closed_loop__udp_400hz__ratio_to_floor=0.8)
     v = by_key(r)

@@ -38,6 +38,8 @@ class Target:
     limit: float
     unit: str
     issue: int
+    floor: tuple | None = None  # where this machine's floor for the figure sits: the same work
+                                # with nothing but what cannot be left out (a bound, not a target)
 
 
 TARGETS = (
@@ -47,11 +49,14 @@ TARGETS = (
     Target("udp_vs_floor", "UDP loop / bare ping-pong floor",
            ("closed_loop", "udp_400hz", "ratio_to_floor"), ">=", 0.6, "", 12),
     Target("mem_loop", "mem loop 400 Hz (median)",
-           ("closed_loop", "mem_400hz", "exchanges_per_s"), ">=", 12000.0, "/s", 11),
+           ("closed_loop", "mem_400hz", "exchanges_per_s"), ">=", 12000.0, "/s", 11,
+           ("closed_loop", "mem_400hz", "floor_exchanges_per_s")),
     Target("paced_cpu_lockstep", "paced lockstep 250 Hz, CPU/step",
-           ("paced", "lockstep_250hz", "cpu_us_per_step"), "<=", 140.0, "us", 12),
+           ("paced", "lockstep_250hz", "cpu_us_per_step"), "<=", 140.0, "us", 12,
+           ("paced", "floor_250hz", "cpu_us_per_step")),
     Target("paced_cpu_realtime", "paced real time 250 Hz, CPU/step",
-           ("paced", "realtime_250hz", "cpu_us_per_step"), "<=", 140.0, "us", 12),
+           ("paced", "realtime_250hz", "cpu_us_per_step"), "<=", 140.0, "us", 12,
+           ("paced", "floor_250hz", "cpu_us_per_step")),
     Target("rt_250_p99", "250 Hz p99 |period error|", ("realtime", "250hz", "period_err_p99_us"),
            "<=", 200.0, "us", 7),
     Target("rt_1k_p99", "1 kHz p99 |period error|", ("realtime", "1000hz", "period_err_p99_us"),
@@ -59,7 +64,8 @@ TARGETS = (
     Target("rt_1k_overruns", "1 kHz steps late > 1 period",
            ("realtime", "1000hz", "overruns"), "<=", 0.0, "", 12),
     Target("lockstep_own", "lockstep max: own work per step",
-           ("lockstep", "own_work_us_per_step"), "<=", 45.0, "us", 12),
+           ("lockstep", "own_work_us_per_step"), "<=", 45.0, "us", 12,
+           ("lockstep", "floor_own_work_us_per_step")),
     Target("log_cost", "recorder cost per step", ("logging", "us_per_step"), "<=", 10.0, "us", 7),
     Target("log_size", "recording per flight-minute", ("logging", "mb_per_flight_minute"),
            "<=", 5.0, "MB", 7),
@@ -80,21 +86,30 @@ def _get(r: dict, path: tuple):
     return r
 
 
-def verdict(t: Target, figure) -> dict:
+def _meets(t: Target, figure: float) -> tuple[float, bool]:
+    margin = t.limit - figure if t.op in ("<=", "<") else figure - t.limit
+    return margin, (margin > 0 if t.op in ("<", ">") else margin >= 0)
+
+
+def verdict(t: Target, figure, floor=None) -> dict:
     """{key, what, figure, op, target, unit, met, margin}; margin > 0 is headroom,
-    < 0 is by how much it missed (in the figure's unit); met None when not measured."""
+    < 0 is by how much it missed (in the figure's unit); met None when not measured.
+    With a floor: `floor` and `floor_met` (False: not even the floor meets the target
+    on this machine, so no implementation of the figure could)."""
     v = {"key": t.key, "what": t.what, "figure": figure, "op": t.op, "target": t.limit, "unit": t.unit,
          "issue": t.issue, "met": None, "margin": None}
+    if floor is not None:
+        v["floor"] = floor
+        v["floor_met"] = _meets(t, floor)[1]
     if figure is None:
         return v
-    margin = t.limit - figure if t.op in ("<=", "<") else figure - t.limit
+    margin, v["met"] = _meets(t, figure)
     v["margin"] = round(margin, 3)
-    v["met"] = margin > 0 if t.op in ("<", ">") else margin >= 0
     return v
 
 
 def verdicts(r: dict) -> list[dict]:
-    out = [verdict(t, _get(r, t.path)) for t in TARGETS]
+    out = [verdict(t, _get(r, t.path), _get(r, t.floor) if t.floor else None) for t in TARGETS]
     by = {v["key"]: v for v in out}
     udp, ratio = by["udp_loop"], by["udp_vs_floor"]
     if udp["met"] is False and ratio["met"]:
@@ -322,10 +337,24 @@ def _child(*args: str) -> subprocess.Popen:
                             stdin=subprocess.DEVNULL, text=True)
 
 
-def pingpong_floor(seconds: float = 1.5) -> dict:
+def _bare_sim():
+    """The physics alone, airborne (5 km up: a 10 s fall stays clear of the ground)."""
+    from .sim.airframe import load_airframe
+    from .sim.simulator import Simulator
+    af = load_airframe()
+    sim = Simulator(af, seed=0)
+    w = af.hover_speed_rad_s()
+    sim.reset(pos_ned_m=(0.0, 0.0, -5000.0), rotor_speed_rad_s=[w] * 4)
+    return sim, [w] * 4
+
+
+def pingpong_floor(seconds: float = 1.5, physics: bool = False) -> dict:
     """Bare pymavlink over UDP between two processes: HIL_SENSOR packed and sent, the
-    answer received and parsed, nothing else. What no bridge can beat on this machine."""
+    answer received and parsed, nothing else (physics: one simulator step per exchange
+    too). What no bridge can beat on this machine. own_work_us_per_step: the time
+    outside the blocking read (pack, send, parse, physics)."""
     from pymavlink.dialects.v20 import common as mavlink
+    sim, cmd = _bare_sim() if physics else (None, None)
     p = _child("pong")
     try:
         port = int(p.stdout.readline())
@@ -333,25 +362,109 @@ def pingpong_floor(seconds: float = 1.5) -> dict:
         s.connect(("127.0.0.1", port))
         mav = mavlink.MAVLink(None, 1, 51)
         mav.robust_parsing = True
-        n, t_end = 0, None
-        t0 = time.perf_counter()
+        n, t_end, waited = 0, None, 0.0
+        clock = time.perf_counter
+        t0 = clock()
         while True:
+            if sim is not None:
+                sim.step(0.0025, cmd)
             s.send(_sensor_msg(mavlink, n + 1).pack(mav))
-            while not mav.parse_buffer(s.recv(65536)):
-                pass
+            tw = clock()
+            d = s.recv(65536)
+            waited += clock() - tw
+            while not mav.parse_buffer(d):
+                d = s.recv(65536)
             n += 1
             if t_end is None:
                 if n == 200:                    # warmed up: start counting
-                    t0, n = time.perf_counter(), 0
+                    t0, n, waited = clock(), 0, 0.0
                     t_end = t0 + seconds
-            elif n % 100 == 0 and time.perf_counter() >= t_end:
+            elif n % 100 == 0 and clock() >= t_end:
                 break
-        rate = n / (time.perf_counter() - t0)
+        wall = clock() - t0
         s.send(b"q")
         s.close()
     finally:
         p.wait(5)
-    return {"exchanges_per_s": round(rate, 1)}
+    return {"exchanges_per_s": round(n / wall, 1), "own_work_us_per_step": round((wall - waited) / n * 1e6, 1)}
+
+
+def paced_floor(rate_hz: float = 250.0, seconds: float = 8.0) -> dict:
+    """The least a paced bridge does per step, against the bare pong over UDP: pack and
+    send HIL_SENSOR, one timed sleep to the next deadline (the answer arrives meanwhile),
+    read and parse the answer, one simulator step. No logging, ground truth or GPS.
+    CPU of this process per step: a bound no paced bridge on this machine gets under."""
+    from pymavlink.dialects.v20 import common as mavlink
+    sim, cmd = _bare_sim()
+    p = _child("pong")
+    try:
+        port = int(p.stdout.readline())
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.connect(("127.0.0.1", port))
+        mav = mavlink.MAVLink(None, 1, 51)
+        mav.robust_parsing = True
+        dt, warm = 1.0 / rate_hz, 50
+        n = max(warm + 50, int(seconds * rate_hz))
+        t_next = time.monotonic()
+        cpu0 = 0.0
+        for k in range(n):
+            if k == warm:
+                cpu0 = process_cpu_s()
+            s.send(_sensor_msg(mavlink, k + 1).pack(mav))
+            t_next += dt
+            time.sleep(max(0.0, t_next - time.monotonic()))
+            while not mav.parse_buffer(s.recv(65536)):
+                pass
+            sim.step(dt, cmd)
+        cpu = (process_cpu_s() - cpu0) / (n - warm)
+        s.send(b"q")
+        s.close()
+    finally:
+        p.wait(5)
+    return {"cpu_us_per_step": round(cpu * 1e6, 1), "rate_hz": rate_hz, "steps": n - warm}
+
+
+def mem_floor(rate_hz: float = 400.0, seconds: float = 10.0) -> dict:
+    """The in-process loop's unavoidable work and nothing else: a simulator step, HIL_SENSOR
+    built, packed and parsed with pymavlink, the KK-2's control law (armed, flying),
+    HIL_ACTUATOR_CONTROLS built, packed and parsed, rotor speeds from it. No router, link
+    health, output map, sticks message, ground truth, telemetry or tlog: what no
+    in-process loop through pymavlink's framing can beat on this machine."""
+    from pymavlink.dialects.v20 import common as mavlink
+    from .hil import codec
+    from .kk2.control import Kk2
+    sim, cmd = _bare_sim()
+    speed = sim.airframe.throttle_to_speed
+
+    class Frames(list):
+        write = list.append
+
+    to_fc, to_sim = Frames(), Frames()
+    bridge, board = mavlink.MAVLink(to_fc, 1, 51), mavlink.MAVLink(to_sim, 1, 1)
+    rx_fc, rx_sim = mavlink.MAVLink(None), mavlink.MAVLink(None)
+    rx_fc.robust_parsing = rx_sim.robust_parsing = True
+    kk = Kk2()
+    dt_us = int(round(1e6 / rate_hz))
+    dt, arm_steps = dt_us * 1e-6, int(rate_hz)        # rudder right for 1 s arms it (0.64 s hold)
+    zeros = [0.0] * 12
+    hil_sensor, actuators, parse_fc, parse_sim = (codec.hil_sensor, mavlink.MAVLink_hil_actuator_controls_message,
+                                                  rx_fc.parse_char, rx_sim.parse_char)
+    n = int(seconds * rate_hz)
+    clock = time.perf_counter
+    t0 = clock()
+    for k in range(arm_steps + n):
+        if k % 8 == 0:                                 # the receiver's 50 Hz frames
+            kk.receive(k * dt, [1500, 1500, 1000, 2000, 0] if k < arm_steps else [1500, 1500, 1500, 1500, 0])
+        if k == arm_steps:
+            t0 = clock()
+        sim.step(dt, cmd)
+        bridge.send(hil_sensor(k * dt_us, sim.imu))
+        m = parse_fc(to_fc.pop())
+        outs = kk.loop(m.time_usec * 1e-6, (m.xgyro, m.ygyro, m.zgyro), (m.xacc, m.yacc, m.zacc))
+        board.send(actuators(m.time_usec, outs + zeros, 129, 1))
+        c = parse_sim(to_sim.pop()).controls
+        cmd = [speed(c[0]), speed(c[1]), speed(c[2]), speed(c[3])]
+    return {"exchanges_per_s": round(n / (clock() - t0), 1), "armed": kk.armed}
 
 
 def peer(url: str, throttle: float = ECHO_THROTTLE) -> None:
@@ -482,9 +595,11 @@ def realtime(rate_hz: float, seconds: float, log_dir: Path) -> dict:
 
 def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
     """Lockstep as fast as it goes against the peer: the bridge's own work per step (wall
-    time outside the wait for the answer), median of `runs`."""
-    own, cpu, rate = [], [], []
+    time outside the wait for the answer), median of `runs`; beside each, the bare
+    ping-pong's own work with a simulator step (its floor)."""
+    own, cpu, rate, floor = [], [], [], []
     for _ in range(runs):
+        floor.append(pingpong_floor(physics=True)["own_work_us_per_step"])
         sess, meter = bridge_vs_peer(250.0, seconds, lockstep=True, speed=None, log_dir=log_dir)
         tm = sess.scheduler.timing
         steps = sess.node.c.exchanges
@@ -494,15 +609,16 @@ def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
         rate.append(steps / wall)
     return {"own_work_us_per_step": round(statistics.median(own), 1),
             "own_work_min_us": round(min(own), 1),
+            "floor_own_work_us_per_step": statistics.median(floor), "floor_runs": floor,
             "cpu_us_per_step": round(statistics.median(cpu), 1),
             "exchanges_per_s": round(statistics.median(rate), 1), "runs": runs, "logging": True}
 
 
 def closed_loop(rate_hz: float, seconds: float, log_dir: Path, runs: int = 3, progress=None) -> dict:
     """`fly` in lockstep: UDP (KK-2 in its own process) with a bare ping-pong floor beside
-    each run, and mem (one process), `runs` of each, medians."""
+    each run, and mem (one process) with its bare-work floor beside, `runs` of each, medians."""
     from .fly import fly
-    udp, floor, mem = [], [], []
+    udp, floor, mem, mem_fl = [], [], [], []
     for k in range(runs):
         if progress:
             progress(f"closed loop {int(rate_hz)} Hz, run {k + 1}/{runs}: ping-pong floor")
@@ -515,10 +631,13 @@ def closed_loop(rate_hz: float, seconds: float, log_dir: Path, runs: int = 3, pr
             progress(f"closed loop {int(rate_hz)} Hz, run {k + 1}/{runs}: mem")
         mem.append(fly("hover", link="mem", log_dir=log_dir, recorder=False, rate_hz=rate_hz,
                        duration_s=seconds)["exchanges_per_s"])
+        mem_fl.append(mem_floor(rate_hz, seconds)["exchanges_per_s"])
     u, f = statistics.median(udp), statistics.median(floor)
+    m, mf = statistics.median(mem), statistics.median(mem_fl)
     return {f"udp_{int(rate_hz)}hz": {"exchanges_per_s": u, "runs": udp, "floor_exchanges_per_s": f,
                                       "floor_runs": floor, "ratio_to_floor": round(u / f, 3) if f else None},
-            f"mem_{int(rate_hz)}hz": {"exchanges_per_s": statistics.median(mem), "runs": mem}}
+            f"mem_{int(rate_hz)}hz": {"exchanges_per_s": m, "runs": mem, "floor_exchanges_per_s": mf,
+                                      "floor_runs": mem_fl, "ratio_to_floor": round(m / mf, 3) if mf else None}}
 
 
 class _Timed:
@@ -696,6 +815,7 @@ def run(args, progress: Progress | None = None) -> dict:
     res["paced"] = {"lockstep_250hz": paced(250.0, args.rt_seconds, True, tmp)}
     progress.step(f"paced 1x, 250 Hz, logging on: real time ({args.rt_seconds:g} s)")
     res["paced"]["realtime_250hz"] = rt250 = paced(250.0, args.rt_seconds, False, tmp)
+    res["paced"]["floor_250hz"] = paced_floor(250.0, min(args.rt_seconds, 10.0))
     res["realtime"] = {"250hz": {k: v for k, v in rt250.items() if k not in ("cpu_pct_core",)}}
     progress.step(f"real time 1 kHz ({args.rt_long_seconds:g} s)")
     res["realtime"]["1000hz"] = realtime(1000.0, args.rt_long_seconds, tmp)
@@ -734,6 +854,8 @@ def verdict_line(v: dict) -> str:
         word = "not measured"
     elif v["met"]:
         word = "met" if "note" not in v else "met by floor"
+    elif v.get("floor_met") is False:
+        word = f"MISSED; floor {_fmt(v['floor'])} too"
     else:
         word = f"MISSED by {_fmt(abs(v['margin']))}{unit.strip() if unit.startswith('/') else unit}"
     return f"  {v['what'][:34]:34s} {_fmt(v['figure']):>7s} {v['op']:>2s} {_fmt(v['target']):>6s}{unit:6s} {word}"
@@ -751,12 +873,19 @@ def table(r: dict) -> str:
         runs = ", ".join(f"{x:.0f}" for x in v["runs"])
         L.append(f"closed loop {k:9s}         {v['exchanges_per_s']:8.0f} exchanges/s (runs {runs})")
         if "floor_exchanges_per_s" in v:
-            L.append(f"  bare pymavlink ping-pong     {v['floor_exchanges_per_s']:8.0f} exchanges/s: "
+            what = "bare pymavlink ping-pong " if k.startswith("udp") else "bare work (see mem_floor)"
+            L.append(f"  {what}    {v['floor_exchanges_per_s']:8.0f} exchanges/s: "
                      f"loop at {v['ratio_to_floor']} of it")
     ls = r["lockstep"]
     L.append(f"lockstep max, PX4-like peer   {ls['own_work_us_per_step']:8.1f} us/step own work outside the wait "
              f"(CPU {ls['cpu_us_per_step']} us/step, {ls['exchanges_per_s']:.0f}/s)")
+    if "floor_own_work_us_per_step" in ls:
+        L.append(f"  floor: bare ping-pong + physics {ls['floor_own_work_us_per_step']:6.1f} us/step own work")
     for k, v in r["paced"].items():
+        if k.startswith("floor"):
+            L.append(f"  floor: bare pymavlink + physics {_fmt(v['cpu_us_per_step']):>5s} us CPU/step "
+                     f"(one sleep, send, read per step)")
+            continue
         L.append(f"paced 1x {k:15s}      {_fmt(v['cpu_us_per_step']):>8s} us CPU/step "
                  f"({_fmt(v['cpu_pct_core'])} % of a core, logging on)")
     for k, v in r["realtime"].items():

@@ -276,9 +276,9 @@ def cmd_hil(args) -> int:
     from .hil.profiles import load_profile
     prof = load_profile(args.profile)
     rec = None
-    if not args.no_rerun:             # Rerun's import (0.5 s) runs beside the link coming up
-        from .record.background import background_factory
-        rec = background_factory(spawn=args.spawn)
+    if not args.no_rerun:             # in its own process: Rerun's import (0.5 s) and work run beside
+        from .record.process import process_factory
+        rec = process_factory(spawn=args.spawn)
     key = None
     if args.signing_key:
         from .link.link import load_signing_key

@@ -103,8 +103,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         port, kk_url, closers = _loopback(link)
     rec_factory = None
     if recorder and log_dir is not None:
-        from .record.recording import recorder_factory
-        rec_factory = recorder_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl})
+        from .record.process import process_factory
+        rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl})
     stats = FlightStats()
     cfg = SessionConfig("kk2", airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,

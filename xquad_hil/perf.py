@@ -513,26 +513,42 @@ def process_cpu_s() -> float:
 
 
 class _CpuMeter:
-    """An observer: process CPU and wall time from the first step it sees to the last
-    (read every 50 steps, at the end of the run, so reading costs nothing per step)."""
+    """An observer: CPU of this process and of `pids` (the recorder's process), and wall
+    time, from the first step it sees to the last (read every 50 steps, at the end of the
+    run, so reading costs nothing per step)."""
 
     def __init__(self):
         self.steps = 0
+        self.pids: list[int] = []
         self.cpu0 = self.cpu1 = self.wall0 = self.wall1 = 0.0
+        self.own0 = self.own1 = 0.0
         self._cpu_steps = 0
+
+    def _read(self) -> tuple[float, float]:
+        own = process_cpu_s()
+        return own, own + sum(_cpu_s(p) for p in self.pids)
 
     def step(self, sample) -> None:
         if not self.steps:
-            self.cpu0, self.wall0 = process_cpu_s(), time.perf_counter()
+            (self.own0, self.cpu0), self.wall0 = self._read(), time.perf_counter()
         self.steps += 1
         self.wall1 = time.perf_counter()
         if self.steps % 50 == 1:
-            self.cpu1, self._cpu_steps = process_cpu_s(), self.steps
+            (self.own1, self.cpu1), self._cpu_steps = self._read(), self.steps
+
+    def _per_step(self, c0: float, c1: float) -> float | None:
+        n = self._cpu_steps - 1
+        return round((c1 - c0) / n * 1e6, 1) if n > 0 else None
 
     @property
     def cpu_us_per_step(self) -> float | None:
-        n = self._cpu_steps - 1
-        return round((self.cpu1 - self.cpu0) / n * 1e6, 1) if n > 0 else None
+        """The bridge's CPU per step: its process and its recorder's."""
+        return self._per_step(self.cpu0, self.cpu1)
+
+    @property
+    def loop_cpu_us_per_step(self) -> float | None:
+        """The loop's process alone."""
+        return self._per_step(self.own0, self.own1)
 
 
 def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log_dir: Path | None,
@@ -542,14 +558,16 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
     from .session import SessionConfig, build_session
     port = _free_tcp_port()
     rec = None
-    if logging and log_dir is not None:
-        from .record.recording import recorder_factory
-        rec = recorder_factory(scenario="perf")
+    if logging and log_dir is not None:        # the recorder as `hil` runs it: its own process
+        from .record.process import process_factory
+        rec = process_factory(scenario="perf")
     meter = _CpuMeter()
     cfg = SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", rate_hz=rate_hz, lockstep=lockstep,
                         speed=speed, log_dir=log_dir if logging else None, tag="perf",
                         connect_timeout_s=20.0)
     sess = build_session(cfg, recorder_factory=rec, observers=[meter])
+    if sess.recorder is not None:
+        meter.pids.append(sess.recorder.pid)
     p = _child("peer", f"tcpout://127.0.0.1:{port}")
     try:
         sess.scheduler.run(duration_s=seconds)
@@ -580,7 +598,8 @@ def _timing(sess, rate_hz: float, seconds: float) -> dict:
 def paced(rate_hz: float, seconds: float, lockstep: bool, log_dir: Path) -> dict:
     """Paced at 1x against the peer, full logging (tlog + recording): CPU per step and timing."""
     sess, meter = bridge_vs_peer(rate_hz, seconds, lockstep=lockstep, speed=1.0, log_dir=log_dir)
-    out = {"cpu_us_per_step": meter.cpu_us_per_step, "steps": meter.steps,
+    out = {"cpu_us_per_step": meter.cpu_us_per_step, "loop_cpu_us_per_step": meter.loop_cpu_us_per_step,
+           "steps": meter.steps,
            "cpu_pct_core": round(meter.cpu_us_per_step * rate_hz / 1e4, 2) if meter.steps > 1 else None}
     if not lockstep:
         out.update(_timing(sess, rate_hz, seconds))
@@ -654,19 +673,28 @@ class _Timed:
 
 
 def logging_cost(steps: int, log_dir: Path) -> dict:
-    """Recorder cost per step and size per flight-minute on a real closed-loop flight (in process)."""
+    """On a real closed-loop flight in this process, recording as `fly` and `hil` do it: what
+    it costs the loop per step (each step's row, batches handed to the recorder's process,
+    the close), the recorder process's CPU per step, and the size per flight-minute."""
+    import resource
     from .fly import fly
-    from .record.recording import Recorder
+    from .record.process import RecorderProcess
     from .sim.airframe import load_airframe
     path = log_dir / "perf.rrd"
-    rec = _Timed(Recorder(path, load_airframe(), meta={"perf": True}))
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    rec = _Timed(RecorderProcess(path, load_airframe(), meta={"perf": True}))
     s = fly("sticks-3d", link="mem", log_dir=None, recorder=False, rate_hz=400.0,
             duration_s=steps / 400.0, observers=[rec])
     t0 = time.perf_counter()
-    rec.inner.close()
+    rec.inner.close()                     # waits for the recorder's process to finish the file
     spent = rec.spent_s + time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    child_s = ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime
     minutes = s["sim_duration_s"] / 60.0
-    return {"us_per_step": round(spent / max(1, rec.steps) * 1e6, 2), "steps": rec.steps,
+    n = max(1, rec.steps)
+    return {"us_per_step": round(rec.spent_s / n * 1e6, 2), "steps": rec.steps,
+            "with_close_us_per_step": round(spent / n * 1e6, 2),
+            "recorder_process_cpu_us_per_step": round(child_s / n * 1e6, 2),
             "mb_per_flight_minute": round(path.stat().st_size / 1e6 / minutes, 2)}
 
 
@@ -685,11 +713,38 @@ def _cpu_s(pid: int) -> float:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _idle_pct(pid: int, seconds: float) -> float | None:
+def _children(pid: int) -> list[int]:
+    """Direct children of a process (its recorder, its KK-2)."""
+    out = []
     try:
-        c0, t0 = _cpu_s(pid), time.perf_counter()
+        for t in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{t}/children") as f:
+                out += [int(c) for c in f.read().split()]
+    except OSError:
+        pass
+    return out
+
+
+def _recorder_of(pid: int) -> list[int]:
+    """The recorder process among a bridge's children."""
+    out = []
+    for c in _children(pid):
+        try:
+            with open(f"/proc/{c}/cmdline", "rb") as f:
+                if b"xquad_hil.record.process" in f.read():
+                    out.append(c)
+        except OSError:
+            pass
+    return out
+
+
+def _idle_pct(pid: int, seconds: float) -> float | None:
+    """CPU of a process and its recorder (% of one core) over `seconds`."""
+    pids = [pid, *_recorder_of(pid)]
+    try:
+        c0, t0 = sum(_cpu_s(p) for p in pids), time.perf_counter()
         time.sleep(seconds)
-        return round((_cpu_s(pid) - c0) / (time.perf_counter() - t0) * 100, 3)
+        return round((sum(_cpu_s(p) for p in pids) - c0) / (time.perf_counter() - t0) * 100, 3)
     except OSError:
         return None
 
@@ -752,7 +807,8 @@ def help_time() -> float:
 
 
 def memory(minutes: float, log_dir: Path) -> dict:
-    """Peak and early/late RSS of a `fly` of that many simulated minutes (own process)."""
+    """Peak and early/late RSS of a `fly` of that many simulated minutes (its process and its
+    recorder's, summed)."""
     sc = log_dir / "perf-long.toml"
     sc.write_text(f'name = "perf-long"\nduration_s = {minutes * 60.0}\ncontroller = "kk2"\nself_level = true\n'
                   '[altitude_hold]\nkp_1_s = 1.0\nmax_rate_m_s = 1.0\nkv = 0.15\nki = 0.05\n'
@@ -761,18 +817,22 @@ def memory(minutes: float, log_dir: Path) -> dict:
     p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "fly", "--scenario", str(sc), "--log-dir",
                           str(log_dir), "--json"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     samples = []
-    peak = 0.0
+    peaks: dict[int, float] = {}          # the bridge's and its recorder's own peaks
     while p.poll() is None:
-        try:
-            with open(f"/proc/{p.pid}/status") as f:
-                for line in f:
-                    if line.startswith("VmRSS:"):
-                        samples.append(int(line.split()[1]) / 1024)
-                    elif line.startswith("VmHWM:"):
-                        peak = max(peak, int(line.split()[1]) / 1024)
-        except OSError:
-            pass
+        rss = 0.0
+        for pid in (p.pid, *_recorder_of(p.pid)):
+            try:
+                with open(f"/proc/{pid}/status") as f:
+                    for line in f:
+                        if line.startswith("VmRSS:"):
+                            rss += int(line.split()[1]) / 1024
+                        elif line.startswith("VmHWM:"):
+                            peaks[pid] = max(peaks.get(pid, 0.0), int(line.split()[1]) / 1024)
+            except OSError:
+                pass
+        samples.append(rss)
         time.sleep(0.25)
+    peak = sum(peaks.values())
     p.communicate()
     k = max(1, len(samples) // 5)
     return {"flight_minutes": minutes, "peak_rss_mb": round(peak, 1) if peak else None,
@@ -896,7 +956,8 @@ def table(r: dict) -> str:
                  f"us, max {v['period_err_max_us']} us, {v['overruns']} overruns (longest "
                  f"{v['longest_overrun_periods']} periods), spin {v['spin_margin_us']} us, over {v['seconds']} s")
     g = r["logging"]
-    L.append(f"logging                       {g['us_per_step']:8.2f} us/step, {g['mb_per_flight_minute']} MB "
+    L.append(f"logging                       {g['us_per_step']:8.2f} us/step in the loop, recorder process "
+             f"{_fmt(g.get('recorder_process_cpu_us_per_step'))} us/step, {g['mb_per_flight_minute']} MB "
              f"per flight-minute at 400 Hz")
     st = r["startup"]
     L.append(f"hil start to answering        {_fmt(st['hil_answering_s']):>8s} s   (--help {st['help_s']} s)")

@@ -1,5 +1,4 @@
 """Rerun recordings read back; replay of a tlog; durability on SIGTERM."""
-import math
 import os
 import signal
 import subprocess
@@ -16,7 +15,8 @@ from xquad_hil.hil.node import StepSample
 from xquad_hil.hil.health import Counters
 from xquad_hil.fly import fly
 from xquad_hil.sim.frames import euler_from_quat
-from xquad_hil.record.recording import QUANTUM, SCHEMA, Recorder, schema_row, read_events, read_series, schema_slices
+from xquad_hil.record.recording import QUANTUM, Recorder, read_events, read_series
+from xquad_hil.record.schema import SCHEMA, schema_row, schema_slices
 from xquad_hil.record.replay import replay
 
 
@@ -65,7 +65,7 @@ def test_schema_offsets_are_derived():
     assert all(a.stop == b.start for a, b in zip(list(sl.values()), list(sl.values())[1:]))
     af = load_airframe()
     sim = Simulator(af)
-    row = schema_row(_sample(sim, [0.0] * 4, []), (math.nan,) * 4, (math.nan,) * 11)
+    row = schema_row(_sample(sim, [0.0] * 4, []))
     assert len(row) == list(sl.values())[-1].stop
     assert row[sl["pos_ned_m"]] == sim.truth.pos_ned_m and row[sl["q_ned_frd"]] == sim.truth.q_ned_frd
 

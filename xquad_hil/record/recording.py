@@ -1,18 +1,15 @@
 """Rerun recordings: the only module that imports rerun.
 
 Per step the recorder appends one tuple of plain floats; every block
-(see Recorder) it sends them with `send_columns`, one entity per step, so the
-loop pays a few microseconds a step and never a whole block at once. The file
-is flushed each block (a killed process loses at most the last 0.5 s) and
-closed on exit. Timeline `sim_time` (s) plus `wall_time`.
+(see Recorder) it sends them with `send_columns`, one call per entity, so the
+loop pays a few microseconds a step. The file is flushed each block (a killed
+process loses at most the last 0.5 s) and closed on exit. Timeline `sim_time` (s) plus `wall_time`.
 World: NED (view coordinates RIGHT_HAND_Z_DOWN, x north, y east, z down).
 """
 from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import NamedTuple
-
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -20,6 +17,7 @@ import rerun.blueprint as rrb
 from .. import __version__
 from ..errors import UserError
 from ..sim.environment import G0_M_S2
+from .schema import schema_row, schema_slices
 
 # Plot resolution (binary fractions, so the stored doubles compress): finer than
 # any sensor's noise or PX4's own quantisation (accel g/2048, gyro 2000 deg/s/32768).
@@ -128,62 +126,16 @@ def check_room(path: Path, rec) -> None:
                         f"the recording up to here is kept")
 
 
-class Column(NamedTuple):
-    name: str
-    width: int          # -1: one per rotor
-    unit: str
-
-
-# One recorder row per step, in this order (offsets are derived from it, never written by hand).
-SCHEMA = (
-    Column("t_s", 1, "s"), Column("wall_unix_s", 1, "s"),
-    Column("pos_ned_m", 3, "m"), Column("vel_ned_m_s", 3, "m/s"), Column("q_ned_frd", 4, "1"),
-    Column("omega_frd_rad_s", 3, "rad/s"), Column("rotor_speed_rad_s", -1, "rad/s"),
-    Column("rotor_cmd_rad_s", -1, "rad/s"), Column("sticks", 4, "1"),
-    Column("accel_frd_m_s2", 3, "m/s^2"), Column("gyro_frd_rad_s", 3, "rad/s"),
-    Column("mag_frd_ga", 3, "G"), Column("baro_alt_m", 1, "m"),
-    Column("sensor_msgs", 1, "count"), Column("actuator_msgs", 1, "count"), Column("dropped_msgs", 1, "count"),
-    Column("period_err_us", 1, "us"), Column("overruns", 1, "count"),
-    Column("rate_sp_dps", 3, "deg/s"), Column("p_term", 3, "span"), Column("i_term", 3, "span"),
-    Column("angle_est_deg", 2, "deg"),
-)
-
-
-def schema_slices(n_rotors: int) -> dict[str, slice]:
-    """Column name -> slice of a row."""
-    out, k = {}, 0
-    for c in SCHEMA:
-        w = n_rotors if c.width < 0 else c.width
-        out[c.name] = slice(k, k + w)
-        k += w
-    return out
-
-
-def schema_row(s, nan_sticks, nan_dbg) -> tuple:
-    """One step as a flat tuple, in SCHEMA order."""
-    tr, imu, c, st, d = s.truth, s.imu, s.counters, s.sticks, s.controller_debug
-    return (tr.t_s, s.wall_unix_s, *tr.pos_ned_m, *tr.vel_ned_m_s, *tr.q_ned_frd, *tr.omega_frd_rad_s,
-            *tr.rotor_speed_rad_s, *s.rotor_cmd_rad_s,
-            *((st.roll, st.pitch, st.throttle, st.yaw) if st is not None else nan_sticks),
-            *imu.accel_frd_m_s2, *imu.gyro_frd_rad_s, *imu.mag_frd_ga, imu.pressure_alt_m,
-            c.sensor_msgs, c.actuator_msgs,
-            c.nonfinite_controls + c.foreign_msgs + c.surplus_actuators + c.time_backwards,
-            s.period_err_s * 1e6, s.overruns, *(d[0:11] if d is not None else nan_dbg))
-
-
 class Recorder:
     """Buffers one flight and writes it to an .rrd file (and a live viewer with spawn).
 
-    Each step appends one flat tuple (SCHEMA). A block is cut when it holds `max_block`
-    steps or `max_wall_s` of wall time passed, and sent with `send_columns`, one call per
-    entity: a block's arrays are built at the next step, then one entity goes out per step
-    (a block costs milliseconds; in slices of a few hundred microseconds the loop keeps its
-    deadlines), then rerun is told to flush without waiting. A killed process loses at
-    most the last half second; `close` sends everything and waits for the file.
+    Each step appends one flat tuple (SCHEMA); a block is sent when it holds
+    `max_block` steps or `max_wall_s` of wall time passed (checked every 50 steps, so a
+    killed process loses at most 0.5 s), one `send_columns` call per entity.
     """
 
     def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False,
-                 max_block: int = 2000, max_wall_s: float = 0.3, decimate: int = 8,
+                 max_block: int = 2000, max_wall_s: float = 0.35, decimate: int = 8,
                  quantize: bool = True, medium: int = 4):
         self.path = Path(path)
         self.flush_timeout_s = 20.0    # a block takes milliseconds; far longer is a stuck disk
@@ -207,29 +159,33 @@ class Recorder:
         self.steps_sent = 0
         self.prev_counts = None                   # (t, sensor, actuator, dropped) before this block
         self.extra: dict[str, tuple[list, list]] = {}   # entity -> (t_s, rows): other sources
-        self.sending: list = []                   # the block being sent: one callable per step
-        self.nan_sticks = (math.nan,) * 4
-        self.nan_dbg = (math.nan,) * 11
         static_scene(self.rec, airframe, meta)
         self.rec.send_blueprint(blueprint(self.n))
 
     def step(self, sample) -> None:
-        """Append one step (a StepSample): one tuple of plain floats; send one slice of a block."""
-        rows = self.rows
-        rows.append(schema_row(sample, self.nan_sticks, self.nan_dbg))
+        """Append one step (a StepSample): one tuple of plain floats."""
+        self.rows.append(schema_row(sample))
         ev = sample.events
         if len(ev) > self.events_sent:
-            self._events(ev)
-        if self.sending:
-            self.sending.pop()()
-            if not self.sending:
-                self._flush(wait=False)
-        elif self.last_flush_wall is None:
+            for e in ev[self.events_sent:]:
+                self.event(*e)
+            self.events_sent = len(ev)
+        if self.last_flush_wall is None:
             self.last_flush_wall = sample.wall_unix_s
-        elif len(rows) >= self.max_block or (
-                len(rows) % 8 == 0 and sample.wall_unix_s - self.last_flush_wall > self.max_wall_s):
-            self.last_flush_wall = sample.wall_unix_s
-            self.sending = [self._block]          # the arrays are built at the next step
+        if len(self.rows) >= self.max_block or (
+                len(self.rows) % 50 == 0 and sample.wall_unix_s - self.last_flush_wall > self.max_wall_s):
+            self.flush()
+
+    def add_rows(self, rows: list[tuple]) -> None:
+        """Rows already in SCHEMA order (from another process); a block is sent when due."""
+        if not rows:
+            return
+        self.rows += rows
+        wall = rows[-1][1]                       # SCHEMA: t_s, wall_unix_s, ...
+        if self.last_flush_wall is None:
+            self.last_flush_wall = rows[0][1]
+        if len(self.rows) >= self.max_block or wall - self.last_flush_wall > self.max_wall_s:
+            self.flush()
 
     def series(self, entity: str, t_s: float, values) -> None:
         """Rows from another source (a controller's own estimate), sent with the next block."""
@@ -237,24 +193,12 @@ class Recorder:
         ts.append(t_s)
         rows.append(values)
 
-    def _events(self, ev) -> None:
-        for t, kind, text in ev[self.events_sent:]:
-            self.rec.set_time("sim_time", duration=t)
-            level = "WARN" if kind in ("crash", "failsafe", "lockstep") else "INFO"
-            self.rec.log("events", rr.TextLog(f"{kind}: {text}", level=level))
-        self.events_sent = len(ev)
+    def event(self, t_s: float, kind: str, text: str) -> None:
+        self.rec.set_time("sim_time", duration=t_s)
+        level = "WARN" if kind in ("crash", "failsafe", "lockstep") else "INFO"
+        self.rec.log("events", rr.TextLog(f"{kind}: {text}", level=level))
 
     def flush(self) -> None:
-        """Send everything buffered now and wait until the file has it."""
-        while self.sending:
-            self.sending.pop()()
-        self._block()
-        while self.sending:
-            self.sending.pop()()
-        self._flush()
-
-    def _block(self) -> None:
-        """Cut a block of the rows so far: build its arrays and queue its sends (one per entity)."""
         if not self.rows and not any(ts for ts, _ in self.extra.values()):
             return
         if not self.spawned:                   # rerun writes as it is sent: check before sending
@@ -262,13 +206,12 @@ class Recorder:
                 self.rows = []
                 return
             check_room(self.path, self)
-        sends = [self._send_extra]
-        if self.rows:
-            sends += self._block_sends()
-        self.sending = sends[::-1]             # popped from the end: in this order
-
-    def _block_sends(self) -> list:
+        self._send_extra()
+        if not self.rows:
+            self._flush()
+            return
         a = np.array(self.rows, dtype=float)
+        self.last_flush_wall = a[-1, self.cols["wall_unix_s"]][0]
         first = self.steps_sent                # decimate on the global step index, not per block
         self.steps_sent += len(self.rows)
         self.rows = []
@@ -290,7 +233,7 @@ class Recorder:
         # every step: position, attitude and the IMU (accel, gyro); every 4th (100 Hz at 400 Hz):
         # smooth true states (velocity, body rates), channels whose real sources are that slow
         # (mag, baro, receiver), motors and the 3D pose; every 8th: altitude, path, link, controller
-        full = {"plots/pos_ned_m": pos, "plots/attitude_deg": att, "plots/accel_frd_m_s2": col["accel_frd_m_s2"],
+        cols = {"plots/pos_ned_m": pos, "plots/attitude_deg": att, "plots/accel_frd_m_s2": col["accel_frd_m_s2"],
                 "plots/gyro_frd_rad_s": col["gyro_frd_rad_s"]}
         ml = slice((-first) % self.medium, None, self.medium)
         idx_med = [rr.TimeColumn("sim_time", duration=t[ml])]
@@ -302,33 +245,26 @@ class Recorder:
                 "plots/timing": np.column_stack([col["period_err_us"][sl, 0], col["overruns"][sl, 0]]),
                 "plots/controller/rate_sp_dps": col["rate_sp_dps"][sl], "plots/controller/p_term": col["p_term"][sl],
                 "plots/controller/i_term": col["i_term"][sl], "plots/controller/angle_est_deg": col["angle_est_deg"][sl]}
-
-        def pose():
-            r.send_columns("world/vehicle", indexes=idx_med, columns=rr.Transform3D.columns(
-                translation=pos[ml], quaternion=q[ml][:, [1, 2, 3, 0]]))   # rerun wants x, y, z, w
-            r.send_columns("world/path", indexes=idx_slow, columns=rr.Points3D.columns(positions=pos[sl]))
-
-        def thrust():
-            # thrust arrows per rotor: length K_T w^2 / (m g) m (1 m = the weight), along -z body
-            kt = np.array([ro.k_thrust for ro in self.af.rotors])
-            th = w[sl] ** 2 * kt / (self.af.mass_kg * G0_M_S2)
-            origins = np.tile(np.array([ro.position_frd_m for ro in self.af.rotors]), (len(th), 1))
-            vecs = np.zeros((len(th) * n, 3))
-            vecs[:, 2] = -th.reshape(-1)
-            r.send_columns("world/vehicle/thrust", indexes=idx_slow,
-                           columns=rr.Arrows3D.columns(origins=origins, vectors=vecs).partition([n] * len(th)))
-
-        def scalars(ent, v, ix):
-            def send():
+        r.send_columns("world/vehicle", indexes=idx_med, columns=rr.Transform3D.columns(
+            translation=pos[ml], quaternion=q[ml][:, [1, 2, 3, 0]]))   # rerun wants x, y, z, w
+        r.send_columns("world/path", indexes=idx_slow, columns=rr.Points3D.columns(positions=pos[sl]))
+        # thrust arrows per rotor: length K_T w^2 / (m g) m (1 m = the weight), along -z body
+        kt = np.array([ro.k_thrust for ro in self.af.rotors])
+        th = w[sl] ** 2 * kt / (self.af.mass_kg * G0_M_S2)
+        origins = np.tile(np.array([ro.position_frd_m for ro in self.af.rotors]), (len(th), 1))
+        vecs = np.zeros((len(th) * n, 3))
+        vecs[:, 2] = -th.reshape(-1)
+        r.send_columns("world/vehicle/thrust", indexes=idx_slow,
+                       columns=rr.Arrows3D.columns(origins=origins, vectors=vecs).partition([n] * len(th)))
+        for group, ix in ((cols, idx), (medium, idx_med)):
+            for ent, v in group.items():
                 qn = QUANTUM.get(ent)
-                vq = np.round(v / qn) * qn if qn is not None and self.quantize else v
-                r.send_columns(ent, indexes=ix, columns=rr.Scalars.columns(scalars=vq))
-            return send
-
-        sends = [pose, thrust]
-        for group, ix in ((full, idx), (medium, idx_med), (slow, idx_slow)):
-            sends += [scalars(ent, v, ix) for ent, v in group.items()]
-        return sends
+                if qn is not None and self.quantize:
+                    v = np.round(v / qn) * qn
+                r.send_columns(ent, indexes=ix, columns=rr.Scalars.columns(scalars=v))
+        for ent, v in slow.items():
+            r.send_columns(ent, indexes=idx_slow, columns=rr.Scalars.columns(scalars=v))
+        self._flush()
 
     def _send_extra(self) -> None:
         for ent, (ts, rows) in self.extra.items():
@@ -349,21 +285,20 @@ class Recorder:
         dt = np.where(d[:, :1] > 0, d[:, :1], np.inf)
         return d[:, 1:] / dt
 
-    def _flush(self, wait: bool = True) -> None:
-        """Flush to disk (wait=False: start it, rerun's writer finishes it meanwhile); a live
-        viewer that went away must not stop (or stall) the recording."""
+    def _flush(self) -> None:
+        """Flush to disk; a live viewer that went away must not stop (or stall) the recording."""
         if not self.spawned:
             if self.stopped:
                 return
             try:
-                self.rec.flush(timeout_sec=self.flush_timeout_s if wait else 0.0)
+                self.rec.flush(timeout_sec=self.flush_timeout_s)
             except RuntimeError as e:          # rerun's file writer failed (e.g. a disk quota)
                 self.stopped = "stuck"         # its every later flush would hang: no more
                 raise UserError(f"{self.path}: cannot write the recording ({e}); "
                                 f"the recording up to here is kept") from None
             return
         try:                 # with a viewer sink a flush waits on the network: never for long
-            self.rec.flush(timeout_sec=(2.0 if self.live else 0.05) if wait else 0.0)
+            self.rec.flush(timeout_sec=2.0 if self.live else 0.05)
         except Exception as e:
             if self.live:
                 import sys
@@ -378,8 +313,11 @@ class Recorder:
         try:
             self.flush()
         finally:
-            if self.stopped != "stuck":
-                self.rec.disconnect()
+            try:
+                self._flush()
+            finally:
+                if self.stopped != "stuck":
+                    self.rec.disconnect()
 
 
 def blueprint(n_rotors: int = 4) -> rrb.Blueprint:

@@ -1,0 +1,184 @@
+"""The recorder in its own process, so Rerun's work never stalls the loop.
+
+Building and sending a block costs milliseconds (longer than a step at 1 kHz), and
+Rerun's bindings hold the GIL while they work, so neither slicing it into steps nor a
+thread keeps a paced loop on time. The loop's side (`RecorderProcess`) turns each step
+into its schema row and writes the rows, with new events and other sources' series,
+through a pipe every BATCH_S of wall time, never blocking (what the pipe cannot take
+yet waits for the next write). The child (`python -m xquad_hil.record.process`) feeds
+a `Recorder` and cuts its blocks by the rows' wall time. Starting it also takes Rerun's
+0.5 s import off the start-up path.
+
+Lifetime: the child ignores Ctrl-C and SIGTERM and ends when its pipe closes, after
+writing everything it got, so a kill -9 of the bridge alone loses at most the last
+batch; a kill -9 of both loses at most the child's last block (0.3 s). A recording
+error (a full disk) is the child's one line on its stdout; the loop raises it.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+from ..errors import UserError
+from .schema import schema_row
+
+BATCH_S = 0.05          # wall time between writes to the child
+_LEN = struct.Struct("<I")
+
+
+class RecorderProcess:
+    """An observer with a Recorder's face (`step`, `series`, `close`, `path`)."""
+
+    def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False):
+        self.path = Path(path)
+        self.proc = subprocess.Popen([sys.executable, "-m", "xquad_hil.record.process"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None)
+        self._fd = self.proc.stdin.fileno()
+        self._pending = bytearray(self._frame({"path": str(self.path), "airframe": airframe,
+                                               "meta": meta, "spawn": spawn}))
+        os.set_blocking(self._fd, False)
+        self.rows: list[tuple] = []
+        self.events: list = []
+        self.extra: list = []
+        self.events_sent = 0
+        self.next_write = None
+        self.closed = False
+
+    @staticmethod
+    def _frame(obj) -> bytes:
+        b = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+        return _LEN.pack(len(b)) + b
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def step(self, sample) -> None:
+        self.rows.append(schema_row(sample))
+        ev = sample.events
+        if len(ev) > self.events_sent:
+            self.events += ev[self.events_sent:]
+            self.events_sent = len(ev)
+        w = sample.wall_unix_s
+        if self.next_write is None:
+            self.next_write = w + BATCH_S
+        elif w >= self.next_write:
+            self.next_write = w + BATCH_S
+            self._send()
+
+    def series(self, entity: str, t_s: float, values) -> None:
+        """Rows from another source (a controller's own estimate), sent with the next batch."""
+        self.extra.append((entity, t_s, values))
+
+    def _send(self) -> None:
+        if self.rows or self.events or self.extra:
+            self._pending += self._frame(("rows", self.rows, self.events, self.extra))
+            self.rows, self.events, self.extra = [], [], []
+        self._write()
+
+    def _write(self) -> None:
+        """As much as the pipe takes now; a child that stopped says why."""
+        try:
+            while self._pending:
+                n = os.write(self._fd, self._pending)
+                del self._pending[:n]
+        except BlockingIOError:
+            pass
+        except BrokenPipeError:
+            self._pending.clear()
+            self._failed()
+        if self.proc.poll() is not None:
+            self._failed()
+
+    def _failed(self):
+        self.closed = True
+        line = self.proc.stdout.read().decode(errors="replace").strip().splitlines()
+        why = line[-1] if line else f"the recorder process ended (exit {self.proc.poll()})"
+        raise UserError(why)
+
+    def close(self) -> None:
+        """Send the rest, wait until the child has written and closed the file."""
+        if self.closed:
+            return
+        self.closed = True
+        if self.rows or self.events or self.extra:
+            self._pending += self._frame(("rows", self.rows, self.events, self.extra))
+            self.rows, self.events, self.extra = [], [], []
+        try:
+            os.set_blocking(self._fd, True)
+            while self._pending:
+                n = os.write(self._fd, self._pending)
+                del self._pending[:n]
+        except BrokenPipeError:
+            pass
+        finally:
+            self.proc.stdin.close()
+        try:
+            self.proc.wait(60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        out = self.proc.stdout.read().decode(errors="replace").strip().splitlines()
+        self.proc.stdout.close()
+        if self.proc.returncode != 0:
+            raise UserError(out[-1] if out else f"{self.path}: the recorder process ended "
+                            f"(exit {self.proc.returncode}); the recording up to here is kept")
+
+
+def process_factory(scenario: str = "", spawn: bool = False, extra: dict | None = None):
+    """Like recording.recorder_factory(...), but the recorder runs in its own process."""
+    def make(path: Path, sess) -> RecorderProcess:
+        import importlib.metadata as md
+        meta = {"airframe": sess.sim.airframe.name, "profile": sess.node.profile.name, "run": sess.run,
+                "scenario": scenario, "seed": sess.seed, "rerun": md.version("rerun-sdk"), **(extra or {})}
+        return RecorderProcess(path, sess.sim.airframe, meta=meta, spawn=spawn)
+    return make
+
+
+# -- the child ----------------------------------------------------------------------------
+def _read(f):
+    h = f.read(_LEN.size)
+    if len(h) < _LEN.size:
+        return None
+    b = f.read(_LEN.unpack(h)[0])
+    return pickle.loads(b)
+
+
+def child(stdin=None, stdout=None) -> int:
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the bridge decides when recording ends
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    f = stdin or sys.stdin.buffer
+    out = stdout or sys.stdout
+    init = _read(f)
+    if init is None:
+        return 0
+    from .recording import Recorder
+    rec = None
+    try:
+        rec = Recorder(Path(init["path"]), init["airframe"], meta=init["meta"], spawn=init["spawn"])
+        while (msg := _read(f)) is not None:
+            _, rows, events, extra = msg
+            for t, kind, text in events:
+                rec.event(t, kind, text)
+            for ent, t, values in extra:
+                rec.series(ent, t, values)
+            rec.add_rows(rows)
+        rec.close()
+        return 0
+    except UserError as e:
+        print(str(e), file=out, flush=True)
+        if rec is not None:
+            try:
+                rec.close()
+            except UserError:
+                pass
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(child())

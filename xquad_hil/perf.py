@@ -517,8 +517,9 @@ class _CpuMeter:
     time, from the first step it sees to the last (read every 50 steps, at the end of the
     run, so reading costs nothing per step)."""
 
-    def __init__(self):
+    def __init__(self, warmup_steps: int = 0):
         self.steps = 0
+        self.warmup = warmup_steps           # not counted: start-up (the recorder's Rerun import)
         self.pids: list[int] = []
         self.cpu0 = self.cpu1 = self.wall0 = self.wall1 = 0.0
         self.own0 = self.own1 = 0.0
@@ -529,6 +530,9 @@ class _CpuMeter:
         return own, own + sum(_cpu_s(p) for p in self.pids)
 
     def step(self, sample) -> None:
+        if self.warmup:
+            self.warmup -= 1
+            return
         if not self.steps:
             (self.own0, self.cpu0), self.wall0 = self._read(), time.perf_counter()
         self.steps += 1
@@ -554,14 +558,16 @@ class _CpuMeter:
 def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log_dir: Path | None,
                    logging: bool = True) -> tuple:
     """A px4-sitl bridge in this process against `peer` in another, over TCP. Runs for
-    `seconds` of simulated time; returns (session, cpu meter)."""
+    `seconds` of simulated time plus 2 s of start-up that the CPU meter leaves out (the
+    recorder's process importing Rerun); returns (session, cpu meter)."""
     from .session import SessionConfig, build_session
     port = _free_tcp_port()
     rec = None
     if logging and log_dir is not None:        # the recorder as `hil` runs it: its own process
         from .record.process import process_factory
         rec = process_factory(scenario="perf")
-    meter = _CpuMeter()
+    warm_s = 2.0
+    meter = _CpuMeter(warmup_steps=int(warm_s * rate_hz))
     cfg = SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", rate_hz=rate_hz, lockstep=lockstep,
                         speed=speed, log_dir=log_dir if logging else None, tag="perf",
                         connect_timeout_s=20.0)
@@ -570,7 +576,7 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
         meter.pids.append(sess.recorder.pid)
     p = _child("peer", f"tcpout://127.0.0.1:{port}")
     try:
-        sess.scheduler.run(duration_s=seconds)
+        sess.scheduler.run(duration_s=seconds + warm_s)
     finally:
         sess.close()
         try:

@@ -35,7 +35,9 @@ class RecorderProcess:
 
     def __init__(self, path: Path, airframe, *, meta: dict, spawn: bool = False):
         self.path = Path(path)
-        self.proc = subprocess.Popen([sys.executable, "-m", "xquad_hil.record.process"],
+        here = str(Path(__file__).resolve().parents[2])      # this package, installed or not
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (here, os.environ.get("PYTHONPATH")))))
+        self.proc = subprocess.Popen([sys.executable, "-m", "xquad_hil.record.process"], env=env,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None)
         self._fd = self.proc.stdin.fileno()
         self._pending = bytearray(self._frame({"path": str(self.path), "airframe": airframe,
@@ -141,11 +143,13 @@ def process_factory(scenario: str = "", spawn: bool = False, extra: dict | None 
 
 # -- the child ----------------------------------------------------------------------------
 def _read(f):
+    """The next message, or None at the end (a bridge killed mid-write leaves half a frame)."""
     h = f.read(_LEN.size)
     if len(h) < _LEN.size:
         return None
-    b = f.read(_LEN.unpack(h)[0])
-    return pickle.loads(b)
+    n = _LEN.unpack(h)[0]
+    b = f.read(n)
+    return pickle.loads(b) if len(b) == n else None
 
 
 def child(stdin=None, stdout=None) -> int:

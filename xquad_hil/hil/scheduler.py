@@ -156,6 +156,10 @@ class Scheduler:
             self.clock.precise_wakeups()
         if not self.wait_handshake():
             return
+        for o in self.observers:               # a recorder in its own process: open before step 0
+            ready = getattr(o, "wait_ready", None)
+            if ready is not None:
+                ready()
         # time_usec (and the tlog's clock) count from the first sensor step: in real time
         # at 1x, simulated time then keeps to the wall clock
         node.start(int(self.clock.unix_s() * 1e6))

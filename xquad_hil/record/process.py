@@ -7,7 +7,10 @@ into its schema row and writes the rows, with new events and other sources' seri
 through a pipe every BATCH_S of wall time, never blocking (what the pipe cannot take
 yet waits for the next write). The child (`python -m xquad_hil.record.process`) feeds
 a `Recorder` and cuts its blocks by the rows' wall time. Starting it also takes Rerun's
-0.5 s import off the start-up path.
+0.5 s import off the start-up path: the link listens and answers meanwhile, and the
+scheduler waits for the recording to be open (`wait_ready`) only before the first step.
+A run as fast as it goes keeps no deadline: it records in the loop's process (see
+`process_factory`).
 
 Lifetime: the child ignores Ctrl-C and SIGTERM and ends when its pipe closes, after
 writing everything it got, so a kill -9 of the bridge alone loses at most the last
@@ -40,9 +43,12 @@ class RecorderProcess:
         self.proc = subprocess.Popen([sys.executable, "-m", "xquad_hil.record.process"], env=env,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None)
         self._fd = self.proc.stdin.fileno()
-        self._pending = bytearray(self._frame({"path": str(self.path), "airframe": airframe,
-                                               "meta": meta, "spawn": spawn}))
+        self.proc.stdin.write(self._frame({"path": str(self.path), "airframe": airframe,
+                                           "meta": meta, "spawn": spawn}))
+        self.proc.stdin.flush()
         os.set_blocking(self._fd, False)
+        self._pending = bytearray()
+        self.ready = False
         self.rows: list[tuple] = []
         self.events: list = []
         self.extra: list = []
@@ -58,6 +64,21 @@ class RecorderProcess:
     @property
     def pid(self) -> int:
         return self.proc.pid
+
+    def wait_ready(self, timeout_s: float = 30.0) -> None:
+        """Block until the child has its recording open (Rerun imported): the scheduler calls
+        this before the first step, so a kill -9 of both, even early, loses at most a block."""
+        if self.ready:
+            return
+        import select
+        fd = self.proc.stdout.fileno()
+        if not select.select([fd], [], [], timeout_s)[0]:
+            raise UserError(f"{self.path}: the recorder did not start in {timeout_s:g} s")
+        line = self.proc.stdout.readline().decode(errors="replace").strip()
+        if line != "ready":
+            self.closed = True
+            raise UserError(line or f"{self.path}: the recorder process ended (exit {self.proc.wait()})")
+        self.ready = True
 
     def step(self, sample) -> None:
         self.rows.append(schema_row(sample))
@@ -98,9 +119,14 @@ class RecorderProcess:
 
     def _failed(self):
         self.closed = True
-        line = self.proc.stdout.read().decode(errors="replace").strip().splitlines()
-        why = line[-1] if line else f"the recorder process ended (exit {self.proc.poll()})"
-        raise UserError(why)
+        raise UserError(self._last_words() or f"{self.path}: the recorder process ended "
+                        f"(exit {self.proc.poll()}); the recording up to here is kept")
+
+    def _last_words(self) -> str:
+        """The child's error line, if it left one (its stdout holds "ready", then at most that)."""
+        out = [ln for ln in self.proc.stdout.read().decode(errors="replace").splitlines()
+               if ln.strip() and ln.strip() != "ready"]
+        return out[-1].strip() if out else ""
 
     def close(self) -> None:
         """Send the rest, wait until the child has written and closed the file."""
@@ -124,16 +150,21 @@ class RecorderProcess:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
-        out = self.proc.stdout.read().decode(errors="replace").strip().splitlines()
+        why = self._last_words()
         self.proc.stdout.close()
         if self.proc.returncode != 0:
-            raise UserError(out[-1] if out else f"{self.path}: the recorder process ended "
+            raise UserError(why or f"{self.path}: the recorder process ended "
                             f"(exit {self.proc.returncode}); the recording up to here is kept")
 
 
 def process_factory(scenario: str = "", spawn: bool = False, extra: dict | None = None):
-    """Like recording.recorder_factory(...), but the recorder runs in its own process."""
-    def make(path: Path, sess) -> RecorderProcess:
+    """Like recording.recorder_factory(...), but for a paced run the recorder runs in its own
+    process. A run as fast as it goes has no deadline to keep: it records in this process
+    (blocks of 2000 steps, a few microseconds a step, and no second Rerun import)."""
+    def make(path: Path, sess):
+        if sess.scheduler.speed is None:
+            from .recording import recorder_factory
+            return recorder_factory(scenario, spawn, extra)(path, sess)
         import importlib.metadata as md
         meta = {"airframe": sess.sim.airframe.name, "profile": sess.node.profile.name, "run": sess.run,
                 "scenario": scenario, "seed": sess.seed, "rerun": md.version("rerun-sdk"), **(extra or {})}
@@ -165,6 +196,7 @@ def child(stdin=None, stdout=None) -> int:
     rec = None
     try:
         rec = Recorder(Path(init["path"]), init["airframe"], meta=init["meta"], spawn=init["spawn"])
+        print("ready", file=out, flush=True)
         while (msg := _read(f)) is not None:
             _, rows, events, extra = msg
             for t, kind, text in events:

@@ -12,10 +12,11 @@ scheduler waits for the recording to be open (`wait_ready`) only before the firs
 A run as fast as it goes keeps no deadline: it records in the loop's process (see
 `process_factory`).
 
-Lifetime: the child ignores Ctrl-C and SIGTERM and ends when its pipe closes, after
-writing everything it got, so a kill -9 of the bridge alone loses at most the last
-batch; a kill -9 of both loses at most the child's last block (0.3 s). A recording
-error (a full disk) is the child's one line on its stdout; the loop raises it.
+Lifetime: the child runs in its own session (Ctrl-C on the terminal, or a signal to the
+bridge's process group, does not reach it), ignores SIGINT and SIGTERM, and ends when its
+pipe closes, after writing everything it got: a kill -9 of the bridge loses at most the
+last batch (50 ms). A recording error (a full disk) is the child's one line on its
+stdout; the loop raises it.
 """
 from __future__ import annotations
 
@@ -40,8 +41,11 @@ class RecorderProcess:
         self.path = Path(path)
         here = str(Path(__file__).resolve().parents[2])      # this package, installed or not
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (here, os.environ.get("PYTHONPATH")))))
+        # its own session: Ctrl-C on the terminal and a kill of the bridge's process group do
+        # not reach it; it ends when the pipe closes, after writing what it got
         self.proc = subprocess.Popen([sys.executable, "-m", "xquad_hil.record.process"], env=env,
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None)
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None,
+                                     start_new_session=True)
         self._fd = self.proc.stdin.fileno()
         self.proc.stdin.write(self._frame({"path": str(self.path), "airframe": airframe,
                                            "meta": meta, "spawn": spawn}))
@@ -66,8 +70,9 @@ class RecorderProcess:
         return self.proc.pid
 
     def wait_ready(self, timeout_s: float = 30.0) -> None:
-        """Block until the child has its recording open (Rerun imported): the scheduler calls
-        this before the first step, so a kill -9 of both, even early, loses at most a block."""
+        """Block until the child has its recording open (Rerun imported). The scheduler calls
+        this before the first step: rows then never pile up in the bridge while the child
+        starts, so a kill -9 of the bridge, even early, loses at most the last batch."""
         if self.ready:
             return
         import select

@@ -28,7 +28,7 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
-from .schema import schema_row
+from .schema import run_meta, schema_row
 
 BATCH_S = 0.05          # wall time between writes to the child
 _LEN = struct.Struct("<I")
@@ -102,10 +102,14 @@ class RecorderProcess:
         """Rows from another source (a controller's own estimate), sent with the next batch."""
         self.extra.append((entity, t_s, values))
 
-    def _send(self) -> None:
+    def _take(self) -> None:
+        """What was gathered since the last batch, framed, onto the bytes waiting to be written."""
         if self.rows or self.events or self.extra:
             self._pending += self._frame(("rows", self.rows, self.events, self.extra))
             self.rows, self.events, self.extra = [], [], []
+
+    def _send(self) -> None:
+        self._take()
         self._write()
 
     def _write(self) -> None:
@@ -138,9 +142,7 @@ class RecorderProcess:
         if self.closed:
             return
         self.closed = True
-        if self.rows or self.events or self.extra:
-            self._pending += self._frame(("rows", self.rows, self.events, self.extra))
-            self.rows, self.events, self.extra = [], [], []
+        self._take()
         try:
             os.set_blocking(self._fd, True)
             while self._pending:
@@ -170,10 +172,7 @@ def process_factory(scenario: str = "", spawn: bool = False, extra: dict | None 
         if sess.scheduler.speed is None:
             from .recording import recorder_factory
             return recorder_factory(scenario, spawn, extra)(path, sess)
-        import importlib.metadata as md
-        meta = {"airframe": sess.sim.airframe.name, "profile": sess.node.profile.name, "run": sess.run,
-                "scenario": scenario, "seed": sess.seed, "rerun": md.version("rerun-sdk"), **(extra or {})}
-        return RecorderProcess(path, sess.sim.airframe, meta=meta, spawn=spawn)
+        return RecorderProcess(path, sess.sim.airframe, meta=run_meta(sess, scenario, extra), spawn=spawn)
     return make
 
 

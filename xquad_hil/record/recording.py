@@ -17,7 +17,7 @@ import rerun.blueprint as rrb
 from .. import __version__
 from ..errors import UserError
 from ..sim.environment import G0_M_S2
-from .schema import schema_row, schema_slices
+from .schema import run_meta, schema_row, schema_slices
 
 # Plot resolution (binary fractions, so the stored doubles compress): finer than
 # any sensor's noise or PX4's own quantisation (accel g/2048, gyro 2000 deg/s/32768).
@@ -370,10 +370,7 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
 
 def recorder_factory(scenario: str = "", spawn: bool = False, extra: dict | None = None):
     def make(path: Path, sess) -> Recorder:
-        meta = {"airframe": sess.sim.airframe.name, "profile": sess.node.profile.name, "run": sess.run,
-                "scenario": scenario, "seed": sess.seed, "rerun": rr.__version__,
-                **(extra or {})}
-        return Recorder(path, sess.sim.airframe, meta=meta, spawn=spawn)
+        return Recorder(path, sess.sim.airframe, meta=run_meta(sess, scenario, extra), spawn=spawn)
     return make
 
 

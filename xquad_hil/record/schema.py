@@ -53,3 +53,10 @@ def schema_row(s) -> tuple:
             c.sensor_msgs, c.actuator_msgs,
             c.nonfinite_controls + c.foreign_msgs + c.surplus_actuators + c.time_backwards,
             s.period_err_s * 1e6, s.overruns, *(d[0:11] if d is not None else NAN_DBG))
+
+
+def run_meta(sess, scenario: str = "", extra: dict | None = None) -> dict:
+    """What a recording says about its run (shown in the viewer's meta panel)."""
+    import importlib.metadata as md
+    return {"airframe": sess.sim.airframe.name, "profile": sess.node.profile.name, "run": sess.run,
+            "scenario": scenario, "seed": sess.seed, "rerun": md.version("rerun-sdk"), **(extra or {})}

@@ -88,6 +88,14 @@ def test_a_target_below_the_machines_floor_is_missed_and_says_so():
     text = perf.table(r)
     assert "MISSED; floor 160 too" in text
     assert "floor: bare pymavlink + physics" in text
+    r = canned(realtime__1000hz__overruns=40,
+               realtime__floor_1000hz={"rate_hz": 1000.0, "seconds": 60, "steps": 60000, "period_err_p50_us": 0.0,
+                                       "period_err_p99_us": 90.0, "period_err_max_us": 4000.0, "overruns": 25,
+                                       "longest_overrun_periods": 4.0, "spin_margin_us": 200.0})
+    ov = by_key(r)["rt_1k_overruns"]
+    assert ov["met"] is False and ov["floor"] == 25 and ov["floor_met"] is False
+    assert by_key(r)["rt_1k_p99"]["floor_met"] is True
+    assert "floor 1000hz (a loop that only keeps deadlines): p99 90.0 us, 25 overruns" in perf.table(r)
     assert "paced_cpu_lockstep" in {m["key"] for m in perf.missed(r)}
 
 

@@ -58,11 +58,11 @@ TARGETS = (
            ("paced", "realtime_250hz", "cpu_us_per_step"), "<=", 140.0, "us", 12,
            ("paced", "floor_250hz", "cpu_us_per_step")),
     Target("rt_250_p99", "250 Hz p99 |period error|", ("realtime", "250hz", "period_err_p99_us"),
-           "<=", 200.0, "us", 7),
+           "<=", 200.0, "us", 7, ("realtime", "floor_250hz", "period_err_p99_us")),
     Target("rt_1k_p99", "1 kHz p99 |period error|", ("realtime", "1000hz", "period_err_p99_us"),
-           "<=", 200.0, "us", 7),
+           "<=", 200.0, "us", 7, ("realtime", "floor_1000hz", "period_err_p99_us")),
     Target("rt_1k_overruns", "1 kHz steps late > 1 period",
-           ("realtime", "1000hz", "overruns"), "<=", 0.0, "", 12),
+           ("realtime", "1000hz", "overruns"), "<=", 0.0, "", 12, ("realtime", "floor_1000hz", "overruns")),
     Target("lockstep_own", "lockstep max: own work per step",
            ("lockstep", "own_work_us_per_step"), "<=", 45.0, "us", 12,
            ("lockstep", "floor_own_work_us_per_step")),
@@ -422,6 +422,40 @@ def paced_floor(rate_hz: float = 250.0, seconds: float = 8.0) -> dict:
     finally:
         p.wait(5)
     return {"cpu_us_per_step": round(cpu * 1e6, 1), "rate_hz": rate_hz, "steps": n - warm}
+
+
+def wakeup_floor(rate_hz: float, seconds: float, margin_s: float = 200e-6) -> dict:
+    """A loop that does nothing but keep deadlines: sleep to `margin_s` before each, spin the
+    rest (the scheduler's longest spin). Its lateness is the OS's and the VM's alone: no
+    paced loop on this machine, now, keeps time better."""
+    from .clock import Clock
+    Clock.precise_wakeups()                    # as the scheduler does
+    sleep, mono = time.sleep, time.monotonic
+    period = 1.0 / rate_hz
+    n = int(seconds * rate_hz)
+    errs, over, worst = [], 0, 0.0
+    t = mono()
+    for _ in range(n):
+        t += period
+        d = t - margin_s - mono()
+        if d > 20e-6:
+            sleep(d)
+        now = mono()
+        while now < t:
+            now = mono()
+        e = now - t
+        errs.append(e)
+        if e > period:
+            over += 1
+            worst = max(worst, e)
+            if e > 10 * period:
+                t = now
+    errs.sort()
+    return {"rate_hz": rate_hz, "seconds": seconds, "steps": n,
+            "period_err_p50_us": round(errs[n // 2] * 1e6, 1),
+            "period_err_p99_us": round(errs[int(0.99 * (n - 1))] * 1e6, 1),
+            "period_err_max_us": round(errs[-1] * 1e6, 1), "overruns": over,
+            "longest_overrun_periods": round(worst / period, 2), "spin_margin_us": margin_s * 1e6}
 
 
 def mem_floor(rate_hz: float = 400.0, seconds: float = 10.0) -> dict:
@@ -866,7 +900,7 @@ def machine() -> dict:
 
 def run(args, progress: Progress | None = None) -> dict:
     progress = progress or Progress(False)
-    progress.total = 11
+    progress.total = 12
     tmp = Path(tempfile.mkdtemp(prefix="xquad-perf-"))
     res = {"machine_before": machine()}
     progress.step("dynamics, sensors and codec costs")
@@ -885,6 +919,9 @@ def run(args, progress: Progress | None = None) -> dict:
     res["realtime"] = {"250hz": {k: v for k, v in rt250.items() if k not in ("cpu_pct_core",)}}
     progress.step(f"real time 1 kHz ({args.rt_long_seconds:g} s)")
     res["realtime"]["1000hz"] = realtime(1000.0, args.rt_long_seconds, tmp)
+    progress.step("real-time floors: a loop that only keeps deadlines (250 Hz, 1 kHz)")
+    res["realtime"]["floor_250hz"] = wakeup_floor(250.0, args.rt_seconds)
+    res["realtime"]["floor_1000hz"] = wakeup_floor(1000.0, args.rt_long_seconds)
     progress.step("recorder cost and size")
     res["logging"] = logging_cost(args.log_steps, tmp)
     progress.step("start-up and idle CPU (hil, kk2)")
@@ -957,6 +994,10 @@ def table(r: dict) -> str:
     for k, v in r["realtime"].items():
         if not v.get("steps"):
             L.append(f"real time {k:6s}  no steps")
+            continue
+        if k.startswith("floor"):
+            L.append(f"  floor {k[6:]:6s} (a loop that only keeps deadlines): p99 {v['period_err_p99_us']} us, "
+                     f"{v['overruns']} overruns, max {v['period_err_max_us']} us")
             continue
         L.append(f"real time {k:6s}  |period error| p50 {v['period_err_p50_us']} us, p99 {v['period_err_p99_us']} "
                  f"us, max {v['period_err_max_us']} us, {v['overruns']} overruns (longest "

@@ -191,6 +191,10 @@ def child(stdin=None, stdout=None) -> int:
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the bridge decides when recording ends
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        os.nice(10)       # background work: a paced loop waking on a shared core goes first
+    except OSError:
+        pass
     f = stdin or sys.stdin.buffer
     out = stdout or sys.stdout
     init = _read(f)

@@ -84,7 +84,8 @@ def test_a_target_below_the_machines_floor_is_missed_and_says_so():
     v = by_key(r)
     pc = v["paced_cpu_lockstep"]
     assert pc["met"] is False and pc["floor"] == 160.0 and pc["floor_met"] is False
-    assert v["mem_loop"]["met"] is True and v["mem_loop"]["floor_met"] is True   # a floor never passes a miss
+    assert v["mem_loop"]["met"] is True and v["mem_loop"]["floor_met"] is True
+    assert "paced_cpu_lockstep" in {m["key"] for m in perf.missed(r)}        # a floor never passes a miss
     text = perf.table(r)
     assert "MISSED; floor 160 too" in text
     assert "floor: bare pymavlink + physics" in text
@@ -96,7 +97,7 @@ def test_a_target_below_the_machines_floor_is_missed_and_says_so():
     assert ov["met"] is False and ov["floor"] == 25 and ov["floor_met"] is False
     assert by_key(r)["rt_1k_p99"]["floor_met"] is True
     assert "floor 1000hz (a loop that only keeps deadlines): p99 90.0 us, 25 overruns" in perf.table(r)
-    assert "paced_cpu_lockstep" in {m["key"] for m in perf.missed(r)}
+    assert {m["key"] for m in perf.missed(r)} == {"rt_1k_overruns"}         # a miss below a floor stays a miss
 
 
 def test_udp_loop_below_target_is_judged_by_its_ratio_to_the_floor():

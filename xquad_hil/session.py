@@ -98,7 +98,7 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     af = cfg.airframe if isinstance(cfg.airframe, Airframe) else load_airframe(cfg.airframe)
     omap = output_map(profile, af, cfg.force_layout)
     lockstep = profile.lockstep if cfg.lockstep is None else cfg.lockstep
-    sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz)
+    sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
     sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors)
     url = cfg.link_url or profile.default_link
     face = None

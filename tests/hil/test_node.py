@@ -38,10 +38,11 @@ def test_tcp_px4_sitl_flow(logdir):
     # GPS 10 Hz in sim time, units: degE7, mm, cm/s
     g = fc.gps
     # 3 s of simulated time counted from PX4's first answer (its boot steps come first);
-    # first fix at 1 s, released 0.11 s later, then 10 Hz
+    # first fix at 1 s, released the profile's GPS delay later (10 ms), then 10 Hz
     t_end = (fc.sensors[-1].time_usec - fc.sensors[0].time_usec) * 1e-6
     assert t_end == pytest.approx(3.0 + 12 * 0.004, abs=0.0041)
-    assert len(g) == int((t_end - 1.11) / 0.1 + 1e-6) + 1
+    first = 1.0 + load_profile("px4-sitl").gps_delay_s
+    assert len(g) == int((t_end - first) / 0.1 + 1e-6) + 1
     assert all(abs(m.lat - 473977420) < 100 and abs(m.lon - 85455940) < 100 for m in g[:3])
     assert all(abs(m.alt - 488000) < 2000 and m.fix_type == 3 and m.satellites_visible >= 6 for m in g)
     assert all(m.eph <= 300 and m.epv <= 500 for m in g)

@@ -39,6 +39,8 @@ class Profile:
     ground_truth: bool              # send HIL_STATE_QUATERNION (SITL only)
     sensor_rate_hz: float
     gps_rate_hz: float
+    gps_delay_s: float              # GPS fix age on delivery: the delay the controller's
+                                    # estimator assumes (PX4: EKF2_GPS_DELAY), so it fuses in step
     state_rate_hz: float            # HIL_STATE_QUATERNION rate when ground_truth
     heartbeat_rate_hz: float
     system_time_rate_hz: float
@@ -72,6 +74,7 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
         ground_truth=t.bool("ground_truth"),
         sensor_rate_hz=rates.num("sensor_hz", positive=True, max=2000.0),
         gps_rate_hz=rates.num("gps_hz", positive=True, max=50.0),
+        gps_delay_s=t.num("gps_delay_s", min=0.0, max=1.0),
         state_rate_hz=rates.num("state_hz", min=0.0),
         heartbeat_rate_hz=rates.num("heartbeat_hz", positive=True),
         system_time_rate_hz=rates.num("system_time_hz", min=0.0),

@@ -3,7 +3,8 @@
 Used by tests/hil/test_px4.py and runnable by hand to compare xquad-hil with
 jMAVSim, PX4's own simulator, on the same PX4 build:
 
-    PX4_ROOT=/path/to/PX4-Autopilot python tests/px4_flight.py xquad jmavsim
+    PX4_ROOT=/path/to/PX4-Autopilot python tests/px4_flight.py xquad jmavsim \
+        [--px4-params[=FILE]] [--seed=N] [--hovers=N] [--out=PREFIX]
 
 The script is the one of issue 16, from a ground station on udp 14550: wait
 until PX4 is ready, sit 10 s on the ground, arm, take off to PX4's default
@@ -21,6 +22,7 @@ import math
 import os
 import shutil
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -54,6 +56,7 @@ class Record:
     """What the ground station saw, each row stamped with wall time (s)."""
     lpos: list = field(default_factory=list)      # (t, x, y, z, vx, vy, vz) NED m, m/s
     att: list = field(default_factory=list)       # (t, roll, pitch) rad
+    thrust: list = field(default_factory=list)    # (t, ATTITUDE_TARGET thrust 0..1): PX4's collective
     gpos: list = field(default_factory=list)      # (t, lat deg, lon deg, alt MSL m, time_boot_ms)
     text: list = field(default_factory=list)      # (t, severity, text)
     armed: bool = False
@@ -96,6 +99,8 @@ class Gcs:
             r.lpos.append((t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
         elif k == "ATTITUDE":
             r.att.append((t, msg.roll, msg.pitch))
+        elif k == "ATTITUDE_TARGET":
+            r.thrust.append((t, msg.thrust))
         elif k == "GLOBAL_POSITION_INT":
             r.gpos.append((t, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, msg.time_boot_ms))
         elif k == "STATUSTEXT":
@@ -138,9 +143,12 @@ class Gcs:
         if int_type:        # PX4 sends and takes integers bytewise in the float field
             import struct
             v = struct.unpack("<f", struct.pack("<i", int(value)))[0]
-        self.r.params.pop(name, None)
-        self.m.mav.param_set_send(*self.target, name.encode(), v, t)
-        return self.pump(3.0, lambda: name in self.r.params)
+        for _ in range(3):        # UDP: a PARAM_SET or its echo can be lost (RTL_RETURN_ALT once was)
+            self.r.params.pop(name, None)
+            self.m.mav.param_set_send(*self.target, name.encode(), v, t)
+            if self.pump(1.0, lambda: name in self.r.params):
+                return abs(self.r.params[name] - v) <= 1e-4 * max(1.0, abs(v))
+        return False
 
     def upload_mission(self, items) -> bool:
         """Mission protocol: MISSION_COUNT, answer each MISSION_REQUEST_INT, wait for the ACK."""
@@ -226,6 +234,46 @@ def _mean_sd(v):
     return m, math.sqrt(sum((x - m) ** 2 for x in v) / max(1, len(v) - 1))
 
 
+def _tilt_deg(a) -> float:
+    return math.degrees(math.acos(max(-1.0, min(1.0, math.cos(a[1]) * math.cos(a[2])))))
+
+
+TAKEOFF_ALT_M = 2.5        # PX4's MIS_TAKEOFF_ALT default, above home
+SETTLED_M = 0.1
+
+
+def take_off_figures(r: Record, t_cmd: float, t0: float, t1: float, thr_hover_param) -> dict:
+    """The take-off, from PX4's stream: command at t_cmd, hover window t0..t1.
+
+    Height above home (HOME_POSITION z). Lift-off: first estimate 0.1 m above home.
+    Settled: from lift-off until the height stays within 0.1 m of 2.5 m to the end of the
+    hover window (NaN: outside at its end). Thrust: ATTITUDE_TARGET's collective; its hover mean
+    is the thrust PX4 hovers at, the one its hover-thrust estimator converges to, so
+    MPC_THR_HOVER's distance from it is how wrong PX4's guess was at take-off.
+    """
+    out: dict = {}
+    hz = r.home[5] if r.home is not None else 0.0
+    rows = [(row[0], -(row[3] - hz), -row[6]) for row in _window(r.lpos, t_cmd, t1)]
+    lift = next((t for t, h, _ in rows if h > 0.1), None)
+    if lift is None:
+        return out
+    out["takeoff_liftoff_s"] = lift - t_cmd
+    out["takeoff_overshoot_m"] = max(h for _, h, _ in rows) - TAKEOFF_ALT_M
+    out["takeoff_climb_rate_max_m_s"] = max(v for _, _, v in rows)
+    out["takeoff_rise_s"] = next((t for t, h, _ in rows if h >= TAKEOFF_ALT_M - SETTLED_M), math.nan) - lift
+    last_out = max((i for i, (t, h, _) in enumerate(rows) if abs(h - TAKEOFF_ALT_M) > SETTLED_M), default=-1)
+    out["takeoff_settle_s"] = rows[last_out + 1][0] - lift if last_out + 1 < len(rows) else math.nan
+    out["takeoff_max_tilt_deg"] = max((_tilt_deg(a) for a in _window(r.att, lift, lift + 3.0)),
+                                      default=math.nan)
+    hover = [v for _, v in _window(r.thrust, t0, t1)]
+    if hover:
+        m = sum(hover) / len(hover)
+        out["hover_thrust_mean"] = m
+        if thr_hover_param is not None:
+            out["hover_thrust_guess_error"] = abs(thr_hover_param - m)
+    return out
+
+
 def _mission_items(home, gcs: Gcs):
     lat0, lon0 = home[0], home[1]
     r_e = 6378137.0
@@ -251,39 +299,15 @@ def _mission_items(home, gcs: Gcs):
     return items, wps
 
 
-def fly(gcs: Gcs, *, mission: bool = True, log=print) -> dict:
-    """Run the issue's script on a booted PX4; return the figures (and raw record)."""
+def take_off_hover_land(gcs: Gcs, thr_hover_param) -> dict:
+    """Arm, take off to PX4's default 2.5 m, wait 12 s, hover 10 s, land, 5 s on the ground."""
     r = gcs.r
     out: dict = {}
-    t_start = time.time()
-    if not gcs.pump(60, lambda: bool(r.lpos)):
-        raise RuntimeError("no LOCAL_POSITION_NED from PX4 within 60 s")
-    for mid, hz in ((32, 50), (30, 50), (33, 50), (245, 5), (242, 1)):
-        gcs.interval(mid, hz)
-    for name, v in (("RTL_RETURN_ALT", MISSION_ALT_M), ("RTL_DESCEND_ALT", MISSION_ALT_M),
-                    ("COM_DISARM_LAND", 2.0)):
-        gcs.set_param(name, v)
-    if not gcs.pump(90, lambda: r.prearm_ok and r.home is not None):
-        raise RuntimeError("PX4 not ready to arm within 90 s: " +
-                           "; ".join(t for _, _, t in r.text[-5:]))
-    out["ready_after_s"] = time.time() - t_start
-    r.params.pop("MPC_THR_HOVER", None)
-    gcs.m.mav.param_request_read_send(*gcs.target, b"MPC_THR_HOVER", -1)
-    gcs.pump(2.0, lambda: "MPC_THR_HOVER" in r.params)
-    out["MPC_THR_HOVER"] = r.params.get("MPC_THR_HOVER")
-    # On the ground, ready, 10 s: how far does the height estimate move?
-    t0 = time.time()
-    gcs.pump(10.0)
-    g = _window(r.lpos, t0, time.time())
-    zs = [-row[3] for row in g]
-    out["ground_height_first_m"], out["ground_height_last_m"] = zs[0], zs[-1]
-    out["ground_height_move_m"] = max(zs) - min(zs)
-    out["preflight_text"] = [t for _, _, t in r.text]
-    # Take-off to PX4's default (MIS_TAKEOFF_ALT 2.5 m), hover, land.
     if gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
         raise RuntimeError("arm refused: " + "; ".join(t for _, _, t in r.text[-5:]))
     out["armed"] = gcs.pump(3, lambda: r.armed)
     nan = float("nan")
+    t_tko = time.time()
     out["takeoff_ack"] = gcs.command(mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan)
     gcs.pump(12.0)
     t0 = time.time()
@@ -292,16 +316,58 @@ def fly(gcs: Gcs, *, mission: bool = True, log=print) -> dict:
     h = [-row[3] for row in _window(r.lpos, t0, t1)]
     out["hover_window_wall_s"] = (t0, t1)
     out["hover_height_mean_m"], out["hover_height_sd_m"] = _mean_sd(h)
-    out["hover_max_tilt_deg"] = max(math.degrees(math.acos(max(-1.0, min(1.0,
-                                    math.cos(a[1]) * math.cos(a[2])))))
-                                    for a in _window(r.att, t0, t1))
-    out["home"] = r.home
+    out["hover_max_tilt_deg"] = max(_tilt_deg(a) for a in _window(r.att, t0, t1))
+    out.update(take_off_figures(r, t_tko, t0, t1, thr_hover_param))
     out["land_ack"] = gcs.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
     out["landed_disarmed"] = gcs.pump(40, lambda: not r.armed)
     t0 = time.time()
     gcs.pump(5.0)
     a = [-row[3] for row in _window(r.lpos, t0, time.time())]
     out["after_landing_height_m"] = sum(a) / len(a)
+    return out
+
+
+def fly(gcs: Gcs, *, mission: bool = True, hovers: int = 1, log=print) -> dict:
+    """Run the issue's script on a booted PX4; return the figures (and raw record)."""
+    r = gcs.r
+    out: dict = {}
+    t_start = time.time()
+    if not gcs.pump(60, lambda: bool(r.lpos)):
+        raise RuntimeError("no LOCAL_POSITION_NED from PX4 within 60 s")
+    for mid, hz in ((32, 50), (30, 50), (33, 50), (83, 50), (245, 5), (242, 1)):
+        gcs.interval(mid, hz)
+    for name, v in (("RTL_RETURN_ALT", MISSION_ALT_M), ("RTL_DESCEND_ALT", MISSION_ALT_M),
+                    ("COM_DISARM_LAND", 2.0)):
+        if not gcs.set_param(name, v):
+            raise RuntimeError(f"PX4 did not confirm {name} = {v}")
+    if not gcs.pump(90, lambda: r.prearm_ok and r.home is not None):
+        raise RuntimeError("PX4 not ready to arm within 90 s: " +
+                           "; ".join(t for _, _, t in r.text[-5:]))
+    out["ready_after_s"] = time.time() - t_start
+    for name in ("MPC_THR_HOVER", "EKF2_GPS_DELAY"):      # EKF2_GPS_DELAY: ms, PX4 SITL sets 10
+        r.params.pop(name, None)
+        gcs.m.mav.param_request_read_send(*gcs.target, name.encode(), -1)
+        gcs.pump(2.0, lambda: name in r.params)
+        out[name] = r.params.get(name)
+    # On the ground, ready, 10 s: how far does the height estimate move?
+    t0 = time.time()
+    gcs.pump(10.0)
+    g = _window(r.lpos, t0, time.time())
+    zs = [-row[3] for row in g]
+    out["ground_height_first_m"], out["ground_height_last_m"] = zs[0], zs[-1]
+    out["ground_height_move_m"] = max(zs) - min(zs)
+    out["preflight_text"] = [t for _, _, t in r.text]
+    # Take-off to PX4's default (MIS_TAKEOFF_ALT 2.5 m), hover, land; `hovers` times. The
+    # figures are the first hover's; the height sd also per hover and its median.
+    sds = []
+    for i in range(hovers):
+        h = take_off_hover_land(gcs, out["MPC_THR_HOVER"])
+        if i == 0:
+            out.update(h)
+        sds.append(h["hover_height_sd_m"])
+    out["hover_height_sd_runs_m"] = sds
+    out["hover_height_sd_median_m"] = statistics.median(sds)
+    out["home"] = r.home
     if mission:
         out.update(fly_mission(gcs, log))
     out["all_text"] = [t for _, _, t in r.text]
@@ -361,19 +427,23 @@ def estimate_vs_truth(gpos, truth, t0: float, t1: float) -> dict:
     In lockstep PX4's clock is HIL_SENSOR's time_usec itself, so its time_boot_ms
     is time_usec / 1000 modulo 2^32: that matches an estimate to the truth of the
     same instant (wall-clock matching lags by PX4's stream scheduling, about 0.2 s).
+    The truth is interpolated to that millisecond between the two HIL_STATE_QUATERNION
+    around it (4 or 8 ms apart: 200 Hz on 250 Hz steps). Taking the nearest one within 3 ms
+    instead dropped about half the estimates in some runs: PX4's 50 Hz stream keeps one
+    phase against that 4-4-4-8 ms pattern.
     """
     import bisect
-    tt = [(row[4] // 1000) & 0xFFFFFFFF for row in truth]
+    tt = [(row[4] / 1000.0) % 2.0 ** 32 for row in truth]
     order = sorted(range(len(tt)), key=tt.__getitem__)
     keys = [tt[i] for i in order]
     dz, dh = [], []
     for t, lat, lon, alt, boot_ms in _window(gpos, t0, t1):
-        j = bisect.bisect_left(keys, boot_ms)
-        best = min((k for k in (j - 1, j) if 0 <= k < len(keys)), key=lambda k: abs(keys[k] - boot_ms),
-                   default=None)
-        if best is None or abs(keys[best] - boot_ms) > 3:       # HIL_STATE_QUATERNION every 5 ms
+        j = bisect.bisect_right(keys, boot_ms)          # keys[j - 1] <= boot_ms < keys[j]
+        if not 0 < j < len(keys) or keys[j] - keys[j - 1] > 10.0:
             continue
-        tr = truth[order[best]]
+        a, b = truth[order[j - 1]], truth[order[j]]
+        w = (boot_ms - keys[j - 1]) / (keys[j] - keys[j - 1])
+        tr = (None, *(a[c] + w * (b[c] - a[c]) for c in (1, 2, 3)))
         dz.append(alt - tr[3])
         n = math.radians(lat - tr[1]) * 6378137.0
         e = math.radians(lon - tr[2]) * 6378137.0 * math.cos(math.radians(lat))
@@ -386,11 +456,11 @@ def estimate_vs_truth(gpos, truth, t0: float, t1: float) -> dict:
 
 
 def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: Path | None = None,
-        seed: int = 0, extra=()) -> dict:
+        seed: int = 0, hovers: int = 1, extra=()) -> dict:
     gcs = Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
     with Rig(sim, root, work, px4_params, seed, extra):
         try:
-            res = fly(gcs, mission=mission)
+            res = fly(gcs, mission=mission, hovers=hovers)
         finally:
             gcs.m.close()
     res["sim"] = sim
@@ -415,12 +485,14 @@ def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: P
     return res
 
 
-SUMMARY = ("ready_after_s", "MPC_THR_HOVER", "ground_height_first_m", "ground_height_move_m", "hover_height_mean_m",
-           "hover_height_sd_m", "hover_max_tilt_deg", "after_landing_height_m",
-           "waypoint_pass_error_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m",
-           "hover_est_minus_truth_alt_mean_m", "hover_est_minus_truth_alt_max_abs_m",
-           "hover_est_truth_horizontal_max_m", "mission_est_minus_truth_alt_max_abs_m",
-           "mission_est_truth_horizontal_max_m")
+SUMMARY = ("ready_after_s", "MPC_THR_HOVER", "EKF2_GPS_DELAY", "ground_height_first_m",
+           "ground_height_move_m", "hover_height_mean_m", "hover_height_sd_m", "hover_height_sd_median_m",
+           "hover_max_tilt_deg", "after_landing_height_m", "waypoint_pass_error_max_m",
+           "rtl_land_from_home_m", "rtl_land_from_home_truth_m", "hover_est_minus_truth_alt_mean_m",
+           "hover_est_minus_truth_alt_max_abs_m", "hover_est_truth_horizontal_max_m",
+           "mission_est_minus_truth_alt_max_abs_m", "mission_est_truth_horizontal_max_m",
+           "takeoff_liftoff_s", "takeoff_climb_rate_max_m_s", "takeoff_rise_s", "takeoff_settle_s",
+           "takeoff_overshoot_m", "takeoff_max_tilt_deg", "hover_thrust_mean", "hover_thrust_guess_error")
 
 
 def main(argv: list[str]) -> int:
@@ -432,9 +504,11 @@ def main(argv: list[str]) -> int:
     params = next((a.split("=", 1)[1] if "=" in a else "derive" for a in argv
                    if a.startswith("--px4-params")), None)
     keep = next((a.split("=", 1)[1] for a in argv if a.startswith("--out=")), None)
+    seed = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--seed=")), 0))
+    hovers = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--hovers=")), 1))
     for sim in sims:
         work = Path(tempfile.mkdtemp(prefix=f"px4-{sim}-"))
-        res = run(sim, root, work, px4_params=params if sim == "xquad" else None)
+        res = run(sim, root, work, px4_params=params if sim == "xquad" else None, seed=seed, hovers=hovers)
         print(f"== {sim} ({work})")
         for k in SUMMARY:
             if k in res:
@@ -443,6 +517,7 @@ def main(argv: list[str]) -> int:
         print("  preflight STATUSTEXT:", res.get("preflight_text"))
         print("  PX4 warnings:", res.get("px4_warnings"))
         print("  waypoint errors:", res.get("waypoint_pass_error_m"), "reached", res.get("waypoints_reached"))
+        print("  hover height sd per hover:", res.get("hover_height_sd_runs_m"))
         if keep:
             with open(f"{keep}.{sim}.json", "w") as f:
                 json.dump({k: v for k, v in res.items()}, f, indent=1, default=str)

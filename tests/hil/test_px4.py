@@ -16,7 +16,8 @@ import px4_flight as pf
 from xquad_hil.hil.profiles import load_profile
 
 ROOT = pf.px4_root()
-HOVERS = 3          # one hover's height sd: 0.0075-0.0122 m ours, 0.0130-0.0167 jMAVSim
+HOVERS = 3          # one hover's height sd: 0.006-0.013 m ours, 0.012-0.017 jMAVSim; medians
+                    # of three: 0.008-0.012 ours, 0.015-0.017 jMAVSim
 pytestmark = pytest.mark.skipif(ROOT is None, reason="PX4_ROOT not set to a built PX4 tree")
 
 
@@ -117,14 +118,14 @@ def test_no_preflight_failure_jmavsim_does_not_cause(xq, jm):
 
 
 def test_parameters_improve_the_hover(xq, xq_stock):
-    """What the derived parameters change beyond run-to-run noise (6 flights derived, 4 stock).
+    """What the derived parameters change beyond run-to-run noise (9 flights derived, 4 stock).
 
     PX4 hovers at the thrust it needs whatever its guess (its integrator and hover-thrust
     estimator find it): derived, it hovers at exactly MPC_THR_HOVER (error 0.0000 in every
     flight); with none_iris's 0.5 it hovers at 0.5734 (THR_MDL_FAC 0, PX4's default, on our
     rotors whose thrust goes with the command squared), 0.073 off. So the stock take-off
     starts short of thrust and lags PX4's own climb profile: peak climb 0.889-0.898 m/s
-    against 1.017-1.031 derived (jMAVSim, whose quad fits the 0.5 guess: 1.020-1.031).
+    against 1.015-1.031 derived (jMAVSim, whose quad fits the 0.5 guess: 1.020-1.032).
     """
     assert xq_stock["MPC_THR_HOVER"] == pytest.approx(0.5, abs=0.01)      # none_iris's guess
     assert xq["hover_thrust_guess_error"] <= 0.01 < 0.05 <= xq_stock["hover_thrust_guess_error"]

@@ -52,7 +52,7 @@ class SensorConfig:
     mag_noise_ga: float = 0.005
     baro_noise_m: float = 0.1
     gps_rate_hz: float = 10.0
-    gps_delay_s: float = 0.11           # PX4's EKF2_GPS_DELAY default, so the estimator matches
+    gps_delay_s: float = 0.11           # fix age on delivery; sessions take the profile's (PX4 SITL 10 ms)
     gps_start_s: float = 1.0            # first fix 1 s after start (jMAVSim)
     # Gauss-Markov position error. jMAVSim's GPS random walk (SimpleSensors: sigma 10,
     # decay 1/30 per 4 ms step) holds about 1 cm rms with a 0.12 s correlation: PX4

@@ -606,8 +606,9 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
                         speed=speed, log_dir=log_dir if logging else None, tag="perf",
                         connect_timeout_s=20.0)
     sess = build_session(cfg, recorder_factory=rec, observers=[meter])
-    if sess.recorder is not None:
-        meter.pids.append(sess.recorder.pid)
+    pid = getattr(sess.recorder, "pid", None)      # paced: the recorder's own process
+    if pid is not None:
+        meter.pids.append(pid)
     p = _child("peer", f"tcpout://127.0.0.1:{port}")
     try:
         sess.scheduler.run(duration_s=seconds + warm_s)

@@ -64,8 +64,7 @@ TARGETS = (
     Target("rt_1k_overruns", "1 kHz steps late > 1 period",
            ("realtime", "1000hz", "overruns"), "<=", 0.0, "", 12, ("realtime", "floor_1000hz", "overruns")),
     Target("lockstep_own", "lockstep max: own work per step",
-           ("lockstep", "own_work_us_per_step"), "<=", 45.0, "us", 12,
-           ("lockstep", "floor_own_work_us_per_step")),
+           ("lockstep", "own_work_us_per_step"), "<=", 45.0, "us", 12),
     Target("log_cost", "recorder cost per step", ("logging", "us_per_step"), "<=", 10.0, "us", 7),
     Target("log_size", "recording per flight-minute", ("logging", "mb_per_flight_minute"),
            "<=", 5.0, "MB", 7),
@@ -348,13 +347,10 @@ def _bare_sim():
     return sim, [w] * 4
 
 
-def pingpong_floor(seconds: float = 1.5, physics: bool = False) -> dict:
+def pingpong_floor(seconds: float = 1.5) -> dict:
     """Bare pymavlink over UDP between two processes: HIL_SENSOR packed and sent, the
-    answer received and parsed, nothing else (physics: one simulator step per exchange
-    too). What no bridge can beat on this machine. own_work_us_per_step: the time
-    outside the blocking read (pack, send, parse, physics)."""
+    answer received and parsed, nothing else. What no bridge can beat on this machine."""
     from pymavlink.dialects.v20 import common as mavlink
-    sim, cmd = _bare_sim() if physics else (None, None)
     p = _child("pong")
     try:
         port = int(p.stdout.readline())
@@ -362,31 +358,25 @@ def pingpong_floor(seconds: float = 1.5, physics: bool = False) -> dict:
         s.connect(("127.0.0.1", port))
         mav = mavlink.MAVLink(None, 1, 51)
         mav.robust_parsing = True
-        n, t_end, waited = 0, None, 0.0
-        clock = time.perf_counter
-        t0 = clock()
+        n, t_end = 0, None
+        t0 = time.perf_counter()
         while True:
-            if sim is not None:
-                sim.step(0.0025, cmd)
             s.send(_sensor_msg(mavlink, n + 1).pack(mav))
-            tw = clock()
-            d = s.recv(65536)
-            waited += clock() - tw
-            while not mav.parse_buffer(d):
-                d = s.recv(65536)
+            while not mav.parse_buffer(s.recv(65536)):
+                pass
             n += 1
             if t_end is None:
                 if n == 200:                    # warmed up: start counting
-                    t0, n, waited = clock(), 0, 0.0
+                    t0, n = time.perf_counter(), 0
                     t_end = t0 + seconds
-            elif n % 100 == 0 and clock() >= t_end:
+            elif n % 100 == 0 and time.perf_counter() >= t_end:
                 break
-        wall = clock() - t0
+        rate = n / (time.perf_counter() - t0)
         s.send(b"q")
         s.close()
     finally:
         p.wait(5)
-    return {"exchanges_per_s": round(n / wall, 1), "own_work_us_per_step": round((wall - waited) / n * 1e6, 1)}
+    return {"exchanges_per_s": round(rate, 1)}
 
 
 def paced_floor(rate_hz: float = 250.0, seconds: float = 8.0) -> dict:
@@ -655,11 +645,9 @@ def realtime(rate_hz: float, seconds: float, log_dir: Path) -> dict:
 
 def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
     """Lockstep as fast as it goes against the peer: the bridge's own work per step (wall
-    time outside the wait for the answer), median of `runs`; beside each, the bare
-    ping-pong's own work with a simulator step (its floor)."""
-    own, cpu, rate, floor = [], [], [], []
+    time outside the wait for the answer), median of `runs`."""
+    own, cpu, rate = [], [], []
     for _ in range(runs):
-        floor.append(pingpong_floor(physics=True)["own_work_us_per_step"])
         sess, meter = bridge_vs_peer(250.0, seconds, lockstep=True, speed=None, log_dir=log_dir)
         tm = sess.scheduler.timing
         steps = sess.node.c.exchanges
@@ -669,7 +657,7 @@ def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
         rate.append(steps / wall)
     return {"own_work_us_per_step": round(statistics.median(own), 1),
             "own_work_min_us": round(min(own), 1),
-            "floor_own_work_us_per_step": statistics.median(floor), "floor_runs": floor,
+
             "cpu_us_per_step": round(statistics.median(cpu), 1),
             "exchanges_per_s": round(statistics.median(rate), 1), "runs": runs, "logging": True}
 
@@ -983,8 +971,6 @@ def table(r: dict) -> str:
     ls = r["lockstep"]
     L.append(f"lockstep max, PX4-like peer   {ls['own_work_us_per_step']:8.1f} us/step own work outside the wait "
              f"(CPU {ls['cpu_us_per_step']} us/step, {ls['exchanges_per_s']:.0f}/s)")
-    if "floor_own_work_us_per_step" in ls:
-        L.append(f"  floor: bare ping-pong + physics {ls['floor_own_work_us_per_step']:6.1f} us/step own work")
     for k, v in r["paced"].items():
         if k.startswith("floor"):
             L.append(f"  floor: bare pymavlink + physics {_fmt(v['cpu_us_per_step']):>5s} us CPU/step "

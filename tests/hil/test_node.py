@@ -170,3 +170,18 @@ def test_paper_profile_arms_on_nonzero_controls(logdir):
     # paper outputs 0..3 = M1..M4: output 3 is the front-right rotor, slot 3
     assert sess.node.armed and sess.sim.state.rotor_speed_rad_s[3] > 300     # mode 1, yet armed
     assert sess.sim.state.rotor_speed_rad_s[:3] == (0.0, 0.0, 0.0)
+
+
+def test_spin_margin_follows_the_wakeups_97th_percentile_within_its_bounds():
+    from xquad_hil.hil.scheduler import SpinMargin
+    m = SpinMargin(20e-6, 200e-6)
+    assert m.margin_s == 200e-6                      # conservative until measured
+    for k in range(128):                             # 0..127 us late: p97 = 123 us
+        m.late(k * 1e-6)
+    assert abs(m.margin_s - (123e-6 + 10e-6)) < 1e-9
+    for _ in range(128):
+        m.late(1e-3)                                 # a VM that wakes 1 ms late: capped
+    assert m.margin_s == 200e-6
+    for _ in range(128):
+        m.late(0.0)
+    assert m.margin_s == 20e-6

@@ -104,7 +104,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     rec_factory = None
     if recorder and log_dir is not None:
         from .record.process import process_factory
-        rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl})
+        rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl},
+                                      paced_only=True)
     stats = FlightStats()
     cfg = SessionConfig("kk2", airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,

@@ -9,8 +9,7 @@ yet waits for the next write). The child (`python -m xquad_hil.record.process`) 
 a `Recorder` and cuts its blocks by the rows' wall time. Starting it also takes Rerun's
 0.5 s import off the start-up path: the link listens and answers meanwhile, and the
 scheduler waits for the recording to be open (`wait_ready`) only before the first step.
-A run as fast as it goes keeps no deadline: it records in the loop's process (see
-`process_factory`).
+`fly` as fast as it goes records in the loop's process (see `process_factory`).
 
 Lifetime: the child runs in its own session (Ctrl-C on the terminal, or a signal to the
 bridge's process group, does not reach it), ignores SIGINT and SIGTERM, and ends when its
@@ -164,12 +163,14 @@ class RecorderProcess:
                             f"(exit {self.proc.returncode}); the recording up to here is kept")
 
 
-def process_factory(scenario: str = "", spawn: bool = False, extra: dict | None = None):
-    """Like recording.recorder_factory(...), but for a paced run the recorder runs in its own
-    process. A run as fast as it goes has no deadline to keep: it records in this process
-    (blocks of 2000 steps, a few microseconds a step, and no second Rerun import)."""
+def process_factory(scenario: str = "", spawn: bool = False, extra: dict | None = None,
+                    paced_only: bool = False):
+    """Like recording.recorder_factory(...), but the recorder runs in its own process.
+    paced_only (`fly`): a run as fast as it goes records in this process instead; it keeps
+    no deadline, and a short flight would wait longer for a second Rerun import (0.6 s) than
+    it flies. `hil` always uses the process: its controller's time is the scarce one."""
     def make(path: Path, sess):
-        if sess.scheduler.speed is None:
+        if paced_only and sess.scheduler.speed is None:
             from .recording import recorder_factory
             return recorder_factory(scenario, spawn, extra)(path, sess)
         return RecorderProcess(path, sess.sim.airframe, meta=run_meta(sess, scenario, extra), spawn=spawn)

@@ -26,6 +26,7 @@ from .proc import stop_process
 
 PX4_ARMED = 129           # MAV_MODE_FLAG_SAFETY_ARMED | MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 ECHO_THROTTLE = 0.52      # near hover for paper-x through PX4's output mapping: the physics flies
+WARM_S = 2.0              # start-up left out of paced figures (the recorder's process imports Rerun)
 
 
 # -- targets and verdicts -------------------------------------------------------------
@@ -582,16 +583,15 @@ class _CpuMeter:
 def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log_dir: Path | None,
                    logging: bool = True) -> tuple:
     """A px4-sitl bridge in this process against `peer` in another, over TCP. Runs for
-    `seconds` of simulated time plus 2 s of start-up that the CPU meter leaves out (the
-    recorder's process importing Rerun); returns (session, cpu meter)."""
+    `seconds` of simulated time plus WARM_S of start-up that the CPU and timing figures
+    leave out (the recorder's process importing Rerun); returns (session, cpu meter)."""
     from .session import SessionConfig, build_session
     port = _free_tcp_port()
     rec = None
     if logging and log_dir is not None:        # the recorder as `hil` runs it: its own process
         from .record.process import process_factory
         rec = process_factory(scenario="perf")
-    warm_s = 2.0
-    meter = _CpuMeter(warmup_steps=int(warm_s * rate_hz))
+    meter = _CpuMeter(warmup_steps=int(WARM_S * rate_hz))
     cfg = SessionConfig("px4-sitl", link_url=f"tcpin://127.0.0.1:{port}", rate_hz=rate_hz, lockstep=lockstep,
                         speed=speed, log_dir=log_dir if logging else None, tag="perf",
                         connect_timeout_s=20.0)
@@ -601,7 +601,7 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
         meter.pids.append(pid)
     p = _child("peer", f"tcpout://127.0.0.1:{port}")
     try:
-        sess.scheduler.run(duration_s=seconds + warm_s)
+        sess.scheduler.run(duration_s=seconds + WARM_S)
     finally:
         sess.close()
         try:
@@ -613,16 +613,18 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
 
 
 def _timing(sess, rate_hz: float, seconds: float) -> dict:
+    """Period errors of the steps after the start-up the CPU meter also leaves out."""
     tm = sess.scheduler.timing
-    e = sorted(abs(x) for x in tm.period_err_s)
     period = 1.0 / rate_hz
+    e = sorted(abs(x) for x in tm.period_err_s[int(WARM_S * rate_hz):])
     if not e:
         return {"rate_hz": rate_hz, "seconds": seconds, "steps": 0}
+    late = [x for x in e if x > period]
     return {"rate_hz": rate_hz, "seconds": seconds, "steps": len(e),
             "period_err_p50_us": round(e[len(e) // 2] * 1e6, 1),
             "period_err_p99_us": round(e[int(0.99 * (len(e) - 1))] * 1e6, 1),
-            "period_err_max_us": round(e[-1] * 1e6, 1), "overruns": tm.overruns,
-            "longest_overrun_periods": round(tm.max_overrun_s / period, 2),
+            "period_err_max_us": round(e[-1] * 1e6, 1), "overruns": len(late),
+            "longest_overrun_periods": round(late[-1] / period, 2) if late else 0.0,
             "spin_margin_us": round(tm.spin_margin_s * 1e6, 1)}
 
 

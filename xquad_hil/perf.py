@@ -26,7 +26,7 @@ from .proc import stop_process
 
 PX4_ARMED = 129           # MAV_MODE_FLAG_SAFETY_ARMED | MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 ECHO_THROTTLE = 0.52      # near hover for paper-x through PX4's output mapping: the physics flies
-WARM_S = 2.0              # start-up left out of paced figures (the recorder's process imports Rerun)
+WARM_S = 2.0              # start-up left out of paced figures (the first steps: caches, peers settling)
 
 
 # -- targets and verdicts -------------------------------------------------------------
@@ -418,7 +418,7 @@ def paced_floor(rate_hz: float = 250.0, seconds: float = 8.0) -> dict:
 def wakeup_floor(rate_hz: float, seconds: float, margin_s: float = 200e-6) -> dict:
     """A loop that does nothing but keep deadlines: sleep to `margin_s` before each, spin the
     rest (the scheduler's longest spin). Its lateness is the OS's and the VM's alone: no
-    paced loop on this machine, now, keeps time better."""
+    loop that sleeps and spins at most that long keeps time better on this machine, now."""
     from .clock import Clock
     Clock.precise_wakeups()                    # as the scheduler does
     sleep, mono = time.sleep, time.monotonic
@@ -659,7 +659,6 @@ def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
         rate.append(steps / wall)
     return {"own_work_us_per_step": round(statistics.median(own), 1),
             "own_work_min_us": round(min(own), 1),
-
             "cpu_us_per_step": round(statistics.median(cpu), 1),
             "exchanges_per_s": round(statistics.median(rate), 1), "runs": runs, "logging": True}
 
@@ -691,12 +690,19 @@ def closed_loop(rate_hz: float, seconds: float, log_dir: Path, runs: int = 3, pr
 
 
 class _Timed:
-    """An observer that times another one."""
+    """An observer that times another one (and, for a recorder's process, reads its CPU from
+    the first step, after its start-up)."""
 
     def __init__(self, inner):
         self.inner, self.spent_s, self.steps = inner, 0.0, 0
+        self.child_cpu0 = None
+
+    def wait_ready(self) -> None:
+        self.inner.wait_ready()
 
     def step(self, sample) -> None:
+        if self.child_cpu0 is None:
+            self.child_cpu0 = _cpu_s(self.inner.pid)
         t0 = time.perf_counter()
         self.inner.step(sample)
         self.spent_s += time.perf_counter() - t0
@@ -704,9 +710,10 @@ class _Timed:
 
 
 def logging_cost(steps: int, log_dir: Path) -> dict:
-    """On a real closed-loop flight in this process, recording as `fly` and `hil` do it: what
-    it costs the loop per step (each step's row, batches handed to the recorder's process,
-    the close), the recorder process's CPU per step, and the size per flight-minute."""
+    """On a real closed-loop flight in this process, recording as `hil` does it: what it costs
+    the loop per step (each step's row, batches handed to the recorder's process, and the
+    close, which waits for the file), the recorder process's CPU per step after its start-up,
+    and the size per flight-minute."""
     import resource
     from .fly import fly
     from .record.process import RecorderProcess
@@ -720,11 +727,11 @@ def logging_cost(steps: int, log_dir: Path) -> dict:
     rec.inner.close()                     # waits for the recorder's process to finish the file
     spent = rec.spent_s + time.perf_counter() - t0
     ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    child_s = ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime
+    child_s = ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime - (rec.child_cpu0 or 0.0)
     minutes = s["sim_duration_s"] / 60.0
     n = max(1, rec.steps)
-    return {"us_per_step": round(rec.spent_s / n * 1e6, 2), "steps": rec.steps,
-            "with_close_us_per_step": round(spent / n * 1e6, 2),
+    return {"us_per_step": round(spent / n * 1e6, 2), "steps": rec.steps,
+            "loop_only_us_per_step": round(rec.spent_s / n * 1e6, 2),
             "recorder_process_cpu_us_per_step": round(child_s / n * 1e6, 2),
             "mb_per_flight_minute": round(path.stat().st_size / 1e6 / minutes, 2)}
 
@@ -992,7 +999,7 @@ def table(r: dict) -> str:
                  f"us, max {v['period_err_max_us']} us, {v['overruns']} overruns (longest "
                  f"{v['longest_overrun_periods']} periods), spin {v['spin_margin_us']} us, over {v['seconds']} s")
     g = r["logging"]
-    L.append(f"logging                       {g['us_per_step']:8.2f} us/step in the loop, recorder process "
+    L.append(f"logging                       {g['us_per_step']:8.2f} us/step in the loop (close included), recorder process "
              f"{_fmt(g.get('recorder_process_cpu_us_per_step'))} us/step, {g['mb_per_flight_minute']} MB "
              f"per flight-minute at 400 Hz")
     st = r["startup"]

@@ -40,12 +40,18 @@ class RecorderProcess:
         self.path = Path(path)
         here = str(Path(__file__).resolve().parents[2])      # this package, installed or not
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (here, os.environ.get("PYTHONPATH")))))
-        # its own session: Ctrl-C on the terminal and a kill of the bridge's process group do
-        # not reach it; it ends when the pipe closes, after writing what it got
-        self.proc = subprocess.Popen([sys.executable, "-m", "xquad_hil.record.process"], env=env,
+        # -P: not the working directory's copy of the package. Its own session: Ctrl-C on the
+        # terminal and a kill of the bridge's process group do not reach it; it ends when the
+        # pipe closes, after writing what it got.
+        self.proc = subprocess.Popen([sys.executable, "-P", "-m", "xquad_hil.record.process"], env=env,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None,
                                      start_new_session=True)
         self._fd = self.proc.stdin.fileno()
+        try:
+            import fcntl
+            fcntl.fcntl(self._fd, 1031, 1 << 20)     # F_SETPIPE_SZ: 1 MB, a full-speed run's 0.3 s
+        except (ImportError, OSError):
+            pass
         self.proc.stdin.write(self._frame({"path": str(self.path), "airframe": airframe,
                                            "meta": meta, "spawn": spawn}))
         self.proc.stdin.flush()
@@ -75,13 +81,13 @@ class RecorderProcess:
         if self.ready:
             return
         import select
-        fd = self.proc.stdout.fileno()
-        if not select.select([fd], [], [], timeout_s)[0]:
+        if not select.select([self.proc.stdout], [], [], timeout_s)[0]:
+            self._end(kill=True)
             raise UserError(f"{self.path}: the recorder did not start in {timeout_s:g} s")
         line = self.proc.stdout.readline().decode(errors="replace").strip()
         if line != "ready":
-            self.closed = True
-            raise UserError(line or f"{self.path}: the recorder process ended (exit {self.proc.wait()})")
+            self._end()
+            raise UserError(line or f"{self.path}: the recorder process ended (exit {self.proc.returncode})")
         self.ready = True
 
     def step(self, sample) -> None:
@@ -95,7 +101,10 @@ class RecorderProcess:
             self.next_write = w + BATCH_S
         elif w >= self.next_write:
             self.next_write = w + BATCH_S
-            self._send()
+            self._take()
+            self._write()
+        elif self._pending:
+            self._write()                      # a backlog (a run faster than one pipe-full a batch)
 
     def series(self, entity: str, t_s: float, values) -> None:
         """Rows from another source (a controller's own estimate), sent with the next batch."""
@@ -107,10 +116,6 @@ class RecorderProcess:
             self._pending += self._frame(("rows", self.rows, self.events, self.extra))
             self.rows, self.events, self.extra = [], [], []
 
-    def _send(self) -> None:
-        self._take()
-        self._write()
-
     def _write(self) -> None:
         """As much as the pipe takes now; a child that stopped says why."""
         try:
@@ -121,44 +126,51 @@ class RecorderProcess:
             pass
         except BrokenPipeError:
             self._pending.clear()
-            self._failed()
         if self.proc.poll() is not None:
-            self._failed()
+            why = self._end()
+            raise UserError(why or f"{self.path}: the recorder process ended "
+                            f"(exit {self.proc.returncode}); the recording up to here is kept")
 
-    def _failed(self):
+    def _end(self, kill: bool = False, wait_s: float = 0.0) -> str:
+        """Close both pipes and reap the child (killed if asked, or if it outlives wait_s);
+        returns its error line, if it left one (after "ready", at most that)."""
         self.closed = True
-        raise UserError(self._last_words() or f"{self.path}: the recorder process ended "
-                        f"(exit {self.proc.poll()}); the recording up to here is kept")
-
-    def _last_words(self) -> str:
-        """The child's error line, if it left one (its stdout holds "ready", then at most that)."""
-        out = [ln for ln in self.proc.stdout.read().decode(errors="replace").splitlines()
-               if ln.strip() and ln.strip() != "ready"]
-        return out[-1].strip() if out else ""
-
-    def close(self) -> None:
-        """Send the rest, wait until the child has written and closed the file."""
-        if self.closed:
-            return
-        self.closed = True
-        self._take()
+        if kill:
+            self.proc.kill()
         try:
-            os.set_blocking(self._fd, True)
-            while self._pending:
-                n = os.write(self._fd, self._pending)
-                del self._pending[:n]
-        except BrokenPipeError:
-            pass
-        finally:
             self.proc.stdin.close()
+        except OSError:
+            pass
         try:
-            self.proc.wait(60)
+            self.proc.wait(wait_s if wait_s > 0 else None)
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
-        why = self._last_words()
+        out = [ln.strip() for ln in self.proc.stdout.read().decode(errors="replace").splitlines()]
         self.proc.stdout.close()
-        if self.proc.returncode != 0:
+        out = [ln for ln in out if ln and ln != "ready"]
+        return out[-1] if out else ""
+
+    def close(self, timeout_s: float = 60.0) -> None:
+        """Send the rest, wait until the child has written and closed the file (a child stuck
+        longer than timeout_s is killed; the recording up to its last block stays)."""
+        if self.closed:
+            return
+        import select
+        import time
+        self._take()
+        deadline = time.monotonic() + timeout_s
+        while self._pending and time.monotonic() < deadline:
+            if select.select([], [self._fd], [], max(0.0, deadline - time.monotonic()))[1]:
+                try:
+                    del self._pending[:os.write(self._fd, self._pending)]
+                except BlockingIOError:
+                    continue
+                except BrokenPipeError:
+                    break
+        stuck = bool(self._pending)
+        why = self._end(kill=stuck, wait_s=max(0.1, deadline - time.monotonic()))
+        if stuck or self.proc.returncode != 0:
             raise UserError(why or f"{self.path}: the recorder process ended "
                             f"(exit {self.proc.returncode}); the recording up to here is kept")
 
@@ -188,7 +200,7 @@ def _read(f):
     return pickle.loads(b) if len(b) == n else None
 
 
-def child(stdin=None, stdout=None) -> int:
+def child() -> int:
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the bridge decides when recording ends
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -196,16 +208,26 @@ def child(stdin=None, stdout=None) -> int:
         os.nice(10)       # background work: a paced loop waking on a shared core goes first
     except OSError:
         pass
-    f = stdin or sys.stdin.buffer
-    out = stdout or sys.stdout
+    # The status line goes to the bridge on a descriptor of our own; fd 1 becomes stderr, so a
+    # viewer Rerun spawns (it inherits fd 1) never holds the bridge's pipe open or writes to it.
+    status = os.fdopen(os.dup(1), "w")
+    os.dup2(2, 1)
+    f = sys.stdin.buffer
     init = _read(f)
     if init is None:
         return 0
     from .recording import Recorder
-    rec = None
+
+    def say(text: str) -> None:
+        try:
+            print(text, file=status, flush=True)
+        except OSError:                         # the bridge is gone: write the file all the same
+            pass
+
+    rec, code = None, 0
     try:
         rec = Recorder(Path(init["path"]), init["airframe"], meta=init["meta"], spawn=init["spawn"])
-        print("ready", file=out, flush=True)
+        say("ready")
         while (msg := _read(f)) is not None:
             _, rows, events, extra = msg
             for t, kind, text in events:
@@ -213,16 +235,17 @@ def child(stdin=None, stdout=None) -> int:
             for ent, t, values in extra:
                 rec.series(ent, t, values)
             rec.add_rows(rows)
-        rec.close()
-        return 0
     except UserError as e:
-        print(str(e), file=out, flush=True)
-        if rec is not None:
+        say(str(e))
+        code = 2
+    finally:
+        if rec is not None:                     # whatever happened: what was sent is written
             try:
                 rec.close()
-            except UserError:
-                pass
-        return 2
+            except UserError as e:
+                say(str(e))
+                code = 2
+    return code
 
 
 if __name__ == "__main__":

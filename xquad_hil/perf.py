@@ -19,6 +19,7 @@ import tempfile
 import time
 import timeit
 import tty
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -348,9 +349,10 @@ def _bare_sim():
     return sim, [w] * 4
 
 
-def pingpong_floor(seconds: float = 1.5) -> dict:
-    """Bare pymavlink over UDP between two processes: HIL_SENSOR packed and sent, the
-    answer received and parsed, nothing else. What no bridge can beat on this machine."""
+@contextmanager
+def _pong_link():
+    """A bare pymavlink echo (`_pong`) in its own process: yields (connected UDP socket,
+    MAVLink packer/parser); tells it to quit and waits for it afterwards."""
     from pymavlink.dialects.v20 import common as mavlink
     p = _child("pong")
     try:
@@ -359,6 +361,20 @@ def pingpong_floor(seconds: float = 1.5) -> dict:
         s.connect(("127.0.0.1", port))
         mav = mavlink.MAVLink(None, 1, 51)
         mav.robust_parsing = True
+        try:
+            yield s, mav
+        finally:
+            s.send(b"q")
+            s.close()
+    finally:
+        p.wait(5)
+
+
+def pingpong_floor(seconds: float = 1.5) -> dict:
+    """Bare pymavlink over UDP between two processes: HIL_SENSOR packed and sent, the
+    answer received and parsed, nothing else. What no bridge can beat on this machine."""
+    from pymavlink.dialects.v20 import common as mavlink
+    with _pong_link() as (s, mav):
         n, t_end = 0, None
         t0 = time.perf_counter()
         while True:
@@ -373,10 +389,6 @@ def pingpong_floor(seconds: float = 1.5) -> dict:
             elif n % 100 == 0 and time.perf_counter() >= t_end:
                 break
         rate = n / (time.perf_counter() - t0)
-        s.send(b"q")
-        s.close()
-    finally:
-        p.wait(5)
     return {"exchanges_per_s": round(rate, 1)}
 
 
@@ -387,13 +399,7 @@ def paced_floor(rate_hz: float = 250.0, seconds: float = 8.0) -> dict:
     CPU of this process per step: a bound no paced bridge on this machine gets under."""
     from pymavlink.dialects.v20 import common as mavlink
     sim, cmd = _bare_sim()
-    p = _child("pong")
-    try:
-        port = int(p.stdout.readline())
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.connect(("127.0.0.1", port))
-        mav = mavlink.MAVLink(None, 1, 51)
-        mav.robust_parsing = True
+    with _pong_link() as (s, mav):
         dt, warm = 1.0 / rate_hz, 50
         n = max(warm + 50, int(seconds * rate_hz))
         t_next = time.monotonic()
@@ -408,11 +414,22 @@ def paced_floor(rate_hz: float = 250.0, seconds: float = 8.0) -> dict:
                 pass
             sim.step(dt, cmd)
         cpu = (process_cpu_s() - cpu0) / (n - warm)
-        s.send(b"q")
-        s.close()
-    finally:
-        p.wait(5)
     return {"cpu_us_per_step": round(cpu * 1e6, 1), "rate_hz": rate_hz, "steps": n - warm}
+
+
+def _period_stats(errs_s: list, rate_hz: float, seconds: float, spin_margin_s: float) -> dict:
+    """p50/p99/max |period error|, steps later than a period and the longest (periods)."""
+    e = sorted(abs(x) for x in errs_s)
+    if not e:
+        return {"rate_hz": rate_hz, "seconds": seconds, "steps": 0}
+    period = 1.0 / rate_hz
+    late = [x for x in e if x > period]
+    return {"rate_hz": rate_hz, "seconds": seconds, "steps": len(e),
+            "period_err_p50_us": round(e[len(e) // 2] * 1e6, 1),
+            "period_err_p99_us": round(e[int(0.99 * (len(e) - 1))] * 1e6, 1),
+            "period_err_max_us": round(e[-1] * 1e6, 1), "overruns": len(late),
+            "longest_overrun_periods": round(late[-1] / period, 2) if late else 0.0,
+            "spin_margin_us": round(spin_margin_s * 1e6, 1)}
 
 
 def wakeup_floor(rate_hz: float, seconds: float, margin_s: float = 200e-6) -> dict:
@@ -424,7 +441,7 @@ def wakeup_floor(rate_hz: float, seconds: float, margin_s: float = 200e-6) -> di
     sleep, mono = time.sleep, time.monotonic
     period = 1.0 / rate_hz
     n = int(seconds * rate_hz)
-    errs, over, worst = [], 0, 0.0
+    errs = []
     t = mono()
     for _ in range(n):
         t += period
@@ -434,19 +451,10 @@ def wakeup_floor(rate_hz: float, seconds: float, margin_s: float = 200e-6) -> di
         now = mono()
         while now < t:
             now = mono()
-        e = now - t
-        errs.append(e)
-        if e > period:
-            over += 1
-            worst = max(worst, e)
-            if e > 10 * period:
-                t = now
-    errs.sort()
-    return {"rate_hz": rate_hz, "seconds": seconds, "steps": n,
-            "period_err_p50_us": round(errs[n // 2] * 1e6, 1),
-            "period_err_p99_us": round(errs[int(0.99 * (n - 1))] * 1e6, 1),
-            "period_err_max_us": round(errs[-1] * 1e6, 1), "overruns": over,
-            "longest_overrun_periods": round(worst / period, 2), "spin_margin_us": margin_s * 1e6}
+        errs.append(now - t)
+        if now - t > 10 * period:              # fell far behind: do not try to catch up
+            t = now
+    return _period_stats(errs, rate_hz, seconds, margin_s)
 
 
 def mem_floor(rate_hz: float = 400.0, seconds: float = 10.0) -> dict:
@@ -615,17 +623,7 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
 def _timing(sess, rate_hz: float, seconds: float) -> dict:
     """Period errors of the steps after the start-up the CPU meter also leaves out."""
     tm = sess.scheduler.timing
-    period = 1.0 / rate_hz
-    e = sorted(abs(x) for x in tm.period_err_s[int(WARM_S * rate_hz):])
-    if not e:
-        return {"rate_hz": rate_hz, "seconds": seconds, "steps": 0}
-    late = [x for x in e if x > period]
-    return {"rate_hz": rate_hz, "seconds": seconds, "steps": len(e),
-            "period_err_p50_us": round(e[len(e) // 2] * 1e6, 1),
-            "period_err_p99_us": round(e[int(0.99 * (len(e) - 1))] * 1e6, 1),
-            "period_err_max_us": round(e[-1] * 1e6, 1), "overruns": len(late),
-            "longest_overrun_periods": round(late[-1] / period, 2) if late else 0.0,
-            "spin_margin_us": round(tm.spin_margin_s * 1e6, 1)}
+    return _period_stats(tm.period_err_s[int(WARM_S * rate_hz):], rate_hz, seconds, tm.spin_margin_s)
 
 
 def paced(rate_hz: float, seconds: float, lockstep: bool, log_dir: Path) -> dict:

@@ -27,7 +27,6 @@ class Timing:
     """Real-time pacing figures (seconds); the period errors stay empty in lockstep."""
     period_err_s: list = field(default_factory=list)
     overruns: int = 0
-    max_overrun_s: float = 0.0
     last_err_s: float = 0.0
     wait_s: float = 0.0            # wall time spent waiting for the controller's answers (lockstep)
     spin_margin_s: float = 0.0     # the calibrated spin before a deadline, as it is now
@@ -196,8 +195,6 @@ class Scheduler:
                     errs.append(err)
                 if err > step_wall:
                     tm.overruns += 1
-                    if err > tm.max_overrun_s:
-                        tm.max_overrun_s = err
                     if err > 10 * step_wall:          # fell far behind: do not try to catch up
                         next_tick = now
                 next_tick += step_wall

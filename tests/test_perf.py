@@ -89,6 +89,11 @@ def test_a_target_below_the_machines_floor_is_missed_and_says_so():
     text = perf.table(r)
     assert "MISSED; floor 160 too" in text
     assert "floor: bare pymavlink + physics" in text
+    r = canned(lockstep__own_work_us_per_step=70.0,
+               lockstep__floor={"own_work_us_per_step": 64.0, "exchanges_per_s": 6500.0, "steps": 2500})
+    own = by_key(r)["lockstep_own"]
+    assert own["met"] is False and own["floor"] == 64.0 and own["floor_met"] is False
+    assert "MISSED; floor 64 too" in perf.table(r) and "64.0 us/step own work" in perf.table(r)
     r = canned(realtime__1000hz__overruns=40,
                realtime__floor_1000hz={"rate_hz": 1000.0, "seconds": 60, "steps": 60000, "period_err_p50_us": 0.0,
                                        "period_err_p99_us": 90.0, "period_err_max_us": 4000.0, "overruns": 25,
@@ -167,3 +172,11 @@ def test_progress_only_on_a_terminal_and_within_79_columns():
     q.step("anything")
     q.done()
     assert quiet.getvalue() == ""
+
+
+def test_lockstep_floor_runs_against_the_peer():
+    """The bare lockstep exchange for real, briefly: every step answered by the PX4-like
+    peer in its own process, its own work a part of each exchange."""
+    f = perf.lockstep_floor(seconds=0.4)
+    assert f["steps"] == 100
+    assert 0.0 < f["own_work_us_per_step"] < 1e6 / f["exchanges_per_s"]

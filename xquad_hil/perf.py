@@ -11,6 +11,7 @@ so the CPU figures are the bridge process's own.
 from __future__ import annotations
 
 import os
+import select
 import socket
 import statistics
 import subprocess
@@ -66,7 +67,8 @@ TARGETS = (
     Target("rt_1k_overruns", "1 kHz steps late > 1 period",
            ("realtime", "1000hz", "overruns"), "<=", 0.0, "", 12, ("realtime", "floor_1000hz", "overruns")),
     Target("lockstep_own", "lockstep max: own work per step",
-           ("lockstep", "own_work_us_per_step"), "<=", 45.0, "us", 12),
+           ("lockstep", "own_work_us_per_step"), "<=", 45.0, "us", 12,
+           ("lockstep", "floor", "own_work_us_per_step")),
     Target("log_cost", "recorder cost per step", ("logging", "us_per_step"), "<=", 10.0, "us", 7),
     Target("log_size", "recording per flight-minute", ("logging", "mb_per_flight_minute"),
            "<=", 5.0, "MB", 7),
@@ -417,6 +419,67 @@ def paced_floor(rate_hz: float = 250.0, seconds: float = 8.0) -> dict:
     return {"cpu_us_per_step": round(cpu * 1e6, 1), "rate_hz": rate_hz, "steps": n - warm}
 
 
+def lockstep_floor(seconds: float = 10.0, rate_hz: float = 250.0) -> dict:
+    """The least a lockstep bridge does per step outside the wait, against the same
+    PX4-like `peer` over TCP: HIL_SENSOR (and ground truth at the 200 Hz the peer asks
+    for) built from the simulator's samples, packed and sent in one write; after the
+    answer (polled as the scheduler polls, parsed), one simulator step. No routing, link
+    health, output map, tlog, recording or housekeeping: what no bridge that steps this
+    physics through pymavlink's framing gets under on this machine, now."""
+    from pymavlink.dialects.v20 import common as mavlink
+    from .hil import codec
+    sim, cmd = _bare_sim()
+    dt = 1.0 / rate_hz
+    dt_us, state_every = int(round(dt * 1e6)), rate_hz / 200.0
+    port = _free_tcp_port()
+    ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    ls.bind(("127.0.0.1", port))
+    ls.listen(1)
+    p = _child("peer", f"tcpout://127.0.0.1:{port}")
+    try:
+        ls.settimeout(20.0)
+        s, _ = ls.accept()
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        s.setblocking(False)
+        mav = mavlink.MAVLink(None, 1, 51)
+        mav.robust_parsing = True
+        pc, warm = time.perf_counter, int(WARM_S * rate_hz)
+        n = warm + int(seconds * rate_hz)
+        wait = t0 = 0.0
+        next_state = 0.0
+        for k in range(n):
+            if k == warm:
+                wait, t0 = 0.0, pc()
+            t_us = 1_000_000 + k * dt_us
+            buf = codec.hil_sensor(t_us, sim.imu).pack(mav)
+            if k >= next_state:
+                next_state += state_every
+                buf += codec.hil_state_quaternion(t_us, sim.truth).pack(mav)
+            s.send(buf)
+            tw = pc()
+            answered = False
+            while not answered:
+                try:
+                    data = s.recv(65536)
+                except BlockingIOError:
+                    if pc() - tw > 0.001:                # as the scheduler: poll 1 ms, then block
+                        select.select([s], [], [], 1.0)
+                    continue
+                for m in mav.parse_buffer(data) or ():
+                    answered = answered or m.get_type() == "HIL_ACTUATOR_CONTROLS"
+            wait += pc() - tw
+            sim.step(dt, cmd)
+        steps = n - warm
+        wall = pc() - t0
+        s.close()
+    finally:
+        ls.close()
+        stop_process(p, 5.0)
+    return {"own_work_us_per_step": round((wall - wait) / steps * 1e6, 1),
+            "exchanges_per_s": round(steps / wall, 1), "steps": steps}
+
+
 def _period_stats(errs_s: list, rate_hz: float, seconds: float, spin_margin_s: float) -> dict:
     """p50/p99/max |period error|, steps later than a period and the longest (periods)."""
     e = sorted(abs(x) for x in errs_s)
@@ -546,15 +609,17 @@ def process_cpu_s() -> float:
 
 
 class _CpuMeter:
-    """An observer: CPU of this process and of `pids` (the recorder's process), and wall
-    time, from the first step it sees to the last (read every 50 steps, at the end of the
-    run, so reading costs nothing per step)."""
+    """An observer: CPU of this process and of `pids` (the recorder's process), wall time
+    and the scheduler's wait for answers (`timing`), from the first step after the warm-up
+    to the last. CPU is read at those two points only (`finish` after the run), so
+    measuring costs the loop nothing per step."""
 
     def __init__(self, warmup_steps: int = 0):
         self.steps = 0
         self.warmup = warmup_steps           # not counted: start-up (the recorder's Rerun import)
         self.pids: list[int] = []
-        self.cpu0 = self.cpu1 = self.wall0 = self.wall1 = 0.0
+        self.timing = None                   # the scheduler's Timing: wait for answers (lockstep)
+        self.cpu0 = self.cpu1 = self.wall0 = self.wall1 = self.wait0 = self.wait1 = 0.0
         self.own0 = self.own1 = 0.0
         self._cpu_steps = 0
 
@@ -566,11 +631,15 @@ class _CpuMeter:
         if self.warmup:
             self.warmup -= 1
             return
+        wait = self.timing.wait_s if self.timing is not None else 0.0
         if not self.steps:
-            (self.own0, self.cpu0), self.wall0 = self._read(), time.perf_counter()
+            (self.own0, self.cpu0), self.wall0, self.wait0 = self._read(), time.perf_counter(), wait
         self.steps += 1
-        self.wall1 = time.perf_counter()
-        if self.steps % 50 == 1:
+        self.wall1, self.wait1 = time.perf_counter(), wait
+
+    def finish(self) -> None:
+        """The CPU read at the end of the run (the steps up to the last one seen)."""
+        if self.steps:
             (self.own1, self.cpu1), self._cpu_steps = self._read(), self.steps
 
     def _per_step(self, c0: float, c1: float) -> float | None:
@@ -586,6 +655,12 @@ class _CpuMeter:
     def loop_cpu_us_per_step(self) -> float | None:
         """The loop's process alone."""
         return self._per_step(self.own0, self.own1)
+
+    @property
+    def own_work_us_per_step(self) -> float | None:
+        """Wall time per step outside the wait for the controller's answer (us)."""
+        n = self.steps - 1
+        return round(((self.wall1 - self.wall0) - (self.wait1 - self.wait0)) / n * 1e6, 1) if n > 0 else None
 
 
 def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log_dir: Path | None,
@@ -604,12 +679,14 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
                         speed=speed, log_dir=log_dir if logging else None, tag="perf",
                         connect_timeout_s=20.0)
     sess = build_session(cfg, recorder_factory=rec, observers=[meter])
+    meter.timing = sess.scheduler.timing
     pid = getattr(sess.recorder, "pid", None)      # paced: the recorder's own process
     if pid is not None:
         meter.pids.append(pid)
     p = _child("peer", f"tcpout://127.0.0.1:{port}")
     try:
         sess.scheduler.run(duration_s=seconds + WARM_S)
+        meter.finish()
     finally:
         sess.close()
         try:
@@ -645,16 +722,13 @@ def realtime(rate_hz: float, seconds: float, log_dir: Path) -> dict:
 
 def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
     """Lockstep as fast as it goes against the peer: the bridge's own work per step (wall
-    time outside the wait for the answer), median of `runs`."""
+    time outside the wait for the answer, after the warm-up), median of `runs`."""
     own, cpu, rate = [], [], []
     for _ in range(runs):
         sess, meter = bridge_vs_peer(250.0, seconds, lockstep=True, speed=None, log_dir=log_dir)
-        tm = sess.scheduler.timing
-        steps = sess.node.c.exchanges
-        wall = meter.wall1 - meter.wall0
-        own.append((wall - tm.wait_s) / steps * 1e6)
+        own.append(meter.own_work_us_per_step)
         cpu.append(meter.cpu_us_per_step)
-        rate.append(steps / wall)
+        rate.append((meter.steps - 1) / (meter.wall1 - meter.wall0))
     return {"own_work_us_per_step": round(statistics.median(own), 1),
             "own_work_min_us": round(min(own), 1),
             "cpu_us_per_step": round(statistics.median(cpu), 1),
@@ -905,8 +979,9 @@ def run(args, progress: Progress | None = None) -> dict:
     res["round_trip"] = round_trips(args.round_trips)     # forks: before any thread starts
     progress.step("closed loop 400 Hz: floor, UDP, mem")
     res["closed_loop"] = closed_loop(400.0, args.loop_seconds, tmp, args.loop_runs, progress)
-    progress.step("lockstep as fast as it goes, against a PX4-like peer")
+    progress.step("lockstep as fast as it goes, against a PX4-like peer, and its floor")
     res["lockstep"] = lockstep_max(args.loop_seconds / 2, tmp, args.loop_runs)
+    res["lockstep"]["floor"] = lockstep_floor(args.loop_seconds / 2)
     progress.step(f"paced 1x, 250 Hz, logging on: lockstep ({args.rt_seconds:g} s)")
     res["paced"] = {"lockstep_250hz": paced(250.0, args.rt_seconds, True, tmp)}
     progress.step(f"paced 1x, 250 Hz, logging on: real time ({args.rt_seconds:g} s)")
@@ -978,6 +1053,9 @@ def table(r: dict) -> str:
     ls = r["lockstep"]
     L.append(f"lockstep max, PX4-like peer   {ls['own_work_us_per_step']:8.1f} us/step own work outside the wait "
              f"(CPU {ls['cpu_us_per_step']} us/step, {ls['exchanges_per_s']:.0f}/s)")
+    if "floor" in ls:
+        L.append(f"  floor: bare pymavlink + physics {ls['floor']['own_work_us_per_step']:5.1f} us/step own work "
+                 f"(HIL_SENSOR and ground truth packed and sent, one physics step)")
     for k, v in r["paced"].items():
         if k.startswith("floor"):
             L.append(f"  floor: bare pymavlink + physics {_fmt(v['cpu_us_per_step']):>5s} us CPU/step "

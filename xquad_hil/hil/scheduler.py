@@ -169,12 +169,10 @@ class Scheduler:
             self._observe()
 
     def _loop(self, duration_s: float | None) -> None:
-        node, clock, router, link = self.node, self.clock, self.router, self.link
+        node, clock, link = self.node, self.clock, self.link
         self.t_wall0 = clock.monotonic()
         step_wall = node.dt_s / self.speed if self.speed else 0.0
         next_tick = self.t_wall0
-        tm = self.timing
-        errs = tm.period_err_s
         health = node.health
         lockstep = self.lockstep
         timeout = self.connect_timeout_s
@@ -186,35 +184,53 @@ class Scheduler:
                                          f"{node.stage} -- {node.diagnosis(link.stats())}")
             elif duration_s is not None and node.t_s - t_answer >= duration_s - 1e-9:
                 return
-            self._service(clock.monotonic())
-            if not lockstep and step_wall:
-                now = self._sleep_until(next_tick)
-                err = now - next_tick
-                tm.last_err_s = err
-                if len(errs) < 2_000_000:
-                    errs.append(err)
-                if err > step_wall:
-                    tm.overruns += 1
-                    if err > 10 * step_wall:          # fell far behind: do not try to catch up
-                        next_tick = now
-                next_tick += step_wall
-            router.pump_all()
-            before = node.c.actuator_msgs
-            link.send_all(node.sensor_messages())
-            self._observe()            # log the last step while the controller computes
             if lockstep:
-                if step_wall:
-                    # Paced lockstep: sleep to the next step's deadline first; the answer
-                    # arrives meanwhile, so one wake-up per step. The clock here is
-                    # time_usec, not the wall: no spin, a late wake-up changes nothing.
-                    self._sleep_until(self.t_wall0 + (node.k + 1) * step_wall, spin=False)
-                # Before the first answer (controller booting) wait only briefly per step,
-                # so the step the first answer lands on does not depend on wall timing.
-                self._wait_answer(before, None if self.engaged else self.boot_wait_s)
+                self._lockstep_step(step_wall)
             else:
-                router.pump_all()
-            node.step()
-            self._pending_obs = True
+                next_tick = self._realtime_step(next_tick, step_wall)
+
+    def _lockstep_step(self, step_wall: float) -> None:
+        """One step in lockstep. The answer to the last step is in and the controller waits
+        for this step's sensors: they go out first; housekeeping and logging follow while it
+        computes (whatever arrives meanwhile is read by the wait for its answer)."""
+        node, clock = self.node, self.clock
+        before = node.c.actuator_msgs
+        self.link.send_all(node.sensor_messages())
+        self._service(clock.monotonic())
+        self._observe()
+        if step_wall:
+            # Paced: sleep to the next step's deadline first; the answer arrives meanwhile,
+            # so one wake-up per step. The clock here is time_usec, not the wall: no spin,
+            # a late wake-up changes nothing.
+            self._sleep_until(self.t_wall0 + (node.k + 1) * step_wall, spin=False)
+        # Before the first answer (controller booting) wait only briefly per step, so the
+        # step the first answer lands on does not depend on wall timing.
+        self._wait_answer(before, None if self.engaged else self.boot_wait_s)
+        node.step()
+        self._pending_obs = True
+
+    def _realtime_step(self, next_tick: float, step_wall: float) -> float:
+        """One step in real time (step_wall 0: as fast as it goes); returns the next tick."""
+        node, router, tm = self.node, self.router, self.timing
+        self._service(self.clock.monotonic())
+        if step_wall:
+            now = self._sleep_until(next_tick)
+            err = now - next_tick
+            tm.last_err_s = err
+            if len(tm.period_err_s) < 2_000_000:
+                tm.period_err_s.append(err)
+            if err > step_wall:
+                tm.overruns += 1
+                if err > 10 * step_wall:          # fell far behind: do not try to catch up
+                    next_tick = now
+            next_tick += step_wall
+        router.pump_all()
+        self.link.send_all(node.sensor_messages())
+        self._observe()            # log the last step while the controller computes
+        router.pump_all()
+        node.step()
+        self._pending_obs = True
+        return next_tick
 
     @property
     def engaged(self) -> bool:

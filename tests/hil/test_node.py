@@ -172,16 +172,16 @@ def test_paper_profile_arms_on_nonzero_controls(logdir):
     assert sess.sim.state.rotor_speed_rad_s[:3] == (0.0, 0.0, 0.0)
 
 
-def test_spin_margin_follows_the_wakeups_97th_percentile_within_its_bounds():
+def test_spin_margin_is_the_wakeups_99th_percentile_less_the_budget_within_its_bounds():
     from xquad_hil.hil.scheduler import SpinMargin
     m = SpinMargin(20e-6, 200e-6)
     assert m.margin_s == 200e-6                      # conservative until measured
-    for k in range(128):                             # 0..127 us late: p97 = 123 us
-        m.late(k * 1e-6)
-    assert abs(m.margin_s - (123e-6 + 10e-6)) < 1e-9
-    for _ in range(128):
+    for k in range(512):                             # 0..204.4 us late: p99 = 505 x 0.4 = 202 us
+        m.late(k * 0.4e-6)
+    assert abs(m.margin_s - (202e-6 - 50e-6)) < 1e-9     # one step in 100 over the 50 us budget
+    for _ in range(512):
         m.late(1e-3)                                 # a VM that wakes 1 ms late: capped
     assert m.margin_s == 200e-6
-    for _ in range(128):
-        m.late(0.0)
+    for _ in range(512):
+        m.late(30e-6)                                # wake-ups within the budget: no spin to speak of
     assert m.margin_s == 20e-6

@@ -8,8 +8,8 @@ reads, dispatches and runs node timers until stopped (the KK-2's own process).
 Between events it blocks in the OS (select on the links, with a timeout to the
 next deadline); it never spins while waiting for a message. Before a deadline
 it blocks until a short calibrated margin before it and spins only that margin:
-the margin follows the 97th percentile of how late the OS woke us recently, so
-most steps start on time while the spin costs a hundred microseconds, not a core.
+the margin follows the 99th percentile of how late the OS woke us recently, less the
+50 us a step may start late, so the spin costs tens of microseconds, not a core.
 """
 from __future__ import annotations
 
@@ -36,11 +36,13 @@ class SpinMargin:
     """How long before a deadline to stop blocking and spin (s).
 
     `late(s)` records how late a timed wait woke up; every `window` samples the margin
-    becomes their 97th percentile plus 10 us, limited to [lo, hi] (at the 90th, one step
-    in ten starts late, and the p99 of the period error is the wake-ups' tail itself)."""
+    becomes their `q` quantile less `budget_s`, limited to [lo, hi]: so about one step in
+    a hundred starts more than `budget_s` late (a quarter of the 200 us p99 goal), and
+    the spin stays as short as that allows, not as long as perfect timing would need."""
 
-    def __init__(self, lo_s: float, hi_s: float, window: int = 128, q: float = 0.97):
-        self.lo, self.hi, self.window, self.q = lo_s, max(lo_s, hi_s), window, q
+    def __init__(self, lo_s: float, hi_s: float, window: int = 512, q: float = 0.99,
+                 budget_s: float = 50e-6):
+        self.lo, self.hi, self.window, self.q, self.budget = lo_s, max(lo_s, hi_s), window, q, budget_s
         self.margin_s = self.hi          # conservative until measured
         self._late: list[float] = []
 
@@ -49,7 +51,7 @@ class SpinMargin:
         lat.append(s)
         if len(lat) >= self.window:
             lat.sort()
-            m = lat[int(self.q * (len(lat) - 1))] + 10e-6
+            m = lat[int(self.q * (len(lat) - 1))] - self.budget
             self.margin_s = self.lo if m < self.lo else self.hi if m > self.hi else m
             lat.clear()
 

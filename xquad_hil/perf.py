@@ -463,9 +463,13 @@ def lockstep_floor(seconds: float = 10.0, rate_hz: float = 250.0) -> dict:
                 try:
                     data = s.recv(65536)
                 except BlockingIOError:
+                    if pc() - tw > 5.0:
+                        raise RuntimeError(f"lockstep floor: the peer did not answer step {k} in 5 s")
                     if pc() - tw > 0.001:                # as the scheduler: poll 1 ms, then block
                         select.select([s], [], [], 1.0)
                     continue
+                if not data:
+                    raise RuntimeError(f"lockstep floor: the peer left at step {k}")
                 for m in mav.parse_buffer(data) or ():
                     answered = answered or m.get_type() == "HIL_ACTUATOR_CONTROLS"
             wait += pc() - tw
@@ -725,7 +729,7 @@ def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
     time outside the wait for the answer, after the warm-up), median of `runs`."""
     own, cpu, rate = [], [], []
     for _ in range(runs):
-        sess, meter = bridge_vs_peer(250.0, seconds, lockstep=True, speed=None, log_dir=log_dir)
+        sess, meter = bridge_vs_peer(250.0, max(seconds, 0.5), lockstep=True, speed=None, log_dir=log_dir)
         own.append(meter.own_work_us_per_step)
         cpu.append(meter.cpu_us_per_step)
         rate.append((meter.steps - 1) / (meter.wall1 - meter.wall0))

@@ -115,3 +115,30 @@ def test_tcp_reconnect_does_not_start_with_the_old_tail():
     assert port.tx_queued == 0
     peer.close()
     port.close()
+
+
+def test_udp_read_drains_every_datagram_waiting():
+    """A side link that brings many datagrams a step (PX4's onboard stream, one message a
+    datagram) is read whole at each poll, not one datagram a poll; a stranger's datagrams
+    stay out."""
+    from xquad_hil.link import open_port
+    rx = Link(open_port("udpin://127.0.0.1:0"))
+    port = rx.port.local_port
+    tx = mavlink.MAVLink(None, 1, 1)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.sendto(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3).pack(tx), ("127.0.0.1", port))
+        assert [m.get_type() for m in rx.poll()] == ["HEARTBEAT"]       # locks onto this peer
+        for k in range(40):
+            s.sendto(mavlink.MAVLink_attitude_message(k, 0.1, 0.2, 0.3, 0, 0, 0).pack(tx), ("127.0.0.1", port))
+            if k % 10 == 0:
+                other.sendto(mavlink.MAVLink_attitude_message(999, 0, 0, 0, 0, 0, 0).pack(tx), ("127.0.0.1", port))
+        select.select([rx.port.fileno()], [], [], 1.0)
+        got = rx.poll()
+        assert [m.time_boot_ms for m in got] == list(range(40))
+        assert rx.port.foreign_datagrams == 4 and rx.poll() == ()
+    finally:
+        s.close()
+        other.close()
+        rx.close()

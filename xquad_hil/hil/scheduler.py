@@ -192,9 +192,9 @@ class Scheduler:
                 next_tick = self._realtime_step(next_tick, step_wall)
 
     def _lockstep_step(self, step_wall: float) -> None:
-        """One step in lockstep. The answer to the last step is in and the controller waits
-        for this step's sensors: they go out first; housekeeping and logging follow while it
-        computes (whatever arrives meanwhile is read by the wait for its answer)."""
+        """One step in lockstep. The controller waits for this step's sensors (once it
+        answers at all): they go out first; housekeeping and logging follow while it
+        computes, and the wait for its answer reads every link."""
         node, clock = self.node, self.clock
         before = node.c.actuator_msgs
         self.link.send_all(node.sensor_messages())

@@ -157,6 +157,9 @@ class Port:
         pass
 
 
+MAX_DATAGRAMS = 64       # read at most this many datagrams in one go (a flood cannot hold the loop)
+
+
 class UdpPort(Port):
     """udpin: bind and answer the first peer heard from (then locked to it).
     udpout: send to a fixed peer, from an ephemeral local port."""
@@ -186,14 +189,17 @@ class UdpPort(Port):
         return self.sock.getsockname()[1]
 
     def read(self) -> bytes:
-        """One datagram (b"" when none): the caller polls again for the next."""
-        while True:
+        """Every datagram waiting (at most MAX_DATAGRAMS), joined; b"" when none. The parser
+        reads a link as one byte stream either way, so a link that brings many small
+        datagrams a step (PX4's onboard stream) is drained at every read, not one a read."""
+        chunks = []
+        for _ in range(MAX_DATAGRAMS):
             try:
                 data, addr = self.sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
-                return b""
+                break
             except OSError:          # e.g. ICMP port unreachable on a connected udpout
-                return b""
+                break
             if self.url.scheme == "udpin":
                 if self.peer is None:
                     self.peer = addr
@@ -201,7 +207,8 @@ class UdpPort(Port):
                     self.foreign_datagrams += 1
                     continue
             self.rx_bytes += len(data)
-            return data
+            chunks.append(data)
+        return chunks[0] if len(chunks) == 1 else b"".join(chunks)
 
     def write(self, data: bytes) -> None:
         try:

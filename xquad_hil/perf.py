@@ -431,12 +431,10 @@ def lockstep_floor(seconds: float = 10.0, rate_hz: float = 250.0) -> dict:
     sim, cmd = _bare_sim()
     dt = 1.0 / rate_hz
     dt_us, state_every = int(round(dt * 1e6)), rate_hz / 200.0
-    port = _free_tcp_port()
     ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    ls.bind(("127.0.0.1", port))
+    ls.bind(("127.0.0.1", 0))
     ls.listen(1)
-    p = _child("peer", f"tcpout://127.0.0.1:{port}")
+    p = _child("peer", f"tcpout://127.0.0.1:{ls.getsockname()[1]}")
     try:
         ls.settimeout(20.0)
         s, _ = ls.accept()

@@ -191,18 +191,19 @@ def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level
     sched = Scheduler(router, clock, status=(lambda _n, sc, now: status(node, link, now)) if status else None)
     t0 = clock.monotonic()
 
-    heard = [0, t0]                        # messages seen, when the count last moved
+    heard_msgs, heard_t = 0, t0            # messages seen, and when that count last moved
 
     def until() -> bool:
+        nonlocal heard_msgs, heard_t
         if stop():
             return True
         now = clock.monotonic()
         if connect_timeout_s is not None and not link.rx_msgs and now - t0 > connect_timeout_s:
             raise ConnectTimeout(f"{url}: no bridge talked to the KK-2 within {connect_timeout_s:g} s")
-        if link.rx_msgs != heard[0]:
-            heard[0], heard[1] = link.rx_msgs, now
+        if link.rx_msgs != heard_msgs:
+            heard_msgs, heard_t = link.rx_msgs, now
         # the bridge that talked to us is gone (killed): do not outlive it
-        return exit_after_silence_s is not None and heard[0] > 0 and now - heard[1] > exit_after_silence_s
+        return exit_after_silence_s is not None and heard_msgs > 0 and now - heard_t > exit_after_silence_s
     try:
         link.send(node.heartbeat())        # say hello first (a udpout peer learns our address)
         sched.serve(until)

@@ -208,7 +208,7 @@ class UdpPort(Port):
                     continue
             self.rx_bytes += len(data)
             chunks.append(data)
-        return chunks[0] if len(chunks) == 1 else b"".join(chunks)
+        return b"".join(chunks)             # one datagram: that same object, no copy
 
     def write(self, data: bytes) -> None:
         try:

@@ -181,9 +181,10 @@ class Recorder:
         if not rows:
             return
         self.rows += rows
-        wall = rows[-1][1]                       # SCHEMA: t_s, wall_unix_s, ...
+        w = self.cols["wall_unix_s"].start
+        wall = rows[-1][w]
         if self.last_flush_wall is None:
-            self.last_flush_wall = rows[0][1]
+            self.last_flush_wall = rows[0][w]
         if len(self.rows) >= self.max_block or wall - self.last_flush_wall > self.max_wall_s:
             self.flush()
 

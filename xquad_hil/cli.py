@@ -72,13 +72,17 @@ def parser() -> argparse.ArgumentParser:
         "Start with `xquad-hil fly` (no hardware needed)."))
     sub = p.add_subparsers(dest="cmd", required=True)
 
-    f = sub.add_parser("fly", help="fly a scenario with the emulated KK-2 over a real loopback link")
+    f = sub.add_parser("fly", help="fly a scenario with a controller (the emulated KK-2 by default)")
     f.add_argument("--scenario", default="hover", help="shipped name (hover, open-loop, roll-step, "
-                   "pitch-step, yaw-step, sticks-3d, manual) or a TOML path")
-    f.add_argument("--controller", choices=("kk2", "none"), help="override the scenario's controller")
-    f.add_argument("--link", choices=("udp", "tcp", "serial", "mem"), default="udp",
-                   help="udp, tcp, serial: the KK-2 in its own process over a real loopback link; "
-                   "mem: both in this process over an in-memory link")
+                   "pitch-step, yaw-step, sticks-3d, manual, step, circle) or a TOML path")
+    f.add_argument("--controller", metavar="NAME", help="kk2, none (KK-2 sticks to mixer), pid, lqr, se3, "
+                   "FILE.py:Class, package.module:Class or rotorpy:MODULE_OR_FILE:Class "
+                   "(default: the scenario's); see docs/controllers.md")
+    _controller_options(f)
+    f.add_argument("--link", choices=("udp", "tcp", "serial", "mem", "direct"), default="udp",
+                   help="udp, tcp, serial: the controller in its own process over a real loopback link; "
+                   "mem: both in this process over an in-memory link; direct: the controller called "
+                   "in this process, no MAVLink (no tlog)")
     f.add_argument("--realtime", action="store_true", help="real time at wall-clock speed "
                    "(default: lockstep, as fast as it goes)")
     f.add_argument("--speed", type=_speed, default=None, help="lockstep paced at this much simulated "
@@ -152,6 +156,23 @@ def parser() -> argparse.ArgumentParser:
     po.add_argument("--probe-s", type=number(float, 0, 600, lo_open=True), default=1.5, help="how long to listen on each")
     po.add_argument("--json", action="store_true")
 
+    c = sub.add_parser("controller", help="serve any controller as a MAVLink HIL peer on a link")
+    c.add_argument("spec", metavar="CONTROLLER", help="kk2, none, pid, lqr, se3, FILE.py:Class, "
+                   "package.module:Class or rotorpy:MODULE_OR_FILE:Class")
+    c.add_argument("--link", required=True, help="e.g. udpout://127.0.0.1:14600 (the bridge: "
+                   "xquad-hil hil --profile controller, or kk2 for kk2)")
+    c.add_argument("--profile", help="the bridge's profile, for the output numbering and rate "
+                   "(default: kk2 for kk2 and none, controller otherwise)")
+    c.add_argument("--airframe", default="paper-x", help="the airframe the controller is told")
+    c.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), help="loop rate in Hz "
+                   "(default: the profile's sensor rate)")
+    _controller_options(c)
+    c.add_argument("--quiet", action="store_true", help="no start-up line or live status line")
+    c.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S",
+                   help="leave when the bridge that talked to it has been silent S seconds")
+    c.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S",
+                   help="give up (exit 3) when no bridge talks within S seconds (default: wait forever)")
+
     k = sub.add_parser("kk2", help="run the emulated KK-2 controller on a link")
     k.add_argument("--link", required=True, help="e.g. udpout://127.0.0.1:14600")
     k.add_argument("--profile", default="kk2")
@@ -214,6 +235,25 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _controller_options(p) -> None:
+    p.add_argument("--controller-params", type=Path, metavar="FILE", help="the controller's parameters "
+                   "from a TOML file of NAME = VALUE lines")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set one of the controller's "
+                   "parameters (repeatable), e.g. ROLL_P=60 or kp_roll=7.5")
+
+
+def _param_values(args) -> dict:
+    from .control.params import parse_assignment
+    return dict(parse_assignment(p) for p in args.param or [])
+
+
+def print_controller_error(e) -> None:
+    """A controller's error: one line naming file and line, the user's traceback below."""
+    print(f"xquad-hil: error: {' '.join(str(e).split())}", file=sys.stderr)
+    if getattr(e, "detail", ""):
+        print(e.detail.rstrip(), file=sys.stderr)
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM: unwinds like Ctrl-C (every `finally` closes its logs), exits 143."""
 
@@ -234,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
             print("stopped; logs closed", file=sys.stderr)
         return EXIT_SIGTERM if isinstance(e, Terminated) else EXIT_SIGINT
     except UserError as e:            # only our own: anything else is a bug and keeps its traceback
-        print(f"xquad-hil: error: {' '.join(str(e).split())}", file=sys.stderr)
+        print_controller_error(e)
         return e.exit_code
 
 
@@ -242,17 +282,20 @@ def cmd_fly(args) -> int:
     from .fly import fly
     from .status import HilStatus, Progress
     progress = Progress(quiet=args.json or args.quiet)
+    status = HilStatus(progress, hints=False) if args.link != "direct" else \
+        (lambda loop: progress.show(f"[fly direct] t={loop.t_s:7.2f} s"))
     s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
             args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
-            joystick=args.joystick, gcs=args.gcs, speed=args.speed,
-            status=HilStatus(progress, hints=False))
+            joystick=args.joystick, gcs=args.gcs, speed=args.speed, params=_param_values(args),
+            controller_params=args.controller_params, status=status)
     progress.clear()
     if s["interrupted"]:
         print("stopped; logs closed. The flight so far:", file=sys.stderr)
     if args.json:
         print(json.dumps({**s, "final_truth": s["final_truth"]._asdict()}))
     else:
-        print(f"scenario {s['scenario']} ({s['controller']}, {s['link']}, {s['mode']}, seed {s['seed']})")
+        print(f"scenario {s['scenario']} ({s['controller']}, {s['observes']}-fed, {s['link']}, "
+              f"{s['mode']}, seed {s['seed']})")
         print(f"  simulated {s['sim_duration_s']:.2f} s in {s['loop_wall_s']:.2f} s after the handshake "
               f"({s['wall_s']:.2f} s in all): {s['real_time_factor']}x real time, "
               f"{s['exchanges_per_s']} exchanges/s")
@@ -260,12 +303,26 @@ def cmd_fly(args) -> int:
               f"final position NED {s['final_pos_ned_m']} m")
         print(f"  {'CRASHED' if s['crashed'] else 'no crash'}, "
               f"{'landed' if s['landed'] else 'airborne'}, {'armed' if s['armed_at_end'] else 'disarmed'}")
+        tr = s["tracking"]
+        if tr["rms_pos_err_m"] is not None:
+            print(f"  tracking: position error rms {tr['rms_pos_err_m']:.3f} m, max {tr['max_pos_err_m']:.3f} m; "
+                  f"attitude error rms {tr['rms_att_err_deg']:.2f} deg"
+                  + (f"; step settled in {tr['settling_s']:.2f} s" if tr["settling_s"] is not None else "")
+                  + (f", overshoot {tr['overshoot_pct']:.1f} %" if tr["overshoot_pct"] is not None else ""))
+        print(f"  energy {tr['energy_j']:.0f} J (rotor shafts)")
         ls = s["link_stats"]
-        print(f"  link: {ls['tx_msgs']} sent, {ls['rx_msgs']} received, {ls['bad_frames']} bad frames, "
-              f"{ls['lockstep_timeouts']} lockstep timeouts")
+        if s["link"] == "direct":
+            print(f"  link: direct (no MAVLink), {s['controller_late_loops']} loops longer than the period")
+        else:
+            print(f"  link: {ls['tx_msgs']} sent, {ls['rx_msgs']} received, {ls['bad_frames']} bad frames, "
+                  f"{ls['lockstep_timeouts']} lockstep timeouts")
         for e in s["events"]:
             print(f"  event {e}")
-        print(f"  logs: {s['tlog']}" + (f", {s['rrd']}" if s["rrd"] else ""))
+        print(f"  logs: {s['tlog'] or 'no tlog (direct)'}" + (f", {s['rrd']}" if s["rrd"] else ""))
+    if s["controller_fault"]:
+        print(f"xquad-hil: error: {s['controller_fault']}", file=sys.stderr)
+        print((s["controller_traceback"] or "").rstrip(), file=sys.stderr)
+        return 1
     if s["interrupted"]:
         return EXIT_SIGTERM if s["interrupted"] == "Terminated" else EXIT_SIGINT
     return 0 if s["sim_duration_s"] > 0 else 1
@@ -399,6 +456,38 @@ def cmd_kk2(args) -> int:
     return 0
 
 
+def cmd_controller(args) -> int:
+    from .control.load import KK2, load
+    from .control.node import ControllerNode, serve
+    from .hil.profiles import load_profile
+    from .sim.airframe import load_airframe
+    from .status import Progress
+    values = _param_values(args)
+    loaded = load(args.spec, args.controller_params, values.items())
+    prof = load_profile(args.profile or ("kk2" if args.spec in KK2 else "controller"))
+    af = load_airframe(args.airframe)
+    rate = args.rate or prof.sensor_rate_hz
+    progress = Progress(quiet=args.quiet)
+
+    def fault(e) -> None:             # the user's bug: said at once; the motors stay stopped
+        progress.clear()
+        print_controller_error(e)
+    node = ControllerNode(loaded.new(af, rate), af, prof, rate, on_fault=fault)
+    for k, v in values.items():
+        node.set_param(k, float(v))
+
+    def status(n, link, now) -> None:
+        progress.show(f"[{args.spec}] {'armed' if n.armed else 'disarmed'}: {n.loops} loops, "
+                      f"{link.rx_msgs} in, {link.tx_msgs} out")
+    try:
+        serve(args.link, node, connect_timeout_s=args.connect_timeout, exit_after_silence_s=args.exit_after_silence,
+              status=status, ready=lambda: progress.line(f"xquad-hil controller: {args.spec} "
+                                                         f"({loaded.observes}-fed) on {args.link} (Ctrl-C to stop)"))
+    finally:
+        progress.clear()
+    return 1 if node.fault is not None else 0
+
+
 def cmd_view(args) -> int:
     from .errors import UserError
     from .record.view import view
@@ -455,7 +544,7 @@ def cmd_bench(args) -> int:
         progress.clear()
 
 
-COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,
+COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "controller": cmd_controller, "bench": cmd_bench, "view": cmd_view,
             "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports,
             "px4-params": cmd_px4_params, "figures": cmd_figures, "sweep": cmd_sweep}
 

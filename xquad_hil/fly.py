@@ -1,5 +1,6 @@
-"""`xquad-hil fly`: the emulated KK-2 in its own process and the bridge,
-connected over a real loopback link (UDP, TCP or a pty pair), flying a scenario.
+"""`xquad-hil fly`: a controller (the emulated KK-2 by default) and the simulator flying
+a scenario: the controller in its own process over a real loopback link (UDP, TCP or a
+pty pair), as a node in this process over an in-memory link, or called directly.
 """
 from __future__ import annotations
 
@@ -58,29 +59,50 @@ def _loopback(kind: str):
     raise ValueError(f"unknown link kind {kind!r} (udp, tcp, serial, mem)")
 
 
+def _controller(ctrl: str, sc, params_file, params: dict):
+    """The controller named by --controller (or the scenario), its parameters checked."""
+    from .control.load import KK2, load
+    preset = {"SL_ON": float(sc.self_level)} if ctrl in KK2 else None
+    return load(ctrl, params_file, params.items(), preset, sc.source)
+
+
+def _profile_name(ctrl: str) -> str:
+    """The bridge's profile for a controller: the KK-2's numbering for it, the slot's otherwise."""
+    from .control.load import KK2
+    return "kk2" if ctrl in KK2 else "controller"
+
+
 def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp",
         realtime: bool = False, airframe="paper-x", seed: int = 0,
         log_dir: Path | None = Path("logs"), recorder: bool = True, spawn: bool = False,
         status=None, rate_hz: float | None = None, duration_s: float | None = None,
-        flightgear: str | None = None, joystick: str | None = None, kk2_params: dict | None = None,
+        flightgear: str | None = None, joystick: str | None = None, params: dict | None = None,
         wind=None, sensors=None, observers=(), clock=None, gcs: str | None = None,
-        speed: float | None = None) -> dict:
-    """Fly a scenario with the emulated KK-2; returns the summary.
+        speed: float | None = None, controller_params=None, kk2_params: dict | None = None) -> dict:
+    """Fly a scenario with a controller of the slot (the emulated KK-2 by default); returns
+    the summary.
 
-    link: udp, tcp, serial (the KK-2 in its own process over a real loopback link) or
-    mem (the KK-2 as a node in this process, over an in-memory link, no sockets).
-    kk2_params: KK-2 parameter values set before take-off (as PARAM_SET would).
+    controller: kk2, none, pid, lqr, se3, FILE.py:Class, package.module:Class or
+    rotorpy:MODULE_OR_FILE:Class (None: the scenario's).
+    link: direct (the controller called in this process, no MAVLink); mem (the controller's
+    MAVLink node in this process over an in-memory link); udp, tcp, serial (the controller
+    in its own process, `xquad-hil controller`, over a real loopback link).
+    params: parameter values (name -> value) set before take-off; controller_params: a
+    TOML file of them (applied first). kk2_params: the same as params (older name).
     gcs: a ground station's link URL (QGroundControl: udpout://127.0.0.1:14550); it sees the
     vehicle, its parameters and STATUSTEXT, and its MANUAL_CONTROL takes over the sticks.
     speed: lockstep pacing, simulated seconds per wall second (None: as fast as it goes).
     """
     from .clock import Clock
-    from .session import SessionConfig, build_session
-    from .sim.environment import WindConfig
+    from .control.tracking import Tracking
+    from .hil.profiles import load_profile
     clock = clock or Clock()
     sc = load_scenario(scenario)
     ctrl = controller or sc.controller
+    params = {**(kk2_params or {}), **(params or {})}
+    loaded = _controller(ctrl, sc, controller_params, params)
     af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+    nominal = af                          # what the controller is told (not the disturbance)
     if sc.thrust_mismatch is not None:
         af = with_thrust_mismatch(af, sc.thrust_mismatch)
     hover_thr = af.speed_to_throttle(af.hover_speed_rad_s())
@@ -89,43 +111,56 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         pilot = JoystickPilot(*parse_axes(joystick))
     else:
         pilot = ScenarioPilot(sc, hover_thr)
-    kk_node = None
+    profile = load_profile(_profile_name(ctrl))
+    extra = {"controller": ctrl, "observes": loaded.observes}
+    if link == "direct":
+        if gcs or flightgear:
+            raise UserError("--link direct has no MAVLink: --gcs and --flightgear need a link "
+                            "(--link mem flies the same flight)")
+        return _fly_direct(sc, loaded, params, profile, af, nominal, pilot, seed, log_dir, recorder,
+                           spawn, status, rate_hz, duration_s, wind, sensors, observers, clock,
+                           1.0 if realtime else speed, extra)
+    from .session import SessionConfig, build_session
+    from .sim.environment import WindConfig
+    node = None
     if link == "mem":
+        from .control.node import ControllerNode
         from .link import Link, mem_pair
-        from .kk2.node import Kk2Node, make_board
-        port, kk_port = mem_pair()
+        port, ctrl_port = mem_pair()
         closers = []
-        kk_node = Kk2Node(make_board("kk2", ctrl == "kk2", sc.self_level))
-        for k, v in (kk2_params or {}).items():
-            if not kk_node.set_param(k, float(v)):
-                raise UserError(f"KK-2 parameter {k}={v!r}: no such parameter or not a number")
+        rate = rate_hz or profile.sensor_rate_hz
+        node = ControllerNode(loaded.new(nominal, rate), nominal, profile, rate)
+        _set_params(node.slot, params)
     else:
-        port, kk_url, closers = _loopback(link)
+        port, ctrl_url, closers = _loopback(link)
     rec_factory = None
     if recorder and log_dir is not None:
         from .record.process import process_factory
-        rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl},
-                                      paced_only=True)
+        rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra=extra, paced_only=True)
     stats = FlightStats()
-    cfg = SessionConfig("kk2", airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
+    cfg = SessionConfig(profile.name, airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
                         wind=wind or WindConfig(), sensors=sensors, connect_timeout_s=20.0, gcs_url=gcs)
     sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
                          clock=clock, observers=[stats, *observers])
-    kk = None
-    if kk_node is not None:
-        kk_link = Link(kk_port, system_id=1, component_id=1)
-        sess.router.attach(kk_link, kk_node)
-        kk_link.send(kk_node.heartbeat())
+    track = Tracking(pilot.reference, sc.reference, af, sess.recorder)
+    sess.scheduler.observers.insert(1, track)
+    proc = None
+    if node is not None:
+        ctrl_link = Link(ctrl_port, system_id=1, component_id=1)
+        sess.router.attach(ctrl_link, node)
+        ctrl_link.send(node.heartbeat())
     else:
-        cmd = [sys.executable, "-m", "xquad_hil", "kk2", "--quiet", "--exit-after-silence", "5",
-               "--link", kk_url,
-               "--feedback", "on" if ctrl == "kk2" else "off",
-               "--self-level", "on" if sc.self_level else "off"]
-        for k, v in (kk2_params or {}).items():
+        cmd = [sys.executable, "-m", "xquad_hil", "controller", ctrl, "--quiet", "--exit-after-silence", "5",
+               "--link", ctrl_url, "--profile", profile.name, "--airframe", nominal.source]
+        if rate_hz:
+            cmd += ["--rate", str(rate_hz)]
+        if controller_params is not None:
+            cmd += ["--controller-params", str(controller_params)]
+        for k, v in loaded_assignments(loaded, ctrl, sc, params).items():
             cmd += ["--param", f"{k}={v}"]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        kk = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
+        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
     t0 = clock.monotonic()
     interrupted = None
     try:
@@ -136,31 +171,112 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         t_end = clock.monotonic()
         wall = t_end - t0
         loop_wall = t_end - sess.scheduler.t_wall0 if sess.scheduler.t_wall0 else wall
-        if kk is not None:
-            stop_process(kk)
+        if proc is not None:
+            stop_process(proc)
         sess.close()
         for c in closers:
             c()
-    s = sess.sim.truth
     n = sess.node
+    fault = node.fault if node is not None else None
     return {
-        "scenario": sc.name, "controller": ctrl, "link": link, "seed": seed,
+        **_summary(sc, ctrl, loaded, link, seed, sess.sim.truth, wall, loop_wall, n.c, stats, track, n.armed,
+                   n.events, fault, node.slot if node is not None else None),
         "mode": "realtime" if realtime else "lockstep",
-        "sim_duration_s": round(s.t_s, 6), "wall_s": round(wall, 3),
-        "loop_wall_s": round(loop_wall, 3),   # after the handshake (start-up of the KK-2 excluded)
-        "real_time_factor": round(s.t_s / loop_wall, 2) if loop_wall > 0 else None,
-        "exchanges": n.c.exchanges,
-        "exchanges_per_s": round(n.c.exchanges / loop_wall, 1) if loop_wall > 0 else None,
-        "max_tilt_deg": round(stats.tilt, 2), "max_altitude_m": round(stats.max_alt_m, 3),
-        "final_pos_ned_m": [round(v, 3) for v in s.pos_ned_m],
-        "final_truth": s,
-        "crashed": s.crashed, "landed": s.landed, "armed_at_end": n.armed,
-        "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in n.events],
         "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
                        "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
         "run": sess.run,
         "tlog": str(sess.tlog_path) if sess.tlog_path else None,
         "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
         "gcs": {**sess.gcs_face.counts, **sess.gcs_link.stats()} if sess.gcs_face is not None else None,
+        "interrupted": type(interrupted).__name__ if interrupted is not None else None,
+    }
+
+
+def loaded_assignments(loaded, ctrl: str, sc, params: dict) -> dict:
+    """--param values for the controller's own process: the scenario's switches and the user's."""
+    from .control.load import KK2
+    return {**({"SL_ON": float(sc.self_level)} if ctrl in KK2 else {}), **params}
+
+
+def _set_params(slot, params: dict) -> None:
+    """The user's values once more through the controller's own PARAM_SET path (the KK-2
+    links roll and pitch gains so); they were checked when the controller was loaded."""
+    for k, v in params.items():
+        slot.set_param(k, float(v))
+
+
+def _summary(sc, ctrl, loaded, link, seed, s, wall, loop_wall, c, stats, track, armed, events, fault,
+             slot) -> dict:
+    """The summary figures both placements share."""
+    return {
+        "scenario": sc.name, "controller": ctrl, "observes": loaded.observes, "link": link, "seed": seed,
+        "sim_duration_s": round(s.t_s, 6), "wall_s": round(wall, 3),
+        "loop_wall_s": round(loop_wall, 3),   # after the handshake (start-up of the controller excluded)
+        "real_time_factor": round(s.t_s / loop_wall, 2) if loop_wall > 0 else None,
+        "exchanges": c.exchanges,
+        "exchanges_per_s": round(c.exchanges / loop_wall, 1) if loop_wall > 0 else None,
+        "max_tilt_deg": round(stats.tilt, 2), "max_altitude_m": round(stats.max_alt_m, 3),
+        "final_pos_ned_m": [round(v, 3) for v in s.pos_ned_m],
+        "final_truth": s,
+        "crashed": s.crashed, "landed": s.landed, "armed_at_end": armed,
+        "tracking": {k: (round(v, 4) if math.isfinite(v) else None) for k, v in track.result().items()},
+        "controller_fault": str(fault) if fault is not None else None,
+        "controller_traceback": fault.detail if fault is not None else None,
+        "controller_late_loops": slot.late if slot is not None else None,
+        "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in events],
+    }
+
+
+def _fly_direct(sc, loaded, params, profile, af, nominal, pilot, seed, log_dir, recorder, spawn, status,
+                rate_hz, duration_s, wind, sensors, observers, clock, speed, extra) -> dict:
+    """`fly --link direct`: the controller called in this process (control/direct.py)."""
+    from types import SimpleNamespace
+    from .control.direct import DirectLoop
+    from .control.slot import Slot
+    from .control.tracking import Tracking
+    from .runs import reserve_run
+    from .sim.environment import WindConfig
+    from .sim.sensors import SensorConfig
+    from .sim.simulator import Simulator
+    rate = rate_hz or profile.sensor_rate_hz
+    sensors = sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
+    sim = Simulator(af, seed=seed, wind=wind or WindConfig(), sensors=sensors)
+    slot = Slot(loaded.new(nominal, rate), len(af.rotors), rate)
+    _set_params(slot, params)
+    stats = FlightStats()
+    run = rec = None
+    loop = None
+    if recorder and log_dir is not None:
+        from .record.recording import recorder_factory
+        run, paths = reserve_run(Path(log_dir), sc.name, (".rrd",), now=clock.unix_s())
+        sess = SimpleNamespace(sim=sim, node=SimpleNamespace(profile=profile), run=run, seed=seed)
+        rec = recorder_factory(sc.name, spawn, {**extra, "link": "direct"})(paths[".rrd"], sess)
+    track = Tracking(pilot.reference, sc.reference, af, rec)
+    tel = None
+    if rec is not None:
+        def tel(t_s, values, series=rec.series):
+            for k, v in values.items():
+                series(f"plots/ctrl/{k}", t_s, [float(v)])
+    loop = DirectLoop(sim, slot, profile, rate_hz=rate, pilot=pilot,
+                      observers=[stats, track, *observers, *([rec] if rec is not None else [])],
+                      clock=clock, speed=speed, status=status, telemetry=tel)
+    t0 = clock.monotonic()
+    interrupted = None
+    try:
+        loop.run(duration_s or sc.duration_s)
+    except KeyboardInterrupt as e:
+        interrupted = e
+    finally:
+        wall = clock.monotonic() - t0
+        if rec is not None:
+            rec.close()
+    c = loop.c
+    return {
+        **_summary(sc, loaded.spec, loaded, "direct", seed, sim.truth, wall, loop.wall_s or wall, c, stats,
+                   track, loop.armed, loop.events, loop.fault, slot),
+        "mode": "lockstep",
+        "link_stats": {"tx_msgs": 0, "rx_msgs": 0, "bad_frames": 0, "lockstep_timeouts": 0,
+                       "nonfinite_controls": 0, "failsafes": c.failsafes},
+        "run": run, "tlog": None, "rrd": str(rec.path) if rec is not None else None, "gcs": None,
         "interrupted": type(interrupted).__name__ if interrupted is not None else None,
     }

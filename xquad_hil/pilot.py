@@ -65,6 +65,7 @@ class Scenario:
     hold: AltitudeHold | None
     steps: tuple[Step, ...]
     params: tuple[ParamChange, ...]
+    reference: tuple = ()           # control.reference.Piece: [[reference]], or from the hold steps
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
@@ -73,7 +74,11 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     name = t.str("name")
     desc = t.str("description", "")
     dur = t.num("duration_s", positive=True)
-    ctrl = t.str("controller", choices=("kk2", "none"))
+    ctrl = t.str("controller")
+    if ":" not in ctrl:
+        from .control.load import NAMES
+        if ctrl not in NAMES:
+            raise t.fail("controller", f"must be one of {', '.join(NAMES)} or FILE.py:Class, got {ctrl!r}")
     sl = t.bool("self_level")
     dist = t.sub("disturbance", {})
     mism = dist.vec("thrust_mismatch", default=None) if dist.has("thrust_mismatch") else None
@@ -106,8 +111,10 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         for pt in t.subs("param"):
             params.append(ParamChange(pt.num("t_s", min=0.0), pt.str("name"), pt.num("value")))
             pt.done()
+    from .control.reference import pieces_from_steps, pieces_from_table
+    ref = pieces_from_table(t) if t.has("reference") else pieces_from_steps(steps)
     t.done()
-    return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params))
+    return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params), ref)
 
 
 class ScenarioPilot:
@@ -123,6 +130,8 @@ class ScenarioPilot:
         self.last_t = None
         self.pending = list(sc.params)
         self.target_system = target_system
+        from .control.reference import Trajectory
+        self.reference = Trajectory(sc.reference).at     # t -> control.api.Reference or None
 
     def _advance(self, t: float) -> None:
         c = self.cur
@@ -256,6 +265,9 @@ class JoystickPilot:
 
     def messages(self, t: float) -> list:
         return []
+
+    def reference(self, t: float):
+        return None
 
 
 def pilot_from_args(scenario: str | None, joystick: str | None, airframe) -> tuple[object, float | None]:

@@ -4,6 +4,7 @@ degE7, mm, cm/s, cdeg and mG appear. Field meanings: docs/hil-contract.md.
 from __future__ import annotations
 
 import math
+import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -25,25 +26,142 @@ SystemTime = mavlink.MAVLink_system_time_message
 Heartbeat = mavlink.MAVLink_heartbeat_message
 
 
-def hil_sensor(time_usec: int, imu, sensor_id: int = 0, fields: int = SENSOR_FIELDS):
+# -- one rounding, two placements: a sample's wire values, whether they then become bytes
+# (the HIL messages below) or go straight to a controller in this process (control/direct.py)
+_F32_13 = struct.Struct("<13f")
+_F32_4 = struct.Struct("<4f")
+
+
+def f32(values) -> tuple:
+    """Each value rounded to float32, as a MAVLink float field carries it."""
+    n = len(values)
+    s = _F32_13 if n == 13 else _F32_4 if n == 4 else struct.Struct(f"<{n}f")
+    return s.unpack(s.pack(*values))
+
+
+def imu_wire(imu) -> tuple:
+    """HIL_SENSOR's float fields of an ImuSample, float32: xacc..zacc (m/s^2), xgyro..zgyro
+    (rad/s), xmag..zmag (G), abs_pressure (hPa), diff_pressure, pressure_alt (m), temperature (C)."""
     a, g, m = imu.accel_frd_m_s2, imu.gyro_frd_rad_s, imu.mag_frd_ga
-    return HilSensor(time_usec, a[0], a[1], a[2], g[0], g[1], g[2], m[0], m[1], m[2],
-                     imu.abs_pressure_hpa, 0.0, imu.pressure_alt_m, imu.temperature_c,
-                     fields, sensor_id)
+    return _F32_13.unpack(_F32_13.pack(a[0], a[1], a[2], g[0], g[1], g[2], m[0], m[1], m[2],
+                                       imu.abs_pressure_hpa, 0.0, imu.pressure_alt_m, imu.temperature_c))
+
+
+def hil_sensor(time_usec: int, imu, sensor_id: int = 0, fields: int = SENSOR_FIELDS):
+    return HilSensor(time_usec, *imu_wire(imu), fields, sensor_id)
+
+
+def imu_from_wire(t_s: float, w) -> "ImuReading":
+    """A controller's ImuReading from imu_wire's values (or a HIL_SENSOR's, same order)."""
+    from ..control.api import ImuReading
+    return ImuReading(t_s, (w[0], w[1], w[2]), (w[3], w[4], w[5]), (w[6], w[7], w[8]), w[9], w[11], w[12])
+
+
+def hil_sensor_wire(m) -> tuple:
+    """A received HIL_SENSOR's float fields, in imu_wire's order."""
+    return (m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag, m.zmag,
+            m.abs_pressure, m.diff_pressure, m.pressure_alt, m.temperature)
 
 
 def _i16(x: float) -> int:
     return max(-32768, min(32767, int(round(x))))
 
 
-def hil_gps(time_usec: int, gps):
+def gps_wire(gps) -> tuple:
+    """HIL_GPS's fields after time_usec (fix_type, lat/lon degE7, alt mm, eph/epv cm,
+    vel cm/s, vn/ve/vd cm/s, cog cdeg, satellites) of a GpsSample."""
     vn, ve, vd = gps.vel_ned_m_s
     ground = math.hypot(vn, ve)
     cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.1 else 65535
-    return HilGps(time_usec, gps.fix_type, int(round(gps.lat_deg * 1e7)), int(round(gps.lon_deg * 1e7)),
-                  int(round(gps.alt_m * 1000)), min(65535, int(round(gps.eph_m * 100))),
-                  min(65535, int(round(gps.epv_m * 100))), min(65535, int(round(ground * 100))),
-                  _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), cog, gps.satellites, 0, 0)
+    return (gps.fix_type, int(round(gps.lat_deg * 1e7)), int(round(gps.lon_deg * 1e7)),
+            int(round(gps.alt_m * 1000)), min(65535, int(round(gps.eph_m * 100))),
+            min(65535, int(round(gps.epv_m * 100))), min(65535, int(round(ground * 100))),
+            _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), cog, gps.satellites)
+
+
+def hil_gps(time_usec: int, gps):
+    return HilGps(time_usec, *gps_wire(gps), 0, 0)
+
+
+def hil_gps_wire(m) -> tuple:
+    """A received HIL_GPS's fields, in gps_wire's order."""
+    return (m.fix_type, m.lat, m.lon, m.alt, m.eph, m.epv, m.vel, m.vn, m.ve, m.vd, m.cog,
+            m.satellites_visible)
+
+
+def gps_from_wire(w, geo) -> "GpsFix":
+    """A controller's GpsFix from gps_wire's values; NED from `geo` (home) and the rounded fix."""
+    from ..control.api import GpsFix
+    lat, lon, alt = w[1] * 1e-7, w[2] * 1e-7, w[3] * 1e-3
+    return GpsFix(lat, lon, alt, tuple(geo.geodetic_to_ned(lat, lon, alt)),
+                  (w[7] * 0.01, w[8] * 0.01, w[9] * 0.01), w[4] * 0.01, w[5] * 0.01, w[0], w[11])
+
+
+def state_wire(truth) -> tuple:
+    """The true state for a truth-fed controller, float32 as ODOMETRY carries it:
+    x, y, z (NED m), q (w, x, y, z), vx, vy, vz (NED m/s), rollspeed..yawspeed (FRD rad/s)."""
+    p, v, q, w = truth.pos_ned_m, truth.vel_ned_m_s, truth.q_ned_frd, truth.omega_frd_rad_s
+    return _F32_13.unpack(_F32_13.pack(p[0], p[1], p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2],
+                                       w[0], w[1], w[2]))
+
+
+def state_from_wire(w) -> "VehicleState":
+    from ..control.api import VehicleState
+    return VehicleState((w[0], w[1], w[2]), (w[7], w[8], w[9]), (w[3], w[4], w[5], w[6]),
+                        (w[10], w[11], w[12]))
+
+
+def odometry(time_usec: int, w):
+    """state_wire's values as ODOMETRY: frame and velocity in local NED, rates in body FRD."""
+    return mavlink.MAVLink_odometry_message(
+        time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, w[0], w[1], w[2],
+        [w[3], w[4], w[5], w[6]], w[7], w[8], w[9], w[10], w[11], w[12], [math.nan] * 21,
+        [math.nan] * 21, 0, mavlink.MAV_ESTIMATOR_TYPE_UNKNOWN, 100)
+
+
+def odometry_wire(m) -> tuple:
+    q = m.q
+    return (m.x, m.y, m.z, q[0], q[1], q[2], q[3], m.vx, m.vy, m.vz, m.rollspeed, m.pitchspeed,
+            m.yawspeed)
+
+
+REF_TYPE_MASK = 0                  # position, velocity, acceleration, yaw and yaw rate all used
+REF_NONE_MASK = 0x0DFF             # every field ignored: no reference now
+
+
+def reference_wire(ref) -> tuple:
+    """A Reference, float32 as SET_POSITION_TARGET_LOCAL_NED carries it: x, y, z, vx, vy, vz,
+    afx, afy, afz (NED), yaw, yaw_rate."""
+    p, v, a = ref.pos_ned_m, ref.vel_ned_m_s, ref.acc_ned_m_s2
+    return struct.unpack("<11f", struct.pack("<11f", p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1],
+                                             a[2], ref.yaw_rad, ref.yaw_rate_rad_s))
+
+
+def reference_from_wire(w) -> "Reference":
+    from ..control.api import Reference
+    return Reference((w[0], w[1], w[2]), (w[3], w[4], w[5]), (w[6], w[7], w[8]), w[9], w[10])
+
+
+def position_target(time_boot_ms: int, target: int, w):
+    """reference_wire's values as SET_POSITION_TARGET_LOCAL_NED (all fields used); w None:
+    no reference now (every field ignored)."""
+    if w is None:
+        return mavlink.MAVLink_set_position_target_local_ned_message(
+            time_boot_ms, target, 1, mavlink.MAV_FRAME_LOCAL_NED, REF_NONE_MASK, *([0.0] * 11))
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        time_boot_ms, target, 1, mavlink.MAV_FRAME_LOCAL_NED, REF_TYPE_MASK, *w)
+
+
+def position_target_wire(m) -> tuple | None:
+    """A received SET_POSITION_TARGET_LOCAL_NED's values in reference_wire's order (None: none)."""
+    if m.type_mask == REF_NONE_MASK:
+        return None
+    return (m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz, m.yaw, m.yaw_rate)
+
+
+def controls_wire(rotors) -> tuple:
+    """A controller's rotor commands as HIL_ACTUATOR_CONTROLS carries them (float32)."""
+    return f32(tuple(rotors))
 
 
 def hil_state_quaternion(time_usec: int, truth):
@@ -175,3 +293,16 @@ def sys_status(present: int, enabled: int, health: int):
 def autopilot_version(capabilities: int, uid: int = 0):
     return mavlink.MAVLink_autopilot_version_message(capabilities, 0, 0, 0, 0, [0] * 8, [0] * 8,
                                                      [0] * 8, 0, 0, uid)
+
+
+def stick_frame(ch):
+    """A controller's StickFrame from receiver pulses (us): HIL_RC_INPUTS_RAW channels 1-5
+    (aileron, elevator, throttle, rudder, aux; aux 0 = absent)."""
+    from ..control.api import StickFrame
+    return StickFrame((ch[0] - 1500) / 500, (ch[1] - 1500) / 500, (ch[2] - 1000) / 1000,
+                      (ch[3] - 1500) / 500, None if ch[4] == 0 else (ch[4] - 1500) / 500)
+
+
+def rc_channels(m) -> tuple:
+    """A received HIL_RC_INPUTS_RAW's channels 1-5 (us)."""
+    return (m.chan1_raw, m.chan2_raw, m.chan3_raw, m.chan4_raw, m.chan5_raw)

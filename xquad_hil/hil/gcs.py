@@ -196,3 +196,7 @@ class ManualControlPilot:
 
     def messages(self, t: float) -> list:
         return self.fallback.messages(t) if self.fallback is not None else []
+
+    def reference(self, t: float):
+        ref = getattr(self.fallback, "reference", None)
+        return ref(t) if ref is not None else None

@@ -3,7 +3,8 @@
 HIL_SENSOR every step; HIL_GPS when the GPS model releases a fix; ground truth
 (HIL_STATE_QUATERNION) at the interval the controller asked for (SITL only);
 pilot sticks at the profile's rate; SYSTEM_TIME when the profile wants it.
-Times are simulated seconds.
+With the profile's `feed`, the scenario's reference (SET_POSITION_TARGET_LOCAL_NED)
+and the true state (ODOMETRY) go first, every step. Times are simulated seconds.
 """
 from __future__ import annotations
 
@@ -32,7 +33,15 @@ class Outgoing:
 
     def messages(self, t: float, time_usec: int, sim, pilot, target_system: int) -> list:
         p, c = self.p, self.c
-        out = [codec.hil_sensor(time_usec, sim.imu)]
+        out = []
+        if p.feed_reference:                 # before HIL_SENSOR: the loop it triggers uses them
+            ref_at = getattr(pilot, "reference", None)
+            r = ref_at(t) if ref_at is not None else None
+            out.append(codec.position_target(int(t * 1000) & 0xFFFFFFFF, target_system,
+                                             codec.reference_wire(r) if r is not None else None))
+        if p.feed_truth:
+            out.append(codec.odometry(time_usec, codec.state_wire(sim.truth)))
+        out.append(codec.hil_sensor(time_usec, sim.imu))
         c.sensor_msgs += 1
         if sim.gps is not None:
             out.append(codec.hil_gps(time_usec, sim.gps))

@@ -19,6 +19,7 @@ POSITIONS = {"front-right": 45.0, "rear-right": 135.0, "rear-left": -135.0, "fro
 STICKS = ("none", "hil_rc_inputs_raw", "manual_control")
 ARMED_FROM = ("mode_flag_128", "nonzero_controls")
 GCS = ("relay", "telemetry")
+FEEDS = ("reference", "truth")
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,8 @@ class Profile:
     output_max: float
     outputs: tuple[Output, ...]
     controller: dict | None = None  # raw [controller] table (the emulated KK-2 reads it strictly)
+    feed_reference: bool = False    # optional `feed`: SET_POSITION_TARGET_LOCAL_NED each step, before
+    feed_truth: bool = False        # HIL_SENSOR (the scenario's reference); ODOMETRY (the true state)
 
     def sensor_dt_us(self, rate_hz: float | None = None) -> int:
         return int(round(1e6 / (rate_hz or self.sensor_rate_hz)))
@@ -103,6 +106,10 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
         raise outs.fail("output", f"duplicate output index in {idx}")
     if p["ground_truth"] and p["state_rate_hz"] <= 0:
         raise rates.fail("state_hz", "must be > 0 when ground_truth = true")
+    feed = t.raw("feed", [])
+    if not isinstance(feed, list) or not all(f in FEEDS for f in feed):
+        raise t.fail("feed", f"expected a list of {', '.join(FEEDS)}, got {feed!r}")
+    p.update(feed_reference="reference" in feed, feed_truth="truth" in feed)
     controller = t.raw("controller") if t.has("controller") else None
     if controller is not None and not isinstance(controller, dict):
         raise t.fail("controller", "expected a table")

@@ -1,0 +1,168 @@
+"""The direct placement: the simulator calls the controller in this process, no
+MAVLink in between. What the controller sees goes through the codec's wire
+functions (hil/codec.py: float32, degE7, cm/s, 1 us pulses), and arrives when it
+would over a link: HIL_SENSOR and the reference (and the truth, for a truth-fed
+controller) of this step; a GPS fix, receiver frame or parameter change sent
+with this step's sensors in time for the next loop. So a flight flown here and
+the same flight behind `--link mem` or `udp` are the same flight.
+"""
+from __future__ import annotations
+
+from ..hil import codec
+from ..hil.health import Counters
+from ..hil.node import StepSample
+from .slot import ControllerFault
+
+EPS_S = 1e-9
+STATUS_TEXT = 50                       # STATUSTEXT's length: what a link would carry
+
+
+class DirectLoop:
+    """sim <-> controller slot, lockstep, one step per loop. `run(duration_s)`."""
+
+    def __init__(self, sim, slot, profile, *, rate_hz: float | None = None, pilot=None,
+                 observers=(), clock=None, speed: float | None = None, status=None,
+                 telemetry=None):
+        from ..sim.environment import GeoFrame
+        self.sim, self.slot, self.profile, self.pilot = sim, slot, profile, pilot
+        self.dt_us = profile.sensor_dt_us(rate_hz)
+        self.dt_s = self.dt_us * 1e-6
+        self.observers = list(observers)
+        self.clock, self.speed, self.status = clock, speed, status
+        self.telemetry = telemetry           # callable(t_s, {name: value}) or None
+        self.geo = GeoFrame(sim.geo.home)
+        self.k = 0
+        self.c = Counters()
+        self.events: list = []
+        self.armed = False
+        self.cmd = [0.0] * len(sim.airframe.rotors)
+        self.fault: ControllerFault | None = None
+        self.controller_debug = None
+        self.sticks = None                   # the pilot's last sticks (the recording's)
+        self._speed = sim.airframe.throttle_to_speed
+        self._sim_events = 0
+        self.wall_s = 0.0
+
+    @property
+    def t_s(self) -> float:
+        return self.k * self.dt_s
+
+    def event(self, kind: str, text: str) -> None:
+        self.events.append((self.t_s, kind, text))
+
+    def run(self, duration_s: float) -> None:
+        sim, slot, pilot, p = self.sim, self.slot, self.pilot, self.profile
+        dt_s, dt_us = self.dt_s, self.dt_us
+        imu_wire, imu_from_wire = codec.imu_wire, codec.imu_from_wire
+        truth_fed = slot.truth_fed
+        ref_at = getattr(pilot, "reference", None) if p.feed_reference else None
+        sticks_on = pilot is not None and p.sticks != "none"
+        sticks_period = 1.0 / p.sticks_rate_hz if sticks_on else 0.0
+        next_sticks_t = 0.0
+        gps = frame = frame_t = None
+        pending_params: list = []
+        obs = self.observers
+        c = self.c
+        clock = self.clock
+        mono = clock.monotonic if clock is not None else None
+        t_wall0 = mono() if mono else 0.0
+        next_status = t_wall0
+        pending_obs = False
+        try:
+            while self.k * dt_s < duration_s - EPS_S:
+                k = self.k
+                t = k * dt_s                     # the bridge's time; the controller's from integer us
+                t_ctrl = (k * dt_us) * 1e-6
+                truth = sim.truth
+                ref = None
+                if ref_at is not None:
+                    r = ref_at(t)
+                    ref = codec.reference_from_wire(codec.reference_wire(r)) if r is not None else None
+                inp_truth = codec.state_from_wire(codec.state_wire(truth)) if truth_fed else None
+                inp_gps, inp_frame, inp_frame_t = gps, frame, frame_t
+                for name, value in pending_params:       # PARAM_SET sent with the last sensors
+                    if not slot.set_param(name, value):
+                        self._say(f"PARAM_SET {name}: rejected")
+                pending_params = []
+                # what goes out with this step's sensors, for the next loop
+                g = sim.gps
+                gps = codec.gps_from_wire(codec.gps_wire(g), self.geo) if g is not None else None
+                c.sensor_msgs += 1
+                if g is not None:
+                    c.gps_msgs += 1
+                if sticks_on and t + EPS_S >= next_sticks_t:
+                    next_sticks_t += sticks_period
+                    s = self.sticks = pilot.sticks(t, truth)
+                    if s is not None:
+                        frame, frame_t = codec.stick_frame(pilot.pulses(s)), t_ctrl
+                    for m in pilot.messages(t):
+                        pending_params.append((m.param_id, m.param_value))
+                if pending_obs:
+                    self._observe()
+                if mono is not None and self.status is not None and mono() >= next_status:
+                    next_status = mono() + 1.0
+                    self.status(self)
+                if self.speed and mono is not None:
+                    wait = t_wall0 + (k + 1) * dt_s / self.speed - mono()
+                    if wait > 0:
+                        clock.sleep(wait)
+                if self.fault is None:
+                    from .api import Inputs
+                    inp = Inputs(t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps, inp_frame,
+                                 inp_frame_t, ref, inp_truth)
+                    try:
+                        self._answer(slot.call(inp))
+                    except ControllerFault as e:
+                        self.fault = e
+                        c.failsafes += 1
+                        self.event("failsafe", f"{e}: motors stopped")
+                        self.cmd = [0.0] * len(self.cmd)
+                sim.step(dt_s, self.cmd)
+                self.k += 1
+                c.exchanges += 1
+                ev = sim.events
+                if len(ev) > self._sim_events:
+                    for e in ev[self._sim_events:]:
+                        self.events.append((e.t_s, e.kind, e.text))
+                    self._sim_events = len(ev)
+                pending_obs = True
+        finally:
+            if pending_obs:
+                self._observe()
+            if mono is not None:
+                self.wall_s = mono() - t_wall0
+
+    def _say(self, text: str) -> None:
+        self.event("controller", text.encode()[:STATUS_TEXT].decode(errors="replace"))
+
+    def _answer(self, cmd) -> None:
+        """As the HIL node takes HIL_ACTUATOR_CONTROLS: float32 controls, the armed flag."""
+        for m in cmd.messages:
+            self._say(m)
+        if cmd.telemetry is not None:
+            arr = getattr(self.slot.c, "debug_array", None)
+            if arr is not None:
+                self.controller_debug = arr(cmd.telemetry)
+            if self.telemetry is not None:
+                self.telemetry(self.t_s, cmd.telemetry)
+        self.c.actuator_msgs += 1
+        if cmd.armed != self.armed:
+            self.armed = cmd.armed
+            self.event("arm" if cmd.armed else "disarm",
+                       f"controller {'armed' if cmd.armed else 'disarmed'} at t={self.t_s:.2f} s")
+        speed = self._speed
+        out = self.cmd
+        if cmd.armed:
+            for i, u in enumerate(codec.controls_wire(cmd.rotors)):
+                out[i] = speed(u) if u > 0.0 else 0.0
+        else:
+            for i in range(len(out)):
+                out[i] = 0.0
+
+    def _observe(self) -> None:
+        sim = self.sim
+        wall = self.clock.unix_s() if self.clock is not None else 0.0
+        s = StepSample(sim.truth, sim.imu, tuple(self.cmd), self.sticks, self.controller_debug, self.c,
+                       0.0, 0, wall, self.events)
+        for o in self.observers:
+            o.step(s)

@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return COMMANDS[args.cmd](args)
     except KeyboardInterrupt as e:
-        if args.cmd != "kk2":
+        if args.cmd not in ("kk2", "controller"):
             print("stopped; logs closed", file=sys.stderr)
         return EXIT_SIGTERM if isinstance(e, Terminated) else EXIT_SIGINT
     except UserError as e:            # only our own: anything else is a bug and keeps its traceback

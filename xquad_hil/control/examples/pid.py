@@ -18,9 +18,9 @@ from ..params import param
 
 @dataclass(frozen=True)
 class PidParams:
-    kp_pos: float = param(1.0, min=0.0, max=10.0, unit="1/s")          # velocity per metre
+    kp_pos: float = param(0.8, min=0.0, max=10.0, unit="1/s")          # velocity per metre
     kp_vel: float = param(2.0, min=0.0, max=20.0, unit="1/s")          # acceleration per m/s
-    ki_vel: float = param(0.5, min=0.0, max=10.0, unit="1/s^2")
+    ki_vel: float = param(0.1, min=0.0, max=10.0, unit="1/s^2")
     max_vel: float = param(2.0, min=0.1, max=10.0, unit="m/s")
     max_tilt_deg: float = param(30.0, min=1.0, max=60.0, unit="deg")
     kp_att: float = param(6.0, min=0.0, max=30.0, unit="1/s")          # rate per radian
@@ -28,9 +28,9 @@ class PidParams:
     kp_rate: float = param(18.0, min=0.0, max=100.0, unit="1/s")       # angular acceleration per rad/s
     ki_rate: float = param(10.0, min=0.0, max=100.0, unit="1/s^2")
     kd_rate: float = param(0.0, min=0.0, max=1.0, unit="s")         # roll and pitch only (gyro noise)
-    att_gain: float = param(0.5, min=0.0, max=10.0, unit="1/s")        # accelerometer/mag pull on attitude
+    att_gain: float = param(0.05, min=0.0, max=10.0, unit="1/s")        # accelerometer/mag pull on attitude
     baro_gain: float = param(2.0, min=0.01, max=20.0, unit="1/s")      # baro pull on altitude
-    gps_gain: float = param(2.0, min=0.01, max=20.0, unit="1/s")       # GPS pull on position
+    gps_gain: float = param(5.0, min=0.01, max=20.0, unit="1/s")       # GPS pull on position
 
 
 class Pid(Controller):

@@ -8,9 +8,12 @@ the same flight behind `--link mem` or `udp` are the same flight.
 """
 from __future__ import annotations
 
+import time
+
 from ..hil import codec
 from ..hil.health import Counters
 from ..hil.node import StepSample
+from .api import Inputs
 from .slot import ControllerFault
 
 EPS_S = 1e-9
@@ -40,8 +43,10 @@ class DirectLoop:
         self.controller_debug = None
         self.sticks = None                   # the pilot's last sticks (the recording's)
         self._speed = sim.airframe.throttle_to_speed
-        self._sim_events = 0
+        curve = sim.airframe.throttle_curve
+        self._linear = (curve[0][1], curve[1][1] - curve[0][1], curve[1][1]) if len(curve) == 2 else None
         self.wall_s = 0.0
+        self.cpu_s = 0.0                     # this process's CPU time over the loop
 
     @property
     def t_s(self) -> float:
@@ -53,7 +58,7 @@ class DirectLoop:
     def run(self, duration_s: float) -> None:
         sim, slot, pilot, p = self.sim, self.slot, self.pilot, self.profile
         dt_s, dt_us = self.dt_s, self.dt_us
-        imu_wire, imu_from_wire = codec.imu_wire, codec.imu_from_wire
+        imu_wire, imu_from_wire, call, step = codec.imu_wire, codec.imu_from_wire, slot.call, sim.step
         truth_fed = slot.truth_fed
         ref_at = getattr(pilot, "reference", None) if p.feed_reference else None
         sticks_on = pilot is not None and p.sticks != "none"
@@ -61,16 +66,17 @@ class DirectLoop:
         next_sticks_t = 0.0
         gps = frame = frame_t = None
         pending_params: list = []
-        obs = self.observers
         c = self.c
         clock = self.clock
         mono = clock.monotonic if clock is not None else None
         t_wall0 = mono() if mono else 0.0
+        cpu0 = time.process_time()
         next_status = t_wall0
         pending_obs = False
+        n_ev = 0
+        k = self.k
         try:
-            while self.k * dt_s < duration_s - EPS_S:
-                k = self.k
+            while k * dt_s < duration_s - EPS_S:
                 t = k * dt_s                     # the bridge's time; the controller's from integer us
                 t_ctrl = (k * dt_us) * 1e-6
                 truth = sim.truth
@@ -80,16 +86,18 @@ class DirectLoop:
                     ref = codec.reference_from_wire(codec.reference_wire(r)) if r is not None else None
                 inp_truth = codec.state_from_wire(codec.state_wire(truth)) if truth_fed else None
                 inp_gps, inp_frame, inp_frame_t = gps, frame, frame_t
-                for name, value in pending_params:       # PARAM_SET sent with the last sensors
-                    if not slot.set_param(name, value):
-                        self._say(f"PARAM_SET {name}: rejected")
-                pending_params = []
+                if pending_params:               # PARAM_SET sent with the last sensors
+                    for name, value in pending_params:
+                        if not slot.set_param(name, value):
+                            self._say(f"PARAM_SET {name}: rejected")
+                    pending_params = []
                 # what goes out with this step's sensors, for the next loop
                 g = sim.gps
-                gps = codec.gps_from_wire(codec.gps_wire(g), self.geo) if g is not None else None
-                c.sensor_msgs += 1
                 if g is not None:
+                    gps = codec.gps_from_wire(codec.gps_wire(g), self.geo)
                     c.gps_msgs += 1
+                else:
+                    gps = None
                 if sticks_on and t + EPS_S >= next_sticks_t:
                     next_sticks_t += sticks_period
                     s = self.sticks = pilot.sticks(t, truth)
@@ -99,36 +107,36 @@ class DirectLoop:
                         pending_params.append((m.param_id, m.param_value))
                 if pending_obs:
                     self._observe()
-                if mono is not None and self.status is not None and mono() >= next_status:
-                    next_status = mono() + 1.0
-                    self.status(self)
+                if k & 255 == 0 and mono is not None:
+                    if self.status is not None and mono() >= next_status:
+                        next_status = mono() + 1.0
+                        self.status(self)
                 if self.speed and mono is not None:
                     wait = t_wall0 + (k + 1) * dt_s / self.speed - mono()
                     if wait > 0:
                         clock.sleep(wait)
                 if self.fault is None:
-                    from .api import Inputs
-                    inp = Inputs(t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps, inp_frame,
-                                 inp_frame_t, ref, inp_truth)
                     try:
-                        self._answer(slot.call(inp))
+                        self._answer(call(Inputs(t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
+                                                 inp_frame, inp_frame_t, ref, inp_truth)))
                     except ControllerFault as e:
                         self.fault = e
                         c.failsafes += 1
                         self.event("failsafe", f"{e}: motors stopped")
                         self.cmd = [0.0] * len(self.cmd)
-                sim.step(dt_s, self.cmd)
-                self.k += 1
-                c.exchanges += 1
+                step(dt_s, self.cmd)
+                k = self.k = k + 1
+                c.sensor_msgs = c.exchanges = k
                 ev = sim.events
-                if len(ev) > self._sim_events:
-                    for e in ev[self._sim_events:]:
+                if len(ev) > n_ev:
+                    for e in ev[n_ev:]:
                         self.events.append((e.t_s, e.kind, e.text))
-                    self._sim_events = len(ev)
+                    n_ev = len(ev)
                 pending_obs = True
         finally:
             if pending_obs:
                 self._observe()
+            self.cpu_s = time.process_time() - cpu0
             if mono is not None:
                 self.wall_s = mono() - t_wall0
 
@@ -137,6 +145,29 @@ class DirectLoop:
 
     def _answer(self, cmd) -> None:
         """As the HIL node takes HIL_ACTUATOR_CONTROLS: float32 controls, the armed flag."""
+        self.c.actuator_msgs += 1
+        if cmd.messages or cmd.telemetry is not None or cmd.armed != self.armed:
+            self._news(cmd)
+        out = self.cmd
+        if cmd.armed:
+            i = 0
+            lin = self._linear
+            if lin is not None:                  # the airframe's curve is a line: inlined
+                w0, span, w1 = lin               # as Airframe.throttle_to_speed, bit for bit
+                for u in codec.controls_wire(cmd.rotors):
+                    out[i] = 0.0 if not u > 0.0 else w0 + span * u if u < 1.0 else w1
+                    i += 1
+            else:
+                speed = self._speed
+                for u in codec.controls_wire(cmd.rotors):
+                    out[i] = speed(u) if u > 0.0 else 0.0
+                    i += 1
+        else:
+            for i in range(len(out)):
+                out[i] = 0.0
+
+    def _news(self, cmd) -> None:
+        """What a loop says besides its rotors: text, telemetry, arming."""
         for m in cmd.messages:
             self._say(m)
         if cmd.telemetry is not None:
@@ -145,19 +176,10 @@ class DirectLoop:
                 self.controller_debug = arr(cmd.telemetry)
             if self.telemetry is not None:
                 self.telemetry(self.t_s, cmd.telemetry)
-        self.c.actuator_msgs += 1
         if cmd.armed != self.armed:
             self.armed = cmd.armed
             self.event("arm" if cmd.armed else "disarm",
                        f"controller {'armed' if cmd.armed else 'disarmed'} at t={self.t_s:.2f} s")
-        speed = self._speed
-        out = self.cmd
-        if cmd.armed:
-            for i, u in enumerate(codec.controls_wire(cmd.rotors)):
-                out[i] = speed(u) if u > 0.0 else 0.0
-        else:
-            for i in range(len(out)):
-                out[i] = 0.0
 
     def _observe(self) -> None:
         sim = self.sim

@@ -97,21 +97,27 @@ class Slot:
         return self.check(cmd)
 
     def check(self, cmd) -> Command:
-        if type(cmd) is not Command:
-            if not isinstance(cmd, Command):
-                raise self._bad(f"returned {type(cmd).__name__}, not a Command")
+        if type(cmd) is not Command and not isinstance(cmd, Command):
+            raise self._bad(f"returned {type(cmd).__name__}, not a Command")
         r = cmd.rotors
         if len(r) != self.n:
             raise self._bad(f"returned {len(r)} rotor commands, the airframe has {self.n} rotors")
+        try:
+            for v in r:
+                if not 0.0 <= v <= 1.0:    # False for NaN: the rare case, checked one by one
+                    break
+            else:
+                return cmd
+        except TypeError:              # not a number: said below
+            pass
         out = []
         for k, v in enumerate(r):
-            if 0.0 <= v <= 1.0:        # the usual case (False for NaN)
-                out.append(float(v))
-                continue
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise self._bad(f"returned {v!r} for rotor {k + 1} (airframe order)")
-            self.clamped += 1
-            out.append(0.0 if v < 0.0 else 1.0)
+            if not 0.0 <= v <= 1.0:
+                self.clamped += 1
+                v = 0.0 if v < 0.0 else 1.0
+            out.append(float(v))
         return cmd._replace(rotors=out)
 
     def _bad(self, what: str) -> ControllerFault:

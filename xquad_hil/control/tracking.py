@@ -1,7 +1,7 @@
 """Tracking figures of one flight against the scenario's position reference (an
 observer of the steps), and the reference beside the actual pose in the recording.
 
-Over the steps where a reference is given and the vehicle is not resting on the ground:
+Over every EVERY-th step where a reference is given and the vehicle is not resting on the ground:
 - rms_pos_err_m, max_pos_err_m: |pos_ned_m - ref.pos_ned_m|;
 - rms_att_err_deg, max_att_err_deg: the angle between the body's thrust axis (-z FRD) and
   the direction the reference asks of it, that of ref.acc_ned_m_s2 - g (down): the tilt
@@ -20,7 +20,7 @@ from ..sim.environment import G0_M_S2
 SETTLE_BAND = 0.05
 FIGURES = ("rms_pos_err_m", "max_pos_err_m", "rms_att_err_deg", "max_att_err_deg", "settling_s",
            "overshoot_pct", "energy_j")
-RECORD_EVERY = 4                       # reference series in the recording: 100 Hz at 400 Hz
+EVERY = 4                              # figures and recorded series from every 4th step (100 Hz at 400 Hz)
 
 
 class Tracking:
@@ -56,12 +56,14 @@ class Tracking:
             self.energy_j += e * (t - self.t_prev)
         self.t_prev = t
         self.steps += 1
+        if self.steps % EVERY:
+            return
         ref = self.ref_at(t)
         p = tr.pos_ned_m
         if ref is None:
             return
         rp = ref.pos_ned_m
-        if self.recorder is not None and self.steps % RECORD_EVERY == 0:
+        if self.recorder is not None:
             self.recorder.series("plots/tracking/ref_pos_ned_m", t, list(rp))
             self.recorder.series("plots/tracking/pos_ned_m", t, list(p))
         st = self.step_in

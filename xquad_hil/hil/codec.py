@@ -8,6 +8,7 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from ..control.api import GpsFix, ImuReading, Reference, StickFrame, VehicleState
 from ..sim.environment import G0_M_S2
 from ..sim.frames import euler_from_quat
 
@@ -51,9 +52,8 @@ def hil_sensor(time_usec: int, imu, sensor_id: int = 0, fields: int = SENSOR_FIE
     return HilSensor(time_usec, *imu_wire(imu), fields, sensor_id)
 
 
-def imu_from_wire(t_s: float, w) -> "ImuReading":
+def imu_from_wire(t_s: float, w) -> ImuReading:
     """A controller's ImuReading from imu_wire's values (or a HIL_SENSOR's, same order)."""
-    from ..control.api import ImuReading
     return ImuReading(t_s, (w[0], w[1], w[2]), (w[3], w[4], w[5]), (w[6], w[7], w[8]), w[9], w[11], w[12])
 
 
@@ -89,9 +89,8 @@ def hil_gps_wire(m) -> tuple:
             m.satellites_visible)
 
 
-def gps_from_wire(w, geo) -> "GpsFix":
+def gps_from_wire(w, geo) -> GpsFix:
     """A controller's GpsFix from gps_wire's values; NED from `geo` (home) and the rounded fix."""
-    from ..control.api import GpsFix
     lat, lon, alt = w[1] * 1e-7, w[2] * 1e-7, w[3] * 1e-3
     return GpsFix(lat, lon, alt, tuple(geo.geodetic_to_ned(lat, lon, alt)),
                   (w[7] * 0.01, w[8] * 0.01, w[9] * 0.01), w[4] * 0.01, w[5] * 0.01, w[0], w[11])
@@ -105,8 +104,7 @@ def state_wire(truth) -> tuple:
                                        w[0], w[1], w[2]))
 
 
-def state_from_wire(w) -> "VehicleState":
-    from ..control.api import VehicleState
+def state_from_wire(w) -> VehicleState:
     return VehicleState((w[0], w[1], w[2]), (w[7], w[8], w[9]), (w[3], w[4], w[5], w[6]),
                         (w[10], w[11], w[12]))
 
@@ -137,8 +135,7 @@ def reference_wire(ref) -> tuple:
                                              a[2], ref.yaw_rad, ref.yaw_rate_rad_s))
 
 
-def reference_from_wire(w) -> "Reference":
-    from ..control.api import Reference
+def reference_from_wire(w) -> Reference:
     return Reference((w[0], w[1], w[2]), (w[3], w[4], w[5]), (w[6], w[7], w[8]), w[9], w[10])
 
 
@@ -295,10 +292,9 @@ def autopilot_version(capabilities: int, uid: int = 0):
                                                      [0] * 8, 0, 0, uid)
 
 
-def stick_frame(ch):
+def stick_frame(ch) -> StickFrame:
     """A controller's StickFrame from receiver pulses (us): HIL_RC_INPUTS_RAW channels 1-5
     (aileron, elevator, throttle, rudder, aux; aux 0 = absent)."""
-    from ..control.api import StickFrame
     return StickFrame((ch[0] - 1500) / 500, (ch[1] - 1500) / 500, (ch[2] - 1000) / 1000,
                       (ch[3] - 1500) / 500, None if ch[4] == 0 else (ch[4] - 1500) / 500)
 

@@ -36,6 +36,10 @@ def canned(**over) -> dict:
         "memory": {"flight_minutes": 10.0, "peak_rss_mb": 150.0, "rss_first_fifth_mb": 140.0,
                    "rss_last_fifth_mb": 145.0},
         "serial": perf.serial_capacity(57600, {"hil_sensor_bytes": 76, "hil_actuator_bytes": 93}),
+        "direct": {"scenario": "hover", "rate_hz": 400.0, "steps": 8000, "real_time_factor": 90.0,
+                   "runs": [90.0] * 3, "wall_real_time_factor": 85.0, "us_per_step": 27.8,
+                   "physics_us_per_step": 18.0, "controller_us_per_step": 5.0, "floor_us_per_step": 23.0,
+                   "floor_real_time_factor": 108.7, "overhead_us_per_step": 4.8},
     }
     for path, v in over.items():
         *head, last = path.split("__")
@@ -72,7 +76,7 @@ def test_misses_say_by_how_much():
     assert {m["key"] for m in perf.missed(r)} == {"paced_cpu_lockstep", "mem_loop", "rt_1k_overruns"}
     text = perf.table(r)
     assert "MISSED by 40 us" in text and "MISSED by 3,000/s" in text
-    assert "targets: 14 of 17 met, 3 missed" in text
+    assert f"targets: {len(perf.TARGETS) - 3} of {len(perf.TARGETS)} met, 3 missed" in text
 
 
 def test_a_target_below_the_machines_floor_is_missed_and_says_so():
@@ -125,7 +129,8 @@ def test_table_lines_fit_a_terminal_and_name_every_figure():
     text = perf.table(canned())
     for word in ("dynamics step", "round trip udp", "closed loop udp_400hz", "closed loop mem_400hz",
                  "bare pymavlink ping-pong", "lockstep max", "paced 1x", "real time 1000hz", "logging",
-                 "hil start to answering", "idle CPU", "memory", "serial 57600", "machine"):
+                 "hil start to answering", "idle CPU", "memory", "serial 57600", "machine",
+                 "direct flight (KK-2, 400 Hz)", "the slot's own work"):
         assert word in text
     for r in (canned(), canned(closed_loop__mem_400hz__exchanges_per_s=9000.0)):
         for v in r["verdicts"]:
@@ -180,3 +185,13 @@ def test_lockstep_floor_runs_against_the_peer():
     f = perf.lockstep_floor(seconds=0.4)
     assert f["steps"] == 100
     assert 0.0 < f["own_work_us_per_step"] < 1e6 / f["exchanges_per_s"]
+
+
+def test_direct_flight_figures_hang_together():
+    """The direct figure and its floor from one short run (their values are perf's business)."""
+    from xquad_hil.perf_direct import direct_flight
+    d = direct_flight(runs=1, scenario="step")
+    assert d["steps"] == 4000 and d["rate_hz"] == 400.0
+    assert d["floor_us_per_step"] == pytest.approx(d["physics_us_per_step"] + d["controller_us_per_step"], abs=0.02)
+    assert d["overhead_us_per_step"] == pytest.approx(d["us_per_step"] - d["floor_us_per_step"], abs=0.02)
+    assert d["physics_us_per_step"] > 0 and d["controller_us_per_step"] > 0

@@ -78,6 +78,10 @@ TARGETS = (
     Target("idle_hil", "idle: hil waiting for controller", ("idle", "hil_cpu_pct"), "<", 1.0, "% core", 12),
     Target("idle_kk2", "idle: kk2 waiting for a bridge", ("idle", "kk2_cpu_pct"), "<", 1.0, "% core", 12),
     Target("memory", "peak memory, long flight", ("memory", "peak_rss_mb"), "<=", 300.0, "MB", 7),
+    Target("direct_rtf", "direct flight KK-2 400 Hz, one core", ("direct", "real_time_factor"), ">=", 80.0,
+           "x", 22, ("direct", "floor_real_time_factor")),
+    Target("direct_own", "direct slot's own work per step", ("direct", "overhead_us_per_step"), "<=", 5.0,
+           "us", 22),
 )
 
 
@@ -972,7 +976,7 @@ def machine() -> dict:
 
 def run(args, progress: Progress | None = None) -> dict:
     progress = progress or Progress(False)
-    progress.total = 12
+    progress.total = 13
     tmp = Path(tempfile.mkdtemp(prefix="xquad-perf-"))
     res = {"machine_before": machine()}
     progress.step("dynamics, sensors and codec costs")
@@ -1002,6 +1006,9 @@ def run(args, progress: Progress | None = None) -> dict:
     res["startup"]["help_s"] = help_time()
     res["idle"] = {"hil_cpu_pct": hil_idle, "kk2_cpu_pct": kk2_idle(args.idle_seconds),
                    "seconds": args.idle_seconds}
+    progress.step("direct flight (fly --link direct, KK-2, 400 Hz) and its floor")
+    from .perf_direct import direct_flight
+    res["direct"] = direct_flight(args.loop_runs)
     progress.step(f"memory of a {args.memory_minutes:g}-minute flight")
     res["memory"] = memory(args.memory_minutes, tmp)
     progress.step("done")
@@ -1088,6 +1095,9 @@ def table(r: dict) -> str:
     m = r["memory"]
     L.append(f"memory, {m['flight_minutes']} min flight      peak {m['peak_rss_mb']} MB, "
              f"RSS first/last fifth {m['rss_first_fifth_mb']} / {m['rss_last_fifth_mb']} MB")
+    if "direct" in r:
+        from .perf_direct import table_lines
+        L += table_lines(r["direct"])
     sc = r["serial"]
     L.append(f"serial {sc['baud']} baud          {sc['bytes_per_step_to_fc']} B/step to FC, "
              f"{sc['bytes_per_step_from_fc']} B/step back: max {sc['max_sensor_rate_hz']} Hz sensor rate")

@@ -133,6 +133,10 @@ def test_random_sampling_and_limits(tmp_path):
     (SPEC8.replace('"paper-x"', '"paper-y"'), "airframe"),
     (SPEC8 + "[limits]\nwall = 3\n", "limits.wall"),
     (SPEC8 + '"sensors.gps_satellites" = [7.5]\n', "grid.sensors.gps_satellites"),
+    (SPEC8 + '"ctrl.kp_pos" = [1.0]\n', "grid.ctrl.kp_pos"),                 # not a KK-2 parameter
+    (SPEC8.replace("[grid]", 'controller = ["pid", "pid"]\n[grid]'), "controller"),
+    (SPEC8.replace("[grid]", 'controller = "nope.py:X"\n[grid]'), "controller"),
+    (SPEC8.replace("[grid]", 'link = "udp"\n[grid]'), "link"),
 ])
 def test_bad_spec_is_one_line_naming_file_and_key_and_exit_2(tmp_path, capsys, text, key):
     p = _write_spec(tmp_path, text)
@@ -208,7 +212,7 @@ def test_a_sweep_flight_is_the_same_flight_as_fly(tmp_path):
     assert round(row["max_tilt_deg"], 2) == s["max_tilt_deg"] and row["crashed"] == s["crashed"]
     assert ref["settling_s"] == ref["settling_s"]       # the step happened and settled (not NaN)
     # and the inputs the worker built are these
-    _, af2, kk2, wind, sens = flight_inputs(task(spec, f))
+    _, af2, kk2, wind, sens, _ = flight_inputs(task(spec, f))
     assert af2 == dataclasses.replace(af, source=af2.source) and wind == WindConfig(gust_sigma_m_s=2.0)
     assert kk2 == {"ROLL_P": 40, "STK_ROLL": 40} and sens == SensorConfig(gyro_noise_rad_s=0.02)
 
@@ -339,7 +343,8 @@ def test_local_default_cluster_gives_identical_results(killed_run, tmp_path, cap
     assert _rows(tmp_path / "out" / "results.csv") == _rows(killed_run[0] / "results.csv")
     head = (tmp_path / "out" / "results.csv").read_text().splitlines()[0]
     assert head == ("flight,id,ROLL_P,wind.gust_sigma_m_s,seed,status,crashed,max_tilt_deg,rms_att_err_deg,"
-                    "rms_alt_err_m,settling_s,overshoot_pct,energy_j,wall_s,error")
+                    "rms_alt_err_m,settling_s,overshoot_pct,energy_j,rms_pos_err_m,max_pos_err_m,"
+                    "pos_settling_s,pos_overshoot_pct,wall_s,error")
 
 
 def test_resume_skips_done_rows(cluster, killed_run, tmp_path, capsys):
@@ -425,3 +430,26 @@ def test_the_readme_spec_is_a_valid_spec(tmp_path):
     spec = load_spec(_write_spec(tmp_path, block))
     assert len(plan(spec)) == 20 * 3 and spec.wall_s == 60.0
     assert spec.axes == ["ROLL_P", "airframe.mass_kg", "wind.gust_sigma_m_s", "ROLL_I"]
+
+
+def test_a_sweep_over_controllers_and_their_parameters(cluster, tmp_path, capsys):
+    """controller = [...] is an axis, ctrl.NAME a parameter of each; flights run direct."""
+    text = ('scenario = "step"\ncontroller = ["pid", "lqr"]\nduration_s = 8.0\n'
+            '[grid]\n"ctrl.q_pos" = [1.0]\n')
+    assert main(["sweep", str(_write_spec(tmp_path, text, "bad.toml")), "--out", str(tmp_path / "x")]) == 2
+    assert "controller pid has no parameter 'q_pos'" in capsys.readouterr().err
+    text = 'scenario = "step"\ncontroller = ["pid", "se3"]\nduration_s = 8.0\n'
+    s = _sweep(capsys, _write_spec(tmp_path, text), "--scheduler", cluster.addr, "--out", tmp_path / "o",
+               "--rank", "pos_settling_s")
+    rows = _rows(tmp_path / "o" / "results.csv")
+    assert [r["controller"] for r in rows] == ["pid", "se3"] and s["failures"] == 0
+    for r in rows:                                 # each its own flight: the step flown and settled
+        assert float(r["pos_settling_s"]) < 3.0 and float(r["max_pos_err_m"]) >= 1.0
+    assert rows[0]["pos_settling_s"] != rows[1]["pos_settling_s"]
+    spec = _write_spec(tmp_path, 'scenario = "step"\ncontroller = "pid"\nduration_s = 8.0\n'
+                       '[grid]\n"ctrl.kp_pos" = [0.4, 0.8]\n', "gains.toml")
+    _sweep(capsys, spec, "--scheduler", cluster.addr, "--out", tmp_path / "g")
+    rows = _rows(tmp_path / "g" / "results.csv")
+    direct = fly("step", "pid", link="direct", log_dir=None, duration_s=8.0, params={"kp_pos": 0.4})
+    assert float(rows[0]["rms_pos_err_m"]) == pytest.approx(direct["tracking"]["rms_pos_err_m"], abs=1e-4)
+    assert rows[0]["rms_pos_err_m"] != rows[1]["rms_pos_err_m"]

@@ -450,6 +450,16 @@ def write_series(path: Path, af, series: dict, meta: dict) -> None:
     rec.disconnect()
 
 
+def _axis_column(axis: str, values: list[str]):
+    """A sweep axis as a timeline: its number (a duration), or for names (the controller) the
+    name's place in the order first seen (a sequence)."""
+    try:
+        return rr.TimeColumn(axis, duration=[float(v) for v in values])
+    except ValueError:
+        order = list(dict.fromkeys(values))
+        return rr.TimeColumn(axis, sequence=[order.index(v) for v in values])
+
+
 def write_sweep(path: Path, name: str, axes: list[str], metrics: list[str], rows: list[dict]) -> None:
     """A sweep's .rrd: each metric against each grid axis. Every flight is one point on
     entity `sweep/<metric>`; every axis (and the seed, and the flight number) is a timeline
@@ -468,7 +478,7 @@ def write_sweep(path: Path, name: str, axes: list[str], metrics: list[str], rows
             continue
         idx = [rr.TimeColumn("flight", sequence=[int(r["flight"]) for r in have]),
                rr.TimeColumn("seed", sequence=[int(r["seed"]) for r in have])]
-        idx += [rr.TimeColumn(a, duration=[float(r[a]) for r in have]) for a in axes]
+        idx += [_axis_column(a, [r[a] for r in have]) for a in axes]
         rec.send_columns(f"sweep/{m}", indexes=idx,
                          columns=rr.Scalars.columns(scalars=np.array([float(r[m]) for r in have])))
     rec.send_blueprint(rrb.Blueprint(rrb.Grid(*[rrb.TimeSeriesView(origin=f"/sweep/{m}", name=m)

@@ -13,6 +13,8 @@ Every metric is "lower is better", so a sweep ranks by any of them:
   overshoot_pct = 100 * max(0, max(y) - 1); settling_s = time from the step to the last
   sample outside 1 +- SETTLE_BAND in the window (until that axis moves again or the
   flight ends); empty when it never settles or the flight ends before the step.
+- rms_pos_err_m, max_pos_err_m, pos_settling_s, pos_overshoot_pct: position against the
+  scenario's reference, its first position step (control/tracking.py).
 - energy_j: rotor shaft energy, sum over rotors and steps of K_Q w^3 dt (J): the
   aerodynamic drag torque K_Q w^2 times the speed w. Motor and ESC losses are not in it.
 """
@@ -23,8 +25,11 @@ import math
 from ..kk2.control import ANGLE, RATE_PITCH, RATE_ROLL, RATE_YAW
 
 SETTLE_BAND = 0.05          # settling band, fraction of the step size
+# against the position reference (control/tracking.py): sweep column -> tracking figure
+TRACKING = {"rms_pos_err_m": "rms_pos_err_m", "max_pos_err_m": "max_pos_err_m",
+            "pos_settling_s": "settling_s", "pos_overshoot_pct": "overshoot_pct"}
 METRICS = ("crashed", "max_tilt_deg", "rms_att_err_deg", "rms_alt_err_m", "settling_s",
-           "overshoot_pct", "energy_j")
+           "overshoot_pct", "energy_j", *TRACKING)
 DEG = 180.0 / math.pi
 
 

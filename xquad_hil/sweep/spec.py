@@ -6,8 +6,12 @@
     seeds = [0, 1, 2]              # optional, default [0]; each combination flies once per seed
     duration_s = 6.0               # optional; the scenario's own length otherwise
     rate_hz = 400                  # optional; the KK-2 profile's sensor rate otherwise
+    controller = "pid"             # optional; the scenario's otherwise; a list is an axis:
+                                   #   controller = ["kk2", "pid", "my.py:Mine"]
+    link = "direct"                # optional, default direct (the controller called in process); mem
     [grid]                         # cartesian product of the lists, in the file's key order
     ROLL_P = [40, 60, 80, 100]     # a KK-2 parameter, as on its PARAM protocol
+    "ctrl.kp_pos" = [0.5, 1.0]     # any controller's parameter (every controller flown must have it)
     "airframe.mass_kg" = [1.0, 1.1]
     "airframe.rotors.k_thrust" = [1.1e-5, 1.2e-5]   # every rotor's field
     "wind.gust_sigma_m_s" = [0.0, 2.0]
@@ -36,6 +40,8 @@ from pathlib import Path
 from ..config import ConfigError, Table, data_path, load_toml
 
 AXIS_GROUPS = ("airframe", "wind", "sensors")
+CTRL = "ctrl."                 # grid keys of the controller's own parameters
+LINKS = ("direct", "mem")
 
 
 @dataclass(frozen=True)
@@ -64,11 +70,13 @@ class Spec:
     seeds: tuple[int, ...]
     duration_s: float | None
     rate_hz: float | None
-    grid: tuple[tuple[str, tuple[float, ...]], ...]
+    grid: tuple[tuple[str, tuple], ...]      # ("controller", names) first when the SPEC lists several
     random_count: int | None
     random_seed: int
     uniform: tuple[tuple[str, tuple[float, float]], ...]
     wall_s: float | None
+    controller: str | None = None            # one controller for every flight (None: the scenario's)
+    link: str = "direct"
 
     @property
     def axes(self) -> list[str]:
@@ -103,8 +111,16 @@ def kk2_param_names() -> list[str]:
     return [n for n, _ in Kk2Node(make_board("kk2")).params()]
 
 
-def check_axis(t: Table, k: str, fields: dict, kk2: list[str]) -> str:
-    """The axis's value type ("float" or "int"), or a ConfigError naming it."""
+def check_axis(t: Table, k: str, fields: dict, kk2: list[str], ctrl_params: dict | None = None) -> str:
+    """The axis's value type ("float" or "int"), or a ConfigError naming it.
+    ctrl_params: controller name -> its Params field names and types (for `ctrl.NAME`)."""
+    if k.startswith(CTRL):
+        name = k[len(CTRL):]
+        for c, have in (ctrl_params or {}).items():
+            if name not in have:
+                raise t.fail(k, f"controller {c} has no parameter {name!r} (have {', '.join(have)})")
+        kinds = {have[name] for have in (ctrl_params or {}).values()}
+        return "int" if kinds == {int} else "float"
     group, _, field = k.rpartition(".")
     if not group:
         if k not in kk2:
@@ -167,10 +183,14 @@ def load_spec(path: str | Path) -> Spec:
     dur = t.num("duration_s", None, positive=True)
     rate = t.num("rate_hz", None, positive=True)
     fields, kk2 = axis_fields(), kk2_param_names()
+    ctrl_raw = t.raw("controller", None)
+    controllers = _controllers(t, ctrl_raw, sc_text, path)
+    link = t.str("link", "direct", choices=LINKS)
+    ctrl_params = {c: _param_kinds(t, c) for c in controllers}
     g = t.sub("grid", {})
-    grid = []
+    grid = [("controller", tuple(ctrl_raw))] if isinstance(ctrl_raw, list) else []
     for k in list(g.data):
-        kind = check_axis(g, k, fields, kk2)
+        kind = check_axis(g, k, fields, kk2, ctrl_params)
         vals = _number_list(g, k)
         if kind == "int" and not all(isinstance(v, int) for v in vals):
             raise g.fail(k, f"expected integers, got {list(vals)!r}")
@@ -183,7 +203,7 @@ def load_spec(path: str | Path) -> Spec:
         rseed = r.int("seed", 0, min=0)
         u = r.sub("uniform", {})
         for k in list(u.data):
-            if check_axis(u, k, fields, kk2) == "int":
+            if check_axis(u, k, fields, kk2, ctrl_params) == "int":
                 raise u.fail(k, "an integer field: sample it from a [grid] list")
             lo, hi = u.vec(k, 2)
             if not lo < hi:
@@ -198,9 +218,36 @@ def load_spec(path: str | Path) -> Spec:
     lim.done()
     t.done()
     spec = Spec(str(path), name, sc_name, sc_text, af_name, af_text, seeds, dur, rate, tuple(grid),
-                count, rseed, tuple(uniform), wall)
+                count, rseed, tuple(uniform), wall, ctrl_raw if isinstance(ctrl_raw, str) else None, link)
     _check_files(spec)
     return spec
+
+
+def _controllers(t: Table, raw, sc_text: str, path: Path) -> list[str]:
+    """The controllers a SPEC flies: its `controller` (a name or a list), else the scenario's."""
+    if raw is None:
+        import tomllib
+        try:
+            raw = tomllib.loads(sc_text).get("controller", "kk2")
+        except tomllib.TOMLDecodeError:
+            raw = "kk2"                 # the scenario's own check says what is wrong with it
+        return [raw] if isinstance(raw, str) else ["kk2"]
+    names = raw if isinstance(raw, list) else [raw]
+    if not names or not all(isinstance(c, str) and c for c in names):
+        raise t.fail("controller", f"expected a controller name or a non-empty list of them, got {raw!r}")
+    if len(set(names)) != len(names):
+        raise t.fail("controller", f"duplicate controller in {names!r}")
+    return names
+
+
+def _param_kinds(t: Table, ctrl: str) -> dict[str, type]:
+    """A controller's parameter names and types (it is loaded here: a bad one fails before any worker)."""
+    from ..control import params as P
+    from ..control.load import load
+    try:
+        return {s.name: s.kind for s in P.specs(type(load(ctrl).params))}
+    except ConfigError as e:
+        raise t.fail("controller", str(e)) from None
 
 
 def _check_files(spec: Spec) -> None:

@@ -2,8 +2,8 @@
 
 A task is a plain dict (see `task`): the scenario and airframe file *contents*,
 the flight's grid values and seed. The worker writes the contents to its own
-temporary folder once per process, then flies through `fly.fly` with the KK-2 in
-this process over the in-memory link: the same flight `fly` would fly.
+temporary folder once per process, then flies through `fly.fly` with the controller in
+this process (direct, or over the in-memory link): the same flight `fly` would fly.
 A flight that raises, or runs past its wall limit, comes back as a failed row.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from .metrics import FlightMetrics
+from .metrics import TRACKING, FlightMetrics
 
 _FILES: dict[str, Path] = {}          # content hash -> file in this process's temp folder
 _DIR: list[str] = []
@@ -46,7 +46,7 @@ def task(spec, flight, record: bool = False) -> dict:
             "scenario": (spec.scenario_name, spec.scenario_text),
             "airframe": (spec.airframe_name, spec.airframe_text),
             "duration_s": spec.duration_s, "rate_hz": spec.rate_hz, "wall_s": spec.wall_s,
-            "record": record}
+            "record": record, "controller": spec.controller, "link": spec.link}
 
 
 def _file(name: str, text: str) -> Path:
@@ -67,7 +67,8 @@ def _file(name: str, text: str) -> Path:
 
 
 def flight_inputs(t: dict):
-    """(scenario path, Airframe, kk2 params, WindConfig, SensorConfig or None) of a task."""
+    """(scenario path, Airframe, controller params, WindConfig, SensorConfig or None, controller)
+    of a task: bare names are the KK-2's, `ctrl.NAME` any controller's."""
     from ..hil.profiles import load_profile
     from ..sim.airframe import load_airframe
     from ..sim.environment import WindConfig
@@ -78,10 +79,13 @@ def flight_inputs(t: dict):
     fields = axis_fields()
     groups: dict[str, dict] = {"airframe": {}, "airframe.rotors": {}, "wind": {}, "sensors": {}}
     kk2 = {}
+    ctrl = t.get("controller")
     for k, v in t["values"]:
         group, _, field = k.rpartition(".")
-        if not group:
-            kk2[k] = v
+        if k == "controller":
+            ctrl = v
+        elif group == "ctrl" or not group:
+            kk2[field] = v
         else:
             groups[group][field] = int(v) if fields[group][field] == "int" else float(v)
     if groups["airframe.rotors"]:
@@ -93,7 +97,7 @@ def flight_inputs(t: dict):
     sensors = None
     if groups["sensors"]:      # the same base `fly` uses without overrides: GPS at the profile's rate
         sensors = SensorConfig(gps_rate_hz=load_profile("kk2").gps_rate_hz, **groups["sensors"])
-    return sc_path, af, kk2, wind, sensors
+    return sc_path, af, kk2, wind, sensors, ctrl
 
 
 def stick_scaling(kk2: dict) -> dict[str, float]:
@@ -101,7 +105,8 @@ def stick_scaling(kk2: dict) -> dict[str, float]:
     from ..kk2.node import Kk2Node, make_board
     node = Kk2Node(make_board("kk2"))
     for k, v in kk2.items():
-        node.set_param(k, float(v))
+        if k in node.board.s.names():
+            node.set_param(k, float(v))
     s = node.board.s
     return {"roll": s.STK_ROLL, "pitch": s.STK_PITCH, "yaw": s.STK_YAW}
 
@@ -115,13 +120,16 @@ def fly_one(t: dict) -> dict:
     row = {"index": t["index"], "id": t["id"], "status": "ok", "error": ""}
     rec_dir = tempfile.mkdtemp(prefix="xquad-sweep-rec-") if t["record"] else None
     try:
-        sc_path, af, kk2, wind, sensors = flight_inputs(t)
-        metrics = FlightMetrics(load_scenario(sc_path), af, stick_scaling(kk2))
+        sc_path, af, params, wind, sensors, ctrl = flight_inputs(t)
+        metrics = FlightMetrics(load_scenario(sc_path), af, stick_scaling(params))
         obs = [metrics] + ([WallLimit(t["wall_s"])] if t["wall_s"] else [])
-        fly(str(sc_path), link="mem", airframe=af, seed=t["seed"], log_dir=rec_dir,
-            recorder=bool(rec_dir), duration_s=t["duration_s"], rate_hz=t["rate_hz"],
-            kk2_params=kk2, wind=wind, sensors=sensors, observers=obs)
+        s = fly(str(sc_path), ctrl, link=t.get("link", "mem"), airframe=af, seed=t["seed"], log_dir=rec_dir,
+                recorder=bool(rec_dir), duration_s=t["duration_s"], rate_hz=t["rate_hz"],
+                params=params, wind=wind, sensors=sensors, observers=obs)
         row.update(metrics.result())
+        row.update({col: s["tracking"][k] for col, k in TRACKING.items()})
+        if s["controller_fault"]:
+            row.update(status="failed", error=s["controller_fault"])
     except FlightTimeout as e:
         row.update(status="timeout", error=str(e))
     except Exception as e:     # the sweep goes on: the row carries the error

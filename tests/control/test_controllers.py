@@ -97,6 +97,13 @@ def test_se3_tracks_the_circle_truth_fed(logdir, capsys):
     from xquad_hil.record.recording import read_chunks
     meta = [c for c in read_chunks(rrd) if c.entity_path == "/meta"][0].to_record_batch().to_pylist()
     assert "**observes**: truth" in str(meta)                            # stored in the recording
+    _, thrust = read_series(rrd, "plots/ctrl/thrust_n")                 # its telemetry, by name
+    assert thrust.mean() == pytest.approx(1.1 * 9.80665, rel=0.05)
+    from xquad_hil.record.figures import figures
+    files = figures(rrd, logdir / "figs")
+    assert logdir / "figs" / "tracking_position.png" in files
+    csv_rows = (logdir / "figs" / "tracking_position.csv").read_text().splitlines()
+    assert csv_rows[0] == "sim_time_s,ref_north_m,ref_east_m,ref_down_m,north_m,east_m,down_m"
 
 
 # -- parameters: one dataclass, TOML, --param, MAVLink ------------------------------------

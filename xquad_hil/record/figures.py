@@ -44,6 +44,8 @@ FIGURES = (
            "north (m)"),
     Figure("fig15_yaw", "Fig 15: yaw angle", "plots/attitude_deg", (2,), ("yaw_deg",), "yaw (deg)"),
 )
+TRACK_REF, TRACK_POS = "plots/tracking/ref_pos_ned_m", "plots/tracking/pos_ned_m"   # a controller's run
+TRACK_NAMES = ("ref_north_m", "ref_east_m", "ref_down_m", "north_m", "east_m", "down_m")
 PATH_FIGURE = Figure("fig16_path_3d", "Figs 16, 18: 3D path (NED, altitude up)", "plots/pos_ned_m",
                      (0, 1, 2), ("north_m", "east_m", "down_m"), "")
 
@@ -63,7 +65,7 @@ def load_series(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     path = Path(path)
     if not path.exists():
         raise UserError(f"{path}: file not found")
-    wanted = {f.entity for f in FIGURES}
+    wanted = {f.entity for f in FIGURES} | {TRACK_REF, TRACK_POS}
     out = {}
     if path.suffix == ".rrd":
         from .recording import read_series
@@ -150,4 +152,28 @@ def figures(src: Path, out_dir: Path, dpi: int = 110) -> list[Path]:
         plt.close(f)
         _write_csv(csv_path, t, vals, fig.names)
         written += [png, csv_path]
+    if TRACK_REF in series and TRACK_POS in series:
+        written += _tracking(plt, series, src, out_dir, dpi)
     return written
+
+
+def _tracking(plt, series, src: Path, out_dir: Path, dpi: int) -> list[Path]:
+    """The position reference (dashed) against the flown position, per NED axis."""
+    (t, ref), (_, pos) = series[TRACK_REF], series[TRACK_POS]
+    n = min(len(ref), len(pos))
+    f = plt.figure(figsize=(8, 4.5), dpi=dpi)
+    ax = f.add_subplot()
+    for k, (name, color) in enumerate(zip(("north", "east", "down"), ("tab:blue", "tab:orange", "tab:green"))):
+        ax.plot(t[:n], ref[:n, k], "--", lw=1.0, color=color, label=f"{name} reference")
+        ax.plot(t[:n], pos[:n, k], lw=1.3, color=color, label=name)
+    ax.set_xlabel("simulated time (s)")
+    ax.set_ylabel("position (m, NED)")
+    ax.grid(True, alpha=0.4)
+    ax.legend(ncol=2, fontsize=8)
+    ax.set_title(f"Tracking: reference and position - {Path(src).name}", fontsize=10)
+    f.tight_layout()
+    png, csv_path = out_dir / "tracking_position.png", out_dir / "tracking_position.csv"
+    _atomic(png, lambda tmp: f.savefig(tmp, format="png"))
+    plt.close(f)
+    _write_csv(csv_path, t[:n], np.hstack([ref[:n], pos[:n]]), TRACK_NAMES)
+    return [png, csv_path]

@@ -357,6 +357,8 @@ def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
                          ts(origin="/plots/sticks", name="Sticks"),
                          ts(origin="/plots/rates_frd_rad_s", name="Body rates"),
                          ts(origin="/plots/controller", name="Controller"),
+                         ts(origin="/plots/tracking", name="Reference vs position"),
+                         ts(origin="/plots/ctrl", name="Controller telemetry"),
                          name="Motors"),
                 rrb.Tabs(ts(origin="/plots/link_rates", name="Link (msgs/s)"), ts(origin="/plots/timing", name="Timing"),
                          rrb.TextLogView(origin="/events", name="Events"),

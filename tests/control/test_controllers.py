@@ -236,3 +236,15 @@ def test_a_controller_that_cannot_be_imported(tmp_path, capsys):
         assert main(["fly", "--controller", spec, "--link", "direct", "--log-dir", str(tmp_path)]) == 2
         err = capsys.readouterr().err
         assert what in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_the_documented_controller_flies(tmp_path):
+    """docs/controllers.md's complete controller, as printed there."""
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "controllers.md").read_text()
+    code = doc.split("```python\n", 1)[1].split("```", 1)[0]
+    assert 25 <= len([ln for ln in code.splitlines() if ln.strip()]) <= 40
+    (tmp_path / "my_pd.py").write_text(code)
+    s = fly("circle", f"{tmp_path / 'my_pd.py'}:Pd", link="direct", log_dir=None, duration_s=20.0,
+            params={"kp": 2.0})
+    assert s["observes"] == "truth" and s["tracking"]["rms_pos_err_m"] < 0.05, s["tracking"]

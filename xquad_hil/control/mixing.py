@@ -29,6 +29,9 @@ class Allocation:
         self.wmax = [x.max_speed_rad_s for x in r]
         self.to_throttle = airframe.speed_to_throttle
         self.n = len(r)
+        self.idle = (0.0,) * self.n                    # every motor stopped
+        self.mass_kg = airframe.mass_kg
+        self.inertia_diag = [airframe.inertia_kg_m2[i][i] for i in range(3)]   # kg m^2, FRD axes
 
     def speeds(self, thrust_n: float, tx: float, ty: float, tz: float) -> list[float]:
         """Rotor speeds (rad/s, airframe order), each within its [min, max]."""
@@ -50,6 +53,10 @@ def dcm(q) -> list[list[float]]:
     return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+
+
+def cross(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def wrap_pi(a: float) -> float:

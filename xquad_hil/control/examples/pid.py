@@ -12,8 +12,9 @@ import math
 from dataclasses import dataclass
 
 from ..api import Command, Controller, Inputs
-from ..mixing import G, Allocation, clamp, dcm, wrap_pi
+from ..mixing import G, Allocation, clamp, cross, dcm, wrap_pi
 from ..params import param
+from ...sim.frames import euler_from_quat
 
 
 @dataclass(frozen=True)
@@ -39,10 +40,8 @@ class Pid(Controller):
 
     def __init__(self, airframe, rate_hz, params):
         super().__init__(airframe, rate_hz, params)
-        self.m = airframe.mass_kg
-        self.J = [airframe.inertia_kg_m2[i][i] for i in range(3)]
-        self.alloc = Allocation(airframe)
-        self.idle = [0.0] * len(airframe.rotors)
+        self.alloc = a = Allocation(airframe)
+        self.m, self.J, self.idle = a.mass_kg, a.inertia_diag, a.idle
         self.dt = 1.0 / rate_hz
         self.q = [1.0, 0.0, 0.0, 0.0]            # attitude estimate, body to NED
         self.mag0 = None                         # the field on the ground, in NED (heading 0)
@@ -64,7 +63,7 @@ class Pid(Controller):
         up = (-R[2][0], -R[2][1], -R[2][2])
         na = math.sqrt(a[0] ** 2 + a[1] ** 2 + a[2] ** 2) or 1.0
         meas = (-a[0] / na, -a[1] / na, -a[2] / na)
-        ex, ey, ez = _cross(up, meas)
+        ex, ey, ez = cross(up, meas)
         if self.mag0 is not None:                 # heading from the horizontal field
             mb = imu.mag_frd_ga
             mn = [sum(R[i][j] * mb[j] for j in range(3)) for i in range(3)]
@@ -126,7 +125,7 @@ class Pid(Controller):
             self.i_vel[i] = clamp(self.i_vel[i] + p.ki_vel * e * dt, 3.0)
             a_sp.append(ref.acc_ned_m_s2[i] + p.kp_vel * e + self.i_vel[i])
         # acceleration -> tilt and thrust, in the heading's frame
-        roll, pitch, yaw = _euler(self.q)
+        roll, pitch, yaw = euler_from_quat(self.q)
         cy, sy = math.cos(yaw), math.sin(yaw)
         fwd, right = cy * a_sp[0] + sy * a_sp[1], -sy * a_sp[0] + cy * a_sp[1]
         up = max(G - a_sp[2], 0.2 * G)
@@ -147,14 +146,3 @@ class Pid(Controller):
         self.prev_gyro = gyro
         return Command(self.alloc.commands(thrust, *tau),
                        telemetry={"roll_sp_rad": roll_sp, "pitch_sp_rad": pitch_sp, "pos_est_d_m": self.pos[2]})
-
-
-def _euler(q):
-    w, x, y, z = q
-    return (math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-            math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))),
-            math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])

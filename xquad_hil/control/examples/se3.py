@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 
 from ..api import Command, Controller, Inputs
-from ..mixing import G, Allocation, dcm
+from ..mixing import G, Allocation, cross, dcm
 from ..params import param
 
 
@@ -33,10 +33,8 @@ class Se3(Controller):
 
     def __init__(self, airframe, rate_hz, params):
         super().__init__(airframe, rate_hz, params)
-        self.m = airframe.mass_kg
-        self.J = [airframe.inertia_kg_m2[i][i] for i in range(3)]
-        self.alloc = Allocation(airframe)
-        self.idle = [0.0] * len(airframe.rotors)
+        self.alloc = a = Allocation(airframe)
+        self.m, self.J, self.idle = a.mass_kg, a.inertia_diag, a.idle
 
     def update(self, inp: Inputs) -> Command:
         ref, s = inp.ref, inp.truth
@@ -55,8 +53,8 @@ class Se3(Controller):
         f = -sum(F[i] * R[i][2] for i in range(3))          # -F . R e3
         c, sn = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
         b1d = (c, sn, 0.0)
-        b2d = _unit(_cross(b3d, b1d))
-        b1c = _cross(b2d, b3d)
+        b2d = _unit(cross(b3d, b1d))
+        b1c = cross(b2d, b3d)
         Rd = [[b1c[i], b2d[i], b3d[i]] for i in range(3)]
         # e_R = vee(Rd^T R - R^T Rd) / 2
         A = [[sum(Rd[k][i] * R[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
@@ -69,13 +67,9 @@ class Se3(Controller):
             kR, kW = J[i] * p.w_att ** 2, 2 * p.zeta * J[i] * p.w_att
             M.append(-kR * eR[i] - kW * (W[i] - Wd[i]))
         JW = (J[0] * W[0], J[1] * W[1], J[2] * W[2])
-        gyro = _cross(W, JW)
+        gyro = cross(W, JW)
         return Command(self.alloc.commands(max(f, 0.0), M[0] + gyro[0], M[1] + gyro[1], M[2] + gyro[2]),
                        telemetry={"thrust_n": f, "e_r_x": eR[0], "e_r_y": eR[1], "e_r_z": eR[2]})
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def _unit(v):

@@ -1,11 +1,9 @@
 """`xquad-hil sweep --bench`: what a sweep costs on this machine, measured now.
 
-- rtf_400hz: one in-process flight (the KK-2 and the bridge over the in-memory link,
-  lockstep, 400 Hz, no logs): simulated seconds per wall second after the handshake
-  (target >= 50), best of 3; rtf_400hz_cpu the same per CPU second (load-independent);
-  rtf_400hz_floor: the same with nothing but the loop's unavoidable work (physics, both
-  messages through pymavlink, the KK-2's law: `perf.mem_floor`), what no flight over the
-  in-memory pymavlink link can pass on this machine.
+- rtf_400hz: one flight as a sweep flies it (the KK-2's law called directly, 400 Hz, no
+  logs): simulated seconds per wall second (target >= 50), best of 3; rtf_400hz_cpu the same
+  per CPU second (load-independent); rtf_400hz_floor: the physics and the controller alone on
+  the same flight (`perf_direct`), what no direct flight can pass on this machine.
 - scaling: the same batch of flights on a local cluster of 1 worker, then of 2 (each
   cluster started and warmed up before the clock starts), alternated twice, best of
   each; flights/s of each and the ratio (target >= 1.7 on 2 free cores).
@@ -55,7 +53,7 @@ def rtf(seconds: float = 10.0, repeat: int = 3) -> tuple[float, float]:
     best_wall = best_cpu = 0.0
     for _ in range(repeat):
         c0 = time.process_time()
-        s = fly("hover", link="mem", log_dir=None, recorder=False, duration_s=seconds, rate_hz=400)
+        s = fly("hover", link="direct", log_dir=None, recorder=False, duration_s=seconds, rate_hz=400)
         best_cpu = max(best_cpu, s["sim_duration_s"] / (time.process_time() - c0))
         best_wall = max(best_wall, s["real_time_factor"])
     return best_wall, best_cpu
@@ -103,8 +101,8 @@ def bench(flights: int = 12, duration_s: float = 4.0) -> dict:
         tiny = _spec(Path(d), 0.05, 10)
         load = round(os.getloadavg()[0], 2)
         wall, cpu = rtf()
-        from ..perf import mem_floor
-        floor = max(mem_floor(400.0, 10.0)["exchanges_per_s"] for _ in range(3)) / 400.0
+        from ..perf_direct import direct_flight
+        floor = direct_flight(1)["floor_real_time_factor"]
         r = {"rtf_400hz": wall, "rtf_400hz_cpu": round(cpu, 2), "rtf_400hz_floor": round(floor, 2),
              "cores": os.cpu_count(), "load_avg_1min": load}
         one = two = 0.0
@@ -128,8 +126,8 @@ def table(r: dict) -> str:
         f"sweep bench ({r['cores']} cores, load average {r['load_avg_1min']} at the start)",
         f"  one in-process flight, 400 Hz: {r['rtf_400hz']}x real time (wall), {r['rtf_400hz_cpu']}x per "
         f"CPU second  [{ok('rtf_400hz >= 50')}: >= 50x]",
-        f"    floor (bare work through pymavlink, see perf): {r['rtf_400hz_floor']}x real time",
-        f"  {r['flights']} flights of {r['flight_s']} s: {r['flights_per_s_1']} flights/s on 1 worker, "
-        f"{r['flights_per_s_2']} on 2: {r['scaling_2_vs_1']}x  [{ok('scaling_2_vs_1 >= 1.7')}: >= 1.7x]",
+        f"    floor (physics and the controller alone, see perf): {r['rtf_400hz_floor']}x real time",
+        f"  {r['flights']} flights of {r['flight_s']} s: {r['flights_per_s_1'] * 60:.0f} flights/min on 1 worker, "
+        f"{r['flights_per_s_2'] * 60:.0f} on 2: {r['scaling_2_vs_1']}x  [{ok('scaling_2_vs_1 >= 1.7')}: >= 1.7x]",
         f"  overhead per flight (dispatch + result): {r['overhead_s'] * 1000:.1f} ms  "
         f"[{ok('overhead_s <= 0.2')}: <= 200 ms]"])

@@ -339,6 +339,9 @@ def hil_summary(sess) -> str:
              f"  {c.failsafes} failsafes, {c.lockstep_timeouts} lockstep timeouts, {drops} dropped messages "
              f"({c.nonfinite_controls} non-finite, {c.surplus_actuators} surplus, {c.time_backwards} "
              f"time backwards, {c.foreign_msgs} foreign), {tm.overruns} overruns"]
+    if not sess.scheduler.lockstep:
+        lines.append(f"  real time: longest stall {tm.longest_stall_s * 1e3:.1f} ms, {c.skipped_steps} sensor steps "
+                     f"skipped (physics caught up, never sent stale)")
     lines += [f"  event {t:.2f} {k}: {txt}" for t, k, txt in n.events[-10:]]
     lines.append(f"  logs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""))
     return "\n".join(lines)

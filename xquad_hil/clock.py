@@ -2,8 +2,11 @@
 nothing else reads the time of day or the monotonic clock."""
 from __future__ import annotations
 
+import os
 import sys
 import time
+
+RT_NICE = -10           # a real-time loop's niceness, where the OS grants it
 
 
 class Clock:
@@ -26,3 +29,37 @@ class Clock:
             return ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0) == 0  # PR_SET_TIMERSLACK
         except (OSError, AttributeError):
             return False
+
+    @staticmethod
+    def priority() -> int | None:
+        """This process's niceness (None where the OS has none)."""
+        try:
+            return os.getpriority(os.PRIO_PROCESS, 0)
+        except (AttributeError, OSError):
+            return None
+
+    @classmethod
+    def raise_priority(cls, target: int = RT_NICE) -> str:
+        """Run before ordinary processes (a real-time loop): the niceness closest to `target`
+        the OS grants. Never fails; returns what it got, as one phrase."""
+        cur = cls.priority()
+        if cur is None:
+            return "scheduling priority: unchanged (no nice levels on this OS)"
+        for n in range(target, cur):
+            try:
+                os.setpriority(os.PRIO_PROCESS, 0, n)
+                return f"scheduling priority: nice {n} (was {cur}); the recorder runs at nice 10 above its start"
+            except PermissionError:
+                continue                       # RLIMIT_NICE may grant less than asked
+            except OSError:
+                break
+        return (f"scheduling priority: nice {cur}, unchanged (raising it needs CAP_SYS_NICE or "
+                f"`ulimit -e`); the recorder runs at nice 10 above its start")
+
+    @staticmethod
+    def restore_priority(nice: int) -> None:
+        """Back to `nice` after a real-time loop (lowering priority is always allowed)."""
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
+        except OSError:
+            pass

@@ -156,6 +156,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         "final_truth": s,
         "crashed": s.crashed, "landed": s.landed, "armed_at_end": n.armed,
         "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in n.events],
+        "timing": {"overruns": sess.scheduler.timing.overruns, "skipped_sensor_steps": n.c.skipped_steps,
+                   "longest_stall_ms": round(sess.scheduler.timing.longest_stall_s * 1e3, 2)},
         "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
                        "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
         "run": sess.run,

@@ -19,6 +19,7 @@ class Counters:
     state_msgs: int = 0
     actuator_msgs: int = 0          # accepted actuator messages
     exchanges: int = 0              # physics steps
+    skipped_steps: int = 0          # real time: sensor steps not sent after a stall (physics caught up)
     nonfinite_controls: int = 0     # actuator messages dropped for NaN/inf in a mapped output
     clamped_controls: int = 0
     surplus_actuators: int = 0      # more than one actuator message for one sensor step (dropped)

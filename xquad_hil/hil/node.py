@@ -60,6 +60,7 @@ class HilNode:
         self._answered_k = -1             # step index the last accepted actuator message answered
         self._last_act_us = -1
         self._sim_events = 0
+        self._held_gps = None             # a fix released during skipped steps, not yet sent
         self.next_heartbeat_s = 0.0
 
     # -- time ------------------------------------------------------------------
@@ -193,7 +194,8 @@ class HilNode:
     def sensor_messages(self) -> list:
         """Messages for the current time t_k: HIL_SENSOR, and GPS/state/sticks when due."""
         ctl = self.health.controller
-        return self.out.messages(self.t_s, self.time_usec, self.sim, self.pilot, ctl[0] if ctl else 1)
+        gps, self._held_gps = self.sim.gps or self._held_gps, None
+        return self.out.messages(self.t_s, self.time_usec, self.sim, gps, self.pilot, ctl[0] if ctl else 1)
 
     def step(self) -> None:
         """Advance physics from t_k to t_k+1 with the current commands."""
@@ -208,6 +210,14 @@ class HilNode:
             for e in ev[self._sim_events:]:
                 self.events.append((e.t_s, e.kind, e.text))
             self._sim_events = len(ev)
+
+    def skip(self, n: int) -> None:
+        """Advance physics n steps whose sensors are never sent (real time, after a stall):
+        counted; the newest GPS fix released meanwhile goes out with the next sensor step."""
+        for _ in range(n):
+            self.step()
+            self._held_gps = self.sim.gps or self._held_gps
+        self.c.skipped_steps += n
 
     def sample(self, period_err_s: float, overruns: int, wall_unix_s: float) -> StepSample:
         sim = self.sim

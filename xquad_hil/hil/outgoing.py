@@ -30,12 +30,13 @@ class Outgoing:
             self.state_period_s = interval_us * 1e-6
         return True
 
-    def messages(self, t: float, time_usec: int, sim, pilot, target_system: int) -> list:
+    def messages(self, t: float, time_usec: int, sim, gps, pilot, target_system: int) -> list:
+        """gps: the fix to send with this step (GpsSample), or None."""
         p, c = self.p, self.c
         out = [codec.hil_sensor(time_usec, sim.imu)]
         c.sensor_msgs += 1
-        if sim.gps is not None:
-            out.append(codec.hil_gps(time_usec, sim.gps))
+        if gps is not None:
+            out.append(codec.hil_gps(time_usec, gps))
             c.gps_msgs += 1
         if self.state_period_s and t + EPS_S >= self.next_state_t:
             out.append(codec.hil_state_quaternion(time_usec, sim.truth))

@@ -13,6 +13,7 @@ the margin follows the 99th percentile of how late the OS woke us recently, less
 """
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass, field
 
 from ..errors import ConnectTimeout
@@ -26,7 +27,8 @@ HOT_GAP_S = 0.002           # a peer whose messages come this close together is 
 class Timing:
     """Real-time pacing figures (seconds); the period errors stay empty in lockstep."""
     period_err_s: list = field(default_factory=list)
-    overruns: int = 0
+    overruns: int = 0              # steps that started more than a period late
+    longest_stall_s: float = 0.0   # the latest any step started
     last_err_s: float = 0.0
     wait_s: float = 0.0            # wall time spent waiting for the controller's answers (lockstep)
     spin_margin_s: float = 0.0     # the calibrated spin before a deadline, as it is now
@@ -117,6 +119,13 @@ class Scheduler:
     # -- serving (no simulation in this process) ---------------------------------
     def serve(self, until=lambda: False) -> None:
         """Dispatch and run timers until `stop` or `until()`; block in the OS between messages."""
+        gc.freeze()          # as in run(): a full collection scans only what serving makes
+        try:
+            self._serve(until)
+        finally:
+            gc.unfreeze()
+
+    def _serve(self, until) -> None:
         clock, router = self.clock, self.router
         last_rx = gap = -1.0
         while not self.stop and not until():
@@ -165,9 +174,19 @@ class Scheduler:
         # time_usec (and the tlog's clock) count from the first sensor step: in real time
         # at 1x, simulated time then keeps to the wall clock
         node.start(int(self.clock.unix_s() * 1e6))
+        realtime = bool(self.speed) and not self.lockstep
+        nice0 = self.clock.priority() if realtime else None
+        if realtime:
+            node.event("priority", self.clock.raise_priority())
+        # Everything built so far lives as long as the run: out of the collector's sight, a
+        # full collection scans only what the loop makes (a few ms of pause, not 10-40).
+        gc.freeze()
         try:
             self._loop(duration_s)
         finally:
+            gc.unfreeze()
+            if nice0 is not None:
+                self.clock.restore_priority(nice0)
             self._observe()
 
     def _loop(self, duration_s: float | None) -> None:
@@ -212,7 +231,12 @@ class Scheduler:
         self._pending_obs = True
 
     def _realtime_step(self, next_tick: float, step_wall: float) -> float:
-        """One step in real time (step_wall 0: as fast as it goes); returns the next tick."""
+        """One step in real time (step_wall 0: as fast as it goes); returns the next tick.
+
+        A step that starts a period or more late (the OS, a neighbour) does not send the
+        missed steps back to back: a board stamps each sample when it arrives, so a burst
+        reads as motion. The physics steps through them unsent (counted) to the wall
+        clock, and only the newest sample goes out."""
         node, router, tm = self.node, self.router, self.timing
         self._service(self.clock.monotonic())
         if step_wall:
@@ -221,10 +245,14 @@ class Scheduler:
             tm.last_err_s = err
             if len(tm.period_err_s) < 2_000_000:
                 tm.period_err_s.append(err)
+            if err > tm.longest_stall_s:
+                tm.longest_stall_s = err
             if err > step_wall:
                 tm.overruns += 1
-                if err > 10 * step_wall:          # fell far behind: do not try to catch up
-                    next_tick = now
+                missed = int(err / step_wall)
+                router.pump_all()
+                node.skip(missed)
+                next_tick += missed * step_wall
             next_tick += step_wall
         router.pump_all()
         self.link.send_all(node.sensor_messages())

@@ -33,7 +33,7 @@ NAMES = {"plots/pos_ned_m": ["north", "east", "down"], "plots/vel_ned_m_s": ["no
          "plots/controller/p_term": ["roll", "pitch", "yaw"], "plots/controller/i_term": ["roll", "pitch", "yaw"],
          "plots/controller/angle_est_deg": ["roll", "pitch"],
          "plots/link_rates": ["sensor msgs/s", "actuator msgs/s", "drops/s"],
-         "plots/timing": ["period error (us)", "overruns"]}
+         "plots/timing": ["period error (us)", "overruns", "skipped sensor steps"]}
 
 
 PROP_RADIUS_M = 0.127          # drawn propeller disc: the paper's 10-inch propellers
@@ -243,7 +243,8 @@ class Recorder:
                   "plots/sticks": col["sticks"][ml], "plots/mag_frd_ga": col["mag_frd_ga"][ml],
                   "plots/baro_alt_m": col["baro_alt_m"][ml, 0]}
         slow = {"plots/altitude_m": -pos[sl, 2], "plots/link_rates": self._rates(col, sl),
-                "plots/timing": np.column_stack([col["period_err_us"][sl, 0], col["overruns"][sl, 0]]),
+                "plots/timing": np.column_stack([col["period_err_us"][sl, 0], col["overruns"][sl, 0],
+                                                 col["skipped_steps"][sl, 0]]),
                 "plots/controller/rate_sp_dps": col["rate_sp_dps"][sl], "plots/controller/p_term": col["p_term"][sl],
                 "plots/controller/i_term": col["i_term"][sl], "plots/controller/angle_est_deg": col["angle_est_deg"][sl]}
         r.send_columns("world/vehicle", indexes=idx_med, columns=rr.Transform3D.columns(

@@ -27,7 +27,7 @@ SCHEMA = (
     Column("accel_frd_m_s2", 3, "m/s^2"), Column("gyro_frd_rad_s", 3, "rad/s"),
     Column("mag_frd_ga", 3, "G"), Column("baro_alt_m", 1, "m"),
     Column("sensor_msgs", 1, "count"), Column("actuator_msgs", 1, "count"), Column("dropped_msgs", 1, "count"),
-    Column("period_err_us", 1, "us"), Column("overruns", 1, "count"),
+    Column("period_err_us", 1, "us"), Column("overruns", 1, "count"), Column("skipped_steps", 1, "count"),
     Column("rate_sp_dps", 3, "deg/s"), Column("p_term", 3, "span"), Column("i_term", 3, "span"),
     Column("angle_est_deg", 2, "deg"),
 )
@@ -52,7 +52,7 @@ def schema_row(s) -> tuple:
             *imu.accel_frd_m_s2, *imu.gyro_frd_rad_s, *imu.mag_frd_ga, imu.pressure_alt_m,
             c.sensor_msgs, c.actuator_msgs,
             c.nonfinite_controls + c.foreign_msgs + c.surplus_actuators + c.time_backwards,
-            s.period_err_s * 1e6, s.overruns, *(d[0:11] if d is not None else NAN_DBG))
+            s.period_err_s * 1e6, s.overruns, c.skipped_steps, *(d[0:11] if d is not None else NAN_DBG))
 
 
 def run_meta(sess, scenario: str = "", extra: dict | None = None) -> dict:

@@ -1,0 +1,63 @@
+"""Real time against a board's timing: a stalled step is not followed by a burst.
+
+A board in HITL stamps each HIL_SENSOR when it arrives. After a stall the bridge
+steps the physics through the missed steps unsent (counted) and sends only the
+newest sample, paced as before; here over a pty, the link a USB board is on."""
+import os
+import time
+import tty
+
+import pytest
+
+from fake_px4 import HANDSHAKE_S, FakePx4, run_until_timeout
+from xquad_hil.session import SessionConfig, build_session
+
+STALL_S = 0.040          # the 30-44 ms stalls seen against a free-running PX4
+DT_US = 4000             # the px4 profile's 250 Hz
+
+
+class StallOnce:
+    """An observer that blocks the loop once, as the OS or a collector might."""
+
+    def __init__(self, at_step: int):
+        self.at, self.n = at_step, 0
+
+    def step(self, sample) -> None:
+        self.n += 1
+        if self.n == self.at:
+            time.sleep(STALL_S)
+
+
+def test_stall_skips_steps_instead_of_bursting(logdir):
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    sess = build_session(SessionConfig("px4", link_url=f"fd://{master}", log_dir=logdir, lockstep=False,
+                                       speed=1.0, tag="t", connect_timeout_s=HANDSHAKE_S),
+                         observers=[StallOnce(at_step=250)])
+    fc = FakePx4(f"serial://{os.ttyname(slave)}:921600")
+    fc.start()
+    try:
+        run_until_timeout(sess, 2.0)
+    finally:
+        fc.stop = True
+        fc.join(5)
+        sess.close()
+        os.close(slave)
+    assert fc.error is None, fc.error
+    c, tm = sess.node.c, sess.scheduler.timing
+    stall_steps = STALL_S / (DT_US * 1e-6)
+    assert c.skipped_steps >= int(stall_steps) - 1            # the stall's steps were skipped ...
+    assert tm.longest_stall_s >= STALL_S * 0.9
+    t = [m.time_usec for m in fc.sensors]
+    jumps = [(b - a) // DT_US - 1 for a, b in zip(t, t[1:])]
+    assert all((b - a) % DT_US == 0 for a, b in zip(t, t[1:]))   # on the simulation's grid
+    assert sum(jumps) == c.skipped_steps                       # ... never sent, each one counted
+    k = max(range(len(jumps)), key=jumps.__getitem__)
+    assert jumps[k] >= int(stall_steps) - 1
+    # no burst: the ten samples after the hole arrive at the step rate, not back to back
+    after = fc.recv_wall[k + 1:k + 11]
+    assert len(after) == 10 and after[-1] - after[0] > 5 * DT_US * 1e-6
+    # simulated time kept to the wall clock through the stall
+    wall = fc.recv_wall[-1] - fc.recv_wall[0]
+    assert (t[-1] - t[0]) * 1e-6 == pytest.approx(wall, abs=0.02)

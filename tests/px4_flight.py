@@ -4,7 +4,11 @@ Used by tests/hil/test_px4.py and runnable by hand to compare xquad-hil with
 jMAVSim, PX4's own simulator, on the same PX4 build:
 
     PX4_ROOT=/path/to/PX4-Autopilot python tests/px4_flight.py xquad jmavsim \
-        [--px4-params[=FILE]] [--seed=N] [--hovers=N] [--out=PREFIX]
+        [--px4-params[=FILE]] [--seed=N] [--hovers=N] [--out=PREFIX] [--nolockstep] [--runs=N]
+
+--nolockstep flies PX4 built without lockstep (build/px4_sitl_nolockstep: a board's
+free-running clock) with both simulators in real time and xquad-hil's default
+logging, and reads the sensor stream's gaps while airborne from PX4's own ulog.
 
 The script is the one of issue 16, from a ground station on udp 14550: wait
 until PX4 is ready, sit 10 s on the ground, arm, take off to PX4's default
@@ -44,11 +48,14 @@ MISSION_ALT_M = 5.0
 ACCEPT_RADIUS_M = 1.0      # NAV_ACC_RAD for the waypoints: the pass error is what it says
 
 
-def px4_root() -> Path | None:
+def px4_root(build: str = "px4_sitl_default") -> Path | None:
     r = os.environ.get("PX4_ROOT")
-    if r and (Path(r) / "build/px4_sitl_default/bin/px4").exists():
+    if r and (Path(r) / "build" / build / "bin/px4").exists():
         return Path(r)
     return None
+
+
+NOLOCKSTEP_BUILD = "px4_sitl_nolockstep"
 
 
 @dataclass
@@ -172,7 +179,7 @@ class Rig:
     """PX4 SITL + a simulator, each in its own process group, in a temporary work dir."""
 
     def __init__(self, sim: str, root: Path, work: Path, px4_params: Path | None = None,
-                 seed: int = 0, extra: tuple[str, ...] = ()):
+                 seed: int = 0, extra: tuple[str, ...] = (), nolockstep: bool = False):
         self.sim_name, self.root, self.work = sim, root, work
         self.procs: list[subprocess.Popen] = []
         work.mkdir(parents=True, exist_ok=True)
@@ -180,7 +187,10 @@ class Rig:
             env = dict(os.environ, PYTHONPATH=str(REPO))
             cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4-sitl",
                    "--log-dir", str(work / "logs"), "--seed", str(seed), *extra]
-            cmd += ["--px4-estimate"] if "--record" in extra else ["--no-rerun"]
+            if nolockstep:                 # real time, default logging (tlog and recording)
+                cmd += ["--no-lockstep"]
+            else:
+                cmd += ["--px4-estimate"] if "--record" in extra else ["--no-rerun"]
             cmd = [c for c in cmd if c != "--record"]
             if px4_params is not None:     # "derive": from the airframe; else a .params file
                 cmd += ["--px4-params"] + ([] if str(px4_params) == "derive" else [str(px4_params)])
@@ -190,12 +200,12 @@ class Rig:
                    "--add-exports", "java.desktop/sun.awt=ALL-UNNAMED",
                    "--add-exports", "java.desktop/sun.java2d=ALL-UNNAMED", "-Djava.awt.headless=true",
                    "-XX:GCTimeRatio=20", "-jar", str(JMAVSIM_JAR),
-                   "-tcp", "127.0.0.1:4560", "-r", "250", "-lockstep", "-no-gui"]
+                   "-tcp", "127.0.0.1:4560", "-r", "250", "-no-gui"] + ([] if nolockstep else ["-lockstep"])
         else:
             raise ValueError(f"unknown simulator {sim!r}")
         self._spawn(cmd, env, work / f"{sim}.out", cwd=JMAVSIM_JAR.parent if sim == "jmavsim" else work)
         time.sleep(1.0 if sim == "xquad" else 3.0)       # listening on tcp 4560
-        build = root / "build/px4_sitl_default"
+        build = root / "build" / (NOLOCKSTEP_BUILD if nolockstep else "px4_sitl_default")
         (work / "px4").mkdir(exist_ok=True)
         env = dict(os.environ, PX4_SYS_AUTOSTART="10016", PX4_SIM_MODEL="none_iris")
         self._spawn([str(build / "bin/px4"), "-d", str(build / "etc"), "-w", str(work / "px4")],
@@ -455,15 +465,44 @@ def estimate_vs_truth(gpos, truth, t0: float, t1: float) -> dict:
             "est_truth_horizontal_max_m": max(dh)}
 
 
+def ulog_sensor_stream(work: Path) -> dict:
+    """The sensor stream as PX4 logged it (sensor_combined, stamped by PX4 on arrival when
+    it runs without lockstep), while airborne by PX4's land detector: its largest gap and
+    its closest pair (a burst of stale samples reads as intervals far below a period)."""
+    from pyulog import ULog
+    logs = sorted((work / "px4").rglob("*.ulg"))
+    if not logs:
+        return {}
+    u = ULog(str(logs[-1]), ["sensor_combined", "vehicle_land_detected"])
+    t = u.get_dataset("sensor_combined").data["timestamp"]
+    ld = u.get_dataset("vehicle_land_detected").data
+    spans, up = [], None
+    for ts, landed in zip(ld["timestamp"], ld["landed"]):
+        if not landed and up is None:
+            up = ts
+        elif landed and up is not None:
+            spans.append((up, ts))
+            up = None
+    if up is not None:
+        spans.append((up, t[-1]))
+    d = [(b - a) * 1e-3 for a, b in zip(t, t[1:]) if any(s0 <= a and b <= s1 for s0, s1 in spans)]
+    if not d:
+        return {"ulog": str(logs[-1])}
+    return {"ulog": str(logs[-1]), "sensor_gap_max_airborne_ms": max(d), "sensor_gap_min_airborne_ms": min(d),
+            "sensor_gaps_over_15ms": sum(x > 15.0 for x in d), "sensor_samples_airborne": len(d) + 1}
+
+
 def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: Path | None = None,
-        seed: int = 0, hovers: int = 1, extra=()) -> dict:
+        seed: int = 0, hovers: int = 1, extra=(), nolockstep: bool = False) -> dict:
     gcs = Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
-    with Rig(sim, root, work, px4_params, seed, extra):
+    with Rig(sim, root, work, px4_params, seed, extra, nolockstep=nolockstep):
         try:
             res = fly(gcs, mission=mission, hovers=hovers)
         finally:
             gcs.m.close()
     res["sim"] = sim
+    if nolockstep:
+        res.update(ulog_sensor_stream(work))
     # PX4 reports its arming checks as events (which pymavlink does not decode) and on its console.
     lines = (work / "px4.out").read_text(errors="replace").splitlines()
     res["px4_warnings"] = sorted({ln.split("]", 1)[-1].strip() for ln in lines
@@ -492,13 +531,16 @@ SUMMARY = ("ready_after_s", "MPC_THR_HOVER", "EKF2_GPS_DELAY", "ground_height_fi
            "hover_est_minus_truth_alt_max_abs_m", "hover_est_truth_horizontal_max_m",
            "mission_est_minus_truth_alt_max_abs_m", "mission_est_truth_horizontal_max_m",
            "takeoff_liftoff_s", "takeoff_climb_rate_max_m_s", "takeoff_rise_s", "takeoff_settle_s",
-           "takeoff_overshoot_m", "takeoff_max_tilt_deg", "hover_thrust_mean", "hover_thrust_guess_error")
+           "takeoff_overshoot_m", "takeoff_max_tilt_deg", "hover_thrust_mean", "hover_thrust_guess_error",
+           "sensor_gap_max_airborne_ms", "sensor_gap_min_airborne_ms", "sensor_gaps_over_15ms")
 
 
 def main(argv: list[str]) -> int:
-    root = px4_root()
+    nolockstep = "--nolockstep" in argv
+    build = NOLOCKSTEP_BUILD if nolockstep else "px4_sitl_default"
+    root = px4_root(build)
     if root is None:
-        print("px4_flight: set PX4_ROOT to a PX4 tree with build/px4_sitl_default", file=sys.stderr)
+        print(f"px4_flight: set PX4_ROOT to a PX4 tree with build/{build}", file=sys.stderr)
         return 2
     sims = [a for a in argv if not a.startswith("--")] or ["xquad", "jmavsim"]
     params = next((a.split("=", 1)[1] if "=" in a else "derive" for a in argv
@@ -506,10 +548,12 @@ def main(argv: list[str]) -> int:
     keep = next((a.split("=", 1)[1] for a in argv if a.startswith("--out=")), None)
     seed = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--seed=")), 0))
     hovers = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--hovers=")), 1))
-    for sim in sims:
+    runs = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--runs=")), 1))
+    for n, sim in enumerate([s for s in sims for _ in range(runs)]):
         work = Path(tempfile.mkdtemp(prefix=f"px4-{sim}-"))
-        res = run(sim, root, work, px4_params=params if sim == "xquad" else None, seed=seed, hovers=hovers)
-        print(f"== {sim} ({work})")
+        res = run(sim, root, work, px4_params=params if sim == "xquad" else None, seed=seed, hovers=hovers,
+                  nolockstep=nolockstep)
+        print(f"== {sim} ({work})", flush=True)
         for k in SUMMARY:
             if k in res:
                 v = res[k]
@@ -519,7 +563,7 @@ def main(argv: list[str]) -> int:
         print("  waypoint errors:", res.get("waypoint_pass_error_m"), "reached", res.get("waypoints_reached"))
         print("  hover height sd per hover:", res.get("hover_height_sd_runs_m"))
         if keep:
-            with open(f"{keep}.{sim}.json", "w") as f:
+            with open(f"{keep}.{sim}.{n % runs}.json", "w") as f:
                 json.dump({k: v for k, v in res.items()}, f, indent=1, default=str)
         if os.environ.get("PX4_FLIGHT_KEEP") != "1":
             shutil.rmtree(work, ignore_errors=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink import mavutil
 
+from procs import recorder_of, wait_recorder_exit
 from xquad_hil.record.recording import read_chunks, read_series
 
 ENV = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
@@ -46,21 +47,27 @@ def _rrd_last(path) -> tuple[float, float]:
     return best
 
 
-def _kill9_when_flying(p, tlog_dir, min_bytes=200_000, timeout=30) -> float:
+def _kill9_when_flying(p, tlog_dir, min_bytes=200_000, timeout=30) -> tuple[float, int | None]:
+    """Kill -9 the bridge once it flies; (wall time of the kill, its recorder's pid)."""
     t0 = time.monotonic()
+    rec = None
     while time.monotonic() - t0 < timeout:
+        rec = rec or recorder_of(p.pid)
         tl = list(Path(tlog_dir).glob("*.tlog"))
         if tl and tl[0].stat().st_size > min_bytes:
             break
         time.sleep(0.05)
     time.sleep(0.3)
+    rec = rec or recorder_of(p.pid)
     t_kill = time.time()
     p.send_signal(signal.SIGKILL)
     p.wait(10)
-    return t_kill
+    return t_kill, rec
 
 
-def _check_kept(logdir: Path, t_kill: float) -> None:
+def _check_kept(logdir: Path, t_kill: float, rec: int | None) -> None:
+    assert rec is not None                 # the recorder ran in its own process ...
+    wait_recorder_exit(rec)                # ... and outlived the bridge: read once it has written all
     tlog, = logdir.glob("*.tlog")
     rrd, = logdir.glob("*.rrd")
     wall, sim = _rrd_last(rrd)
@@ -76,10 +83,10 @@ def test_kill9_fly_keeps_logs_to_half_a_second(tmp_path):
     p = subprocess.Popen(CMD + ["fly", "--realtime", "--log-dir", str(tmp_path)], env=ENV,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        t_kill = _kill9_when_flying(p, tmp_path, min_bytes=30_000)
+        t_kill, rec = _kill9_when_flying(p, tmp_path, min_bytes=30_000)
     finally:
         os.killpg(p.pid, signal.SIGKILL)          # its KK-2 too (same session)
-    _check_kept(tmp_path, t_kill)
+    _check_kept(tmp_path, t_kill, rec)
 
 
 def test_kill9_hil_keeps_logs_to_half_a_second(tmp_path):
@@ -93,7 +100,7 @@ def test_kill9_hil_keeps_logs_to_half_a_second(tmp_path):
     kk = subprocess.Popen(CMD + ["kk2", "--link", f"udpout://127.0.0.1:{port}"], env=ENV,
                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        t_kill = _kill9_when_flying(hil, tmp_path, min_bytes=30_000)
+        t_kill, rec = _kill9_when_flying(hil, tmp_path, min_bytes=30_000)
     finally:
         for q in (hil, kk):
             try:
@@ -101,7 +108,7 @@ def test_kill9_hil_keeps_logs_to_half_a_second(tmp_path):
             except ProcessLookupError:            # the KK-2 leaves by itself once the bridge is gone
                 pass
             q.wait(10)
-    _check_kept(tmp_path, t_kill)
+    _check_kept(tmp_path, t_kill, rec)
 
 
 def _fsize_limit(n):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from procs import recorder_of, wait_recorder_exit
 from xquad_hil import Simulator, load_airframe
 from xquad_hil.hil.health import Counters
 from xquad_hil.hil.node import StepSample
@@ -46,16 +47,6 @@ def test_the_recorders_process_writes_what_the_in_process_recorder_writes(tmp_pa
     assert len(t) == 15 and e[-1, 0] == 140.0
 
 
-def _children(pid):
-    with open(f"/proc/{pid}/task/{pid}/children") as f:
-        return [int(c) for c in f.read().split()]
-
-
-def _cmdline(pid):
-    with open(f"/proc/{pid}/cmdline", "rb") as f:
-        return f.read()
-
-
 def test_kill9_of_the_bridge_alone_loses_only_the_last_batch(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "fly", "--realtime", "--log-dir", str(tmp_path)],
                          env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -63,7 +54,7 @@ def test_kill9_of_the_bridge_alone_loses_only_the_last_batch(tmp_path):
         rec = None
         t0 = time.monotonic()
         while time.monotonic() - t0 < 30:          # flying, and the recorder has written a block
-            rec = rec or next((c for c in _children(p.pid) if b"record.process" in _cmdline(c)), None)
+            rec = rec or recorder_of(p.pid)
             rrd = list(tmp_path.glob("*.rrd"))
             if rec and rrd and rrd[0].stat().st_size > 200_000:
                 break
@@ -73,10 +64,7 @@ def test_kill9_of_the_bridge_alone_loses_only_the_last_batch(tmp_path):
         t_kill = time.time()
         os.kill(p.pid, signal.SIGKILL)             # the bridge only: its recorder sees the pipe close
         p.wait(10)
-        t0 = time.monotonic()
-        while os.path.exists(f"/proc/{rec}") and b"record.process" in _cmdline(rec):
-            assert time.monotonic() - t0 < 20, "the recorder did not finish"
-            time.sleep(0.05)
+        wait_recorder_exit(rec)
     finally:
         try:
             os.killpg(p.pid, signal.SIGKILL)       # the KK-2, if still there

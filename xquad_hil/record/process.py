@@ -30,6 +30,12 @@ from ..errors import UserError
 from .schema import run_meta, schema_row
 
 BATCH_S = 0.05          # wall time between writes to the child
+# The child's Rerun blocks when it records to a file only: Rerun's cost is per block (a few ms
+# of CPU for two dozen entities), so longer blocks cost less (at 250 Hz about 65 us a step at
+# 0.35 s, 35 at 1 s). The child outlives the bridge and writes all it got however the bridge
+# ends, so this bounds only what a kill of the recorder itself, or of the machine, loses. A
+# live viewer keeps the Recorder's shorter default.
+FILE_BLOCK_S = 1.0
 _LEN = struct.Struct("<I")
 
 
@@ -226,7 +232,8 @@ def child() -> int:
 
     rec, code = None, 0
     try:
-        rec = Recorder(Path(init["path"]), init["airframe"], meta=init["meta"], spawn=init["spawn"])
+        rec = Recorder(Path(init["path"]), init["airframe"], meta=init["meta"], spawn=init["spawn"],
+                       **({} if init["spawn"] else {"max_wall_s": FILE_BLOCK_S}))
         say("ready")
         while (msg := _read(f)) is not None:
             _, rows, events, extra = msg

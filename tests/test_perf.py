@@ -5,12 +5,12 @@ import json
 
 import pytest
 
-from xquad_hil import perf
+from xquad_hil.perf import cli as perf_cli, costs, floors, report, targets
 from xquad_hil.cli import main
 
 
 def canned(**over) -> dict:
-    """Results as `perf.run` returns them, every target met."""
+    """Results as `perf.cli.run` returns them, every target met."""
     r = {
         "machine_before": {"cpus": 2, "load_avg_1_5_15": [0.5, 0.4, 0.3], "python": "3.11"},
         "machine_after": {"cpus": 2, "load_avg_1_5_15": [0.6, 0.4, 0.3], "python": "3.11"},
@@ -35,7 +35,7 @@ def canned(**over) -> dict:
         "idle": {"hil_cpu_pct": 0.4, "kk2_cpu_pct": 0.3, "seconds": 3.0},
         "memory": {"flight_minutes": 10.0, "peak_rss_mb": 150.0, "rss_first_fifth_mb": 140.0,
                    "rss_last_fifth_mb": 145.0},
-        "serial": perf.serial_capacity(57600, {"hil_sensor_bytes": 76, "hil_actuator_bytes": 93}),
+        "serial": costs.serial_capacity(57600, {"hil_sensor_bytes": 76, "hil_actuator_bytes": 93}),
     }
     for path, v in over.items():
         *head, last = path.split("__")
@@ -43,7 +43,7 @@ def canned(**over) -> dict:
         for k in head:
             d = d[k]
         d[last] = v
-    r["verdicts"] = perf.verdicts(r)
+    r["verdicts"] = targets.verdicts(r)
     return r
 
 
@@ -54,12 +54,12 @@ def by_key(r):
 def test_every_target_has_a_verdict_with_figure_and_target_side_by_side():
     r = canned()
     v = by_key(r)
-    assert set(v) == {t.key for t in perf.TARGETS}
+    assert set(v) == {t.key for t in targets.TARGETS}
     assert all(x["met"] for x in v.values())
     assert v["mem_loop"]["figure"] == 12500.0 and v["mem_loop"]["target"] == 12000.0
     assert v["mem_loop"]["margin"] == pytest.approx(500.0)
     assert v["paced_cpu_lockstep"]["op"] == "<=" and v["paced_cpu_lockstep"]["margin"] == pytest.approx(20.0)
-    assert perf.missed(r) == []
+    assert targets.missed(r) == []
 
 
 def test_misses_say_by_how_much():
@@ -69,8 +69,8 @@ def test_misses_say_by_how_much():
     assert v["paced_cpu_lockstep"]["met"] is False and v["paced_cpu_lockstep"]["margin"] == pytest.approx(-40.0)
     assert v["mem_loop"]["met"] is False and v["mem_loop"]["margin"] == pytest.approx(-3000.0)
     assert v["rt_1k_overruns"]["met"] is False
-    assert {m["key"] for m in perf.missed(r)} == {"paced_cpu_lockstep", "mem_loop", "rt_1k_overruns"}
-    text = perf.table(r)
+    assert {m["key"] for m in targets.missed(r)} == {"paced_cpu_lockstep", "mem_loop", "rt_1k_overruns"}
+    text = report.table(r)
     assert "MISSED by 40 us" in text and "MISSED by 3,000/s" in text
     assert "targets: 14 of 17 met, 3 missed" in text
 
@@ -85,15 +85,15 @@ def test_a_target_below_the_machines_floor_is_missed_and_says_so():
     pc = v["paced_cpu_lockstep"]
     assert pc["met"] is False and pc["floor"] == 160.0 and pc["floor_met"] is False
     assert v["mem_loop"]["met"] is True and v["mem_loop"]["floor_met"] is True
-    assert "paced_cpu_lockstep" in {m["key"] for m in perf.missed(r)}        # a floor never passes a miss
-    text = perf.table(r)
+    assert "paced_cpu_lockstep" in {m["key"] for m in targets.missed(r)}        # a floor never passes a miss
+    text = report.table(r)
     assert "MISSED; floor 160 too" in text
     assert "floor: bare pymavlink + physics" in text
     r = canned(lockstep__own_work_us_per_step=70.0,
                lockstep__floor={"own_work_us_per_step": 64.0, "exchanges_per_s": 6500.0, "steps": 2500})
     own = by_key(r)["lockstep_own"]
     assert own["met"] is False and own["floor"] == 64.0 and own["floor_met"] is False
-    assert "MISSED; floor 64 too" in perf.table(r) and "64.0 us/step own work" in perf.table(r)
+    assert "MISSED; floor 64 too" in report.table(r) and "64.0 us/step own work" in report.table(r)
     r = canned(realtime__1000hz__overruns=40,
                realtime__floor_1000hz={"rate_hz": 1000.0, "seconds": 60, "steps": 60000, "period_err_p50_us": 0.0,
                                        "period_err_p99_us": 90.0, "period_err_max_us": 4000.0, "overruns": 25,
@@ -101,8 +101,8 @@ def test_a_target_below_the_machines_floor_is_missed_and_says_so():
     ov = by_key(r)["rt_1k_overruns"]
     assert ov["met"] is False and ov["floor"] == 25 and ov["floor_met"] is False
     assert by_key(r)["rt_1k_p99"]["floor_met"] is True
-    assert "floor 1000hz (a loop that only keeps deadlines): p99 90.0 us, 25 overruns" in perf.table(r)
-    assert {m["key"] for m in perf.missed(r)} == {"rt_1k_overruns"}         # a miss below a floor stays a miss
+    assert "floor 1000hz (a loop that only keeps deadlines): p99 90.0 us, 25 overruns" in report.table(r)
+    assert {m["key"] for m in targets.missed(r)} == {"rt_1k_overruns"}         # a miss below a floor stays a miss
 
 
 def test_udp_loop_below_target_is_judged_by_its_ratio_to_the_floor():
@@ -117,23 +117,23 @@ def test_udp_loop_below_target_is_judged_by_its_ratio_to_the_floor():
 def test_unmeasured_figure_is_neither_met_nor_missed():
     r = canned(idle__kk2_cpu_pct=None)
     assert by_key(r)["idle_kk2"]["met"] is None
-    assert perf.missed(r) == []
-    assert "not measured" in perf.table(r)
+    assert targets.missed(r) == []
+    assert "not measured" in report.table(r)
 
 
 def test_table_lines_fit_a_terminal_and_name_every_figure():
-    text = perf.table(canned())
+    text = report.table(canned())
     for word in ("dynamics step", "round trip udp", "closed loop udp_400hz", "closed loop mem_400hz",
                  "bare pymavlink ping-pong", "lockstep max", "paced 1x", "real time 1000hz", "logging",
                  "hil start to answering", "idle CPU", "memory", "serial 57600", "machine"):
         assert word in text
     for r in (canned(), canned(closed_loop__mem_400hz__exchanges_per_s=9000.0)):
         for v in r["verdicts"]:
-            assert len(perf.verdict_line(v)) <= 79, perf.verdict_line(v)
+            assert len(report.verdict_line(v)) <= 79, report.verdict_line(v)
 
 
 def _cli(monkeypatch, capsys, results, *flags):
-    monkeypatch.setattr(perf, "run", lambda args, progress=None: results)
+    monkeypatch.setattr(perf_cli, "run", lambda args, progress=None: results)
     code = main(["perf", *flags])
     return code, capsys.readouterr().out
 
@@ -143,7 +143,7 @@ def test_json_carries_figures_and_verdicts(monkeypatch, capsys):
     assert code == 0
     r = json.loads(out)
     assert r["closed_loop"]["mem_400hz"]["exchanges_per_s"] == 12500.0
-    assert {v["key"] for v in r["verdicts"]} == {t.key for t in perf.TARGETS}
+    assert {v["key"] for v in r["verdicts"]} == {t.key for t in targets.TARGETS}
     assert all({"figure", "target", "op", "met", "margin"} <= set(v) for v in r["verdicts"])
 
 
@@ -161,14 +161,14 @@ def test_progress_only_on_a_terminal_and_within_79_columns():
         def isatty(self):
             return True
     s = Tty()
-    p = perf.Progress(stream=s)
+    p = perf_cli.Progress(stream=s)
     p.total = 3
     p.step("closed loop 400 Hz, run 1/3: ping-pong floor " + "x" * 100)
     lines = [x for x in s.getvalue().split("\r") if x]
     assert lines and all(len(x) <= 79 for x in lines) and "[1/3]" in lines[0]
     p.done()
     quiet = io.StringIO()                  # piped: nothing written
-    q = perf.Progress(stream=quiet)
+    q = perf_cli.Progress(stream=quiet)
     q.step("anything")
     q.done()
     assert quiet.getvalue() == ""
@@ -177,6 +177,6 @@ def test_progress_only_on_a_terminal_and_within_79_columns():
 def test_lockstep_floor_runs_against_the_peer():
     """The bare lockstep exchange for real, briefly: every step answered by the PX4-like
     peer in its own process, its own work a part of each exchange."""
-    f = perf.lockstep_floor(seconds=0.4)
+    f = floors.lockstep_floor(seconds=0.4)
     assert f["steps"] == 100
     assert 0.0 < f["own_work_us_per_step"] < 1e6 / f["exchanges_per_s"]

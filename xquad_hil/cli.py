@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import signal
 import sys
 from pathlib import Path
+
+from .argtypes import number
 
 # Exit codes: 2 for a user error (bad option, file, URL), 3 for a wait that ran out,
 # 130 for Ctrl-C, 143 for SIGTERM (128 + the signal number, as a shell reports it).
@@ -19,29 +20,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def number(kind=float, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False):
-    """An argparse type: a finite int or float in [lo, hi] ((lo, hi] with lo_open).
-    argparse names the option in front of the message."""
-    what = "an integer" if kind is int else "a number"
-    f = str if kind is int else "{:g}".format
-    rng = f"{'>' if lo_open else '>='} {f(lo)}" if lo is not None else ""
-    if hi is not None:
-        rng = f"between {f(lo)} and {f(hi)}" if lo is not None and not lo_open else \
-            (rng + " and " if rng else "") + f"<= {f(hi)}"
-
-    def conv(v: str):
-        try:
-            x = kind(v)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}{' ' + rng if rng else ''}, got {v!r}") from None
-        if kind is float and not math.isfinite(x) or lo is not None and (x <= lo if lo_open else x < lo) \
-                or hi is not None and x > hi:
-            raise argparse.ArgumentTypeError(f"must be {rng}, got {v!r}")
-        return x
-    conv.__name__ = what
-    return conv
 
 
 SEED = number(int, 0, 2 ** 32 - 1)
@@ -430,10 +408,8 @@ def cmd_replay(args) -> int:
 
 
 def cmd_perf(args) -> int:
-    from .perf import Progress, missed, run, table
-    r = run(args, Progress(False if args.json else None))
-    print(json.dumps(r) if args.json else table(r))
-    return 1 if args.strict and missed(r) else 0
+    from .perf.cli import main as perf
+    return perf(args)
 
 
 def cmd_sweep(args) -> int:

@@ -247,7 +247,7 @@ def test_electrical_optical_near_integer_factor_warns(tmp_path):
 
 
 def test_uncertainty_format():
-    from xquad_hil.bench.cli import fmt_num, fmt_pm
+    from xquad_hil.bench.report import fmt_num, fmt_pm
     assert fmt_pm(1.421e-5, 1.421e-5 - 2.6e-8, 1.421e-5 + 2.6e-8) == "(1.4210 ± 0.0026)e-05"
     assert fmt_pm(0.0502, 0.049, 0.0514) == "0.0502 ± 0.0012"
     assert fmt_pm(760.3, 755.0, 765.6) == "760.3 ± 5.3"

@@ -392,7 +392,8 @@ def test_record_writes_one_rrd_per_flight_and_the_sweep_rrd_plots_each_axis(clus
 def test_local_cluster_flies_a_lost_flight_once_more_on_another_worker(tmp_path):
     """allowed-failures 0 on the local cluster: the scheduler gives the task up at the first
     death (KilledWorker) and the sweep's own handling resubmits it once."""
-    from xquad_hil.sweep.run import local_cluster, run_sweep
+    from xquad_hil.sweep.cluster import local_cluster
+    from xquad_hil.sweep.run import run_sweep
     spec = load_spec(_write_spec(tmp_path))
     cl = local_cluster(2)
     killed = {}

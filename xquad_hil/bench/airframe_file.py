@@ -82,3 +82,47 @@ def write_checked(path: Path, text: str) -> Airframe:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def airframe_from(name: str, out: Path, base_name: str = "paper-x", *, inertia: Path | None = None,
+                  pendulum: list[Path] = (), thrust: Path | None = None, motor_step: Path | None = None,
+                  motor_poles: int | None = None, arm_length_m: float | None = None) -> dict:
+    """Merge bench results into an airframe TOML written atomically (`bench airframe`, `bench guide`)."""
+    from .fits import motor_step as fit_step, pendulum as fit_pendulum, thrust_stand
+    from .inertia import analyse, load_components
+    base = load_airframe(base_name)
+    kw, sources = {}, {}
+    if inertia:
+        r = analyse(load_components(inertia))
+        kw["mass"], kw["inertia"] = r["mass_kg"], r["inertia_kg_m2"]
+        sources["mass_kg"] = sources["inertia_kg_m2"] = f"bench inertia {inertia.name}"
+    for p in pendulum:
+        r = fit_pendulum(p)
+        I = kw.get("inertia") or [list(row) for row in base.inertia_kg_m2]
+        k = "xyz".index(r["axis"])
+        I[k][k] = r["inertia_kg_m2"]["value"]
+        kw["inertia"] = I
+        sources["inertia_kg_m2"] = sources.get("inertia_kg_m2", "base") + f"; I{r['axis']*2} from pendulum {p.name}"
+    if thrust:
+        r = thrust_stand(thrust, motor_poles)
+        kw["kt"] = r["k_thrust_n_s2_rad2"]["value"]
+        sources["k_thrust"] = f"bench thrust {thrust.name}"
+        if "k_torque_n_m_s2_rad2" in r:
+            kw["kd"] = r["k_torque_n_m_s2_rad2"]["value"]
+            sources["k_torque"] = f"bench thrust {thrust.name}"
+        kw["max_speed"] = r["max_speed_rad_s"]
+        sources["max_speed"] = f"bench thrust {thrust.name}"
+        if "throttle_curve" in r:
+            kw["curve"] = r["throttle_curve"]
+            sources["throttle_curve"] = f"bench thrust {thrust.name}"
+    if motor_step:
+        kw["tau"] = fit_step(motor_step, motor_poles)["time_constant_s"]["value"]
+        sources["tau"] = f"bench motor-step {motor_step.name}"
+    if arm_length_m is not None:
+        if not arm_length_m > 0:
+            raise UserError("--arm-length-m must be > 0")
+        kw["arm_length_m"] = arm_length_m
+    text = build_text(name, base, sources=sources, **kw)
+    af = write_checked(out, text)
+    return {"written": str(out), "mass_kg": af.mass_kg, "hover_speed_rad_s": af.hover_speed_rad_s(),
+            "inertia_diag_kg_m2": [af.inertia_kg_m2[i][i] for i in range(3)], "sources": sources}

@@ -3,40 +3,16 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
-from ..errors import UserError
+from .report import fmt_num, fmt_pm
 
 POLES_HELP = ("magnet poles of the motor, when the speed is electrical RPM without the pole "
               "count applied (divided by N/2); an optical speed column is used in preference")
 
 
-def fmt_num(v) -> str:
-    """4 significant digits: 0.8190000000000002 prints as 0.819."""
-    if isinstance(v, bool) or not isinstance(v, float):
-        return str(v)
-    return f"{v:.4g}"
-
-
-def fmt_pm(value: float, lo: float, hi: float) -> str:
-    """value +- half the 95 % interval, the half-width to 2 significant digits and the
-    value to the same decimal place: 1.421e-05 +- 2.6e-08 prints as (1.4210 +- 0.0026)e-05."""
-    half = (hi - lo) / 2
-    if not (math.isfinite(half) and half > 0):
-        return fmt_num(float(value))
-    e_half = math.floor(math.log10(half))
-    big = abs(value) if value else half
-    e = math.floor(math.log10(big))
-    if -3 <= e < 5:
-        dec = max(0, 1 - e_half)
-        return f"{value:.{dec}f} ± {half:.{dec}f}"
-    dec = max(0, e - e_half + 1)
-    return f"({value / 10 ** e:.{dec}f} ± {half / 10 ** e:.{dec}f})e{e:+03d}"
-
-
 def add_parser(sub) -> None:
-    from ..cli import number
+    from ..argtypes import number
     b = sub.add_parser("bench", help="bench-test procedure: measurements -> airframe file")
     bs = b.add_subparsers(dest="bench_cmd", required=True)
     for name, help_, arg in (("inertia", "components (mass, shape, position) -> mass, inertia", "COMPONENTS.toml"),
@@ -122,52 +98,7 @@ def run(args) -> int:
 
 
 def airframe(args) -> dict:
+    from .airframe_file import airframe_from
     return airframe_from(args.name, args.out, args.base, inertia=args.inertia, pendulum=args.pendulum,
                          thrust=args.thrust, motor_step=args.motor_step, motor_poles=args.motor_poles,
                          arm_length_m=args.arm_length_m)
-
-
-def airframe_from(name: str, out: Path, base_name: str = "paper-x", *, inertia: Path | None = None,
-                  pendulum: list[Path] = (), thrust: Path | None = None, motor_step: Path | None = None,
-                  motor_poles: int | None = None, arm_length_m: float | None = None) -> dict:
-    """Merge bench results into an airframe TOML written atomically (`bench airframe`, `bench guide`)."""
-    from ..sim.airframe import load_airframe
-    from .airframe_file import build_text, write_checked
-    from .fits import motor_step as fit_step, pendulum as fit_pendulum, thrust_stand
-    from .inertia import analyse, load_components
-    base = load_airframe(base_name)
-    kw, sources = {}, {}
-    if inertia:
-        r = analyse(load_components(inertia))
-        kw["mass"], kw["inertia"] = r["mass_kg"], r["inertia_kg_m2"]
-        sources["mass_kg"] = sources["inertia_kg_m2"] = f"bench inertia {inertia.name}"
-    for p in pendulum:
-        r = fit_pendulum(p)
-        I = kw.get("inertia") or [list(row) for row in base.inertia_kg_m2]
-        k = "xyz".index(r["axis"])
-        I[k][k] = r["inertia_kg_m2"]["value"]
-        kw["inertia"] = I
-        sources["inertia_kg_m2"] = sources.get("inertia_kg_m2", "base") + f"; I{r['axis']*2} from pendulum {p.name}"
-    if thrust:
-        r = thrust_stand(thrust, motor_poles)
-        kw["kt"] = r["k_thrust_n_s2_rad2"]["value"]
-        sources["k_thrust"] = f"bench thrust {thrust.name}"
-        if "k_torque_n_m_s2_rad2" in r:
-            kw["kd"] = r["k_torque_n_m_s2_rad2"]["value"]
-            sources["k_torque"] = f"bench thrust {thrust.name}"
-        kw["max_speed"] = r["max_speed_rad_s"]
-        sources["max_speed"] = f"bench thrust {thrust.name}"
-        if "throttle_curve" in r:
-            kw["curve"] = r["throttle_curve"]
-            sources["throttle_curve"] = f"bench thrust {thrust.name}"
-    if motor_step:
-        kw["tau"] = fit_step(motor_step, motor_poles)["time_constant_s"]["value"]
-        sources["tau"] = f"bench motor-step {motor_step.name}"
-    if arm_length_m is not None:
-        if not arm_length_m > 0:
-            raise UserError("--arm-length-m must be > 0")
-        kw["arm_length_m"] = arm_length_m
-    text = build_text(name, base, sources=sources, **kw)
-    af = write_checked(out, text)
-    return {"written": str(out), "mass_kg": af.mass_kg, "hover_speed_rad_s": af.hover_speed_rad_s(),
-            "inertia_diag_kg_m2": [af.inertia_kg_m2[i][i] for i in range(3)], "sources": sources}

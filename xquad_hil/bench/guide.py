@@ -63,7 +63,7 @@ def _ask(prompt: str, inp) -> str:
 
 
 def _analyse(step: Step, path: Path, poles: int | None) -> tuple[dict, str]:
-    from .cli import fmt_pm
+    from .report import fmt_pm
     from .fits import motor_step, pendulum, thrust_stand
     from .inertia import analyse, load_components
     if step.key == "inertia":
@@ -128,7 +128,7 @@ def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, mot
     if not got:
         out("\nno step measured: nothing written")
         return 2
-    from .cli import airframe_from
+    from .airframe_file import airframe_from
     res = airframe_from(out_path.stem, out_path, "paper-x", inertia=got.get("inertia", [None])[0],
                         pendulum=got.get("pendulum", []), thrust=got.get("thrust", [None])[0],
                         motor_step=got.get("motor_step", [None])[0], motor_poles=motor_poles)

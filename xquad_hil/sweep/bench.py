@@ -64,7 +64,7 @@ def rtf(seconds: float = 10.0, repeat: int = 3) -> tuple[float, float]:
 def throughput(n_workers: int, spec) -> float:
     """Flights per second of `spec`'s flights on a warmed-up local cluster of n workers."""
     from distributed import Client, wait
-    from .run import local_cluster
+    from .cluster import local_cluster
     from .spec import plan
     from .worker import fly_one, task
     flights = plan(spec)
@@ -83,7 +83,7 @@ def throughput(n_workers: int, spec) -> float:
 def overhead(spec, n: int = 10) -> float:
     """Median of (submit-to-result wall time - the flight's own wall time), s."""
     from distributed import Client
-    from .run import local_cluster
+    from .cluster import local_cluster
     from .spec import plan
     from .worker import fly_one, task
     flights = plan(spec)
@@ -103,7 +103,7 @@ def bench(flights: int = 12, duration_s: float = 4.0) -> dict:
         tiny = _spec(Path(d), 0.05, 10)
         load = round(os.getloadavg()[0], 2)
         wall, cpu = rtf()
-        from ..perf import mem_floor
+        from ..perf.floors import mem_floor
         floor = max(mem_floor(400.0, 10.0)["exchanges_per_s"] for _ in range(3)) / 400.0
         r = {"rtf_400hz": wall, "rtf_400hz_cpu": round(cpu, 2), "rtf_400hz_floor": round(floor, 2),
              "cores": os.cpu_count(), "load_avg_1min": load}

@@ -17,7 +17,6 @@ the flight (a task that could not run at all).
 from __future__ import annotations
 
 import json
-import logging
 import math
 import os
 import sys
@@ -25,14 +24,11 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
+from .cluster import SweepError, check_workers, connect
 from .results import (columns, make_row, read_csv, summarize, summary_text, write_atomic, write_csv,
                       RANKABLE)
 from .spec import Spec, plan
-from .worker import fly_one, probe, task
-
-
-class SweepError(UserError):
-    """A sweep that cannot start (bad folder, unreachable cluster): one line."""
+from .worker import fly_one, task
 
 
 class Progress:
@@ -74,53 +70,6 @@ def _check_folder(out: Path, spec: Spec) -> None:
     write_atomic(meta, json.dumps(mine, indent=1) + "\n")
 
 
-def local_cluster(n_workers: int | None):
-    """One worker process per core, one thread each; quiet; on 127.0.0.1 only; no dashboard
-    (the scheduler's small HTTP server, which it always starts, on a free port)."""
-    import dask
-    from distributed import LocalCluster
-    n = n_workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
-                            silence_logs=logging.CRITICAL)
-
-
-def connect(scheduler: str | None, workers: int | None):
-    """(client, cluster or None) for the local default or an existing scheduler."""
-    from distributed import Client
-    if scheduler is None:
-        cluster = local_cluster(workers)
-        return Client(cluster), cluster
-    try:
-        client = Client(scheduler, timeout=10)
-    except (OSError, TimeoutError) as e:
-        raise SweepError(f"--scheduler {scheduler}: cannot reach the Dask scheduler "
-                         f"({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
-    try:
-        client.wait_for_workers(1, timeout=30)
-    except TimeoutError:
-        client.close()
-        raise SweepError(f"--scheduler {scheduler}: no worker joined within 30 s "
-                         f"(start some: dask worker {scheduler})") from None
-    return client, None
-
-
-def _check_workers(client, scheduler: str | None) -> int:
-    from .. import __version__
-    try:
-        versions = client.run(probe)
-    except Exception as e:
-        raise SweepError(f"{scheduler or 'local cluster'}: the workers cannot run xquad-hil "
-                         f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); "
-                         f"install it on every worker: pip install 'xquad-hil[sweep]'") from None
-    bad = {w: v for w, v in versions.items() if v != __version__}
-    if bad:
-        w, v = next(iter(bad.items()))
-        raise SweepError(f"{scheduler}: worker {w} runs xquad-hil {v}, this is {__version__}")
-    return len(versions)
-
-
 def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: str | None = None,
               record: bool = False, rank: str = "rms_att_err_deg", progress=None, client=None) -> dict:
     """Fly every flight of the plan not already in out/results.csv; returns the summary.
@@ -151,7 +100,7 @@ def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: s
         if own:
             client, cluster = connect(scheduler, workers)
         try:
-            n_workers = _check_workers(client, scheduler)
+            n_workers = check_workers(client, scheduler)
             retried = _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress)
         finally:
             if own:

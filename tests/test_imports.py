@@ -1,0 +1,107 @@
+"""The package's import graph, read from the source with ast (imports inside functions
+included): no circles, nothing below the entry point imports `xquad_hil.cli`, and every
+import of our own names a module that exists."""
+import ast
+from pathlib import Path
+
+import xquad_hil
+
+ROOT = Path(xquad_hil.__file__).parent
+ENTRY_POINTS = {"xquad_hil.__main__"}          # `python -m xquad_hil` runs the CLI
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for p in ROOT.rglob("*.py"):
+        parts = list(p.relative_to(ROOT.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        out[".".join(parts)] = p
+    return out
+
+
+def _imported(name: str, path: Path, modules: dict) -> dict[str, int]:
+    """Our modules that `name` imports: {module: line}. `from .x import y` counts as
+    importing x.y when that is a module, else x."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = {}
+    for n in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(n, ast.Import):
+            targets = [a.name for a in n.names if a.name.split(".")[0] == "xquad_hil"]
+        elif isinstance(n, ast.ImportFrom):
+            if n.level:
+                base = package.split(".")[:len(package.split(".")) - n.level + 1]
+                mod = ".".join(base + ([n.module] if n.module else []))
+            else:
+                mod = n.module or ""
+            if mod.split(".")[0] != "xquad_hil":
+                continue
+            targets = [f"{mod}.{a.name}" if f"{mod}.{a.name}" in modules else mod for a in n.names]
+        else:
+            continue
+        for t in targets:
+            out.setdefault(t, n.lineno)
+    return out
+
+
+def _graph():
+    modules = _modules()
+    return modules, {m: _imported(m, p, modules) for m, p in modules.items()}
+
+
+def _cycles(graph: dict[str, set]) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan), or a module that
+    imports itself."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1 or v in graph[v]:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_cycle_finder_finds_a_circle():
+    g = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": {"e"}}
+    assert _cycles(g) == [["a", "b", "c"], ["e"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_circles_in_the_package():
+    modules, g = _graph()
+    assert len(modules) > 50 and "xquad_hil.perf.targets" in modules
+    cycles = _cycles({m: set(t) & set(modules) - {m} for m, t in g.items()})
+    assert cycles == [], "import circles: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def test_nothing_below_the_entry_point_imports_the_cli():
+    _, g = _graph()
+    up = sorted(f"{m} (line {t['xquad_hil.cli']})" for m, t in g.items()
+                if "xquad_hil.cli" in t and m not in ENTRY_POINTS)
+    assert up == [], "imports xquad_hil.cli from a lower layer: " + ", ".join(up)
+
+
+def test_every_import_of_our_own_names_a_module_that_exists():
+    modules, g = _graph()
+    bad = sorted(f"{m} line {line}: {t}" for m, ts in g.items() for t, line in ts.items() if t not in modules)
+    assert bad == [], bad

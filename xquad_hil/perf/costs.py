@@ -1,0 +1,160 @@
+"""What a step's parts cost: the physics, the sensors and the codec, a loopback round
+trip (UDP, TCP, pty) between two processes, and what a serial line carries."""
+from __future__ import annotations
+
+import os
+import socket
+import time
+import timeit
+import tty
+
+from .peers import PX4_ARMED, free_udp_addr, sensor_msg
+
+
+def _us(f, n: int) -> float:
+    f()
+    return min(timeit.repeat(f, number=n, repeat=3)) / n * 1e6
+
+
+def sim_costs(n: int = 5000) -> dict:
+    from ..sim.airframe import load_airframe
+    from ..sim.dynamics import state_vector
+    from ..sim.simulator import Simulator
+    af = load_airframe()
+    sim = Simulator(af, seed=0)
+    w = af.hover_speed_rad_s()
+    sim.reset(pos_ned_m=(0, 0, -50), rotor_speed_rad_s=[w] * 4)
+    cmd = [w * 1.001, w, w * 0.999, w]
+    tr = sim.truth
+    m, x = sim.model, state_vector(tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, tr.omega_frd_rad_s)
+    w0 = list(tr.rotor_speed_rad_s)
+    dyn = _us(lambda: m.rk4(x, w0, cmd, 0.004, (0.0, 0.0, 0.0)), n)
+    sens = _us(lambda: sim.sensors.imu(tr, 0.004), n)
+    step = _us(lambda: sim.step(0.004, cmd), n)
+    return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(step, 2),
+            "dyn_plus_sensors_us": round(dyn + sens, 2)}
+
+
+def codec_costs(n: int = 5000) -> dict:
+    from pymavlink.dialects.v20 import common as mavlink
+    mav = mavlink.MAVLink(None, 1, 51)
+    rx = mavlink.MAVLink(None)
+    s = sensor_msg(mavlink)
+    a = mavlink.MAVLink_hil_actuator_controls_message(1, [0.5] * 4 + [0.0] * 12, PX4_ARMED, 1)
+    bs, ba = s.pack(mav), a.pack(mav)
+    return {"hil_sensor_pack_us": round(_us(lambda: s.pack(mav), n), 2),
+            "hil_sensor_parse_us": round(_us(lambda: rx.parse_buffer(bs), n), 2),
+            "hil_actuator_pack_us": round(_us(lambda: a.pack(mav), n), 2),
+            "hil_actuator_parse_us": round(_us(lambda: rx.parse_buffer(ba), n), 2),
+            "hil_sensor_bytes": len(bs), "hil_actuator_bytes": len(ba)}
+
+
+def _echo(kind: str, addr) -> None:
+    """Child: echo every read back (blocking reads, as a controller would wait)."""
+    if kind == "udp":
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(addr)
+        while True:
+            d, a = s.recvfrom(65536)
+            if d == b"q":
+                return
+            s.sendto(d, a)
+    elif kind == "tcp":
+        s = socket.create_connection(addr)
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        while True:
+            d = s.recv(65536)
+            if not d or d == b"q":
+                return
+            s.sendall(d)
+    else:
+        fd = os.open(addr, os.O_RDWR | os.O_NOCTTY)
+        tty.setraw(fd)
+        while True:
+            d = os.read(fd, 65536)
+            if d.endswith(b"q"):
+                return
+            os.write(fd, d)
+
+
+def round_trips(n: int = 2000, size: int = 74) -> dict:
+    """Loopback round trip of one HIL_SENSOR-sized frame between two processes (forked
+    before anything in this process starts a thread)."""
+    out = {}
+    payload = b"\xfd" + b"x" * (size - 1)
+    for kind in ("udp", "tcp", "pty"):
+        closers = []
+        if kind == "udp":
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            addr = free_udp_addr()
+            pid = os.fork()
+            if pid == 0:
+                _echo("udp", addr)
+                os._exit(0)
+            time.sleep(0.2)
+            closers.append(s.close)
+
+            def send(d, s=s, addr=addr):
+                s.sendto(d, addr)
+
+            def read(s=s):
+                return s.recv(65536)
+        elif kind == "tcp":
+            ls = socket.socket()
+            ls.bind(("127.0.0.1", 0))
+            ls.listen(1)
+            pid = os.fork()
+            if pid == 0:
+                _echo("tcp", ls.getsockname())
+                os._exit(0)
+            s, _ = ls.accept()
+            s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            closers += [s.close, ls.close]
+            send = s.sendall
+
+            def read(s=s):
+                return s.recv(65536)
+        else:
+            master, slave = os.openpty()
+            tty.setraw(slave)
+            tty.setraw(master)
+            name = os.ttyname(slave)
+            pid = os.fork()
+            if pid == 0:
+                _echo("pty", name)
+                os._exit(0)
+            time.sleep(0.2)
+            closers += [lambda: os.close(master), lambda: os.close(slave)]
+
+            def send(d, fd=master):
+                os.write(fd, d)
+
+            def read(fd=master):
+                return os.read(fd, 65536)
+        ts = []
+        for k in range(n + 50):
+            t0 = time.perf_counter()
+            send(payload)
+            got = len(read())
+            while got < size:
+                got += len(read())
+            if k >= 50:
+                ts.append(time.perf_counter() - t0)
+        send(b"q")
+        os.waitpid(pid, 0)
+        for c in closers:
+            c()
+        ts.sort()
+        out[kind] = {"median_us": round(ts[len(ts) // 2] * 1e6, 1),
+                     "p99_us": round(ts[int(0.99 * len(ts))] * 1e6, 1)}
+    return out
+
+
+def serial_capacity(baud: int, codec: dict, gps_hz: float = 10.0, rate_hz: float = 250.0) -> dict:
+    """Highest sensor rate a serial line can carry: bytes each way per step against baud/10."""
+    cap = baud / 10.0
+    up = codec["hil_sensor_bytes"] + 49 * gps_hz / rate_hz + 20 / rate_hz   # + HIL_GPS, heartbeats
+    down = codec["hil_actuator_bytes"]
+    worst = max(up, down)
+    return {"baud": baud, "line_bytes_s": cap, "bytes_per_step_to_fc": round(up, 1),
+            "bytes_per_step_from_fc": down, "max_sensor_rate_hz": int(cap / worst)}

@@ -28,8 +28,9 @@ def canned(**over) -> dict:
                   "realtime_250hz": {"cpu_us_per_step": 130.0, "steps": 2500, "cpu_pct_core": 3.25}},
         "realtime": {k: {"rate_hz": hz, "seconds": 10, "steps": 2500, "period_err_p50_us": 5.0,
                          "period_err_p99_us": 150.0, "period_err_max_us": 900.0, "overruns": 0,
-                         "longest_overrun_periods": 0.0, "spin_margin_us": 60.0}
-                     for k, hz in (("250hz", 250.0), ("1000hz", 1000.0))},
+                         "longest_overrun_periods": 0.0, "spin_margin_us": 60.0, "longest_stall_ms": 0.9,
+                         "skipped_steps": 0}
+                     for k, hz in (("250hz", 250.0), ("250hz_no_recorder", 250.0), ("1000hz", 1000.0))},
         "logging": {"us_per_step": 8.0, "steps": 24000, "mb_per_flight_minute": 3.0},
         "startup": {"hil_answering_s": 0.3, "hil_runs_s": [0.3] * 3, "help_s": 0.1},
         "idle": {"hil_cpu_pct": 0.4, "kk2_cpu_pct": 0.3, "seconds": 3.0},
@@ -72,7 +73,7 @@ def test_misses_say_by_how_much():
     assert {m["key"] for m in targets.missed(r)} == {"paced_cpu_lockstep", "mem_loop", "rt_1k_overruns"}
     text = report.table(r)
     assert "MISSED by 40 us" in text and "MISSED by 3,000/s" in text
-    assert "targets: 14 of 17 met, 3 missed" in text
+    assert f"targets: {len(targets.TARGETS) - 3} of {len(targets.TARGETS)} met, 3 missed" in text
 
 
 def test_a_target_below_the_machines_floor_is_missed_and_says_so():

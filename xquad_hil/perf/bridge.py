@@ -68,14 +68,15 @@ class _CpuMeter:
 
 
 def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log_dir: Path | None,
-                   logging: bool = True) -> tuple:
+                   logging: bool = True, recorder: bool = True) -> tuple:
     """A px4-sitl bridge in this process against `peer` in another, over TCP. Runs for
     `seconds` of simulated time plus WARM_S of start-up that the CPU and timing figures
-    leave out (the recorder's process importing Rerun); returns (session, cpu meter)."""
+    leave out (the recorder's process importing Rerun); returns (session, cpu meter).
+    recorder=False: the tlog only, as `hil --no-rerun`."""
     from ..session import SessionConfig, build_session
     port = free_tcp_port()
     rec = None
-    if logging and log_dir is not None:        # the recorder as `hil` runs it: its own process
+    if logging and recorder and log_dir is not None:   # the recorder as `hil` runs it: its own process
         from ..record.process import process_factory
         rec = process_factory(scenario="perf")
     meter = _CpuMeter(warmup_steps=int(WARM_S * rate_hz))
@@ -104,7 +105,13 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
 def _timing(sess, rate_hz: float, seconds: float) -> dict:
     """Period errors of the steps after the start-up the CPU meter also leaves out."""
     tm = sess.scheduler.timing
-    return period_stats(tm.period_err_s[int(WARM_S * rate_hz):], rate_hz, seconds, tm.spin_margin_s)
+    warm = int(WARM_S * rate_hz)
+    out = period_stats(tm.period_err_s[warm:], rate_hz, seconds, tm.spin_margin_s)
+    late = [e for e in tm.period_err_s[warm:] if e > 1.0 / rate_hz]
+    # each late step's missed periods were stepped through unsent (the scheduler's catch-up)
+    out["skipped_steps"] = sum(int(e * rate_hz) for e in late)
+    out["longest_stall_ms"] = round(max(tm.period_err_s[warm:], default=0.0) * 1e3, 2)
+    return out
 
 
 def paced(rate_hz: float, seconds: float, lockstep: bool, log_dir: Path) -> dict:
@@ -118,9 +125,10 @@ def paced(rate_hz: float, seconds: float, lockstep: bool, log_dir: Path) -> dict
     return out
 
 
-def realtime(rate_hz: float, seconds: float, log_dir: Path) -> dict:
-    """Real-time pacing quality against the peer in another process, logging on."""
-    sess, meter = bridge_vs_peer(rate_hz, seconds, lockstep=False, speed=1.0, log_dir=log_dir)
+def realtime(rate_hz: float, seconds: float, log_dir: Path, recorder: bool = True) -> dict:
+    """Real-time pacing quality against the peer in another process, logging on (the
+    recorder off: the tlog only)."""
+    sess, meter = bridge_vs_peer(rate_hz, seconds, lockstep=False, speed=1.0, log_dir=log_dir, recorder=recorder)
     return {**_timing(sess, rate_hz, seconds), "cpu_us_per_step": meter.cpu_us_per_step}
 
 

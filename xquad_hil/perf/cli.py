@@ -51,7 +51,7 @@ def machine() -> dict:
 
 def run(args, progress: Progress | None = None) -> dict:
     progress = progress or Progress(False)
-    progress.total = 12
+    progress.total = 13
     tmp = Path(tempfile.mkdtemp(prefix="xquad-perf-"))
     res = {"machine_before": machine()}
     progress.step("dynamics, sensors and codec costs")
@@ -69,6 +69,8 @@ def run(args, progress: Progress | None = None) -> dict:
     res["paced"]["realtime_250hz"] = rt250 = paced(250.0, args.rt_seconds, False, tmp)
     res["paced"]["floor_250hz"] = paced_floor(250.0, min(args.rt_seconds, 10.0))
     res["realtime"] = {"250hz": {k: v for k, v in rt250.items() if k not in ("cpu_pct_core",)}}
+    progress.step(f"real time 250 Hz, recorder off ({args.rt_seconds:g} s)")
+    res["realtime"]["250hz_no_recorder"] = realtime(250.0, args.rt_seconds, tmp, recorder=False)
     progress.step(f"real time 1 kHz ({args.rt_long_seconds:g} s)")
     res["realtime"]["1000hz"] = realtime(1000.0, args.rt_long_seconds, tmp)
     progress.step("real-time floors: a loop that only keeps deadlines (250 Hz, 1 kHz)")

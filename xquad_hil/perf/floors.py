@@ -152,9 +152,11 @@ def wakeup_floor(rate_hz: float, seconds: float, margin_s: float = 200e-6) -> di
         while now < t:
             now = mono()
         errs.append(now - t)
-        if now - t > 10 * period:              # fell far behind: do not try to catch up
-            t = now
-    return period_stats(errs, rate_hz, seconds, margin_s)
+        if now - t > period:                   # as the scheduler: skip the missed periods
+            t += int((now - t) / period) * period
+    out = period_stats(errs, rate_hz, seconds, margin_s)
+    out["longest_stall_ms"] = round(max(errs, default=0.0) * 1e3, 2)
+    return out
 
 
 def mem_floor(rate_hz: float = 400.0, seconds: float = 10.0) -> dict:

@@ -67,6 +67,9 @@ def table(r: dict) -> str:
         L.append(f"real time {k:6s}  |period error| p50 {v['period_err_p50_us']} us, p99 {v['period_err_p99_us']} "
                  f"us, max {v['period_err_max_us']} us, {v['overruns']} overruns (longest "
                  f"{v['longest_overrun_periods']} periods), spin {v['spin_margin_us']} us, over {v['seconds']} s")
+        if "longest_stall_ms" in v:
+            L.append(f"  longest stall {v['longest_stall_ms']} ms, {v['skipped_steps']} sensor steps skipped "
+                     f"(never sent stale)")
     g = r["logging"]
     L.append(f"logging                       {g['us_per_step']:8.2f} us/step in the loop (close included), recorder process "
              f"{_fmt(g.get('recorder_process_cpu_us_per_step'))} us/step, {g['mb_per_flight_minute']} MB "

@@ -36,6 +36,9 @@ def canned(**over) -> dict:
         "idle": {"hil_cpu_pct": 0.4, "kk2_cpu_pct": 0.3, "seconds": 3.0},
         "memory": {"flight_minutes": 10.0, "peak_rss_mb": 150.0, "rss_first_fifth_mb": 140.0,
                    "rss_last_fifth_mb": 145.0},
+        "px4": {"seconds": 30.0, "ratio_to_jmavsim": 1.1,
+                "xquad": {"us_per_step": 220.0, "cpu_pct_core": 5.5, "px4_cpu_pct_core": 10.0, "seconds": 30.0},
+                "jmavsim": {"us_per_step": 200.0, "cpu_pct_core": 5.0, "px4_cpu_pct_core": 10.0, "seconds": 30.0}},
         "serial": costs.serial_capacity(57600, {"hil_sensor_bytes": 76, "hil_actuator_bytes": 93}),
     }
     for path, v in over.items():

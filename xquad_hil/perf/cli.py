@@ -12,6 +12,7 @@ from .bridge import closed_loop, lockstep_max, paced, realtime
 from .commands import help_time, hil_startup, kk2_idle, memory
 from .costs import codec_costs, round_trips, serial_capacity, sim_costs
 from .floors import lockstep_floor, paced_floor, wakeup_floor
+from .px4 import beside_px4, px4_paths
 from .recorder import logging_cost
 from .report import table
 from .targets import missed, verdicts
@@ -85,6 +86,10 @@ def run(args, progress: Progress | None = None) -> dict:
                    "seconds": args.idle_seconds}
     progress.step(f"memory of a {args.memory_minutes:g}-minute flight")
     res["memory"] = memory(args.memory_minutes, tmp)
+    if px4_paths() is not None:
+        progress.total += 1
+        progress.step("CPU beside a real PX4 SITL: xquad-hil, then jMAVSim (PX4_ROOT)")
+        res["px4"] = beside_px4()
     progress.step("done")
     res["serial"] = serial_capacity(args.baud, res["codec"])
     res["machine_after"] = machine()

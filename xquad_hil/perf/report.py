@@ -82,6 +82,15 @@ def table(r: dict) -> str:
     m = r["memory"]
     L.append(f"memory, {m['flight_minutes']} min flight      peak {m['peak_rss_mb']} MB, "
              f"RSS first/last fifth {m['rss_first_fifth_mb']} / {m['rss_last_fifth_mb']} MB")
+    px = r.get("px4")
+    if px:
+        for sim in ("xquad", "jmavsim"):
+            v = px.get(sim)
+            if v and "us_per_step" in v:
+                L.append(f"beside PX4 SITL: {sim:8s}     {v['us_per_step']:8.1f} us CPU/step ({v['cpu_pct_core']} % of a "
+                         f"core; PX4 beside it {v['px4_cpu_pct_core']} %), lockstep 1x 250 Hz, {v['seconds']} s")
+            elif v:
+                L.append(f"beside PX4 SITL: {sim:8s}     {v.get('error')}")
     sc = r["serial"]
     L.append(f"serial {sc['baud']} baud          {sc['bytes_per_step_to_fc']} B/step to FC, "
              f"{sc['bytes_per_step_from_fc']} B/step back: max {sc['max_sensor_rate_hz']} Hz sensor rate")

@@ -55,6 +55,7 @@ TARGETS = (
     Target("idle_hil", "idle: hil waiting for controller", ("idle", "hil_cpu_pct"), "<", 1.0, "% core", 12),
     Target("idle_kk2", "idle: kk2 waiting for a bridge", ("idle", "kk2_cpu_pct"), "<", 1.0, "% core", 12),
     Target("memory", "peak memory, long flight", ("memory", "peak_rss_mb"), "<=", 300.0, "MB", 7),
+    Target("px4_cpu", "CPU/step beside PX4 SITL / jMAVSim's", ("px4", "ratio_to_jmavsim"), "<=", 1.25, "x", 24),
 )
 
 

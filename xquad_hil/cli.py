@@ -200,7 +200,7 @@ def parser() -> argparse.ArgumentParser:
     pf.add_argument("--memory-minutes", type=SECONDS, default=10.0, help="simulated minutes for peak memory")
 
     sw = sub.add_parser("sweep", help="fly a campaign (grid x seeds) from a SPEC.toml on a Dask cluster")
-    sw.add_argument("spec", nargs="?", type=Path, help="the SPEC (see the README's sweep section)")
+    sw.add_argument("spec", nargs="?", type=Path, help="the SPEC (see docs/sweep.md)")
     sw.add_argument("--out", type=Path, help="results folder (default logs/sweep-<name>); a rerun resumes")
     sw.add_argument("--workers", type=COUNT, help="local cluster size (default: one per core)")
     sw.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")

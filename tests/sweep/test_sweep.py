@@ -419,8 +419,8 @@ def test_local_cluster_flies_a_lost_flight_once_more_on_another_worker(tmp_path)
     assert all(r["status"] == "ok" for r in _rows(tmp_path / "out" / "results.csv"))
 
 
-def test_the_readme_spec_is_a_valid_spec(tmp_path):
-    text = (ROOT / "README.md").read_text().split("## Sweep", 1)[1]
+def test_the_documented_spec_is_a_valid_spec(tmp_path):
+    text = (ROOT / "docs" / "sweep.md").read_text()
     block = text.split("```toml\n", 1)[1].split("```", 1)[0]
     spec = load_spec(_write_spec(tmp_path, block))
     assert len(plan(spec)) == 20 * 3 and spec.wall_s == 60.0

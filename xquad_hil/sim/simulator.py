@@ -1,6 +1,6 @@
 """Simulator = airframe dynamics + ground contact + environment + sensors.
 
-Public API (fixed names, see README):
+Public API (fixed names, see docs/api.md):
     sim = Simulator(load_airframe("paper-x"), seed=0, drag=True, ground=True, noise=True)
     sim.reset(pos_ned_m=(0, 0, -10))
     sim.step(0.004, [w1, w2, w3, w4])     # rotor speed commands, rad/s, airframe order
@@ -48,7 +48,7 @@ class Truth(NamedTuple):
     crashed: bool
 
 
-State = Truth       # the public name of the README's `sim.state`
+State = Truth       # the public name of docs/api.md's `sim.state`
 
 
 @dataclass(frozen=True)

@@ -49,8 +49,8 @@ def _command_table() -> str:
 def test_every_relative_link_resolves_to_a_file_and_its_heading():
     broken = []
     for page in PAGES:
-        for target, anchor in _links(page):
-            if not target.is_file() or not target.is_relative_to(ROOT):
+        for target, anchor in _links(page):      # a folder is a file too (GitHub lists it)
+            if not target.exists() or not target.is_relative_to(ROOT):
                 broken.append(f"{page.name}: {target}")
             elif anchor and target.suffix == ".md" and anchor not in _anchors(target):
                 broken.append(f"{page.name}: {target.name}#{anchor}")

@@ -66,6 +66,11 @@ def _onoff(v: str) -> bool:
     return v == "on"
 
 
+EXPECT_HELP = ("a limit on a figure of the flight, added to the scenario's [expect] or replacing its limit "
+               "on that figure (repeatable): 'max_tilt_deg<15', 'settling_s<=3', 'crashed=false'; exit 1 "
+               "if one is missed")
+
+
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="xquad-hil", description=(
         "MAVLink hardware-in-the-loop bridge and simulator for X quadrotors. "
@@ -98,6 +103,11 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
                    "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
                    "its MANUAL_CONTROL as the sticks")
+    f.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP)
+    f.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report (one test case "
+                   "per expectation) for CI")
+    f.add_argument("--timeout", type=SECONDS, metavar="S", help="stop a flight still running after S "
+                   "wall seconds (exit 3)")
 
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
     h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
@@ -208,6 +218,8 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--rank", default="rms_att_err_deg", metavar="METRIC", help="best/worst by this")
     sw.add_argument("--json", action="store_true", help="the summary as JSON on the last line")
     sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
+    sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; for every flight "
+                    "(exit 1 if any flight fails)")
 
     from .bench.cli import add_parser as add_bench
     add_bench(sub)
@@ -239,36 +251,40 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def cmd_fly(args) -> int:
-    from .fly import fly
+    from .fly import fly, summary_text
     from .status import HilStatus, Progress
+    from .errors import UserTimeout
+    if args.junit is not None:
+        from .ci.junit import check_target
+        check_target(args.junit)
     progress = Progress(quiet=args.json or args.quiet)
-    s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
-            args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
-            joystick=args.joystick, gcs=args.gcs, speed=args.speed,
-            status=HilStatus(progress, hints=False))
-    progress.clear()
+    try:
+        s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
+                args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
+                joystick=args.joystick, gcs=args.gcs, speed=args.speed, expect=args.expect or (),
+                timeout_s=args.timeout, status=HilStatus(progress, hints=False))
+    except UserTimeout as e:          # no controller answered: a CI report says so too
+        if args.junit is not None:
+            from .ci.junit import write_error
+            write_error(args.junit, args.scenario, str(e))
+        raise
+    finally:
+        progress.clear()
+    if args.junit is not None:
+        from .ci.junit import write_report
+        write_report(args.junit, s)
     if s["interrupted"]:
-        print("stopped; logs closed. The flight so far:", file=sys.stderr)
+        print(f"{s['stop_reason']}; logs closed. The flight so far:", file=sys.stderr)
     if args.json:
         print(json.dumps({**s, "final_truth": s["final_truth"]._asdict()}))
     else:
-        print(f"scenario {s['scenario']} ({s['controller']}, {s['link']}, {s['mode']}, seed {s['seed']})")
-        print(f"  simulated {s['sim_duration_s']:.2f} s in {s['loop_wall_s']:.2f} s after the handshake "
-              f"({s['wall_s']:.2f} s in all): {s['real_time_factor']}x real time, "
-              f"{s['exchanges_per_s']} exchanges/s")
-        print(f"  max tilt {s['max_tilt_deg']:.1f} deg, max altitude {s['max_altitude_m']:.2f} m, "
-              f"final position NED {s['final_pos_ned_m']} m")
-        print(f"  {'CRASHED' if s['crashed'] else 'no crash'}, "
-              f"{'landed' if s['landed'] else 'airborne'}, {'armed' if s['armed_at_end'] else 'disarmed'}")
-        ls = s["link_stats"]
-        print(f"  link: {ls['tx_msgs']} sent, {ls['rx_msgs']} received, {ls['bad_frames']} bad frames, "
-              f"{ls['lockstep_timeouts']} lockstep timeouts")
-        for e in s["events"]:
-            print(f"  event {e}")
-        print(f"  logs: {s['tlog']}" + (f", {s['rrd']}" if s["rrd"] else ""))
+        print(summary_text(s))
     if s["interrupted"]:
-        return EXIT_SIGTERM if s["interrupted"] == "Terminated" else EXIT_SIGINT
-    return 0 if s["sim_duration_s"] > 0 else 1
+        return {"Terminated": EXIT_SIGTERM, "KeyboardInterrupt": EXIT_SIGINT}.get(s["interrupted"], 3)
+    for v in s["expectations"]:
+        if not v["met"]:
+            print(f"xquad-hil: missed: {v['line']}", file=sys.stderr)
+    return 0 if s["met"] and s["sim_duration_s"] > 0 else 1
 
 
 def cmd_hil(args) -> int:

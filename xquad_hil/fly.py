@@ -7,10 +7,11 @@ import math
 import os
 import subprocess
 import sys
+import time
 import tty
 from pathlib import Path
 
-from .errors import UserError
+from .errors import UserError, UserTimeout
 from .proc import stop_process
 from .sim.airframe import Airframe, load_airframe
 from .link.ports import TcpPort, UdpPort, parse_url
@@ -18,25 +19,28 @@ from .pilot import ScenarioPilot, load_scenario
 from .sim.simulator import with_thrust_mismatch
 
 
-class FlightStats:
-    """Summary figures gathered while flying (an observer of the HIL node's steps)."""
+class FlightTimeout(UserTimeout):
+    """The flight ran past its wall-clock limit (`fly --timeout`, a sweep's limits.wall_s)."""
 
-    def __init__(self):
-        self._cos_min = 1.0       # cos of the largest tilt seen (z body against down)
-        self.max_alt_m = 0.0
 
-    def step(self, sample) -> None:
-        tr = sample.truth
-        _, qx, qy, _ = tr.q_ned_frd
-        c = 1 - 2 * (qx * qx + qy * qy)
-        if c < self._cos_min:
-            self._cos_min = c
-        if -tr.pos_ned_m[2] > self.max_alt_m:
-            self.max_alt_m = -tr.pos_ned_m[2]
+class WallLimit:
+    """Observer that stops a flight after `limit_s` of wall time (checked every 64 steps)."""
 
-    @property
-    def tilt(self) -> float:
-        return math.degrees(math.acos(max(-1.0, min(1.0, self._cos_min))))
+    def __init__(self, limit_s: float, clock=time.monotonic):
+        self.limit_s, self.clock = limit_s, clock
+        self.t0 = clock()
+        self.n = 0
+
+    def step(self, s) -> None:
+        self.n += 1
+        if self.n & 63 == 0 and self.clock() - self.t0 > self.limit_s:
+            raise FlightTimeout(f"timed out: wall limit {self.limit_s:g} s passed at "
+                                f"t={s.truth.t_s:.2f} s simulated")
+
+
+def _figure(v):
+    """A metric as the summary carries it: None for no value (JSON has no NaN)."""
+    return None if isinstance(v, float) and math.isnan(v) else v
 
 
 def _loopback(kind: str):
@@ -64,8 +68,10 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         status=None, rate_hz: float | None = None, duration_s: float | None = None,
         flightgear: str | None = None, joystick: str | None = None, kk2_params: dict | None = None,
         wind=None, sensors=None, observers=(), clock=None, gcs: str | None = None,
-        speed: float | None = None) -> dict:
-    """Fly a scenario with the emulated KK-2; returns the summary.
+        speed: float | None = None, expect=(), timeout_s: float | None = None) -> dict:
+    """Fly a scenario with the emulated KK-2; returns the summary: its figures
+    (sweep.metrics.FIGURES) and the verdicts of the scenario's expectations with `expect`
+    ("max_tilt_deg<15", ...) added or replacing them.
 
     link: udp, tcp, serial (the KK-2 in its own process over a real loopback link) or
     mem (the KK-2 as a node in this process, over an in-memory link, no sockets).
@@ -73,13 +79,20 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     gcs: a ground station's link URL (QGroundControl: udpout://127.0.0.1:14550); it sees the
     vehicle, its parameters and STATUSTEXT, and its MANUAL_CONTROL takes over the sticks.
     speed: lockstep pacing, simulated seconds per wall second (None: as fast as it goes).
+    timeout_s: wall-clock limit; past it the flight stops ("interrupted": "FlightTimeout").
     """
+    from .ci.expect import check, expectations
     from .clock import Clock
     from .session import SessionConfig, build_session
     from .sim.environment import WindConfig
+    from .sweep.metrics import FIGURES, FlightMetrics
+    from .sweep.worker import stick_scaling
     clock = clock or Clock()
     sc = load_scenario(scenario)
+    exps = expectations(sc.expect, expect, FIGURES)
     ctrl = controller or sc.controller
+    if ctrl not in ("kk2", "none"):
+        raise UserError(f"controller {ctrl!r}: use kk2 or none")
     af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
     if sc.thrust_mismatch is not None:
         af = with_thrust_mismatch(af, sc.thrust_mismatch)
@@ -106,12 +119,14 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         from .record.process import process_factory
         rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra={"controller": ctrl},
                                       paced_only=True)
-    stats = FlightStats()
+    metrics = FlightMetrics(sc, af, stick_scaling(kk2_params or {}))
+    limit = [WallLimit(timeout_s)] if timeout_s else []
     cfg = SessionConfig("kk2", airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
-                        wind=wind or WindConfig(), sensors=sensors, connect_timeout_s=20.0, gcs_url=gcs)
+                        wind=wind or WindConfig(), sensors=sensors, connect_timeout_s=20.0, gcs_url=gcs,
+                        crash_ends_flight=sc.crash_ends_flight)
     sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
-                         clock=clock, observers=[stats, *observers])
+                         clock=clock, observers=[metrics, *limit, *observers])
     kk = None
     if kk_node is not None:
         kk_link = Link(kk_port, system_id=1, component_id=1)
@@ -130,7 +145,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     interrupted = None
     try:
         sess.scheduler.run(duration_s=duration_s or sc.duration_s)
-    except KeyboardInterrupt as e:      # Ctrl-C or SIGTERM: the summary so far, logs closed
+    except (KeyboardInterrupt, FlightTimeout) as e:   # Ctrl-C, SIGTERM, --timeout: the flight so far
         interrupted = e
     finally:
         t_end = clock.monotonic()
@@ -143,6 +158,9 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
             c()
     s = sess.sim.truth
     n = sess.node
+    figures = {k: _figure(v) for k, v in metrics.result().items()}
+    figures.update(crashed=s.crashed, landed=s.landed)
+    verdicts = check(exps, figures)
     return {
         "scenario": sc.name, "controller": ctrl, "link": link, "seed": seed,
         "mode": "realtime" if realtime else "lockstep",
@@ -151,10 +169,12 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         "real_time_factor": round(s.t_s / loop_wall, 2) if loop_wall > 0 else None,
         "exchanges": n.c.exchanges,
         "exchanges_per_s": round(n.c.exchanges / loop_wall, 1) if loop_wall > 0 else None,
-        "max_tilt_deg": round(stats.tilt, 2), "max_altitude_m": round(stats.max_alt_m, 3),
+        **figures,
         "final_pos_ned_m": [round(v, 3) for v in s.pos_ned_m],
         "final_truth": s,
-        "crashed": s.crashed, "landed": s.landed, "armed_at_end": n.armed,
+        "armed_at_end": n.armed,
+        "expectations": [v.as_dict() for v in verdicts],
+        "met": all(v.met for v in verdicts),
         "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in n.events],
         "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
                        "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
@@ -163,4 +183,28 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
         "gcs": {**sess.gcs_face.counts, **sess.gcs_link.stats()} if sess.gcs_face is not None else None,
         "interrupted": type(interrupted).__name__ if interrupted is not None else None,
+        "stop_reason": STOPPED.get(type(interrupted).__name__, str(interrupted)) if interrupted else None,
     }
+
+
+STOPPED = {"Terminated": "stopped by SIGTERM", "KeyboardInterrupt": "stopped by Ctrl-C"}
+
+
+def summary_text(s: dict) -> str:
+    """The summary as `fly` prints it: a few lines."""
+    ls = s["link_stats"]
+    lines = [
+        f"scenario {s['scenario']} ({s['controller']}, {s['link']}, {s['mode']}, seed {s['seed']})",
+        f"  simulated {s['sim_duration_s']:.2f} s in {s['loop_wall_s']:.2f} s after the handshake "
+        f"({s['wall_s']:.2f} s in all): {s['real_time_factor']}x real time, {s['exchanges_per_s']} exchanges/s",
+        f"  max tilt {s['max_tilt_deg']:.1f} deg, max altitude {s['max_altitude_m']:.2f} m, "
+        f"final position NED {s['final_pos_ned_m']} m",
+        f"  {'CRASHED' if s['crashed'] else 'no crash'}, {'landed' if s['landed'] else 'airborne'}, "
+        f"{'armed' if s['armed_at_end'] else 'disarmed'}",
+        f"  link: {ls['tx_msgs']} sent, {ls['rx_msgs']} received, {ls['bad_frames']} bad frames, "
+        f"{ls['lockstep_timeouts']} lockstep timeouts",
+        *(f"  event {e}" for e in s["events"]),
+        *(f"  {'met' if v['met'] else 'MISSED'} {v['line']}" for v in s["expectations"]),
+        f"  logs: {s['tlog']}" + (f", {s['rrd']}" if s["rrd"] else ""),
+    ]
+    return "\n".join(lines)

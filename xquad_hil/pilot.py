@@ -65,6 +65,8 @@ class Scenario:
     hold: AltitudeHold | None
     steps: tuple[Step, ...]
     params: tuple[ParamChange, ...]
+    crash_ends_flight: bool         # after_crash = "stay-down" (default) or "continue"
+    expect: tuple                   # ci.expect.Expectation: the [expect] table
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
@@ -106,8 +108,13 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         for pt in t.subs("param"):
             params.append(ParamChange(pt.num("t_s", min=0.0), pt.str("name"), pt.num("value")))
             pt.done()
+    after = t.str("after_crash", "stay-down", choices=("stay-down", "continue"))
+    from .ci.expect import from_table
+    from .sweep.metrics import FIGURES
+    expect = from_table(t.sub("expect", {}), FIGURES)
     t.done()
-    return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params))
+    return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params),
+                    after == "stay-down", expect)
 
 
 class ScenarioPilot:

@@ -73,3 +73,18 @@ def fresh_output(path: Path, force: bool = False, option: str = "--out") -> Path
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UserError(f"{option} {path}: directory {parent} is not writable")
     return path
+
+
+def write_atomic(path: Path, data: bytes | str) -> None:
+    """Write to a temporary file beside `path`, then rename it over `path`."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise

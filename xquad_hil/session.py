@@ -40,6 +40,7 @@ class SessionConfig:
     signing_key: bytes | None = None
     flightgear: str | None = None
     connect_timeout_s: float | None = None
+    crash_ends_flight: bool = True       # False: a crashed vehicle may lift off again
 
 
 @dataclass
@@ -99,7 +100,8 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     omap = output_map(profile, af, cfg.force_layout)
     lockstep = profile.lockstep if cfg.lockstep is None else cfg.lockstep
     sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
-    sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors)
+    sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors,
+                    crash_ends_flight=cfg.crash_ends_flight)
     url = cfg.link_url or profile.default_link
     face = None
     if cfg.gcs_url and profile.gcs == "telemetry":

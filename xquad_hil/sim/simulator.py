@@ -11,7 +11,9 @@ touch-down is stopped by the landing gear, a critically damped spring
 (GEAR_OMEGA_RAD_S), so the deceleration reaches the accelerometer as it
 would on a real vehicle (an estimator integrating it sees the vehicle stop);
 once it has stopped it rests level, keeping its heading. A touch-down faster
-than the airframe's crash speed is reported as a crash.
+than the airframe's crash speed is reported as a crash, and ends the flight: the
+wreck stays where it fell and its rotors stop (the propellers struck the ground),
+whatever is commanded, unless `crash_ends_flight=False` (it may then lift off again).
 """
 from __future__ import annotations
 
@@ -63,8 +65,10 @@ class Simulator:
 
     def __init__(self, airframe: Airframe, seed: int = 0, drag: bool = True, ground: bool = True,
                  noise: bool = True, *, home: Home = Home(), wind: WindConfig = WindConfig(),
-                 sensors: SensorConfig = SensorConfig(), g_m_s2: float = G0_M_S2):
+                 sensors: SensorConfig = SensorConfig(), g_m_s2: float = G0_M_S2,
+                 crash_ends_flight: bool = True):
         self.airframe = airframe
+        self.crash_ends_flight = crash_ends_flight
         self.g = g_m_s2
         self.model = RigidBodyModel(airframe, g_m_s2, drag)
         self.ground = ground
@@ -129,7 +133,7 @@ class Simulator:
         m = self.model
         u = m.clamp_command(rotor_speed_cmd_rad_s)
         self._wind = self.wind.step(dt_s) if self._wind_on else (0.0, 0.0, 0.0)
-        if self.landed:
+        if self.landed and not (self.crashed and self.crash_ends_flight):   # a wreck stays down
             (_, _), (_, _), (w_end, a_end) = m.rotor_profile(self._w, u, dt_s)
             wr = m.wrench(w_end, a_end)
             if wr[0] > m.m * self.g:
@@ -174,6 +178,10 @@ class Simulator:
         if v > self.airframe.crash_speed_m_s:
             self._settle()
             self.crashed = True
+            if self.crash_ends_flight:
+                n = self.model.n
+                self._w = [0.0] * n
+                self._wrench = self.model.wrench(self._w, [0.0] * n)
             self.events.append(Event(t, "crash", f"crash at t={t:.3f} s: hit the ground at "
                                      f"{v:.2f} m/s (limit {self.airframe.crash_speed_m_s:.2f})"))
         else:

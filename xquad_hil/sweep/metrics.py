@@ -15,6 +15,10 @@ Every metric is "lower is better", so a sweep ranks by any of them:
   flight ends); empty when it never settles or the flight ends before the step.
 - energy_j: rotor shaft energy, sum over rotors and steps of K_Q w^3 dt (J): the
   aerodynamic drag torque K_Q w^2 times the speed w. Motor and ESC losses are not in it.
+
+Beside the metrics, two figures that are not ranked: max_altitude_m (the highest -down, m)
+and landed (on the ground at the end, 1/0). FIGURES, all of them, are what `fly` reports,
+results.csv holds and expectations (ci/expect.py) may limit.
 """
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ from ..kk2.control import ANGLE, RATE_PITCH, RATE_ROLL, RATE_YAW
 SETTLE_BAND = 0.05          # settling band, fraction of the step size
 METRICS = ("crashed", "max_tilt_deg", "rms_att_err_deg", "rms_alt_err_m", "settling_s",
            "overshoot_pct", "energy_j")
+FIGURES = (*METRICS, "max_altitude_m", "landed")
 DEG = 180.0 / math.pi
 
 
@@ -93,7 +98,8 @@ class FlightMetrics:
         self.t_last_out = None        # last time the step response was outside the band
         self.step_seen = False
         self.t_win_last = None
-        self.crashed = False
+        self.crashed = self.landed = False
+        self.max_alt_m = 0.0
 
     def step(self, s) -> None:
         tr = s.truth
@@ -110,7 +116,9 @@ class FlightMetrics:
                 e += k * w * w * w
             self.energy_j += e * dt
         self.t_prev = t
-        self.crashed = tr.crashed
+        self.crashed, self.landed = tr.crashed, tr.landed
+        if -tr.pos_ned_m[2] > self.max_alt_m:
+            self.max_alt_m = -tr.pos_ned_m[2]
         st = s.sticks
         airborne = not tr.landed
         roll = pitch = None
@@ -163,4 +171,5 @@ class FlightMetrics:
             "rms_att_err_deg": math.sqrt(self.att_sq / self.att_n) if self.att_n else nan,
             "rms_alt_err_m": math.sqrt(self.alt_sq / self.alt_n) if self.alt_n else nan,
             "settling_s": settle, "overshoot_pct": over, "energy_j": self.energy_j,
+            "max_altitude_m": self.max_alt_m, "landed": int(self.landed),
         }

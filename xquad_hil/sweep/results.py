@@ -9,13 +9,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 from pathlib import Path
 
-from .metrics import METRICS
+from ..runs import write_atomic
+from .metrics import FIGURES, METRICS
 
 HEAD = ("flight", "id")
-TAIL = ("seed", "status", *METRICS, "wall_s", "error")
+TAIL = ("seed", "status", *FIGURES, "verdict", "missed", "wall_s", "error")
 RANKABLE = (*METRICS, "wall_s")
 
 
@@ -37,30 +37,45 @@ def make_row(flight, result: dict) -> dict[str, str]:
     """The CSV row (strings) of one flight's result from a worker."""
     row = {"flight": str(flight.index), "id": flight.id, "seed": str(flight.seed)}
     row.update({k: _cell(v) for k, v in flight.values})
-    for k in ("status", *METRICS, "error"):
+    for k in ("status", *FIGURES, "error"):
         row[k] = _cell(result.get(k))
     row["wall_s"] = f"{result.get('wall_s', 0.0):.3f}"
     return row
 
 
-def write_atomic(path: Path, data: bytes | str) -> None:
-    """Write to a temporary file beside `path`, then rename it over `path`."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data.encode() if isinstance(data, str) else data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+def judge(rows: list[dict], exps) -> None:
+    """Set each row's verdict (pass: flown and every expectation met, else fail) and missed
+    (the figures it missed, ';'-joined). Judged afresh from the figures on every write, so
+    resumed rows meet today's expectations."""
+    from ..ci.expect import check
+    for r in rows:
+        missed = [v.expectation.figure for v in check(exps, r) if not v.met] if r["status"] == "ok" else []
+        r["verdict"] = "pass" if r["status"] == "ok" and not missed else "fail"
+        r["missed"] = ";".join(missed)
+
+
+def points(rows: list[dict], axes: list[str]) -> list[dict]:
+    """Per grid point (one combination of axis values, every seed): flights and passes."""
+    out: dict[tuple, dict] = {}
+    for r in sorted(rows, key=lambda r: int(r["flight"])):
+        p = out.setdefault(tuple(r[a] for a in axes), {**{a: r[a] for a in axes}, "flights": 0, "passed": 0})
+        p["flights"] += 1
+        p["passed"] += r["verdict"] == "pass"
+    return list(out.values())
 
 
 def write_csv(path: Path, cols: list[str], rows: list[dict]) -> None:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
-    for r in sorted(rows, key=lambda r: int(r["flight"])):
-        w.writerow(r)
+    w.writerows(rows)
     write_atomic(path, buf.getvalue())
+
+
+def write_results(path: Path, cols: list[str], rows: list[dict], exps) -> None:
+    """results.csv: the rows judged against the expectations (see `judge`), in plan order."""
+    judge(rows, exps)
+    write_csv(path, cols, sorted(rows, key=lambda r: int(r["flight"])))
 
 
 def read_csv(path: Path, cols: list[str]) -> list[dict]:
@@ -114,6 +129,9 @@ def summary_text(s: dict) -> str:
             continue
         vals = ", ".join(f"{a}={r[a]}" for a in s["axes"] + ["seed"])
         lines.append(f"  {k} by {s['rank']}: {r[s['rank']]} (flight {r['flight']}: {vals})")
+    lines.append(f"  expectations ({'; '.join(s['expectations']) or 'none'}): {s['passed']} of {s['count']} "
+                 f"flights passed; {s['points_passed']} of {s['points']} grid points passed on every seed "
+                 f"({s['points_csv']})")
     lines.append(f"  results: {s['results']}")
     lines.append(f"  plots: {s['rrd']}")
     return "\n".join(lines)

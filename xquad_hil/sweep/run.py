@@ -25,9 +25,10 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
-from .results import (columns, make_row, read_csv, summarize, summary_text, write_atomic, write_csv,
+from ..runs import write_atomic
+from .results import (columns, make_row, points, read_csv, summarize, summary_text, write_csv, write_results,
                       RANKABLE)
-from .spec import Spec, plan
+from .spec import Spec, expectations, plan
 from .worker import fly_one, probe, task
 
 
@@ -122,14 +123,17 @@ def _check_workers(client, scheduler: str | None) -> int:
 
 
 def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: str | None = None,
-              record: bool = False, rank: str = "rms_att_err_deg", progress=None, client=None) -> dict:
+              record: bool = False, rank: str = "rms_att_err_deg", progress=None, client=None,
+              expect=()) -> dict:
     """Fly every flight of the plan not already in out/results.csv; returns the summary.
 
     progress: None, or a factory progress(total) -> callable(done, final=False).
     client: a distributed.Client to use (left open) instead of connecting.
+    expect: `--expect` texts, added to (or replacing) the scenario's expectations.
     """
     if rank not in RANKABLE:
         raise SweepError(f"--rank {rank}: not a metric (have {', '.join(RANKABLE)})")
+    exps = expectations(spec, expect)
     out = Path(out)
     _check_folder(out, spec)
     flights = plan(spec)
@@ -152,15 +156,15 @@ def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: s
             client, cluster = connect(scheduler, workers)
         try:
             n_workers = _check_workers(client, scheduler)
-            retried = _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress)
+            retried = _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress, exps)
         finally:
             if own:
                 client.close()
                 if cluster is not None:
                     cluster.close()
-    elif not csv_path.exists():
-        write_csv(csv_path, cols, [])
     ordered = sorted(rows.values(), key=lambda r: int(r["flight"]))
+    write_results(csv_path, cols, ordered, exps)         # resumed rows judged by today's expectations
+    grid = points(ordered, spec.axes)
     rrd = out / "sweep.rrd"
     from ..record.recording import write_sweep
     tmp = out / ".sweep.rrd.tmp"
@@ -170,12 +174,16 @@ def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: s
     s = summarize(ordered, rank, sweep=spec.name, axes=spec.axes, flown=len(todo), resumed=resumed,
                   workers=n_workers, retried=retried, wall_s=round(wall, 3),
                   flights_per_s=round(len(todo) / wall, 3) if todo and wall > 0 else None,
-                  results=str(csv_path), rrd=str(rrd))
+                  results=str(csv_path), rrd=str(rrd), expectations=[e.text for e in exps],
+                  passed=sum(r["verdict"] == "pass" for r in ordered), points=len(grid),
+                  points_passed=sum(p["passed"] == p["flights"] for p in grid),
+                  points_csv=str(out / "points.csv"))
+    write_csv(out / "points.csv", [*spec.axes, "flights", "passed"], grid)
     write_atomic(out / "summary.json", json.dumps(s, indent=1) + "\n")
     return s
 
 
-def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress) -> int:
+def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress, exps) -> int:
     """Submit, collect, rewrite results.csv per batch; returns how many were resubmitted."""
     from distributed import as_completed
     by_key, retried = {}, set()
@@ -207,7 +215,7 @@ def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress) ->
                 write_atomic(out / "flights" / f"{f.index:05d}-{f.id}.rrd", rrd)
             rows[f.id] = make_row(f, res)
             done += 1
-        write_csv(csv_path, cols, list(rows.values()))
+        write_results(csv_path, cols, list(rows.values()), exps)
         if progress is not None and done < len(todo):      # the last one is drawn as final
             progress(done)
     if progress is not None:
@@ -248,11 +256,12 @@ def main(args) -> int:
         spec = load_spec(args.spec)
         quiet = args.json or not sys.stderr.isatty()
         s = run_sweep(spec, args.out or default_out(spec), workers=args.workers, scheduler=args.scheduler,
-                      record=args.record, rank=args.rank, progress=None if quiet else Progress)
+                      record=args.record, rank=args.rank, progress=None if quiet else Progress,
+                      expect=args.expect or ())
     except (UserError, ConfigError) as e:
         print(f"xquad-hil: error: {e}", file=sys.stderr)
         return 2
     print(summary_text(s))
     if args.json:
         print(json.dumps(s, default=lambda v: None if isinstance(v, float) and math.isnan(v) else str(v)))
-    return 0
+    return 0 if s["passed"] == s["count"] else 1

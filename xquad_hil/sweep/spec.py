@@ -203,20 +203,33 @@ def load_spec(path: str | Path) -> Spec:
     return spec
 
 
-def _check_files(spec: Spec) -> None:
-    """The scenario and airframe must load here, so a bad file fails before any worker starts."""
+def _load(spec: Spec, kind: str):
+    """The SPEC's scenario or airframe, loaded from its text; a ConfigError names the SPEC."""
     import tempfile
     from ..pilot import load_scenario
     from ..sim.airframe import load_airframe
+    loader, name, text = {"scenario": (load_scenario, spec.scenario_name, spec.scenario_text),
+                          "airframe": (load_airframe, spec.airframe_name, spec.airframe_text)}[kind]
     with tempfile.TemporaryDirectory(prefix="xquad-spec-") as d:
-        for kind, loader, name, text in (("scenario", load_scenario, spec.scenario_name, spec.scenario_text),
-                                         ("airframe", load_airframe, spec.airframe_name, spec.airframe_text)):
-            p = Path(d) / f"{name}.toml"
-            p.write_text(text)
-            try:
-                loader(p)
-            except ConfigError as e:
-                raise ConfigError(f"{spec.path}: {kind} {name}: {str(e).replace(str(p) + ': ', '')}") from None
+        p = Path(d) / f"{name}.toml"
+        p.write_text(text)
+        try:
+            return loader(p)
+        except ConfigError as e:
+            raise ConfigError(f"{spec.path}: {kind} {name}: {str(e).replace(str(p) + ': ', '')}") from None
+
+
+def _check_files(spec: Spec) -> None:
+    """The scenario and airframe must load here, so a bad file fails before any worker starts."""
+    for kind in ("scenario", "airframe"):
+        _load(spec, kind)
+
+
+def expectations(spec: Spec, cli=()) -> tuple:
+    """What every flight of the sweep must meet: the scenario's [expect], with `--expect` texts."""
+    from ..ci.expect import expectations as combine
+    from .metrics import FIGURES
+    return combine(_load(spec, "scenario").expect, cli, FIGURES)
 
 
 def plan(spec: Spec) -> list[Flight]:

@@ -15,29 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from .metrics import FlightMetrics
-
 _FILES: dict[str, Path] = {}          # content hash -> file in this process's temp folder
 _DIR: list[str] = []
-
-
-class FlightTimeout(Exception):
-    """The flight ran past the sweep's per-flight wall limit."""
-
-
-class WallLimit:
-    """Observer that stops a flight after `limit_s` of wall time (checked every 64 steps)."""
-
-    def __init__(self, limit_s: float, clock=time.monotonic):
-        self.limit_s, self.clock = limit_s, clock
-        self.t0 = clock()
-        self.n = 0
-
-    def step(self, s) -> None:
-        self.n += 1
-        if self.n & 63 == 0 and self.clock() - self.t0 > self.limit_s:
-            raise FlightTimeout(f"timed out: wall limit {self.limit_s:g} s passed at "
-                                f"t={s.truth.t_s:.2f} s simulated")
 
 
 def task(spec, flight, record: bool = False) -> dict:
@@ -110,20 +89,19 @@ def fly_one(t: dict) -> dict:
     """Fly one task; returns its row (metrics, status, error, wall_s) and, with record,
     the .rrd bytes under "rrd" (the client writes them: the worker may be another machine)."""
     from ..fly import fly
-    from ..pilot import load_scenario
+    from .metrics import FIGURES
     t0 = time.monotonic()
     row = {"index": t["index"], "id": t["id"], "status": "ok", "error": ""}
     rec_dir = tempfile.mkdtemp(prefix="xquad-sweep-rec-") if t["record"] else None
     try:
         sc_path, af, kk2, wind, sensors = flight_inputs(t)
-        metrics = FlightMetrics(load_scenario(sc_path), af, stick_scaling(kk2))
-        obs = [metrics] + ([WallLimit(t["wall_s"])] if t["wall_s"] else [])
-        fly(str(sc_path), link="mem", airframe=af, seed=t["seed"], log_dir=rec_dir,
-            recorder=bool(rec_dir), duration_s=t["duration_s"], rate_hz=t["rate_hz"],
-            kk2_params=kk2, wind=wind, sensors=sensors, observers=obs)
-        row.update(metrics.result())
-    except FlightTimeout as e:
-        row.update(status="timeout", error=str(e))
+        s = fly(str(sc_path), link="mem", airframe=af, seed=t["seed"], log_dir=rec_dir,
+                recorder=bool(rec_dir), duration_s=t["duration_s"], rate_hz=t["rate_hz"],
+                kk2_params=kk2, wind=wind, sensors=sensors, timeout_s=t["wall_s"])
+        if s["interrupted"] == "FlightTimeout":
+            row.update(status="timeout", error=s["stop_reason"])
+        else:
+            row.update({k: s[k] for k in FIGURES})
     except Exception as e:     # the sweep goes on: the row carries the error
         first = str(e).strip().splitlines()[0] if str(e).strip() else ""
         row.update(status="failed", error=f"{type(e).__name__}: {first}" if first else type(e).__name__)

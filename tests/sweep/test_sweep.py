@@ -205,7 +205,7 @@ def test_a_sweep_flight_is_the_same_flight_as_fly(tmp_path):
             sensors=SensorConfig(gyro_noise_rad_s=0.02), observers=[m])
     ref = m.result()
     assert {k: row[k] for k in ref} == ref             # exactly, every metric
-    assert round(row["max_tilt_deg"], 2) == s["max_tilt_deg"] and row["crashed"] == s["crashed"]
+    assert row["max_tilt_deg"] == s["max_tilt_deg"] and row["crashed"] == s["crashed"]
     assert ref["settling_s"] == ref["settling_s"]       # the step happened and settled (not NaN)
     # and the inputs the worker built are these
     _, af2, kk2, wind, sens = flight_inputs(task(spec, f))
@@ -339,7 +339,7 @@ def test_local_default_cluster_gives_identical_results(killed_run, tmp_path, cap
     assert _rows(tmp_path / "out" / "results.csv") == _rows(killed_run[0] / "results.csv")
     head = (tmp_path / "out" / "results.csv").read_text().splitlines()[0]
     assert head == ("flight,id,ROLL_P,wind.gust_sigma_m_s,seed,status,crashed,max_tilt_deg,rms_att_err_deg,"
-                    "rms_alt_err_m,settling_s,overshoot_pct,energy_j,wall_s,error")
+                    "rms_alt_err_m,settling_s,overshoot_pct,energy_j,max_altitude_m,landed,verdict,missed,wall_s,error")
 
 
 def test_resume_skips_done_rows(cluster, killed_run, tmp_path, capsys):
@@ -425,3 +425,27 @@ def test_the_readme_spec_is_a_valid_spec(tmp_path):
     spec = load_spec(_write_spec(tmp_path, block))
     assert len(plan(spec)) == 20 * 3 and spec.wall_s == 60.0
     assert spec.axes == ["ROLL_P", "airframe.mass_kg", "wind.gust_sigma_m_s", "ROLL_I"]
+
+
+def test_expect_judges_every_flight_counts_per_grid_point_and_rejudges_on_resume(cluster, tmp_path, capsys):
+    """A 3 kg vehicle barely leaves the ground in 2 s: it misses max_altitude_m > 0.3, the 1.1 kg
+    one meets it, on every seed. A rerun with other expectations flies nothing and judges again."""
+    text = SPEC8.replace("[0.0, 2.0]", "[0.0]").replace("ROLL_P = [40, 80]", '"airframe.mass_kg" = [1.1, 3.0]')
+    spec, out = _write_spec(tmp_path, text), tmp_path / "o"
+    argv = ["sweep", str(spec), "--scheduler", cluster.addr, "--out", str(out), "--json"]
+    assert main(argv + ["--expect", "max_altitude_m>0.3", "--expect", "crashed=false"]) == 1
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["expectations"] == ["max_altitude_m > 0.3", "crashed = false"]
+    assert s["passed"] == 2 and s["points"] == 2 and s["points_passed"] == 1
+    rows = _rows(out / "results.csv")
+    assert [(r["airframe.mass_kg"], r["verdict"], r["missed"]) for r in rows] == [
+        ("1.1", "pass", ""), ("1.1", "pass", ""), ("3.0", "fail", "max_altitude_m"), ("3.0", "fail", "max_altitude_m")]
+    assert all(float(r["max_altitude_m"]) > 0.3 for r in rows[:2]) and float(rows[2]["max_altitude_m"]) <= 0.3
+    assert _rows(out / "points.csv") == [{"airframe.mass_kg": "1.1", "flights": "2", "passed": "2"},
+                                         {"airframe.mass_kg": "3.0", "flights": "2", "passed": "0"}]
+    assert main(argv + ["--expect", "max_altitude_m>=0"]) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["flown"] == 0 and s["passed"] == 4 and s["points_passed"] == 2
+    assert main(argv + ["--expect", "max_alt<3"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no figure 'max_alt'" in err and "max_altitude_m" in err

@@ -264,4 +264,4 @@ def main(args) -> int:
     print(summary_text(s))
     if args.json:
         print(json.dumps(s, default=lambda v: None if isinstance(v, float) and math.isnan(v) else str(v)))
-    return 0 if s["passed"] == s["count"] else 1
+    return 1 if s["expectations"] and s["passed"] < s["count"] else 0

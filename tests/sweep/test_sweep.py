@@ -441,8 +441,9 @@ def test_expect_judges_every_flight_counts_per_grid_point_and_rejudges_on_resume
     assert [(r["airframe.mass_kg"], r["verdict"], r["missed"]) for r in rows] == [
         ("1.1", "pass", ""), ("1.1", "pass", ""), ("3.0", "fail", "max_altitude_m"), ("3.0", "fail", "max_altitude_m")]
     assert all(float(r["max_altitude_m"]) > 0.3 for r in rows[:2]) and float(rows[2]["max_altitude_m"]) <= 0.3
-    assert _rows(out / "points.csv") == [{"airframe.mass_kg": "1.1", "flights": "2", "passed": "2"},
-                                         {"airframe.mass_kg": "3.0", "flights": "2", "passed": "0"}]
+    assert _rows(out / "points.csv", drop=("wind.gust_sigma_m_s",)) == [
+        {"airframe.mass_kg": "1.1", "flights": "2", "passed": "2"},
+        {"airframe.mass_kg": "3.0", "flights": "2", "passed": "0"}]
     assert main(argv + ["--expect", "max_altitude_m>=0"]) == 0
     s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert s["flown"] == 0 and s["passed"] == 4 and s["points_passed"] == 2

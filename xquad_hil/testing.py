@@ -1,0 +1,104 @@
+"""A pytest plugin: flights as tests in your own suite. Installing xquad-hil registers it
+(the `pytest11` entry point `xquad_hil`); nothing to import or configure.
+
+    def test_hover_stays_level(xquad_fly):
+        flight = xquad_fly("hover", seed=1)               # any scenario name or TOML path
+        assert flight.max_tilt_deg < 15
+        assert flight.met, flight.misses                  # the scenario's [expect] table
+
+Every flight is lockstep and seeded, so the same arguments fly the same flight, bit for bit.
+Logs (.tlog, .rrd) go into the test's temporary folder, or with `pytest --xquad-logs DIR`
+into DIR/<test name>/, kept (for a CI job's artifacts).
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import pytest
+
+
+@dataclass(frozen=True)
+class FlightSummary:
+    """`fly`'s summary, typed. Figures (sweep.metrics.FIGURES) are attributes; one without a
+    value (settling_s of a step that never settled) is None. Figures added later are
+    attributes too (looked up in `figures`)."""
+    scenario: str
+    controller: str
+    link: str
+    seed: int
+    sim_duration_s: float
+    crashed: bool
+    landed: bool
+    max_tilt_deg: float
+    max_altitude_m: float
+    rms_att_err_deg: float | None
+    rms_alt_err_m: float | None
+    settling_s: float | None
+    overshoot_pct: float | None
+    energy_j: float
+    met: bool                                  # every expectation met
+    expectations: tuple[Mapping[str, Any], ...]   # figure, limit, source, value, met, line
+    events: tuple[str, ...]
+    final_truth: Any                           # sim.simulator.Truth at the end
+    tlog: Path | None
+    rrd: Path | None
+    figures: Mapping[str, Any] = field(repr=False)
+    raw: Mapping[str, Any] = field(repr=False)     # the whole summary, as `fly --json` gives it
+
+    @property
+    def misses(self) -> list[str]:
+        """One line per missed expectation: figure, limit, value."""
+        return [v["line"] for v in self.expectations if not v["met"]]
+
+    def __getattr__(self, name: str):
+        figures = self.__dict__.get("figures", {})
+        if name in figures:
+            return figures[name]
+        raise AttributeError(f"{type(self).__name__} has no figure or field {name!r}")
+
+    @classmethod
+    def from_summary(cls, s: dict) -> "FlightSummary":
+        from .sweep.metrics import FIGURES
+        names = {f for f in cls.__dataclass_fields__}
+        plain = {k: s[k] for k in names & s.keys()}
+        plain.update(expectations=tuple(s["expectations"]), events=tuple(s["events"]),
+                     tlog=Path(s["tlog"]) if s["tlog"] else None, rrd=Path(s["rrd"]) if s["rrd"] else None,
+                     figures={k: s[k] for k in FIGURES}, raw=s)
+        return cls(**plain)
+
+
+def pytest_addoption(parser) -> None:
+    group = parser.getgroup("xquad-hil")
+    group.addoption("--xquad-logs", metavar="DIR", default=None,
+                    help="keep the logs of xquad_fly flights in DIR/<test name>/ (default: the test's tmp_path)")
+
+
+@pytest.fixture
+def xquad_fly(request, tmp_path):
+    """A function that flies a scenario and returns its FlightSummary:
+
+    xquad_fly(scenario="hover", *, controller=None (the scenario's; kk2 or none), link="mem"
+              (udp, tcp, serial: the KK-2 in its own process), airframe="paper-x" (name, path or
+              Airframe), seed=0, duration_s=None (the scenario's), expect=() ("max_tilt_deg<15", ...
+              added to the scenario's), record=True (.rrd beside the .tlog), **options of `fly.fly`
+              (kk2_params, wind, sensors, rate_hz, timeout_s))
+    """
+    kept = request.config.getoption("xquad_logs")
+    log_dir = Path(kept) / re.sub(r"[^\w.-]+", "_", request.node.name) if kept else tmp_path / "xquad-logs"
+
+    def fly_scenario(scenario: str = "hover", *, controller: str | None = None, link: str = "mem",
+                     airframe="paper-x", seed: int = 0, duration_s: float | None = None, expect=(),
+                     record: bool = True, **options) -> FlightSummary:
+        from .fly import fly
+        s = fly(scenario, controller, link, realtime=False, airframe=airframe, seed=seed, log_dir=log_dir,
+                recorder=record, duration_s=duration_s, expect=expect, **options)
+        if s["interrupted"] in ("KeyboardInterrupt", "Terminated"):
+            raise KeyboardInterrupt
+        if s["interrupted"]:
+            pytest.fail(f"flight {scenario}: {s['stop_reason']}", pytrace=False)
+        return FlightSummary.from_summary(s)
+
+    return fly_scenario

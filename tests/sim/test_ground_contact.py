@@ -60,3 +60,23 @@ def test_crash_still_stops_dead():
     sim.reset(pos_ned_m=(0, 0, -0.01), vel_ned_m_s=(0, 0, 5.0))
     sim.step(0.004, [0, 0, 0, 0])
     assert sim.state.crashed and sim.state.landed and math.isclose(sim.state.pos_ned_m[2], 0.0)
+
+
+@pytest.mark.parametrize("ends", [True, False])
+def test_a_crash_ends_the_flight_unless_asked_to_continue(ends):
+    """After the crash, full throttle: the wreck stays down, rotors stopped, the accelerometer
+    reads 1 g; with crash_ends_flight=False the same commands lift it off again."""
+    sim = Simulator(AF, noise=False, crash_ends_flight=ends)
+    sim.reset(pos_ned_m=(0, 0, -0.01), vel_ned_m_s=(0, 0, 5.0))
+    sim.step(0.004, [0, 0, 0, 0])
+    assert sim.state.crashed and [e.kind for e in sim.events] == ["crash"]
+    rest = sim.state.pos_ned_m
+    for _ in range(250):                                # 1 s of full throttle
+        sim.step(0.004, [AF.rotors[0].max_speed_rad_s] * 4)
+    if ends:
+        assert sim.state.pos_ned_m == rest and sim.state.vel_ned_m_s == (0.0, 0.0, 0.0)
+        assert sim.state.rotor_speed_rad_s == (0.0,) * 4 and sim.state.landed and sim.state.crashed
+        assert sim.imu.accel_frd_m_s2 == pytest.approx((0.0, 0.0, -G0_M_S2))
+        assert [e.kind for e in sim.events] == ["crash"]
+    else:
+        assert [e.kind for e in sim.events] == ["crash", "liftoff"] and sim.state.pos_ned_m[2] < -1.0

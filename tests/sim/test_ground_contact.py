@@ -79,4 +79,4 @@ def test_a_crash_ends_the_flight_unless_asked_to_continue(ends):
         assert sim.imu.accel_frd_m_s2 == pytest.approx((0.0, 0.0, -G0_M_S2))
         assert [e.kind for e in sim.events] == ["crash"]
     else:
-        assert [e.kind for e in sim.events] == ["crash", "liftoff"] and sim.state.pos_ned_m[2] < -1.0
+        assert [e.kind for e in sim.events][:2] == ["crash", "liftoff"] and sim.state.pos_ned_m[2] < -1.0

@@ -57,12 +57,12 @@ def _junit(path: Path) -> tuple[ET.Element, list[ET.Element]]:
 def test_met_exits_0_with_a_junit_case_per_expectation_and_the_crash_ends_the_flight(tmp_path):
     """open-loop expects the crash it demonstrates. After the crash the wreck stays where it
     fell: no lift-off event, no motion, though the rotors are still commanded."""
-    p = _fly(tmp_path, "--scenario", "open-loop", "--json", "--junit", str(tmp_path / "r.xml"))
+    p = _fly(tmp_path, "--scenario", "open-loop", "--json", "--junit", str(tmp_path / "new" / "r.xml"))
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert s["met"] and [(v["limit"], v["met"], v["source"]) for v in s["expectations"]] == [
         ("crashed = true", True, "scenario"), ("max_tilt_deg >= 45", True, "scenario")]
-    suite, cases = _junit(tmp_path / "r.xml")
+    suite, cases = _junit(tmp_path / "new" / "r.xml")                  # its folder made, like --log-dir
     assert [c.get("name") for c in cases] == ["crashed = true", "max_tilt_deg >= 45"]
     assert suite.get("failures") == "0" and suite.get("errors") == "0"
     out = cases[0].find("system-out").text
@@ -108,13 +108,14 @@ def test_missed_exits_1_one_line_per_miss_and_the_command_line_replaces_the_scen
     (["--expect", "max tilt"], ["FIGURE<OP>VALUE"]),
     (["--expect", "max_tilt_deg<fifteen"], ["fifteen"]),
     (["--expect", "crashed<true"], ["true and false go with '='"]),
-    (["--junit", "/nonexistent-dir/r.xml"], ["--junit", "/nonexistent-dir"]),
+    (["--junit", "FILE/r.xml"], ["--junit", "FILE/r.xml", "cannot create the directory"]),
     (["--scenario", "BAD"], ["BAD.toml", "expect.max_tilt", "no figure"]),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, names):
     bad = tmp_path / "BAD.toml"
     bad.write_text(data_path("scenarios", "open-loop").read_text().replace("max_tilt_deg", "max_tilt"))
-    args = [str(bad) if a == "BAD" else a for a in args]
+    (tmp_path / "FILE").write_text("a file, not a folder")
+    args = [str(bad) if a == "BAD" else a.replace("FILE", str(tmp_path / "FILE")) for a in args]
     assert main(["fly", "--link", "mem", "--log-dir", str(tmp_path / "logs"), *args]) == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and all(n in err for n in names), err

@@ -11,26 +11,21 @@ time (s), shared evenly among its test cases. Written atomically.
 """
 from __future__ import annotations
 
-import os
 import socket
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ..errors import UserError
-from ..runs import write_atomic
+from ..runs import ensure_dir, write_atomic
 
 
 def check_target(path: Path) -> None:
-    """Before flying: the report's folder exists and is writable (else one line, exit 2)."""
+    """Before flying: the report's folder, created if need be, is writable (else one line, exit 2)."""
     path = Path(path)
     if path.is_dir():
         raise UserError(f"--junit {path}: is a directory")
-    parent = path.parent
-    if not parent.is_dir():
-        raise UserError(f"--junit {path}: directory {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UserError(f"--junit {path}: directory {parent} is not writable")
+    ensure_dir(path.parent, f"--junit {path}:")
 
 
 def _suite(root: ET.Element, scenario: str, wall_s: float, props: dict) -> ET.Element:

@@ -51,7 +51,8 @@ def _hil_sensor_times(path):
 
 def test_two_flights_started_together_keep_their_own_logs(tmp_path):
     sc = tmp_path / "short.toml"
-    sc.write_text(data_path("scenarios", "hover").read_text().replace("duration_s = 20.0", "duration_s = 1.5"))
+    text = data_path("scenarios", "hover").read_text().split("[expect]")[0]     # 1.5 s: not the whole hover
+    sc.write_text(text.replace("duration_s = 20.0", "duration_s = 1.5"))
     logs = tmp_path / "logs"
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
     cmd = [sys.executable, "-m", "xquad_hil", "fly", "--scenario", str(sc), "--log-dir", str(logs), "--json"]

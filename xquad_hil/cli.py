@@ -67,8 +67,7 @@ def _onoff(v: str) -> bool:
 
 
 EXPECT_HELP = ("a limit on a figure of the flight, added to the scenario's [expect] or replacing its limit "
-               "on that figure (repeatable): 'max_tilt_deg<15', 'settling_s<=3', 'crashed=false'; exit 1 "
-               "if one is missed")
+               "on that figure (repeatable): 'max_tilt_deg<15', 'settling_s<=3', 'crashed=false'")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -103,7 +102,8 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
                    "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
                    "its MANUAL_CONTROL as the sticks")
-    f.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP)
+    f.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; exit 1 if one is "
+                   "missed (docs/ci.md)")
     f.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report (one test case "
                    "per expectation) for CI")
     f.add_argument("--timeout", type=SECONDS, metavar="S", help="stop a flight still running after S "
@@ -218,8 +218,8 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--rank", default="rms_att_err_deg", metavar="METRIC", help="best/worst by this")
     sw.add_argument("--json", action="store_true", help="the summary as JSON on the last line")
     sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
-    sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; for every flight "
-                    "(exit 1 if any flight fails)")
+    sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; judged on every "
+                    "flight, exit 1 if one does not pass")
 
     from .bench.cli import add_parser as add_bench
     add_bench(sub)

@@ -123,7 +123,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     limit = [WallLimit(timeout_s)] if timeout_s else []
     cfg = SessionConfig("kk2", airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
-                        wind=wind or WindConfig(), sensors=sensors, connect_timeout_s=20.0, gcs_url=gcs,
+                        wind=wind or WindConfig(), sensors=sensors, gcs_url=gcs,
+                        connect_timeout_s=min(20.0, timeout_s) if timeout_s else 20.0,
                         crash_ends_flight=sc.crash_ends_flight)
     sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
                          clock=clock, observers=[metrics, *limit, *observers])

@@ -2,7 +2,6 @@
 
 The recorder runs in a session of its own and outlives a kill -9 of the bridge: it
 writes all it got, then exits. A test reads the recording only once it has exited."""
-import os
 import time
 
 

@@ -61,3 +61,24 @@ def test_stall_skips_steps_instead_of_bursting(logdir):
     # simulated time kept to the wall clock through the stall
     wall = fc.recv_wall[-1] - fc.recv_wall[0]
     assert (t[-1] - t[0]) * 1e-6 == pytest.approx(wall, abs=0.02)
+
+
+def test_real_time_says_its_priority_once_and_gives_it_back(logdir):
+    nice0 = os.getpriority(os.PRIO_PROCESS, 0)
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    sess = build_session(SessionConfig("px4", link_url=f"fd://{master}", log_dir=logdir, lockstep=False,
+                                       speed=1.0, tag="t", connect_timeout_s=HANDSHAKE_S))
+    fc = FakePx4(f"serial://{os.ttyname(slave)}:921600")
+    fc.start()
+    try:
+        run_until_timeout(sess, 0.5)
+    finally:
+        fc.stop = True
+        fc.join(5)
+        sess.close()
+        os.close(slave)
+    said = [text for _, kind, text in sess.node.events if kind == "priority"]
+    assert len(said) == 1 and said[0].startswith("scheduling priority: nice ")
+    assert os.getpriority(os.PRIO_PROCESS, 0) == nice0

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import signal
 import sys
 from pathlib import Path
+
+from .argtypes import number
 
 # Exit codes: 2 for a user error (bad option, file, URL), 3 for a wait that ran out,
 # 130 for Ctrl-C, 143 for SIGTERM (128 + the signal number, as a shell reports it).
@@ -19,29 +20,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def number(kind=float, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False):
-    """An argparse type: a finite int or float in [lo, hi] ((lo, hi] with lo_open).
-    argparse names the option in front of the message."""
-    what = "an integer" if kind is int else "a number"
-    f = str if kind is int else "{:g}".format
-    rng = f"{'>' if lo_open else '>='} {f(lo)}" if lo is not None else ""
-    if hi is not None:
-        rng = f"between {f(lo)} and {f(hi)}" if lo is not None and not lo_open else \
-            (rng + " and " if rng else "") + f"<= {f(hi)}"
-
-    def conv(v: str):
-        try:
-            x = kind(v)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}{' ' + rng if rng else ''}, got {v!r}") from None
-        if kind is float and not math.isfinite(x) or lo is not None and (x <= lo if lo_open else x < lo) \
-                or hi is not None and x > hi:
-            raise argparse.ArgumentTypeError(f"must be {rng}, got {v!r}")
-        return x
-    conv.__name__ = what
-    return conv
 
 
 SEED = number(int, 0, 2 ** 32 - 1)
@@ -64,6 +42,10 @@ def _onoff(v: str) -> bool:
     if v not in ("on", "off"):
         raise argparse.ArgumentTypeError("use on or off")
     return v == "on"
+
+
+EXPECT_HELP = ("a limit on a figure of the flight, added to the scenario's [expect] or replacing its limit "
+               "on that figure (repeatable): 'max_tilt_deg<15', 'settling_s<=3', 'crashed=false'")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -102,6 +84,12 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
                    "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
                    "its MANUAL_CONTROL as the sticks")
+    f.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; exit 1 if one is "
+                   "missed (docs/ci.md)")
+    f.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report (one test case "
+                   "per expectation) for CI")
+    f.add_argument("--timeout", type=SECONDS, metavar="S", help="stop a flight still running after S "
+                   "wall seconds (exit 3)")
 
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
     h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
@@ -221,7 +209,7 @@ def parser() -> argparse.ArgumentParser:
     pf.add_argument("--memory-minutes", type=SECONDS, default=10.0, help="simulated minutes for peak memory")
 
     sw = sub.add_parser("sweep", help="fly a campaign (grid x seeds) from a SPEC.toml on a Dask cluster")
-    sw.add_argument("spec", nargs="?", type=Path, help="the SPEC (see the README's sweep section)")
+    sw.add_argument("spec", nargs="?", type=Path, help="the SPEC (see docs/sweep.md)")
     sw.add_argument("--out", type=Path, help="results folder (default logs/sweep-<name>); a rerun resumes")
     sw.add_argument("--workers", type=COUNT, help="local cluster size (default: one per core)")
     sw.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")
@@ -229,6 +217,8 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--rank", default="rms_att_err_deg", metavar="METRIC", help="best/worst by this")
     sw.add_argument("--json", action="store_true", help="the summary as JSON on the last line")
     sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
+    sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; judged on every "
+                    "flight, exit 1 if one does not pass")
 
     from .bench.cli import add_parser as add_bench
     add_bench(sub)
@@ -279,53 +269,47 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def cmd_fly(args) -> int:
-    from .fly import fly
+    from .fly import fly, summary_text
     from .status import HilStatus, Progress
+    from .errors import UserTimeout
+    if args.junit is not None:
+        from .ci.junit import check_target
+        check_target(args.junit)
     progress = Progress(quiet=args.json or args.quiet)
     status = HilStatus(progress, hints=False) if args.link != "direct" else \
         (lambda loop: progress.show(f"[fly direct] t={loop.t_s:7.2f} s"))
-    s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
-            args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
-            joystick=args.joystick, gcs=args.gcs, speed=args.speed, params=_param_values(args),
-            controller_params=args.controller_params, status=status)
-    progress.clear()
+    try:
+        s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
+                args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
+                joystick=args.joystick, gcs=args.gcs, speed=args.speed, expect=args.expect or (),
+                timeout_s=args.timeout, status=status, params=_param_values(args),
+                controller_params=args.controller_params)
+    except UserTimeout as e:          # no controller answered: a CI report says so too
+        if args.junit is not None:
+            from .ci.junit import write_error
+            write_error(args.junit, args.scenario, str(e))
+        raise
+    finally:
+        progress.clear()
+    if args.junit is not None:
+        from .ci.junit import write_report
+        write_report(args.junit, s)
     if s["interrupted"]:
-        print("stopped; logs closed. The flight so far:", file=sys.stderr)
+        print(f"{s['stop_reason']}; logs closed. The flight so far:", file=sys.stderr)
     if args.json:
         print(json.dumps({**s, "final_truth": s["final_truth"]._asdict()}))
     else:
-        print(f"scenario {s['scenario']} ({s['controller']}, {s['observes']}-fed, {s['link']}, "
-              f"{s['mode']}, seed {s['seed']})")
-        print(f"  simulated {s['sim_duration_s']:.2f} s in {s['loop_wall_s']:.2f} s after the handshake "
-              f"({s['wall_s']:.2f} s in all): {s['real_time_factor']}x real time, "
-              f"{s['exchanges_per_s']} exchanges/s")
-        print(f"  max tilt {s['max_tilt_deg']:.1f} deg, max altitude {s['max_altitude_m']:.2f} m, "
-              f"final position NED {s['final_pos_ned_m']} m")
-        print(f"  {'CRASHED' if s['crashed'] else 'no crash'}, "
-              f"{'landed' if s['landed'] else 'airborne'}, {'armed' if s['armed_at_end'] else 'disarmed'}")
-        tr = s["tracking"]
-        if tr["rms_pos_err_m"] is not None:
-            print(f"  tracking: position error rms {tr['rms_pos_err_m']:.3f} m, max {tr['max_pos_err_m']:.3f} m; "
-                  f"attitude error rms {tr['rms_att_err_deg']:.2f} deg"
-                  + (f"; step settled in {tr['settling_s']:.2f} s" if tr["settling_s"] is not None else "")
-                  + (f", overshoot {tr['overshoot_pct']:.1f} %" if tr["overshoot_pct"] is not None else ""))
-        print(f"  energy {tr['energy_j']:.0f} J (rotor shafts)")
-        ls = s["link_stats"]
-        if s["link"] == "direct":
-            print(f"  link: direct (no MAVLink), {s['controller_late_loops']} loops longer than the period")
-        else:
-            print(f"  link: {ls['tx_msgs']} sent, {ls['rx_msgs']} received, {ls['bad_frames']} bad frames, "
-                  f"{ls['lockstep_timeouts']} lockstep timeouts")
-        for e in s["events"]:
-            print(f"  event {e}")
-        print(f"  logs: {s['tlog'] or 'no tlog (direct)'}" + (f", {s['rrd']}" if s["rrd"] else ""))
-    if s["controller_fault"]:
+        print(summary_text(s))
+    if s["controller_fault"]:         # the user's bug: its line, its traceback, a failed flight
         print(f"xquad-hil: error: {s['controller_fault']}", file=sys.stderr)
         print((s["controller_traceback"] or "").rstrip(), file=sys.stderr)
         return 1
     if s["interrupted"]:
-        return EXIT_SIGTERM if s["interrupted"] == "Terminated" else EXIT_SIGINT
-    return 0 if s["sim_duration_s"] > 0 else 1
+        return {"Terminated": EXIT_SIGTERM, "KeyboardInterrupt": EXIT_SIGINT}.get(s["interrupted"], 3)
+    for v in s["expectations"]:
+        if not v["met"]:
+            print(f"xquad-hil: missed: {v['line']}", file=sys.stderr)
+    return 0 if s["met"] and s["sim_duration_s"] > 0 else 1
 
 
 def cmd_hil(args) -> int:
@@ -396,6 +380,9 @@ def hil_summary(sess) -> str:
              f"  {c.failsafes} failsafes, {c.lockstep_timeouts} lockstep timeouts, {drops} dropped messages "
              f"({c.nonfinite_controls} non-finite, {c.surplus_actuators} surplus, {c.time_backwards} "
              f"time backwards, {c.foreign_msgs} foreign), {tm.overruns} overruns"]
+    if not sess.scheduler.lockstep:
+        lines.append(f"  real time: longest stall {tm.longest_stall_s * 1e3:.1f} ms, {c.skipped_steps} sensor steps "
+                     f"skipped (physics caught up, never sent stale)")
     lines += [f"  event {t:.2f} {k}: {txt}" for t, k, txt in n.events[-10:]]
     lines.append(f"  logs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""))
     return "\n".join(lines)
@@ -519,10 +506,8 @@ def cmd_replay(args) -> int:
 
 
 def cmd_perf(args) -> int:
-    from .perf import Progress, missed, run, table
-    r = run(args, Progress(False if args.json else None))
-    print(json.dumps(r) if args.json else table(r))
-    return 1 if args.strict and missed(r) else 0
+    from .perf.cli import main as perf
+    return perf(args)
 
 
 def cmd_sweep(args) -> int:

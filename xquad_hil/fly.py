@@ -8,10 +8,11 @@ import math
 import os
 import subprocess
 import sys
+import time
 import tty
 from pathlib import Path
 
-from .errors import UserError
+from .errors import UserError, UserTimeout
 from .proc import stop_process
 from .sim.airframe import Airframe, load_airframe
 from .link.ports import TcpPort, UdpPort, parse_url
@@ -19,25 +20,28 @@ from .pilot import ScenarioPilot, load_scenario
 from .sim.simulator import with_thrust_mismatch
 
 
-class FlightStats:
-    """Summary figures gathered while flying (an observer of the HIL node's steps)."""
+class FlightTimeout(UserTimeout):
+    """The flight ran past its wall-clock limit (`fly --timeout`, a sweep's limits.wall_s)."""
 
-    def __init__(self):
-        self._cos_min = 1.0       # cos of the largest tilt seen (z body against down)
-        self.max_alt_m = 0.0
 
-    def step(self, sample) -> None:
-        tr = sample.truth
-        _, qx, qy, _ = tr.q_ned_frd
-        c = 1 - 2 * (qx * qx + qy * qy)
-        if c < self._cos_min:
-            self._cos_min = c
-        if -tr.pos_ned_m[2] > self.max_alt_m:
-            self.max_alt_m = -tr.pos_ned_m[2]
+class WallLimit:
+    """Observer that stops a flight after `limit_s` of wall time (checked every 64 steps)."""
 
-    @property
-    def tilt(self) -> float:
-        return math.degrees(math.acos(max(-1.0, min(1.0, self._cos_min))))
+    def __init__(self, limit_s: float, clock=time.monotonic):
+        self.limit_s, self.clock = limit_s, clock
+        self.t0 = clock()
+        self.n = 0
+
+    def step(self, s) -> None:
+        self.n += 1
+        if self.n & 63 == 0 and self.clock() - self.t0 > self.limit_s:
+            raise FlightTimeout(f"timed out: wall limit {self.limit_s:g} s passed at "
+                                f"t={s.truth.t_s:.2f} s simulated")
+
+
+def _figure(v):
+    """A metric as the summary carries it: None for no value (JSON has no NaN)."""
+    return None if isinstance(v, float) and math.isnan(v) else v
 
 
 def _loopback(kind: str):
@@ -56,7 +60,7 @@ def _loopback(kind: str):
         tty.setraw(master)
         return FdPort(parse_url(f"fd://{master}")), f"serial://{os.ttyname(slave)}:921600", \
             [lambda: os.close(slave)]
-    raise ValueError(f"unknown link kind {kind!r} (udp, tcp, serial, mem)")
+    raise ValueError(f"unknown link kind {kind!r} (udp, tcp, serial, mem, direct)")
 
 
 def _controller(ctrl: str, sc, params_file, params: dict):
@@ -78,9 +82,12 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         status=None, rate_hz: float | None = None, duration_s: float | None = None,
         flightgear: str | None = None, joystick: str | None = None, params: dict | None = None,
         wind=None, sensors=None, observers=(), clock=None, gcs: str | None = None,
-        speed: float | None = None, controller_params=None, kk2_params: dict | None = None) -> dict:
+        speed: float | None = None, expect=(), timeout_s: float | None = None,
+        controller_params=None, kk2_params: dict | None = None) -> dict:
     """Fly a scenario with a controller of the slot (the emulated KK-2 by default); returns
-    the summary.
+    the summary: its figures (sweep.metrics.FIGURES, the tracking figures in `tracking`) and
+    the verdicts of the scenario's expectations with `expect` ("max_tilt_deg<15", ...) added
+    or replacing them.
 
     controller: kk2, none, pid, lqr, se3, FILE.py:Class, package.module:Class or
     rotorpy:MODULE_OR_FILE:Class (None: the scenario's).
@@ -92,12 +99,17 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     gcs: a ground station's link URL (QGroundControl: udpout://127.0.0.1:14550); it sees the
     vehicle, its parameters and STATUSTEXT, and its MANUAL_CONTROL takes over the sticks.
     speed: lockstep pacing, simulated seconds per wall second (None: as fast as it goes).
+    timeout_s: wall-clock limit; past it the flight stops ("interrupted": "FlightTimeout").
     """
+    from .ci.expect import expectations
     from .clock import Clock
     from .control.tracking import Tracking
     from .hil.profiles import load_profile
+    from .sweep.metrics import FIGURES, FlightMetrics
+    from .sweep.worker import stick_scaling
     clock = clock or Clock()
     sc = load_scenario(scenario)
+    exps = expectations(sc.expect, expect, FIGURES)
     ctrl = controller or sc.controller
     params = {**(kk2_params or {}), **(params or {})}
     loaded = _controller(ctrl, sc, controller_params, params)
@@ -113,12 +125,15 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         pilot = ScenarioPilot(sc, hover_thr)
     profile = load_profile(_profile_name(ctrl))
     extra = {"controller": ctrl, "observes": loaded.observes}
+    metrics = FlightMetrics(sc, af, stick_scaling(params))
+    limit = [WallLimit(timeout_s)] if timeout_s else []
+    flight = Flight(sc, ctrl, loaded, link, seed, exps, metrics)
     if link == "direct":
         if gcs or flightgear:
             raise UserError("--link direct has no MAVLink: --gcs and --flightgear need a link "
                             "(--link mem flies the same flight)")
-        return _fly_direct(sc, loaded, params, profile, af, nominal, pilot, seed, log_dir, recorder,
-                           spawn, status, rate_hz, duration_s, wind, sensors, observers, clock,
+        return _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, spawn, status,
+                           rate_hz, duration_s, wind, sensors, [metrics, *limit, *observers], clock,
                            1.0 if realtime else speed, extra)
     from .session import SessionConfig, build_session
     from .sim.environment import WindConfig
@@ -137,12 +152,13 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     if recorder and log_dir is not None:
         from .record.process import process_factory
         rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra=extra, paced_only=True)
-    stats = FlightStats()
     cfg = SessionConfig(profile.name, airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
-                        wind=wind or WindConfig(), sensors=sensors, connect_timeout_s=20.0, gcs_url=gcs)
+                        wind=wind or WindConfig(), sensors=sensors, gcs_url=gcs,
+                        connect_timeout_s=min(20.0, timeout_s) if timeout_s else 20.0,
+                        crash_ends_flight=sc.crash_ends_flight)
     sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
-                         clock=clock, observers=[stats, *observers])
+                         clock=clock, observers=[metrics, *limit, *observers])
     track = Tracking(pilot.reference, sc.reference, af, sess.recorder)
     sess.scheduler.observers.insert(1, track)
     proc = None
@@ -157,7 +173,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
             cmd += ["--rate", str(rate_hz)]
         if controller_params is not None:
             cmd += ["--controller-params", str(controller_params)]
-        for k, v in loaded_assignments(loaded, ctrl, sc, params).items():
+        for k, v in _assignments(ctrl, sc, params).items():
             cmd += ["--param", f"{k}={v}"]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
@@ -165,7 +181,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     interrupted = None
     try:
         sess.scheduler.run(duration_s=duration_s or sc.duration_s)
-    except KeyboardInterrupt as e:      # Ctrl-C or SIGTERM: the summary so far, logs closed
+    except (KeyboardInterrupt, FlightTimeout) as e:   # Ctrl-C, SIGTERM, --timeout: the flight so far
         interrupted = e
     finally:
         t_end = clock.monotonic()
@@ -176,23 +192,24 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         sess.close()
         for c in closers:
             c()
-    n = sess.node
-    fault = node.fault if node is not None else None
+    n, tm = sess.node, sess.scheduler.timing
     return {
-        **_summary(sc, ctrl, loaded, link, seed, sess.sim.truth, wall, loop_wall, n.c, stats, track, n.armed,
-                   n.events, fault, node.slot if node is not None else None),
+        **flight.summary(sess.sim.truth, wall, loop_wall, n.c, track, n.armed, n.events,
+                         node.fault if node is not None else None, node.slot if node is not None else None,
+                         interrupted),
         "mode": "realtime" if realtime else "lockstep",
+        "timing": {"overruns": tm.overruns, "skipped_sensor_steps": n.c.skipped_steps,
+                   "longest_stall_ms": round(tm.longest_stall_s * 1e3, 2)},
         "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
                        "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
         "run": sess.run,
         "tlog": str(sess.tlog_path) if sess.tlog_path else None,
         "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
         "gcs": {**sess.gcs_face.counts, **sess.gcs_link.stats()} if sess.gcs_face is not None else None,
-        "interrupted": type(interrupted).__name__ if interrupted is not None else None,
     }
 
 
-def loaded_assignments(loaded, ctrl: str, sc, params: dict) -> dict:
+def _assignments(ctrl: str, sc, params: dict) -> dict:
     """--param values for the controller's own process: the scenario's switches and the user's."""
     from .control.load import KK2
     return {**({"SL_ON": float(sc.self_level)} if ctrl in KK2 else {}), **params}
@@ -205,29 +222,49 @@ def _set_params(slot, params: dict) -> None:
         slot.set_param(k, float(v))
 
 
-def _summary(sc, ctrl, loaded, link, seed, s, wall, loop_wall, c, stats, track, armed, events, fault,
-             slot) -> dict:
-    """The summary figures both placements share."""
-    return {
-        "scenario": sc.name, "controller": ctrl, "observes": loaded.observes, "link": link, "seed": seed,
-        "sim_duration_s": round(s.t_s, 6), "wall_s": round(wall, 3),
-        "loop_wall_s": round(loop_wall, 3),   # after the handshake (start-up of the controller excluded)
-        "real_time_factor": round(s.t_s / loop_wall, 2) if loop_wall > 0 else None,
-        "exchanges": c.exchanges,
-        "exchanges_per_s": round(c.exchanges / loop_wall, 1) if loop_wall > 0 else None,
-        "max_tilt_deg": round(stats.tilt, 2), "max_altitude_m": round(stats.max_alt_m, 3),
-        "final_pos_ned_m": [round(v, 3) for v in s.pos_ned_m],
-        "final_truth": s,
-        "crashed": s.crashed, "landed": s.landed, "armed_at_end": armed,
-        "tracking": {k: (round(v, 4) if math.isfinite(v) else None) for k, v in track.result().items()},
-        "controller_fault": str(fault) if fault is not None else None,
-        "controller_traceback": fault.detail if fault is not None else None,
-        "controller_late_loops": slot.late if slot is not None else None,
-        "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in events],
-    }
+STOPPED = {"Terminated": "stopped by SIGTERM", "KeyboardInterrupt": "stopped by Ctrl-C"}
 
 
-def _fly_direct(sc, loaded, params, profile, af, nominal, pilot, seed, log_dir, recorder, spawn, status,
+class Flight:
+    """What both placements' summaries share: the scenario, the controller, the figures."""
+
+    def __init__(self, sc, ctrl, loaded, link, seed, exps, metrics):
+        self.sc, self.ctrl, self.loaded, self.link, self.seed = sc, ctrl, loaded, link, seed
+        self.exps, self.metrics = exps, metrics
+
+    def summary(self, s, wall, loop_wall, c, track, armed, events, fault, slot, interrupted) -> dict:
+        from .ci.expect import check
+        from .sweep.metrics import TRACKING
+        tracking = {k: _figure(v) for k, v in track.result().items()}
+        figures = {k: _figure(v) for k, v in self.metrics.result().items()}
+        figures.update({col: tracking[k] for col, k in TRACKING.items()})
+        figures.update(crashed=s.crashed, landed=s.landed)
+        verdicts = check(self.exps, figures)
+        return {
+            "scenario": self.sc.name, "controller": self.ctrl, "observes": self.loaded.observes,
+            "link": self.link, "seed": self.seed,
+            "sim_duration_s": round(s.t_s, 6), "wall_s": round(wall, 3),
+            "loop_wall_s": round(loop_wall, 3),   # after the handshake (start-up of the controller excluded)
+            "real_time_factor": round(s.t_s / loop_wall, 2) if loop_wall > 0 else None,
+            "exchanges": c.exchanges,
+            "exchanges_per_s": round(c.exchanges / loop_wall, 1) if loop_wall > 0 else None,
+            **figures,
+            "tracking": {k: round(v, 4) if isinstance(v, float) else v for k, v in tracking.items()},
+            "final_pos_ned_m": [round(v, 3) for v in s.pos_ned_m],
+            "final_truth": s,
+            "armed_at_end": armed,
+            "expectations": [v.as_dict() for v in verdicts],
+            "met": all(v.met for v in verdicts),
+            "controller_fault": str(fault) if fault is not None else None,
+            "controller_traceback": fault.detail if fault is not None else None,
+            "controller_late_loops": slot.late if slot is not None else None,
+            "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in events],
+            "interrupted": type(interrupted).__name__ if interrupted is not None else None,
+            "stop_reason": STOPPED.get(type(interrupted).__name__, str(interrupted)) if interrupted else None,
+        }
+
+
+def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, spawn, status,
                 rate_hz, duration_s, wind, sensors, observers, clock, speed, extra) -> dict:
     """`fly --link direct`: the controller called in this process (control/direct.py)."""
     from types import SimpleNamespace
@@ -238,33 +275,32 @@ def _fly_direct(sc, loaded, params, profile, af, nominal, pilot, seed, log_dir, 
     from .sim.environment import WindConfig
     from .sim.sensors import SensorConfig
     from .sim.simulator import Simulator
+    sc = flight.sc
     rate = rate_hz or profile.sensor_rate_hz
     sensors = sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
-    sim = Simulator(af, seed=seed, wind=wind or WindConfig(), sensors=sensors)
-    slot = Slot(loaded.new(nominal, rate), len(af.rotors), rate)
+    sim = Simulator(af, seed=flight.seed, wind=wind or WindConfig(), sensors=sensors,
+                    crash_ends_flight=sc.crash_ends_flight)
+    slot = Slot(flight.loaded.new(nominal, rate), len(af.rotors), rate)
     _set_params(slot, params)
-    stats = FlightStats()
-    run = rec = None
-    loop = None
+    run = rec = tel = None
     if recorder and log_dir is not None:
         from .record.recording import recorder_factory
         run, paths = reserve_run(Path(log_dir), sc.name, (".rrd",), now=clock.unix_s())
-        sess = SimpleNamespace(sim=sim, node=SimpleNamespace(profile=profile), run=run, seed=seed)
+        sess = SimpleNamespace(sim=sim, node=SimpleNamespace(profile=profile), run=run, seed=flight.seed)
         rec = recorder_factory(sc.name, spawn, {**extra, "link": "direct"})(paths[".rrd"], sess)
-    track = Tracking(pilot.reference, sc.reference, af, rec)
-    tel = None
-    if rec is not None:
+
         def tel(t_s, values, series=rec.series):
             for k, v in values.items():
                 series(f"plots/ctrl/{k}", t_s, [float(v)])
+    track = Tracking(pilot.reference, sc.reference, af, rec)
     loop = DirectLoop(sim, slot, profile, rate_hz=rate, pilot=pilot,
-                      observers=[stats, track, *observers, *([rec] if rec is not None else [])],
+                      observers=[observers[0], track, *observers[1:], *([rec] if rec is not None else [])],
                       clock=clock, speed=speed, status=status, telemetry=tel)
     t0 = clock.monotonic()
     interrupted = None
     try:
         loop.run(duration_s or sc.duration_s)
-    except KeyboardInterrupt as e:
+    except (KeyboardInterrupt, FlightTimeout) as e:
         interrupted = e
     finally:
         wall = clock.monotonic() - t0
@@ -272,12 +308,43 @@ def _fly_direct(sc, loaded, params, profile, af, nominal, pilot, seed, log_dir, 
             rec.close()
     c = loop.c
     return {
-        **_summary(sc, loaded.spec, loaded, "direct", seed, sim.truth, wall, loop.wall_s or wall, c, stats,
-                   track, loop.armed, loop.events, loop.fault, slot),
-        "mode": "lockstep",
-        "loop_cpu_s": round(loop.cpu_s, 4),
+        **flight.summary(sim.truth, wall, loop.wall_s or wall, c, track, loop.armed, loop.events, loop.fault,
+                         slot, interrupted),
+        "mode": "lockstep", "loop_cpu_s": round(loop.cpu_s, 4),
+        "timing": {"overruns": 0, "skipped_sensor_steps": 0, "longest_stall_ms": 0.0},
         "link_stats": {"tx_msgs": 0, "rx_msgs": 0, "bad_frames": 0, "lockstep_timeouts": 0,
                        "nonfinite_controls": 0, "failsafes": c.failsafes},
         "run": run, "tlog": None, "rrd": str(rec.path) if rec is not None else None, "gcs": None,
-        "interrupted": type(interrupted).__name__ if interrupted is not None else None,
     }
+
+
+def summary_text(s: dict) -> str:
+    """The summary as `fly` prints it: a few lines."""
+    ls, tr = s["link_stats"], s["tracking"]
+    track = []
+    if tr["rms_pos_err_m"] is not None:
+        track.append(f"  tracking: position error rms {tr['rms_pos_err_m']:.3f} m, max {tr['max_pos_err_m']:.3f} m; "
+                     f"attitude error rms {tr['rms_att_err_deg']:.2f} deg"
+                     + (f"; step settled in {tr['settling_s']:.2f} s" if tr["settling_s"] is not None else "")
+                     + (f", overshoot {tr['overshoot_pct']:.1f} %" if tr["overshoot_pct"] is not None else ""))
+    link = (f"  link: direct (no MAVLink), {s['controller_late_loops']} loops longer than the period"
+            if s["link"] == "direct" else
+            f"  link: {ls['tx_msgs']} sent, {ls['rx_msgs']} received, {ls['bad_frames']} bad frames, "
+            f"{ls['lockstep_timeouts']} lockstep timeouts")
+    lines = [
+        f"scenario {s['scenario']} ({s['controller']}, {s['observes']}-fed, {s['link']}, {s['mode']}, "
+        f"seed {s['seed']})",
+        f"  simulated {s['sim_duration_s']:.2f} s in {s['loop_wall_s']:.2f} s after the handshake "
+        f"({s['wall_s']:.2f} s in all): {s['real_time_factor']}x real time, {s['exchanges_per_s']} exchanges/s",
+        f"  max tilt {s['max_tilt_deg']:.1f} deg, max altitude {s['max_altitude_m']:.2f} m, "
+        f"final position NED {s['final_pos_ned_m']} m",
+        f"  {'CRASHED' if s['crashed'] else 'no crash'}, {'landed' if s['landed'] else 'airborne'}, "
+        f"{'armed' if s['armed_at_end'] else 'disarmed'}",
+        *track,
+        f"  energy {s['energy_j']:.0f} J (rotor shafts)",
+        link,
+        *(f"  event {e}" for e in s["events"]),
+        *(f"  {'met' if v['met'] else 'MISSED'} {v['line']}" for v in s["expectations"]),
+        f"  logs: {s['tlog'] or 'no tlog (direct)'}" + (f", {s['rrd']}" if s["rrd"] else ""),
+    ]
+    return "\n".join(lines)

@@ -59,12 +59,14 @@ class Scenario:
     description: str
     source: str
     duration_s: float
-    controller: str                 # kk2 | none
+    controller: str                 # kk2, none, pid, lqr, se3 or FILE.py:Class (control/load.py)
     self_level: bool
     thrust_mismatch: tuple[float, ...] | None
     hold: AltitudeHold | None
     steps: tuple[Step, ...]
     params: tuple[ParamChange, ...]
+    crash_ends_flight: bool         # after_crash = "stay-down" (default) or "continue"
+    expect: tuple                   # ci.expect.Expectation: the [expect] table
     reference: tuple = ()           # control.reference.Piece: [[reference]], or from the hold steps
 
 
@@ -111,10 +113,15 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         for pt in t.subs("param"):
             params.append(ParamChange(pt.num("t_s", min=0.0), pt.str("name"), pt.num("value")))
             pt.done()
+    after = t.str("after_crash", "stay-down", choices=("stay-down", "continue"))
+    from .ci.expect import from_table
     from .control.reference import pieces_from_steps, pieces_from_table
+    from .sweep.metrics import FIGURES
+    expect = from_table(t.sub("expect", {}), FIGURES)
     ref = pieces_from_table(t) if t.has("reference") else pieces_from_steps(steps)
     t.done()
-    return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params), ref)
+    return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params),
+                    after == "stay-down", expect, ref)
 
 
 class ScenarioPilot:

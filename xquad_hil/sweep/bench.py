@@ -3,7 +3,7 @@
 - rtf_400hz: one flight as a sweep flies it (the KK-2's law called directly, 400 Hz, no
   logs): simulated seconds per wall second (target >= 50), best of 3; rtf_400hz_cpu the same
   per CPU second (load-independent); rtf_400hz_floor: the physics and the controller alone on
-  the same flight (`perf_direct`), what no direct flight can pass on this machine.
+  the same flight (`perf.direct`), what no direct flight can pass on this machine.
 - scaling: the same batch of flights on a local cluster of 1 worker, then of 2 (each
   cluster started and warmed up before the clock starts), alternated twice, best of
   each; flights/s of each and the ratio (target >= 1.7 on 2 free cores).
@@ -62,7 +62,7 @@ def rtf(seconds: float = 10.0, repeat: int = 3) -> tuple[float, float]:
 def throughput(n_workers: int, spec) -> float:
     """Flights per second of `spec`'s flights on a warmed-up local cluster of n workers."""
     from distributed import Client, wait
-    from .run import local_cluster
+    from .cluster import local_cluster
     from .spec import plan
     from .worker import fly_one, task
     flights = plan(spec)
@@ -81,7 +81,7 @@ def throughput(n_workers: int, spec) -> float:
 def overhead(spec, n: int = 10) -> float:
     """Median of (submit-to-result wall time - the flight's own wall time), s."""
     from distributed import Client
-    from .run import local_cluster
+    from .cluster import local_cluster
     from .spec import plan
     from .worker import fly_one, task
     flights = plan(spec)
@@ -101,7 +101,7 @@ def bench(flights: int = 12, duration_s: float = 4.0) -> dict:
         tiny = _spec(Path(d), 0.05, 10)
         load = round(os.getloadavg()[0], 2)
         wall, cpu = rtf()
-        from ..perf_direct import direct_flight
+        from ..perf.direct import direct_flight
         floor = direct_flight(1)["floor_real_time_factor"]
         r = {"rtf_400hz": wall, "rtf_400hz_cpu": round(cpu, 2), "rtf_400hz_floor": round(floor, 2),
              "cores": os.cpu_count(), "load_avg_1min": load}

@@ -17,6 +17,10 @@ Every metric is "lower is better", so a sweep ranks by any of them:
   scenario's reference, its first position step (control/tracking.py).
 - energy_j: rotor shaft energy, sum over rotors and steps of K_Q w^3 dt (J): the
   aerodynamic drag torque K_Q w^2 times the speed w. Motor and ESC losses are not in it.
+
+Beside the metrics, two figures that are not ranked: max_altitude_m (the highest -down, m)
+and landed (on the ground at the end, 1/0). FIGURES, all of them, are what `fly` reports,
+results.csv holds and expectations (ci/expect.py) may limit.
 """
 from __future__ import annotations
 
@@ -30,6 +34,7 @@ TRACKING = {"rms_pos_err_m": "rms_pos_err_m", "max_pos_err_m": "max_pos_err_m",
             "pos_settling_s": "settling_s", "pos_overshoot_pct": "overshoot_pct"}
 METRICS = ("crashed", "max_tilt_deg", "rms_att_err_deg", "rms_alt_err_m", "settling_s",
            "overshoot_pct", "energy_j", *TRACKING)
+FIGURES = (*METRICS, "max_altitude_m", "landed")
 DEG = 180.0 / math.pi
 
 
@@ -98,7 +103,8 @@ class FlightMetrics:
         self.t_last_out = None        # last time the step response was outside the band
         self.step_seen = False
         self.t_win_last = None
-        self.crashed = False
+        self.crashed = self.landed = False
+        self.max_alt_m = 0.0
 
     def step(self, s) -> None:
         tr = s.truth
@@ -115,7 +121,9 @@ class FlightMetrics:
                 e += k * w * w * w
             self.energy_j += e * dt
         self.t_prev = t
-        self.crashed = tr.crashed
+        self.crashed, self.landed = tr.crashed, tr.landed
+        if -tr.pos_ned_m[2] > self.max_alt_m:
+            self.max_alt_m = -tr.pos_ned_m[2]
         st = s.sticks
         airborne = not tr.landed
         roll = pitch = None
@@ -168,4 +176,5 @@ class FlightMetrics:
             "rms_att_err_deg": math.sqrt(self.att_sq / self.att_n) if self.att_n else nan,
             "rms_alt_err_m": math.sqrt(self.alt_sq / self.alt_n) if self.alt_n else nan,
             "settling_s": settle, "overshoot_pct": over, "energy_j": self.energy_j,
+            "max_altitude_m": self.max_alt_m, "landed": int(self.landed),
         }

@@ -17,7 +17,6 @@ the flight (a task that could not run at all).
 from __future__ import annotations
 
 import json
-import logging
 import math
 import os
 import sys
@@ -25,14 +24,12 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
-from .results import (columns, make_row, read_csv, summarize, summary_text, write_atomic, write_csv,
+from ..runs import write_atomic
+from .cluster import SweepError, check_workers, connect
+from .results import (columns, make_row, points, read_csv, summarize, summary_text, write_csv, write_results,
                       RANKABLE)
-from .spec import Spec, plan
-from .worker import fly_one, probe, task
-
-
-class SweepError(UserError):
-    """A sweep that cannot start (bad folder, unreachable cluster): one line."""
+from .spec import Spec, expectations, plan
+from .worker import fly_one, task
 
 
 class Progress:
@@ -74,62 +71,18 @@ def _check_folder(out: Path, spec: Spec) -> None:
     write_atomic(meta, json.dumps(mine, indent=1) + "\n")
 
 
-def local_cluster(n_workers: int | None):
-    """One worker process per core, one thread each; quiet; on 127.0.0.1 only; no dashboard
-    (the scheduler's small HTTP server, which it always starts, on a free port)."""
-    import dask
-    from distributed import LocalCluster
-    n = n_workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
-                            silence_logs=logging.CRITICAL)
-
-
-def connect(scheduler: str | None, workers: int | None):
-    """(client, cluster or None) for the local default or an existing scheduler."""
-    from distributed import Client
-    if scheduler is None:
-        cluster = local_cluster(workers)
-        return Client(cluster), cluster
-    try:
-        client = Client(scheduler, timeout=10)
-    except (OSError, TimeoutError) as e:
-        raise SweepError(f"--scheduler {scheduler}: cannot reach the Dask scheduler "
-                         f"({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
-    try:
-        client.wait_for_workers(1, timeout=30)
-    except TimeoutError:
-        client.close()
-        raise SweepError(f"--scheduler {scheduler}: no worker joined within 30 s "
-                         f"(start some: dask worker {scheduler})") from None
-    return client, None
-
-
-def _check_workers(client, scheduler: str | None) -> int:
-    from .. import __version__
-    try:
-        versions = client.run(probe)
-    except Exception as e:
-        raise SweepError(f"{scheduler or 'local cluster'}: the workers cannot run xquad-hil "
-                         f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); "
-                         f"install it on every worker: pip install 'xquad-hil[sweep]'") from None
-    bad = {w: v for w, v in versions.items() if v != __version__}
-    if bad:
-        w, v = next(iter(bad.items()))
-        raise SweepError(f"{scheduler}: worker {w} runs xquad-hil {v}, this is {__version__}")
-    return len(versions)
-
-
 def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: str | None = None,
-              record: bool = False, rank: str = "rms_att_err_deg", progress=None, client=None) -> dict:
+              record: bool = False, rank: str = "rms_att_err_deg", progress=None, client=None,
+              expect=()) -> dict:
     """Fly every flight of the plan not already in out/results.csv; returns the summary.
 
     progress: None, or a factory progress(total) -> callable(done, final=False).
     client: a distributed.Client to use (left open) instead of connecting.
+    expect: `--expect` texts, added to (or replacing) the scenario's expectations.
     """
     if rank not in RANKABLE:
         raise SweepError(f"--rank {rank}: not a metric (have {', '.join(RANKABLE)})")
+    exps = expectations(spec, expect)
     out = Path(out)
     _check_folder(out, spec)
     flights = plan(spec)
@@ -151,16 +104,16 @@ def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: s
         if own:
             client, cluster = connect(scheduler, workers)
         try:
-            n_workers = _check_workers(client, scheduler)
-            retried = _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress)
+            n_workers = check_workers(client, scheduler)
+            retried = _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress, exps)
         finally:
             if own:
                 client.close()
                 if cluster is not None:
                     cluster.close()
-    elif not csv_path.exists():
-        write_csv(csv_path, cols, [])
     ordered = sorted(rows.values(), key=lambda r: int(r["flight"]))
+    write_results(csv_path, cols, ordered, exps)         # resumed rows judged by today's expectations
+    grid = points(ordered, spec.axes)
     rrd = out / "sweep.rrd"
     from ..record.recording import write_sweep
     tmp = out / ".sweep.rrd.tmp"
@@ -170,12 +123,16 @@ def run_sweep(spec: Spec, out: Path, *, workers: int | None = None, scheduler: s
     s = summarize(ordered, rank, sweep=spec.name, axes=spec.axes, flown=len(todo), resumed=resumed,
                   workers=n_workers, retried=retried, wall_s=round(wall, 3),
                   flights_per_s=round(len(todo) / wall, 3) if todo and wall > 0 else None,
-                  results=str(csv_path), rrd=str(rrd))
+                  results=str(csv_path), rrd=str(rrd), expectations=[e.text for e in exps],
+                  passed=sum(r["verdict"] == "pass" for r in ordered), points=len(grid),
+                  points_passed=sum(p["passed"] == p["flights"] for p in grid),
+                  points_csv=str(out / "points.csv"))
+    write_csv(out / "points.csv", [*spec.axes, "flights", "passed"], grid)
     write_atomic(out / "summary.json", json.dumps(s, indent=1) + "\n")
     return s
 
 
-def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress) -> int:
+def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress, exps) -> int:
     """Submit, collect, rewrite results.csv per batch; returns how many were resubmitted."""
     from distributed import as_completed
     by_key, retried = {}, set()
@@ -207,7 +164,7 @@ def _fly_all(client, spec, todo, rows, cols, csv_path, out, record, progress) ->
                 write_atomic(out / "flights" / f"{f.index:05d}-{f.id}.rrd", rrd)
             rows[f.id] = make_row(f, res)
             done += 1
-        write_csv(csv_path, cols, list(rows.values()))
+        write_results(csv_path, cols, list(rows.values()), exps)
         if progress is not None and done < len(todo):      # the last one is drawn as final
             progress(done)
     if progress is not None:
@@ -248,11 +205,12 @@ def main(args) -> int:
         spec = load_spec(args.spec)
         quiet = args.json or not sys.stderr.isatty()
         s = run_sweep(spec, args.out or default_out(spec), workers=args.workers, scheduler=args.scheduler,
-                      record=args.record, rank=args.rank, progress=None if quiet else Progress)
+                      record=args.record, rank=args.rank, progress=None if quiet else Progress,
+                      expect=args.expect or ())
     except (UserError, ConfigError) as e:
         print(f"xquad-hil: error: {e}", file=sys.stderr)
         return 2
     print(summary_text(s))
     if args.json:
         print(json.dumps(s, default=lambda v: None if isinstance(v, float) and math.isnan(v) else str(v)))
-    return 0
+    return 1 if s["expectations"] and s["passed"] < s["count"] else 0

@@ -13,14 +13,14 @@ import time
 
 def _record_flight(scenario: str):
     """(every loop's Inputs, every step's rotor commands) of one direct KK-2 flight."""
-    from .control.direct import DirectLoop
-    from .control.load import load
-    from .control.slot import Slot
-    from .hil.profiles import load_profile
-    from .pilot import ScenarioPilot, load_scenario
-    from .sim.airframe import load_airframe
-    from .sim.sensors import SensorConfig
-    from .sim.simulator import Simulator
+    from ..control.direct import DirectLoop
+    from ..control.load import load
+    from ..control.slot import Slot
+    from ..hil.profiles import load_profile
+    from ..pilot import ScenarioPilot, load_scenario
+    from ..sim.airframe import load_airframe
+    from ..sim.sensors import SensorConfig
+    from ..sim.simulator import Simulator
     sc, af, prof = load_scenario(scenario), load_airframe("paper-x"), load_profile("kk2")
     inputs, cmds = [], []
 
@@ -47,8 +47,8 @@ def direct_flight(runs: int = 3, scenario: str = "hover") -> dict:
     """The median of `runs` direct flights and the floor (physics + controller alone, per
     step), in CPU time of this process (one core: on a shared machine the wall clock also
     counts what others took) and wall time; the slot's overhead is the difference."""
-    from .fly import fly
-    from .sim.simulator import Simulator
+    from ..fly import fly
+    from ..sim.simulator import Simulator
     per_step, rtf, wall_rtf = [], [], []
     for _ in range(runs):
         s = fly(scenario, "kk2", link="direct", log_dir=None)

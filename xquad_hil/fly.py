@@ -105,8 +105,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     from .clock import Clock
     from .control.tracking import Tracking
     from .hil.profiles import load_profile
-    from .sweep.metrics import FIGURES, FlightMetrics
-    from .sweep.worker import stick_scaling
+    from .sweep.metrics import FIGURES, FlightMetrics, stick_scaling
     clock = clock or Clock()
     sc = load_scenario(scenario)
     exps = expectations(sc.expect, expect, FIGURES)

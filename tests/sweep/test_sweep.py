@@ -21,7 +21,8 @@ from xquad_hil.pilot import load_scenario
 from xquad_hil.sweep.metrics import FlightMetrics, first_step, set_point
 from xquad_hil.sweep.run import Progress
 from xquad_hil.sweep.spec import load_spec, plan
-from xquad_hil.sweep.worker import flight_inputs, fly_one, stick_scaling, task
+from xquad_hil.sweep.metrics import stick_scaling
+from xquad_hil.sweep.worker import flight_inputs, fly_one, task
 
 distributed = pytest.importorskip("distributed")
 

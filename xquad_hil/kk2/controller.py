@@ -8,8 +8,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from ..config import Table
 from ..control.api import Command, Controller, Inputs
-from .control import Kk2, Settings
+from .control import Kk2, MixerRow, Settings
 
 MIXER_COLS = ("THR", "AIL", "ELE", "RUD", "OFS")
 MIXER_ATTR = {"THR": "throttle", "AIL": "aileron", "ELE": "elevator", "RUD": "rudder", "OFS": "offset"}
@@ -37,7 +38,6 @@ class Kk2Controller(Controller):
     def __init__(self, airframe, rate_hz: float, params=None, *, board: Kk2 | None = None):
         from ..hil.profiles import load_profile, map_outputs
         if board is None:                       # the profile's board, with these settings
-            from .node import make_board
             board = make_board("kk2")
             if params is not None:
                 for k, v in dataclasses.asdict(params).items():
@@ -49,12 +49,6 @@ class Kk2Controller(Controller):
         self._rc_t = None
         self._out = [0.0] * len(airframe.rotors)
         self._loops = 0
-
-    @classmethod
-    def from_profile(cls, airframe, rate_hz: float, profile: str = "kk2", feedback: bool | None = None,
-                     self_level: bool | None = None) -> "Kk2Controller":
-        from .node import make_board
-        return cls(airframe, rate_hz, board=make_board(profile, feedback, self_level))
 
     @property
     def status(self) -> str | None:
@@ -119,3 +113,37 @@ class Kk2Controller(Controller):
         from ..hil.codec import f32
         v = [telemetry[n] for n in TELEMETRY]
         return list(f32(v + [0.0] * (58 - len(v))))
+
+
+def settings_from_profile(controller: dict | None, source: str) -> tuple[Settings, list[MixerRow] | None]:
+    """The [controller] table of kk2.toml -> Settings and mixer rows, through the strict reader."""
+    s = Settings()
+    t = Table(controller or {}, source, "controller.")
+    for name in Settings.names():
+        if t.has(name):
+            v = t.raw(name)
+            setattr(s, name, float(v) if isinstance(v, bool) else t.num(name))
+    mixer = None
+    if t.has("mixer"):
+        mixer = []
+        for row in t.subs("mixer"):
+            mixer.append(MixerRow(row.num("throttle"), row.num("aileron"), row.num("elevator"),
+                                  row.num("rudder"), row.num("offset", 0.0),
+                                  row.str("type", "esc", choices=("esc", "servo")) == "esc",
+                                  row.str("rate", "high", choices=("high", "low")) == "high"))
+            row.done()
+    t.done()
+    return s, mixer
+
+
+def make_board(profile: str = "kk2", feedback: bool | None = None,
+               self_level: bool | None = None) -> Kk2:
+    """A KK-2 with the profile's settings and mixer, and the two switches `fly` sets."""
+    from ..hil.profiles import load_profile
+    p = load_profile(profile)
+    settings, mixer = settings_from_profile(p.controller, p.source)
+    if feedback is not None:
+        settings.FEEDBACK = float(feedback)
+    if self_level is not None:
+        settings.SL_ON = float(self_level)
+    return Kk2(settings, mixer)

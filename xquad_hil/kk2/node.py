@@ -4,30 +4,12 @@ profile's [controller] table. `run(url)` is `xquad-hil kk2 --link URL`.
 """
 from __future__ import annotations
 
-from ..config import ConfigError, Table
+from ..config import ConfigError
 from ..control.node import ControllerNode
-from .control import Kk2, MixerRow, Settings
+from .control import Kk2
+from .controller import Kk2Controller, make_board, settings_from_profile
 
-
-def settings_from_profile(controller: dict | None, source: str) -> tuple[Settings, list[MixerRow] | None]:
-    """The [controller] table of kk2.toml -> Settings and mixer rows, through the strict reader."""
-    s = Settings()
-    t = Table(controller or {}, source, "controller.")
-    for name in Settings.names():
-        if t.has(name):
-            v = t.raw(name)
-            setattr(s, name, float(v) if isinstance(v, bool) else t.num(name))
-    mixer = None
-    if t.has("mixer"):
-        mixer = []
-        for row in t.subs("mixer"):
-            mixer.append(MixerRow(row.num("throttle"), row.num("aileron"), row.num("elevator"),
-                                  row.num("rudder"), row.num("offset", 0.0),
-                                  row.str("type", "esc", choices=("esc", "servo")) == "esc",
-                                  row.str("rate", "high", choices=("high", "low")) == "high"))
-            row.done()
-    t.done()
-    return s, mixer
+__all__ = ["Kk2Node", "make_board", "settings_from_profile", "run"]
 
 
 class Kk2Node(ControllerNode):
@@ -37,7 +19,6 @@ class Kk2Node(ControllerNode):
     def __init__(self, board: Kk2, system_id: int = 1, airframe=None):
         from ..hil.profiles import load_profile
         from ..sim.airframe import load_airframe
-        from .controller import Kk2Controller
         af = airframe or load_airframe("paper-x")
         prof = load_profile("kk2")
         super().__init__(Kk2Controller(af, prof.sensor_rate_hz, board=board), af, prof, system_id=system_id)
@@ -45,19 +26,6 @@ class Kk2Node(ControllerNode):
     @property
     def board(self) -> Kk2:
         return self.controller.board
-
-
-def make_board(profile: str = "kk2", feedback: bool | None = None,
-               self_level: bool | None = None) -> Kk2:
-    """A KK-2 with the profile's settings and mixer, and the two switches `fly` sets."""
-    from ..hil.profiles import load_profile
-    p = load_profile(profile)
-    settings, mixer = settings_from_profile(p.controller, p.source)
-    if feedback is not None:
-        settings.FEEDBACK = float(feedback)
-    if self_level is not None:
-        settings.SL_ON = float(self_level)
-    return Kk2(settings, mixer)
 
 
 def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,

@@ -178,3 +178,14 @@ class FlightMetrics:
             "settling_s": settle, "overshoot_pct": over, "energy_j": self.energy_j,
             "max_altitude_m": self.max_alt_m, "landed": int(self.landed),
         }
+
+
+def stick_scaling(kk2: dict) -> dict[str, float]:
+    """STK_ROLL, STK_PITCH, STK_YAW in effect: the profile's board with the overrides (other
+    controllers' parameters are left out)."""
+    from ..kk2.controller import make_board
+    s = make_board("kk2").s
+    for k, v in kk2.items():
+        if k in s.names():
+            setattr(s, k, float(v))
+    return {"roll": s.STK_ROLL, "pitch": s.STK_PITCH, "yaw": s.STK_YAW}

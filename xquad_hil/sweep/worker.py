@@ -79,17 +79,6 @@ def flight_inputs(t: dict):
     return sc_path, af, kk2, wind, sensors, ctrl
 
 
-def stick_scaling(kk2: dict) -> dict[str, float]:
-    """STK_ROLL, STK_PITCH, STK_YAW in effect: the profile's board with the overrides."""
-    from ..kk2.node import Kk2Node, make_board
-    node = Kk2Node(make_board("kk2"))
-    for k, v in kk2.items():
-        if k in node.board.s.names():
-            node.set_param(k, float(v))
-    s = node.board.s
-    return {"roll": s.STK_ROLL, "pitch": s.STK_PITCH, "yaw": s.STK_YAW}
-
-
 def fly_one(t: dict) -> dict:
     """Fly one task; returns its row (metrics, status, error, wall_s) and, with record,
     the .rrd bytes under "rrd" (the client writes them: the worker may be another machine)."""

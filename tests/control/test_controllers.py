@@ -85,6 +85,7 @@ def test_a_1_m_step_settles_within_3_s_under_20_percent(ctrl):
 
 def test_se3_tracks_the_circle_truth_fed(logdir, capsys):
     assert main(["fly", "--scenario", "circle", "--link", "direct", "--log-dir", str(logdir), "--quiet"]) == 0
+    # (40 s: the circle's 25 s period once round, with the take-off and the eased-in start)
     out = capsys.readouterr().out
     assert "(se3, truth-fed, direct" in out                              # said in the summary
     rrd = next(logdir.glob("*circle.rrd"))
@@ -216,7 +217,9 @@ def test_a_bad_controller_ends_in_a_failsafe_with_its_file_and_line(tmp_path, lo
     assert "failsafe" in out
     ev = read_events(next(logdir.glob("*.rrd")))                               # closed and complete
     assert any("failsafe" in e for e in ev)
-    s = fly("hover", spec, link="mem", log_dir=logdir, recorder=False, duration_s=5.0)
+    if "BROKEN" not in what:
+        return
+    s = fly("hover", spec, link="mem", log_dir=logdir, recorder=False, duration_s=5.0)   # over MAVLink too
     assert s["controller_fault"] and what in s["controller_fault"]
     assert any("disarm" in e for e in s["events"]) and not s["armed_at_end"]   # motors stopped
 

@@ -124,7 +124,7 @@ def table(r: dict) -> str:
         return "ok" if t[k] else "MISSED"
     return "\n".join([
         f"sweep bench ({r['cores']} cores, load average {r['load_avg_1min']} at the start)",
-        f"  one in-process flight, 400 Hz: {r['rtf_400hz']}x real time (wall), {r['rtf_400hz_cpu']}x per "
+        f"  one direct flight, 400 Hz: {r['rtf_400hz']}x real time (wall), {r['rtf_400hz_cpu']}x per "
         f"CPU second  [{ok('rtf_400hz >= 50')}: >= 50x]",
         f"    floor (physics and the controller alone, see perf): {r['rtf_400hz_floor']}x real time",
         f"  {r['flights']} flights of {r['flight_s']} s: {r['flights_per_s_1'] * 60:.0f} flights/min on 1 worker, "

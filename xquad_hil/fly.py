@@ -160,6 +160,9 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
                          clock=clock, observers=[metrics, *limit, *observers])
     track = Tracking(pilot.reference, sc.reference, af, sess.recorder)
     sess.scheduler.observers.insert(1, track)
+    if sess.recorder is not None:
+        from .hil.estimate import TelemetryTap
+        sess.router.attach(sess.link, TelemetryTap(sess.node, sess.recorder.series))
     proc = None
     if node is not None:
         ctrl_link = Link(ctrl_port, system_id=1, component_id=1)

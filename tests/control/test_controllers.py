@@ -181,9 +181,10 @@ def _mine(tmp_path, body=MINE) -> str:
 
 def test_a_controller_in_a_file_flies_over_udp(tmp_path, logdir):
     """`fly --link udp` serves it with `xquad-hil controller` in its own process."""
-    s = fly("hover", _mine(tmp_path), link="udp", log_dir=logdir, duration_s=8.0, recorder=False,
-            params={"kp": 4.0})
+    s = fly("hover", _mine(tmp_path), link="udp", log_dir=logdir, duration_s=8.0, params={"kp": 4.0})
     assert s["observes"] == "truth" and not s["crashed"]
+    t, a = read_series(s["rrd"], "plots/ctrl/a")                      # its telemetry, over the link
+    assert len(t) > 1000 and abs(a[t > 7.0]).max() < 0.5
     assert s["max_altitude_m"] == pytest.approx(2.0, abs=0.1)
     d = fly("hover", _mine(tmp_path), link="direct", log_dir=None, duration_s=8.0, params={"kp": 4.0})
     assert math.dist(s["final_truth"].pos_ned_m, d["final_truth"].pos_ned_m) < 1e-3

@@ -450,8 +450,11 @@ def test_a_sweep_over_controllers_and_their_parameters(cluster, tmp_path, capsys
     assert rows[0]["pos_settling_s"] != rows[1]["pos_settling_s"]
     spec = _write_spec(tmp_path, 'scenario = "step"\ncontroller = "pid"\nduration_s = 8.0\n'
                        '[grid]\n"ctrl.kp_pos" = [0.4, 0.8]\n', "gains.toml")
-    _sweep(capsys, spec, "--scheduler", cluster.addr, "--out", tmp_path / "g")
+    # the step scenario expects settling within 3 s: the slower gain misses it (exit 1)
+    assert main(["sweep", str(spec), "--scheduler", cluster.addr, "--out", str(tmp_path / "g")]) == 1
+    capsys.readouterr()
     rows = _rows(tmp_path / "g" / "results.csv")
+    assert [(r["verdict"], r["missed"]) for r in rows] == [("fail", "pos_settling_s"), ("pass", "")]
     direct = fly("step", "pid", link="direct", log_dir=None, duration_s=8.0, params={"kp_pos": 0.4})
     assert float(rows[0]["rms_pos_err_m"]) == pytest.approx(direct["tracking"]["rms_pos_err_m"], abs=1e-4)
     assert rows[0]["rms_pos_err_m"] != rows[1]["rms_pos_err_m"]

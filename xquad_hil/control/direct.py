@@ -170,11 +170,11 @@ class DirectLoop:
         """What a loop says besides its rotors: text, telemetry, arming."""
         for m in cmd.messages:
             self._say(m)
-        if cmd.telemetry is not None:
+        if cmd.telemetry is not None:            # as a link carries it: the board's array, or by name
             arr = getattr(self.slot.c, "debug_array", None)
             if arr is not None:
                 self.controller_debug = arr(cmd.telemetry)
-            if self.telemetry is not None:
+            elif self.telemetry is not None:
                 self.telemetry(self.t_s, cmd.telemetry)
         if cmd.armed != self.armed:
             self.armed = cmd.armed

@@ -1,4 +1,5 @@
-"""The controller's own estimate beside the truth: what a HIL simulator is for.
+"""The controller's own estimate beside the truth: what a HIL simulator is for; and a
+controller's named telemetry (TelemetryTap).
 
 A router node on a link where the flight controller streams its estimate (PX4 SITL:
 its onboard link, udp 14540; a board: its own link). GLOBAL_POSITION_INT is put in
@@ -38,4 +39,17 @@ class EstimateTap:
             self.sink(f"{p}/error_m", ts, (math.hypot(n - tn, e - te), abs(d - td)))
         else:
             self.sink(f"{p}/attitude_deg", ts, tuple(math.degrees(a) for a in (msg.roll, msg.pitch, msg.yaw)))
+        return []
+
+
+class TelemetryTap:
+    """A controller's NAMED_VALUE_FLOAT telemetry (control/node.py) into the recording as
+    plots/ctrl/NAME, on the simulated clock: what the direct placement records itself."""
+
+    def __init__(self, node, sink):
+        self.node, self.sink = node, sink     # the HIL node (simulated time); callable(entity, t_s, values)
+
+    def handle(self, msg, link=None) -> list:
+        if msg.get_type() == "NAMED_VALUE_FLOAT":
+            self.sink(f"plots/ctrl/{msg.name}", self.node.t_s, [msg.value])
         return []

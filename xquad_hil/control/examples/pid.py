@@ -145,4 +145,4 @@ class Pid(Controller):
             tau.append(J[i] * (p.kp_rate * e + self.i_rate[i] - p.kd_rate * p.kp_rate * d))
         self.prev_gyro = gyro
         return Command(self.alloc.commands(thrust, *tau),
-                       telemetry={"roll_sp_rad": roll_sp, "pitch_sp_rad": pitch_sp, "pos_est_d_m": self.pos[2]})
+                       telemetry={"roll_sp": roll_sp, "pitch_sp": pitch_sp, "est_d_m": self.pos[2]})

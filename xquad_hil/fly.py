@@ -312,7 +312,7 @@ def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, 
     return {
         **flight.summary(sim.truth, wall, loop.wall_s or wall, c, track, loop.armed, loop.events, loop.fault,
                          slot, interrupted),
-        "mode": "lockstep", "loop_cpu_s": round(loop.cpu_s, 4),
+        "mode": "lockstep", "loop_cpu_s": round(loop.cpu_s, 4), "dropped_answers": loop.dropped,
         "timing": {"overruns": 0, "skipped_sensor_steps": 0, "longest_stall_ms": 0.0},
         "link_stats": {"tx_msgs": 0, "rx_msgs": 0, "bad_frames": 0, "lockstep_timeouts": 0,
                        "nonfinite_controls": 0, "failsafes": c.failsafes},

@@ -252,3 +252,33 @@ def test_the_documented_controller_flies(tmp_path):
     s = fly("circle", f"{tmp_path / 'my_pd.py'}:Pd", link="direct", log_dir=None, duration_s=20.0,
             params={"kp": 2.0})
     assert s["observes"] == "truth" and s["tracking"]["rms_pos_err_m"] < 0.05, s["tracking"]
+
+
+SLOW = '''
+import time
+from xquad_hil.control.api import Command, Controller
+
+
+class Slow(Controller):
+    """Hovers in place on the ground, but every 100th loop takes 10 ms (the period is 2.5)."""
+    def __init__(self, airframe, rate_hz, params):
+        super().__init__(airframe, rate_hz, params)
+        self.n = 0
+
+    def update(self, inp):
+        self.n += 1
+        if self.n % 100 == 0:
+            time.sleep(0.01)
+        return Command([0.1 if self.n % 100 == 0 else 0.0] * 4)
+'''
+
+
+def test_late_loops_are_counted_and_in_real_time_dropped(tmp_path):
+    f = tmp_path / "slow.py"
+    f.write_text(SLOW)
+    lock = fly("hover", f"{f}:Slow", link="direct", log_dir=None, duration_s=1.0)
+    paced = fly("hover", f"{f}:Slow", link="direct", log_dir=None, duration_s=1.0, realtime=True)
+    assert lock["controller_late_loops"] == paced["controller_late_loops"] == 4
+    assert lock["dropped_answers"] == 0 and paced["dropped_answers"] == 4
+    assert max(lock["final_truth"].rotor_speed_rad_s) > 0     # the late answers spun the rotors
+    assert max(paced["final_truth"].rotor_speed_rad_s) == 0   # dropped: they never reached them

@@ -21,7 +21,9 @@ STATUS_TEXT = 50                       # STATUSTEXT's length: what a link would 
 
 
 class DirectLoop:
-    """sim <-> controller slot, lockstep, one step per loop. `run(duration_s)`."""
+    """sim <-> controller slot, lockstep, one step per loop. `run(duration_s)`. Paced
+    (`speed`), an answer that took longer than the step's wall time is dropped, as a board's
+    late loop misses its output: the rotors keep the last commands for that step."""
 
     def __init__(self, sim, slot, profile, *, rate_hz: float | None = None, pilot=None,
                  observers=(), clock=None, speed: float | None = None, status=None,
@@ -47,6 +49,7 @@ class DirectLoop:
         self._linear = (curve[0][1], curve[1][1] - curve[0][1], curve[1][1]) if len(curve) == 2 else None
         self.wall_s = 0.0
         self.cpu_s = 0.0                     # this process's CPU time over the loop
+        self.dropped = 0                     # paced: answers later than the step's wall period
 
     @property
     def t_s(self) -> float:
@@ -74,6 +77,7 @@ class DirectLoop:
         next_status = t_wall0
         pending_obs = False
         n_ev = 0
+        wall_period = dt_s / self.speed if self.speed else 0.0
         k = self.k
         try:
             while k * dt_s < duration_s - EPS_S:
@@ -117,8 +121,12 @@ class DirectLoop:
                         clock.sleep(wait)
                 if self.fault is None:
                     try:
-                        self._answer(call(Inputs(t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
-                                                 inp_frame, inp_frame_t, ref, inp_truth)))
+                        cmd = call(Inputs(t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
+                                          inp_frame, inp_frame_t, ref, inp_truth))
+                        if wall_period and slot.last_s > wall_period:
+                            self.dropped += 1        # in real time a late answer misses its step
+                        else:
+                            self._answer(cmd)
                     except ControllerFault as e:
                         self.fault = e
                         c.failsafes += 1

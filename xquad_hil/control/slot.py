@@ -80,6 +80,7 @@ class Slot:
         self.clamped = 0               # rotor values outside [0, 1], clamped
         self.loops = 0
         self.busy_s = 0.0
+        self.last_s = 0.0              # wall time of the last loop
 
     def call(self, inp) -> Command:
         clock = time.perf_counter
@@ -89,7 +90,7 @@ class Slot:
         except Exception as e:         # the user's bug: their frames, under one line
             line, detail = describe(e, user_frames(e.__traceback__))
             raise ControllerFault(f"controller {line}", detail) from None
-        dt = clock() - t0
+        dt = self.last_s = clock() - t0
         self.busy_s += dt
         self.loops += 1
         if dt > self.period_s:

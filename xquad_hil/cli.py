@@ -229,7 +229,7 @@ def _controller_options(p) -> None:
     p.add_argument("--controller-params", type=Path, metavar="FILE", help="the controller's parameters "
                    "from a TOML file of NAME = VALUE lines")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set one of the controller's "
-                   "parameters (repeatable), e.g. ROLL_P=60 or kp_roll=7.5")
+                   "parameters (repeatable), e.g. ROLL_P=60 (kk2) or kp_pos=1.0 (pid)")
 
 
 def _param_values(args) -> dict:

@@ -111,7 +111,7 @@ def _fsize_limit(n):
 
 
 def test_disk_full_stops_the_flight_with_one_line_and_readable_logs(tmp_path):
-    for extra, full, limit in (([], ".rrd", 1_500_000), (["--no-rerun"], ".tlog", 300_000)):
+    for extra, full, limit in (([], ".rrd", 1_500_000), (["--no-rerun"], ".tlog", 100_000)):
         d = tmp_path / (full[1:])
         p = subprocess.run(CMD + ["fly", "--log-dir", str(d), *extra], env=ENV, capture_output=True, text=True,
                            preexec_fn=_fsize_limit(limit), timeout=60)

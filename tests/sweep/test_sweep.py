@@ -282,6 +282,10 @@ class Cluster:
                 os.killpg(p.pid, signal.SIGKILL)
 
 
+# Tests that share the module's cluster run on one pytest-xdist worker (one cluster, not one each).
+ON_THE_CLUSTER = pytest.mark.xdist_group("dask-cluster")
+
+
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     c = Cluster(tmp_path_factory.mktemp("dask"))
@@ -320,6 +324,7 @@ def killed_run(cluster, tmp_path_factory):
     return out, res["rc"], json.loads(buf.getvalue().strip().splitlines()[-1]), killed
 
 
+@ON_THE_CLUSTER
 def test_external_cluster_survives_a_killed_worker(killed_run):
     out, rc, summary, killed = killed_run
     assert rc == 0 and killed.get("tasks"), "no worker was killed while it held a flight"
@@ -331,6 +336,7 @@ def test_external_cluster_survives_a_killed_worker(killed_run):
     assert (out / "sweep.rrd").stat().st_size > 0 and json.loads((out / "summary.json").read_text()) == summary
 
 
+@ON_THE_CLUSTER
 def test_local_default_cluster_gives_identical_results(killed_run, tmp_path, capsys):
     spec = _write_spec(tmp_path)
     s = _sweep(capsys, spec, "--out", tmp_path / "out")
@@ -342,6 +348,7 @@ def test_local_default_cluster_gives_identical_results(killed_run, tmp_path, cap
                     "rms_alt_err_m,settling_s,overshoot_pct,energy_j,wall_s,error")
 
 
+@ON_THE_CLUSTER
 def test_resume_skips_done_rows(cluster, killed_run, tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
@@ -362,6 +369,7 @@ def test_resume_skips_done_rows(cluster, killed_run, tmp_path, capsys):
     assert "holds the results of another SPEC" in capsys.readouterr().err
 
 
+@ON_THE_CLUSTER
 def test_record_writes_one_rrd_per_flight_and_the_sweep_rrd_plots_each_axis(cluster, tmp_path, capsys):
     from rerun.chunk import RrdReader
     from xquad_hil.record.recording import read_series

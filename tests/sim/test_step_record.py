@@ -1,0 +1,74 @@
+"""The simulator's samples, bit for bit: a fixed-seed flight through every branch of a step
+(air, wind gusts, touch-down on the landing gear, rest, lift-off, a crash, GPS fixes) gives
+the same Truth, IMU and GPS floats, step by step, as the simulator before its step was made
+leaner (the digest below was recorded from that code)."""
+import hashlib
+import struct
+
+from xquad_hil.sim.airframe import load_airframe
+from xquad_hil.sim.environment import WindConfig
+from xquad_hil.sim.simulator import Simulator
+
+DT_S = 0.004
+# sha256 of the flight below, recorded from the simulator that built every sample each step.
+RECORDED = "7ddfc9083b9173d5d5865e903d3eeab16ad0d37148780c3cbfc3d0457f90fd9f"
+
+
+def _floats(obj) -> list[float]:
+    """Every number of a sample, in field order (bools as 0/1, None as NaN)."""
+    if obj is None:
+        return [float("nan")]
+    if isinstance(obj, (tuple, list)):
+        return [v for o in obj for v in _floats(o)]
+    return [float(obj)]
+
+
+def _imu(s) -> tuple:
+    return (s.t_s, s.accel_frd_m_s2, s.gyro_frd_rad_s, s.mag_frd_ga, s.abs_pressure_hpa, s.temperature_c,
+            s.pressure_alt_m)
+
+
+def _gps(g) -> tuple | None:
+    if g is None:
+        return None
+    return (g.t_s, g.lat_deg, g.lon_deg, g.alt_m, g.vel_ned_m_s, g.eph_m, g.epv_m, g.fix_type, g.satellites)
+
+
+def _commands(k: int, hover: float) -> list[float]:
+    """Sink onto the gear, rest, lift off and roll a little, then cut the rotors high up."""
+    if k < 400:
+        return [hover * 0.97] * 4                      # sink 1 m onto the landing gear
+    if k < 600:
+        return [hover * 0.5] * 4                       # rest on the ground
+    if k < 1100:
+        return [hover * 1.08, hover * 1.06, hover * 1.08, hover * 1.06]   # lift off, roll
+    return [0.0] * 4                                   # fall: a crash
+
+
+def _steps(sim: Simulator, n: int, h) -> None:
+    hover = sim.airframe.hover_speed_rad_s()
+    for k in range(n):
+        tr = sim.step(DT_S, _commands(k, hover))
+        assert tr is sim.truth
+        v = _floats([tuple(tr), _imu(sim.imu), _gps(sim.gps)])
+        h.update(struct.pack(f"<{len(v)}d", *v))
+
+
+def fly() -> str:
+    """sha256 of every sample of every step: with wind, noise, drag and ground; then
+    without noise, drag or ground."""
+    af = load_airframe("paper-x")
+    h = hashlib.sha256()
+    sim = Simulator(af, seed=11, wind=WindConfig(mean_ned_m_s=(1.0, -0.5, 0.0), gust_sigma_m_s=0.8))
+    sim.reset(pos_ned_m=(0.0, 0.0, -1.0), rotor_speed_rad_s=[af.hover_speed_rad_s()] * 4)
+    _steps(sim, 2000, h)
+    assert [e.kind for e in sim.events] == ["touchdown", "liftoff", "touchdown", "crash"], sim.events
+    bare = Simulator(af, seed=11, drag=False, ground=False, noise=False)
+    bare.reset(pos_ned_m=(0.0, 0.0, -1.0), q_ned_frd=(0.9, 0.1, -0.2, 0.3), omega_frd_rad_s=(0.2, -0.1, 0.5))
+    _steps(bare, 500, h)
+    return h.hexdigest()
+
+
+def test_a_flight_gives_the_recorded_samples_bit_for_bit():
+    assert fly() == RECORDED
+

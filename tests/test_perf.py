@@ -14,7 +14,8 @@ def canned(**over) -> dict:
     r = {
         "machine_before": {"cpus": 2, "load_avg_1_5_15": [0.5, 0.4, 0.3], "python": "3.11"},
         "machine_after": {"cpus": 2, "load_avg_1_5_15": [0.6, 0.4, 0.3], "python": "3.11"},
-        "sim": {"dynamics_us": 10.0, "sensors_us": 2.5, "sim_step_us": 20.0, "dyn_plus_sensors_us": 12.5},
+        "sim": {"dynamics_us": 10.0, "sensors_us": 2.5, "sim_step_us": 14.0, "dyn_plus_sensors_us": 12.5,
+                "step_vs_rk4": 1.4},
         "codec": {"hil_sensor_pack_us": 3.0, "hil_sensor_parse_us": 7.0, "hil_actuator_pack_us": 3.0,
                   "hil_actuator_parse_us": 7.0, "hil_sensor_bytes": 76, "hil_actuator_bytes": 93},
         "round_trip": {k: {"median_us": 60.0, "p99_us": 120.0} for k in ("udp", "tcp", "pty")},
@@ -72,7 +73,7 @@ def test_misses_say_by_how_much():
     assert {m["key"] for m in targets.missed(r)} == {"paced_cpu_lockstep", "mem_loop", "rt_1k_overruns"}
     text = report.table(r)
     assert "MISSED by 40 us" in text and "MISSED by 3,000/s" in text
-    assert "targets: 14 of 17 met, 3 missed" in text
+    assert "targets: 15 of 18 met, 3 missed" in text
 
 
 def test_a_target_below_the_machines_floor_is_missed_and_says_so():
@@ -123,6 +124,7 @@ def test_unmeasured_figure_is_neither_met_nor_missed():
 
 def test_table_lines_fit_a_terminal_and_name_every_figure():
     text = report.table(canned())
+    assert "whole sim.step                   14.00 us   (1.40x the RK4 step alone)" in text
     for word in ("dynamics step", "round trip udp", "closed loop udp_400hz", "closed loop mem_400hz",
                  "bare pymavlink ping-pong", "lockstep max", "paced 1x", "real time 1000hz", "logging",
                  "hil start to answering", "idle CPU", "memory", "serial 57600", "machine"):
@@ -180,3 +182,11 @@ def test_lockstep_floor_runs_against_the_peer():
     f = floors.lockstep_floor(seconds=0.4)
     assert f["steps"] == 100
     assert 0.0 < f["own_work_us_per_step"] < 1e6 / f["exchanges_per_s"]
+
+
+def test_sim_costs_time_the_step_beside_its_rk4_in_the_same_run():
+    c = costs.sim_costs(n=50, rounds=2)
+    assert 0.0 < c["dynamics_us"] < c["sim_step_us"]                   # the step integrates, and more
+    assert c["step_vs_rk4"] == pytest.approx(c["sim_step_us"] / c["dynamics_us"], rel=0.01)
+    v = by_key(canned(sim__step_vs_rk4=1.8))["sim_vs_rk4"]
+    assert v["met"] is False and v["margin"] == pytest.approx(-0.3)

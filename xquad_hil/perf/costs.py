@@ -16,23 +16,51 @@ def _us(f, n: int) -> float:
     return min(timeit.repeat(f, number=n, repeat=3)) / n * 1e6
 
 
-def sim_costs(n: int = 5000) -> dict:
+def sim_costs(n: int = 500, rounds: int = 40) -> dict:
+    """Per call (us): the model's RK4 step alone (the reference: the same 13 states,
+    plain floats), the sensors' sample, and the whole `Simulator.step`; each timed over
+    `n` steps of a fresh flight 5 km up, the rounds interleaved, the best round kept (the
+    least disturbed by the rest of the machine)."""
     from ..sim.airframe import load_airframe
-    from ..sim.dynamics import state_vector
     from ..sim.simulator import Simulator
     af = load_airframe()
-    sim = Simulator(af, seed=0)
     w = af.hover_speed_rad_s()
-    sim.reset(pos_ned_m=(0, 0, -50), rotor_speed_rad_s=[w] * 4)
     cmd = [w * 1.001, w, w * 0.999, w]
-    tr = sim.truth
-    m, x = sim.model, state_vector(tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, tr.omega_frd_rad_s)
-    w0 = list(tr.rotor_speed_rad_s)
-    dyn = _us(lambda: m.rk4(x, w0, cmd, 0.004, (0.0, 0.0, 0.0)), n)
-    sens = _us(lambda: sim.sensors.imu(tr, 0.004), n)
-    step = _us(lambda: sim.step(0.004, cmd), n)
-    return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(step, 2),
-            "dyn_plus_sensors_us": round(dyn + sens, 2)}
+    wind = (0.0, 0.0, 0.0)
+
+    def fresh() -> Simulator:
+        sim = Simulator(af, seed=0)
+        sim.reset(pos_ned_m=(0.0, 0.0, -5000.0), rotor_speed_rad_s=[w] * 4)
+        return sim
+
+    def rk4(sim):
+        m, tr = sim.model, sim.truth
+        x = [*tr.pos_ned_m, *tr.vel_ned_m_s, *tr.q_ned_frd, *tr.omega_frd_rad_s]
+        ws = list(tr.rotor_speed_rad_s)
+        for _ in range(n):
+            x, ws, _wr = m.rk4(x, ws, cmd, 0.004, wind)
+
+    def sensors(sim):
+        imu, tr = sim.sensors.imu, sim.truth
+        for _ in range(n):
+            imu(tr, 0.004)
+
+    def step(sim):
+        st = sim.step
+        for _ in range(n):
+            st(0.004, cmd)
+
+    best = {f: float("inf") for f in (rk4, sensors, step)}
+    clock = time.perf_counter
+    for _ in range(rounds):
+        for f in best:
+            sim = fresh()
+            t0 = clock()
+            f(sim)
+            best[f] = min(best[f], (clock() - t0) / n * 1e6)
+    dyn, sens, whole = best[rk4], best[sensors], best[step]
+    return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(whole, 2),
+            "dyn_plus_sensors_us": round(dyn + sens, 2), "step_vs_rk4": round(whole / dyn, 3)}
 
 
 def codec_costs(n: int = 5000) -> dict:

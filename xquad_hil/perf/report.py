@@ -30,8 +30,10 @@ def verdict_line(v: dict) -> str:
 
 def table(r: dict) -> str:
     s, c, L = r["sim"], r["codec"], []
-    L.append(f"dynamics step                 {s['dynamics_us']:8.2f} us   (sensors {s['sensors_us']:.2f} us, "
-             f"whole sim.step {s['sim_step_us']:.2f} us)")
+    L.append(f"dynamics step (RK4 alone)     {s['dynamics_us']:8.2f} us   (sensors {s['sensors_us']:.2f} us)")
+    ratio = s.get("step_vs_rk4")
+    L.append(f"whole sim.step                {s['sim_step_us']:8.2f} us" +
+             (f"   ({ratio:.2f}x the RK4 step alone)" if ratio is not None else ""))
     L.append(f"HIL_SENSOR pack / parse       {c['hil_sensor_pack_us']:8.2f} / {c['hil_sensor_parse_us']:.2f} us")
     L.append(f"HIL_ACTUATOR pack / parse     {c['hil_actuator_pack_us']:8.2f} / {c['hil_actuator_parse_us']:.2f} us")
     for k, v in r["round_trip"].items():

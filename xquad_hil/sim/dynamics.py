@@ -55,24 +55,26 @@ class RigidBodyModel:
         self.tau = [r.time_constant_s for r in af.rotors]
         self.wmin = [r.min_speed_rad_s for r in af.rotors]
         self.wmax = [r.max_speed_rad_s for r in af.rotors]
+        self._limits = tuple(zip(self.wmin, self.wmax))
         self.n = len(af.rotors)
         self.c_t = af.drag_n_s2_m2 if drag else 0.0
         self.c_r = af.rot_drag_n_m_s if drag else 0.0
         self._lag_dt = None
         self._lag = None
-        self._d = self._make_deriv()
+        self._d, self._accel = self._make_deriv()
         self._rotor_consts = tuple(zip(self.rx, self.ry, self.s, self.kt, self.kd, self.jr))
 
     def clamp_command(self, u: list[float]) -> list[float]:
         """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor."""
-        out = []
-        for k in range(self.n):
-            c = u[k]
-            if not c > 0.0:          # also catches NaN
-                out.append(0.0)
-            else:
-                lo, hi = self.wmin[k], self.wmax[k]
-                out.append(lo if c < lo else hi if c > hi else c)
+        out = list(u)
+        if len(out) != self.n:
+            if len(out) < self.n:
+                raise ValueError(f"expected {self.n} rotor speed commands, got {len(out)}")
+            del out[self.n:]
+        for k, (lo, hi) in enumerate(self._limits):
+            c = out[k]
+            if not (c > 0.0 and lo <= c <= hi):       # the rare case: limit it, or stop (also NaN, -0.0)
+                out[k] = 0.0 if not c > 0.0 else lo if c < lo else hi
         return out
 
     def lag_factors(self, dt: float) -> list[tuple[float, float]]:
@@ -114,8 +116,7 @@ class RigidBodyModel:
         if at_rest:
             an = ae = ad = 0.0
         else:
-            an, ae, ad = self._d(x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], wr,
-                                 wind[0], wind[1], wind[2])[0:3]
+            an, ae, ad = self._accel(x[3], x[4], x[5], x[6], x[7], x[8], x[9], wr[0], wind[0], wind[1], wind[2])
         ad += ground_acc_d_m_s2 - self.g
         qw, qx, qy, qz = x[6], x[7], x[8], x[9]
         return (an * (1 - 2 * (qy * qy + qz * qz)) + ae * 2 * (qx * qy + qw * qz) + ad * 2 * (qx * qz - qw * qy),
@@ -123,7 +124,8 @@ class RigidBodyModel:
                 an * 2 * (qx * qz + qw * qy) + ae * 2 * (qy * qz - qw * qx) + ad * (1 - 2 * (qx * qx + qy * qy)))
 
     def _make_deriv(self):
-        """Build the derivative of (vel, q, omega) as a closure over the constants."""
+        """Build the derivative of (vel, q, omega), and of vel alone (the accelerometer's
+        part: the same expressions, so the same bits), as closures over the constants."""
         m, g, c, cr = self.m, self.g, self.c_t, self.c_r
         I, J = self.I, self.Iinv
         ix, iy, iz = I[0][0], I[1][1], I[2][2]
@@ -167,7 +169,20 @@ class RigidBodyModel:
                     0.5 * (qw * q + qz * p - qx * r),
                     0.5 * (qw * r + qx * q - qy * p),
                     dp, dq, dr)
-        return d
+
+        def accel(vx, vy, vz, qw, qx, qy, qz, T, wn, we, wd):
+            tm = T / m
+            ax = -tm * 2.0 * (qx * qz + qw * qy)
+            ay = -tm * 2.0 * (qy * qz - qw * qx)
+            az = -tm * (1.0 - 2.0 * (qx * qx + qy * qy)) + g
+            if c:
+                ux, uy, uz = vx - wn, vy - we, vz - wd
+                sp = sqrt(ux * ux + uy * uy + uz * uz) * c / m
+                ax -= sp * ux
+                ay -= sp * uy
+                az -= sp * uz
+            return ax, ay, az
+        return d, accel
 
     def rotor_profile(self, w0: list[float], u: list[float], dt: float):
         """Rotor speeds and accelerations at t = 0, dt/2, dt of a step (exact lag)."""

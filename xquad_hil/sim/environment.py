@@ -93,16 +93,15 @@ class GeoFrame:
         # rows: N, E, D unit vectors in ECEF
         self.r = ((-sl * co, -sl * so, cl), (-so, co, 0.0), (-cl * co, -cl * so, -sl))
         self.o = geodetic_to_ecef(home.lat_deg, home.lon_deg, home.alt_m)
+        self._to_ecef = (*self.o, *(self.r[i][j] for j in range(3) for i in range(3)))   # o, then R^T row-major
         w = math.sqrt(1.0 - E2 * sl * sl)
         self.r_east_m = A_M / w + home.alt_m                     # prime vertical
         self.r_north_m = A_M * (1.0 - E2) / w ** 3 + home.alt_m  # meridian
 
     def ned_to_geodetic(self, n: float, e: float, d: float) -> tuple[float, float, float]:
-        r, o = self.r, self.o
-        x = o[0] + r[0][0] * n + r[1][0] * e + r[2][0] * d
-        y = o[1] + r[0][1] * n + r[1][1] * e + r[2][1] * d
-        z = o[2] + r[0][2] * n + r[1][2] * e + r[2][2] * d
-        return ecef_to_geodetic(x, y, z)
+        ox, oy, oz, nx, ex, dx, ny, ey, dy, nz, ez, dz = self._to_ecef
+        return ecef_to_geodetic(ox + nx * n + ex * e + dx * d, oy + ny * n + ey * e + dy * d,
+                                oz + nz * n + ez * e + dz * d)
 
     def geodetic_to_ned(self, lat_deg: float, lon_deg: float, alt_m: float):
         x, y, z = geodetic_to_ecef(lat_deg, lon_deg, alt_m)

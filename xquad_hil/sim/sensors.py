@@ -11,10 +11,14 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .environment import GeoFrame, isa_pressure_pa, isa_temperature_c
+
+
+_new = tuple.__new__        # a NamedTuple from its fields without its Python-level __new__ (hot path)
 
 
 class Noise:
@@ -72,15 +76,15 @@ class SensorConfig:
     gps_satellites: int = 10
 
 
-class ImuSample:
+class ImuSample(NamedTuple):
     """One sample of IMU, magnetometer and barometer (true time t_s)."""
-    __slots__ = ("t_s", "accel_frd_m_s2", "gyro_frd_rad_s", "mag_frd_ga",
-                 "abs_pressure_hpa", "temperature_c", "pressure_alt_m")
-
-    def __init__(self, t_s, accel, gyro, mag, p_hpa, temp_c, alt_m):
-        self.t_s, self.accel_frd_m_s2, self.gyro_frd_rad_s = t_s, accel, gyro
-        self.mag_frd_ga, self.abs_pressure_hpa = mag, p_hpa
-        self.temperature_c, self.pressure_alt_m = temp_c, alt_m
+    t_s: float
+    accel_frd_m_s2: tuple[float, float, float]
+    gyro_frd_rad_s: tuple[float, float, float]
+    mag_frd_ga: tuple[float, float, float]
+    abs_pressure_hpa: float
+    temperature_c: float
+    pressure_alt_m: float
 
 
 @dataclass(frozen=True)
@@ -107,12 +111,14 @@ class Sensors:
         self.queue: deque[tuple[float, GpsSample]] = deque()
         self.next_gps_t = cfg.gps_start_s
         self._dt = None
+        self._mag_ned_ga = geo.home.mag_ned_ga
+        self._sigma = (cfg.accel_noise_m_s2, cfg.gyro_noise_rad_s, cfg.mag_noise_ga, cfg.baro_noise_m)
 
     def imu(self, truth, dt: float) -> ImuSample:
         """IMU + mag + baro from a Truth sample, dt (s) after the previous one."""
         qw, qx, qy, qz = truth.q_ned_frd
         f_frd, w_frd = truth.specific_force_frd_m_s2, truth.omega_frd_rad_s
-        bn, be, bd = self.geo.home.mag_ned_ga
+        bn, be, bd = self._mag_ned_ga
         # R^T b: the NED field in FRD body axes.
         mx = (1 - 2 * (qy * qy + qz * qz)) * bn + 2 * (qx * qy + qw * qz) * be + 2 * (qx * qz - qw * qy) * bd
         my = 2 * (qx * qy - qw * qz) * bn + (1 - 2 * (qx * qx + qz * qz)) * be + 2 * (qy * qz + qw * qx) * bd
@@ -125,18 +131,20 @@ class Sensors:
                 self.wg = self.cfg.gyro_bias_walk_rad_s_sqrt_s * r
                 self._dt = dt
             n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13, n14, n15 = self.noise.take(16)
-            ba, bg, wa, wg, c = self.ba, self.bg, self.wa, self.wg, self.cfg
+            ba, bg, wa, wg = self.ba, self.bg, self.wa, self.wg
             ba[0] += wa * n0; ba[1] += wa * n1; ba[2] += wa * n2
             bg[0] += wg * n3; bg[1] += wg * n4; bg[2] += wg * n5
-            sa, sg, sm = c.accel_noise_m_s2, c.gyro_noise_rad_s, c.mag_noise_ga
-            accel = (f_frd[0] + ba[0] + sa * n6, f_frd[1] + ba[1] + sa * n7, f_frd[2] + ba[2] + sa * n8)
-            gyro = (w_frd[0] + bg[0] + sg * n9, w_frd[1] + bg[1] + sg * n10, w_frd[2] + bg[2] + sg * n11)
+            sa, sg, sm, sb = self._sigma
+            f0, f1, f2 = f_frd
+            w0, w1, w2 = w_frd
+            accel = (f0 + ba[0] + sa * n6, f1 + ba[1] + sa * n7, f2 + ba[2] + sa * n8)
+            gyro = (w0 + bg[0] + sg * n9, w1 + bg[1] + sg * n10, w2 + bg[2] + sg * n11)
             mag = (mx + sm * n12, my + sm * n13, mz + sm * n14)
-            alt_meas = alt + c.baro_noise_m * n15
+            alt_meas = alt + sb * n15
         else:
             accel, gyro, mag, alt_meas = f_frd, w_frd, (mx, my, mz), alt
-        return ImuSample(truth.t_s, accel, gyro, mag, isa_pressure_pa(alt_meas) * 0.01,
-                         isa_temperature_c(alt), alt_meas)
+        return _new(ImuSample, (truth.t_s, accel, gyro, mag, isa_pressure_pa(alt_meas) * 0.01,
+                                isa_temperature_c(alt), alt_meas))
 
     def gps(self, truth) -> GpsSample | None:
         """Take a GPS measurement when due; return the newest one whose delay has passed."""

@@ -49,6 +49,7 @@ class Truth(NamedTuple):
 
 
 State = Truth       # the public name of the README's `sim.state`
+_new = tuple.__new__   # a Truth from its fields without the NamedTuple's Python-level __new__ (hot path)
 
 
 @dataclass(frozen=True)
@@ -112,11 +113,12 @@ class Simulator:
     def _truth(self) -> Truth:
         x = self._x
         a = self._ground_acc_d
-        f = self.model.specific_force_frd(x, self._wrench, self._wind, self.landed and not a, a)
-        lat, lon, alt = self.geo.ned_to_geodetic(x[0], x[1], x[2])
-        return Truth(self.t, (x[0], x[1], x[2]), (x[3], x[4], x[5]), (x[6], x[7], x[8], x[9]),
-                     (x[10], x[11], x[12]), f, lat, lon, alt, tuple(self._w), self._wind,
-                     self.landed, self.crashed)
+        landed = self.landed
+        f = self.model.specific_force_frd(x, self._wrench, self._wind, landed and not a, a)
+        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
+        lat, lon, alt = self.geo.ned_to_geodetic(x0, x1, x2)     # the barometer reads alt each step
+        return _new(Truth, (self.t, (x0, x1, x2), (x3, x4, x5), (x6, x7, x8, x9), (x10, x11, x12), f,
+                            lat, lon, alt, tuple(self._w), self._wind, landed, self.crashed))
 
     # -- stepping ------------------------------------------------------------
     def step(self, dt_s: float, rotor_speed_cmd_rad_s) -> Truth:
@@ -128,7 +130,7 @@ class Simulator:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
         m = self.model
         u = m.clamp_command(rotor_speed_cmd_rad_s)
-        self._wind = self.wind.step(dt_s) if self._wind_on else (0.0, 0.0, 0.0)
+        wind = self._wind = self.wind.step(dt_s) if self._wind_on else (0.0, 0.0, 0.0)
         if self.landed:
             (_, _), (_, _), (w_end, a_end) = m.rotor_profile(self._w, u, dt_s)
             wr = m.wrench(w_end, a_end)
@@ -139,9 +141,10 @@ class Simulator:
                 self._w, self._wrench = w_end, wr
         self._ground_acc_d = 0.0
         if not self.landed:
-            self._x, self._w, self._wrench = m.rk4(self._x, self._w, u, dt_s, self._wind)
+            x, w, wr = m.rk4(self._x, self._w, u, dt_s, wind)
+            self._x, self._w, self._wrench = x, w, wr
             if self.ground:
-                if self._x[2] > 0.0:
+                if x[2] > 0.0:
                     if not self.contact:
                         self._touchdown()
                     if self.contact:
@@ -150,8 +153,9 @@ class Simulator:
                     self.contact = False     # lifted off again before coming to rest
         self.t += dt_s
         self.truth = truth = self._truth()
-        self.imu = self.sensors.imu(truth, dt_s)
-        self.gps = self.sensors.gps(truth)
+        sensors = self.sensors
+        self.imu = sensors.imu(truth, dt_s)
+        self.gps = sensors.gps(truth)
         return truth
 
     # -- ground ------------------------------------------------------------------

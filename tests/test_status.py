@@ -1,8 +1,13 @@
-"""What a person sees: a live line of at most 79 columns on a terminal, nothing when piped."""
+"""What a person sees: a live line of at most 79 columns on a terminal, none when piped; `hil`
+and `kk2` say where they wait, each stage reached and the stage they stopped in, piped too."""
 import os
 import pty
+import re
+import select
+import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 
@@ -48,3 +53,73 @@ def test_fly_is_quiet_when_piped(tmp_path):
                         str(tmp_path), "--scenario", "yaw-step"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0
     assert "\r" not in p.stderr and "\r" not in p.stdout
+
+
+def _lines_until(p, want: str, lines: list, timeout_s: float = 20.0) -> None:
+    """Read p's stderr lines into `lines` until one contains `want` (a pipe: no terminal)."""
+    t_end = time.monotonic() + timeout_s
+    while not any(want in x for x in lines):
+        r, _, _ = select.select([p.stderr], [], [], max(0.0, t_end - time.monotonic()))
+        line = p.stderr.readline() if r else ""
+        assert line, f"no {want!r} on stderr; got {lines}"
+        lines.append(line.rstrip("\n"))
+
+
+def test_piped_hil_and_kk2_say_where_they_wait_each_stage_and_where_they_stopped(tmp_path):
+    """Both ends piped, as a script, a service or CI starts them: the start line names the
+    port really listened on (port 0 asked) and what is awaited, a line per stage reached,
+    and after SIGTERM the summary names the stage; nothing on stdout, no live line."""
+    cmd = [sys.executable, "-m", "xquad_hil"]
+    hil = subprocess.Popen(cmd + ["hil", "--profile", "kk2", "--scenario", "hover", "--link", "udpin://127.0.0.1:0",
+                                  "--no-rerun", "--log-dir", str(tmp_path)],
+                           stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    kk = None
+    try:
+        h = []
+        _lines_until(hil, "waiting for a heartbeat from the KK-2 on udpin://127.0.0.1:", h)
+        port = int(re.search(r"udpin://127\.0\.0\.1:(\d+) \(listening\)", h[0]).group(1))
+        assert port > 0
+        _lines_until(hil, "xquad-hil: waiting for heartbeat at 0.00 s -- no KK-2 yet", h)
+        kk = subprocess.Popen(cmd + ["kk2", "--link", f"udpout://127.0.0.1:{port}"], stdin=subprocess.DEVNULL,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        k = []
+        _lines_until(kk, f"the emulated KK-2 on udpout://127.0.0.1:{port} (sending there): waiting for a bridge", k)
+        _lines_until(hil, "xquad-hil: armed at", h)                   # the scenario arms it
+        _lines_until(kk, "xquad-hil kk2: armed", k)
+    finally:
+        for p in (hil, kk):
+            if p is not None:
+                p.send_signal(signal.SIGTERM)
+    h_out, h_err = hil.communicate(timeout=20)
+    k_out, k_err = kk.communicate(timeout=20)
+    assert hil.returncode == 143 and kk.returncode == 143
+    assert h_out == "" and k_out == "" and "\r" not in h_err + k_err and "Traceback" not in h_err + k_err
+    h += h_err.splitlines()
+    k += k_err.splitlines()
+    stages = [x.split(" at ")[0][len("xquad-hil: "):] for x in h if x.startswith("xquad-hil: ") and " at " in x]
+    assert stages[0] == "waiting for heartbeat" and "armed" in stages
+    summary = next(x for x in h if x.startswith("simulated "))
+    assert summary.endswith(f"stopped in stage {stages[-1]}")
+    assert h[-1] == "stopped; logs closed"
+    assert k[-1].startswith("xquad-hil kk2: stopped in stage armed: ")
+
+
+def test_piped_hil_stopped_before_any_controller_names_the_stage():
+    p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4-sitl", "--link",
+                          "tcpin://127.0.0.1:0", "--no-rerun", "--log-dir", tempfile.mkdtemp()],
+                         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    _lines_until(p, "waiting for a heartbeat from PX4 on tcpin://127.0.0.1:", lines)
+    p.send_signal(signal.SIGINT)                                       # Ctrl-C
+    out, err = p.communicate(timeout=20)
+    assert p.returncode == 130 and out == ""
+    assert "simulated 0.00 s: 0 steps, 0 actuator messages, stopped in stage waiting for heartbeat" in err
+
+
+def test_hil_on_a_terminal_keeps_its_live_line(tmp_path):
+    code, out = _run_on_pty(["hil", "--profile", "px4-sitl", "--link", "tcpin://127.0.0.1:0", "--no-rerun",
+                             "--log-dir", str(tmp_path)], seconds=1.5)
+    live = [seg for seg in out.split("\r") if seg.startswith("[")]
+    assert live and all(len(seg.rstrip()) <= 79 for seg in live) and "waiting for heartbeat" in live[0]
+    assert code == 143 and "waiting for a heartbeat from PX4 on tcpin://127.0.0.1:" in out
+    assert "stopped in stage waiting for heartbeat" in out

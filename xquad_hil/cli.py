@@ -274,13 +274,12 @@ def cmd_hil(args) -> int:
             raise ConfigError(f"the {prof.name} profile takes no sticks from the bridge "
                               f"(arm and fly it from its ground station)")
         pilot, scenario_s = pilot_from_args(args.scenario, args.joystick, load_airframe(args.airframe))
-    from .status import HilStatus, Progress
+    from .status import HilStatus, Progress, hil_banner
     progress = Progress(quiet=args.quiet)
     sess = build_session(cfg, recorder_factory=rec, status=HilStatus(progress), pilot=pilot)
-    progress.line(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
-                  f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller "
-                  f"(Ctrl-C to stop)")
+    stopped = False
     try:
+        progress.line(hil_banner(prof, sess.link.port, sess.scheduler.lockstep))
         if args.px4_params is not None:
             from .hil.px4_params import start
             start(args.px4_params, args.airframe, prof, sess, args.px4_params_link,
@@ -288,11 +287,14 @@ def cmd_hil(args) -> int:
         if args.px4_estimate is not None:
             _px4_estimate(sess, prof, args.px4_estimate)
         sess.scheduler.run(duration_s=args.duration or scenario_s)
+    except KeyboardInterrupt:
+        stopped = True
+        raise
     finally:
         sess.close()
         progress.clear()
-        if not args.quiet and sess.node.c.exchanges:      # nothing flew: the error says it all
-            print(hil_summary(sess), file=sys.stderr)
+        if not args.quiet and (sess.node.c.exchanges or stopped):     # an error that ends a run
+            print(hil_summary(sess, stopped), file=sys.stderr)        # before any step says it all
     return 0
 
 
@@ -308,12 +310,12 @@ def _px4_estimate(sess, prof, url: str) -> None:
     sess.router.attach(sess.extra_link(url) if url else sess.link, tap)
 
 
-def hil_summary(sess) -> str:
-    """The run so far, in a few lines (also after Ctrl-C)."""
+def hil_summary(sess, stopped: bool = False) -> str:
+    """The run so far, in a few lines; after Ctrl-C or SIGTERM it names the stage it stopped in."""
     n, c, tm = sess.node, sess.node.c, sess.scheduler.timing
     drops = c.nonfinite_controls + c.foreign_msgs + c.surplus_actuators + c.time_backwards
     lines = [f"simulated {n.t_s:.2f} s: {c.exchanges} steps, {c.actuator_msgs} actuator messages, "
-             f"stage {n.stage}",
+             f"{'stopped in stage' if stopped else 'stage'} {n.stage}",
              f"  {c.failsafes} failsafes, {c.lockstep_timeouts} lockstep timeouts, {drops} dropped messages "
              f"({c.nonfinite_controls} non-finite, {c.surplus_actuators} surplus, {c.time_backwards} "
              f"time backwards, {c.foreign_msgs} foreign), {tm.overruns} overruns"]
@@ -368,10 +370,15 @@ def cmd_kk2(args) -> int:
             raise UserError(f"--param {p!r}: expected NAME=NUMBER") from None
     from .status import Kk2Status, Progress
     progress = Progress(quiet=args.quiet)
+    status = Kk2Status(progress)
     try:
         run(args.link, args.profile, args.feedback, args.self_level, connect_timeout_s=args.connect_timeout,
-            params=board_params, status=Kk2Status(progress), exit_after_silence_s=args.exit_after_silence,
-            ready=lambda: progress.line(f"xquad-hil kk2: the emulated KK-2 on {args.link} (Ctrl-C to stop)"))
+            params=board_params, status=status, exit_after_silence_s=args.exit_after_silence,
+            ready=status.started)
+    except KeyboardInterrupt:
+        progress.clear()
+        progress.line(status.summary())
+        raise
     finally:
         progress.clear()
     return 0

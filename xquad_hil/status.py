@@ -1,7 +1,8 @@
 """What a person sees while a run goes on: one live line on a terminal (redrawn in
 place, at most 79 columns), nothing of it when the output is piped or with --quiet.
-Hints (what a stuck handshake stage most likely means) are printed as their own
-lines when the stage changes.
+Permanent lines, on a terminal and piped alike (not with --quiet): what `hil` or `kk2`
+listens on or connects to and what it waits for, then each handshake stage reached with
+what it most likely means, and on a stop the stage it stopped in.
 """
 from __future__ import annotations
 
@@ -29,8 +30,10 @@ class Progress:
         self.drawn = len(text)
 
     def line(self, text: str) -> None:
-        """A permanent line (a banner, a hint): on a terminal only, like the live line."""
-        if not self.enabled:
+        """A permanent line (a banner, a handshake stage, a hint): on a terminal above the
+        live line; piped too (a script, a service or CI reads what the run waits for), but
+        not with --quiet."""
+        if self.quiet:
             return
         self.clear()
         self.stream.write(text + "\n")
@@ -41,6 +44,32 @@ class Progress:
             self.stream.write("\r" + " " * self.drawn + "\r")
             self.stream.flush()
             self.drawn = 0
+
+
+_HOW = {"udpin": "listening", "tcpin": "listening", "tcpout": "connecting", "udpout": "sending there"}
+
+
+def link_where(port) -> str:
+    """'on URL (what it does there)', a listener's port 0 shown as the port it was given."""
+    u = port.url
+    url = f"{u.scheme}://{u.host}:{port.local_port}" if u.scheme in ("udpin", "tcpin") else str(u)
+    how = _HOW.get(u.scheme)
+    return f"on {url}" + (f" ({how})" if how else "")
+
+
+def controller_name(profile) -> str:
+    """Who is at the other end, as a person would say it."""
+    if profile.name.startswith("px4"):
+        return "PX4"
+    return "the KK-2" if profile.name == "kk2" else "the controller"
+
+
+def hil_banner(profile, port, lockstep: bool) -> str:
+    """The first line of `hil`: what it listens on or connects to, and what it waits for."""
+    who = controller_name(profile)
+    what = f"a heartbeat from {who}" if profile.wait_for_heartbeat else f"{who}'s first HIL_ACTUATOR_CONTROLS"
+    return (f"xquad-hil hil: {profile.name}, {'lockstep' if lockstep else 'real time'}: waiting for {what} "
+            f"{link_where(port)}; Ctrl-C to stop")
 
 
 class Rates:
@@ -87,22 +116,49 @@ class HilStatus:
 
     def __call__(self, node, sched, now: float) -> None:
         line, stage = hil_line(node, sched, now, self.rates)
-        if stage != self.stage:
+        if stage != self.stage and stage != "link saturated":       # saturation is no handshake stage
             self.stage = stage
-            if self.hints and stage not in ("armed", "link saturated"):
-                self.p.line(f"xquad-hil: {stage} -- {node.diagnosis(sched.link.stats())}")
+            if self.hints:
+                self.p.line(f"xquad-hil: {stage} at {node.t_s:.2f} s -- {node.diagnosis(sched.link.stats())}")
         self.p.show(line)
 
 
+KK2_STAGES = ("waiting for a bridge", "a bridge talks, disarmed", "armed")
+
+
 class Kk2Status:
-    """The live line of `xquad-hil kk2`: armed or not, sensor rate, link."""
+    """`xquad-hil kk2`: the start line, a line per stage reached, the live line (armed or
+    not, sensor rate, link) and the summary on a stop."""
 
     def __init__(self, progress: Progress):
         self.p = progress
         self.rates = Rates()
+        self.stage = KK2_STAGES[0]
+        self.kk2 = self.link = None
+
+    def started(self, link) -> None:
+        self.link = link
+        self.p.line(f"xquad-hil kk2: the emulated KK-2 {link_where(link.port)}: waiting for a bridge's "
+                    f"HIL_SENSOR; Ctrl-C to stop")
+
+    def _stage(self) -> str:
+        if self.kk2 is None or not self.link.rx_msgs:
+            return KK2_STAGES[0]
+        return KK2_STAGES[2] if self.kk2.board.armed else KK2_STAGES[1]
 
     def __call__(self, kk2, link, now: float) -> None:
+        self.kk2, self.link = kk2, link
+        stage = self._stage()
+        if stage != self.stage:
+            self.stage = stage
+            self.p.line(f"xquad-hil kk2: {stage}")
         hz, = self.rates(now, kk2.loops)
         state = "armed" if kk2.board.armed else "disarmed"
         self.p.show(f"[kk2] {state}: {hz:.0f} sensor msgs/s, {link.rx_msgs} in, {link.tx_msgs} out"
                     f"{', bad ' + str(link.bad_frames) if link.bad_frames else ''}")
+
+    def summary(self) -> str:
+        """The run in one line, naming the stage it is in (after Ctrl-C or SIGTERM)."""
+        link, loops = self.link, self.kk2.loops if self.kk2 is not None else 0
+        counts = f": {loops} sensor messages answered, {link.rx_msgs} in, {link.tx_msgs} out" if link else ""
+        return f"xquad-hil kk2: stopped in stage {self._stage()}{counts}"

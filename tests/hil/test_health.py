@@ -375,10 +375,11 @@ def test_connect_timeout_ends_the_wait_with_the_diagnosis_and_exit_3(tmp_path, a
     cmd = [a.format(port=port) for a in args] + (["--log-dir", str(tmp_path)] if args[0] == "hil" else [])
     t0 = time.monotonic()
     p = subprocess.run([sys.executable, "-m", "xquad_hil", *cmd], capture_output=True, text=True, timeout=30)
-    assert p.returncode == 3 and time.monotonic() - t0 < 10
+    assert p.returncode == 3 and time.monotonic() - t0 < 10 and p.stdout == ""
     lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in p.stderr
-    assert ("no PX4 yet" in lines[0]) if args[0] == "hil" else ("no bridge" in lines[0])
+    assert f"127.0.0.1:{port}" in lines[0] and "waiting for" in lines[0]     # what it waited for, where
+    assert lines[-1].startswith("xquad-hil: error: ") and "Traceback" not in p.stderr
+    assert ("no PX4 yet" in lines[-1]) if args[0] == "hil" else ("no bridge" in lines[-1])
 
 
 def test_kk2_leaves_when_its_bridge_has_gone_silent(tmp_path):

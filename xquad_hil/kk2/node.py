@@ -173,7 +173,8 @@ def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level
         stop=lambda: False, connect_timeout_s: float | None = None, clock=None,
         exit_after_silence_s: float | None = None,
         params: dict | None = None, status=None, ready=None) -> None:
-    """`xquad-hil kk2 --link URL`: serve one KK-2 on a link until stopped."""
+    """`xquad-hil kk2 --link URL`: serve one KK-2 on a link until stopped; `ready(link)` once
+    the link is open, `status(node, link, now)` once a second."""
     from ..clock import Clock
     from ..errors import ConnectTimeout
     from ..hil.scheduler import Scheduler
@@ -185,7 +186,7 @@ def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level
             raise ConfigError(f"--param {k}: no such KK-2 parameter")
     link = Link(open_port(url), system_id=1, component_id=1)
     if ready is not None:
-        ready()
+        ready(link)
     router = Router()
     router.attach(link, node)
     sched = Scheduler(router, clock, status=(lambda _n, sc, now: status(node, link, now)) if status else None)

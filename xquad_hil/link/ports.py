@@ -256,6 +256,12 @@ class TcpPort(Port):
         else:
             self._connect()
 
+    @property
+    def local_port(self) -> int:
+        """The port this end has: the listener's (tcpin), else the connection's (0: none yet)."""
+        s = self.listener or self.conn
+        return s.getsockname()[1] if s is not None else 0
+
     def _connect(self) -> None:
         s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         try:

@@ -1,5 +1,6 @@
 """Every command with bad input: exit 2, exactly one line on stderr naming the
-problem, no traceback. Run in-process (fast); a few through a real process."""
+problem, nothing on stdout (it carries results only), no traceback. Run in-process
+(fast); a few through a real process."""
 import os
 import subprocess
 import sys
@@ -103,6 +104,12 @@ def cases(d: Path, locked: str) -> list[tuple[list[str], str]]:
          "--arm-length-m"),
         (["bench", "airframe", "--name", "x", "--out", str(d / "x.toml"), "--thrust", str(d / "garbage.csv")],
          "garbage.csv"),
+        (["px4-params", "nope"], "nope"),
+        (["px4-params", "paper-x", "--out", str(d / "no" / "x.params")], "x.params"),
+        (["figures", str(d / "missing.rrd"), "--out", str(d / "figs")], "missing.rrd"),
+        (["sweep"], "SPEC"),
+        (["sweep", str(d / "bad.toml")], "bad.toml"),
+        (["sweep", str(d / "missing.toml")], "missing.toml"),
         (["nonsense"], "nonsense"),
     ]
 
@@ -117,9 +124,9 @@ def test_every_command_with_bad_input_one_line_exit_2(files, capsys):
             code = e.code
         out, err = capsys.readouterr()
         lines = err.strip("\n").split("\n")
-        if code != 2 or len(lines) != 1 or word not in lines[0] or "Traceback" in err:
-            failures.append((argv, code, err))
-    assert not failures, "\n".join(f"{a}: exit {c}: {e!r}" for a, c, e in failures)
+        if code != 2 or len(lines) != 1 or word not in lines[0] or "Traceback" in err or out:
+            failures.append((argv, code, out, err))
+    assert not failures, "\n".join(f"{a}: exit {c}: {o!r} {e!r}" for a, c, o, e in failures)
     assert not (d / "no").exists()                 # no output directory was created on the way
     assert not (d / "logs").exists()               # a link that cannot open leaves no empty logs
     assert (d / "exists.rrd").read_text() == "a flight's own recording"
@@ -130,7 +137,7 @@ def test_through_a_real_process(tmp_path):
     for argv in (["replay", str(tmp_path / "nope.tlog")], ["fly", "--log-dir", "/proc/nope"]):
         p = subprocess.run([sys.executable, "-m", "xquad_hil", *argv], capture_output=True, text=True,
                            env=env, timeout=60)
-        assert p.returncode == 2 and len(p.stderr.splitlines()) == 1, p.stderr
+        assert p.returncode == 2 and len(p.stderr.splitlines()) == 1 and p.stdout == "", p.stderr
         assert "Traceback" not in p.stderr
 
 

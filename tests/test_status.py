@@ -67,8 +67,9 @@ def _lines_until(p, want: str, lines: list, timeout_s: float = 20.0) -> None:
 
 def test_piped_hil_and_kk2_say_where_they_wait_each_stage_and_where_they_stopped(tmp_path):
     """Both ends piped, as a script, a service or CI starts them: the start line names the
-    port really listened on (port 0 asked) and what is awaited, a line per stage reached,
-    and after SIGTERM the summary names the stage; nothing on stdout, no live line."""
+    port really listened on (port 0 asked) and what is awaited, a line per stage reached
+    (standard error), and after SIGTERM the summary naming the stage (standard output, the
+    result); no live line."""
     cmd = [sys.executable, "-m", "xquad_hil"]
     hil = subprocess.Popen(cmd + ["hil", "--profile", "kk2", "--scenario", "hover", "--link", "udpin://127.0.0.1:0",
                                   "--no-rerun", "--log-dir", str(tmp_path)],
@@ -93,15 +94,15 @@ def test_piped_hil_and_kk2_say_where_they_wait_each_stage_and_where_they_stopped
     h_out, h_err = hil.communicate(timeout=20)
     k_out, k_err = kk.communicate(timeout=20)
     assert hil.returncode == 143 and kk.returncode == 143
-    assert h_out == "" and k_out == "" and "\r" not in h_err + k_err and "Traceback" not in h_err + k_err
+    assert "\r" not in h_err + k_err + h_out + k_out and "Traceback" not in h_err + k_err
     h += h_err.splitlines()
-    k += k_err.splitlines()
     stages = [x.split(" at ")[0][len("xquad-hil: "):] for x in h if x.startswith("xquad-hil: ") and " at " in x]
     assert stages[0] == "waiting for heartbeat" and "armed" in stages
-    summary = next(x for x in h if x.startswith("simulated "))
-    assert summary.endswith(f"stopped in stage {stages[-1]}")
     assert h[-1] == "stopped; logs closed"
-    assert k[-1].startswith("xquad-hil kk2: stopped in stage armed: ")
+    summary = h_out.splitlines()                                       # the result: standard output
+    assert summary[0].startswith("simulated ") and summary[0].endswith(f"stopped in stage {stages[-1]}")
+    assert summary[-1].startswith("  logs: ")
+    assert k_out.startswith("xquad-hil kk2: stopped in stage armed: ") and len(k_out.splitlines()) == 1
 
 
 def test_piped_hil_stopped_before_any_controller_names_the_stage():
@@ -112,8 +113,8 @@ def test_piped_hil_stopped_before_any_controller_names_the_stage():
     _lines_until(p, "waiting for a heartbeat from PX4 on tcpin://127.0.0.1:", lines)
     p.send_signal(signal.SIGINT)                                       # Ctrl-C
     out, err = p.communicate(timeout=20)
-    assert p.returncode == 130 and out == ""
-    assert "simulated 0.00 s: 0 steps, 0 actuator messages, stopped in stage waiting for heartbeat" in err
+    assert p.returncode == 130 and err.splitlines()[-1] == "stopped; logs closed"
+    assert out.startswith("simulated 0.00 s: 0 steps, 0 actuator messages, stopped in stage waiting for heartbeat")
 
 
 def test_hil_on_a_terminal_keeps_its_live_line(tmp_path):

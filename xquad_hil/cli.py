@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return COMMANDS[args.cmd](args)
     except KeyboardInterrupt as e:
-        if args.cmd != "kk2":
+        if args.cmd not in ("kk2", "view"):             # they say their own stop line
             print("stopped; logs closed", file=sys.stderr)
         return EXIT_SIGTERM if isinstance(e, Terminated) else EXIT_SIGINT
     except UserError as e:            # only our own: anything else is a bug and keeps its traceback
@@ -294,7 +294,7 @@ def cmd_hil(args) -> int:
         sess.close()
         progress.clear()
         if not args.quiet and (sess.node.c.exchanges or stopped):     # an error that ends a run
-            print(hil_summary(sess, stopped), file=sys.stderr)        # before any step says it all
+            print(hil_summary(sess, stopped), flush=True)             # before any step says it all
     return 0
 
 
@@ -377,7 +377,8 @@ def cmd_kk2(args) -> int:
             ready=status.started)
     except KeyboardInterrupt:
         progress.clear()
-        progress.line(status.summary())
+        if not args.quiet:
+            print(status.summary(), flush=True)
         raise
     finally:
         progress.clear()
@@ -390,7 +391,7 @@ def cmd_view(args) -> int:
     if not args.web and (args.open or args.port is not None or args.grpc_port is not None):
         raise UserError("--open, --port and --grpc-port go with --web")
     return view(args.file, web=args.web, open_browser=args.open, port=args.port, grpc_port=args.grpc_port,
-                out=lambda s: print(s, flush=True))
+                out=lambda s: print(s, flush=True), err=lambda s: print(s, file=sys.stderr, flush=True))
 
 
 def cmd_figures(args) -> int:

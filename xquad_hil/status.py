@@ -2,7 +2,8 @@
 place, at most 79 columns), nothing of it when the output is piped or with --quiet.
 Permanent lines, on a terminal and piped alike (not with --quiet): what `hil` or `kk2`
 listens on or connects to and what it waits for, then each handshake stage reached with
-what it most likely means, and on a stop the stage it stopped in.
+what it most likely means. The summary after a stop (standard output: a result) names the
+stage it stopped in.
 """
 from __future__ import annotations
 

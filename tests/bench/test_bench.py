@@ -149,10 +149,11 @@ def test_guide_walks_every_step_and_writes(tmp_path):
     d = _examples(tmp_path)
     (d / "thrust.csv").rename(d / "stand.csv")
     answers = iter(["", "", "n", "", str(d / "stand.csv"), ""])   # Enter, Enter, no 2nd axis, missing, path
-    said = []
+    said, errs = [], []
     out = tmp_path / "g.toml"
-    assert guide(out, d, inp=lambda _: next(answers), out=said.append) == 0
-    text = "\n".join(said)
+    assert guide(out, d, inp=lambda _: next(answers), out=said.append, err=errs.append) == 0
+    assert errs == [f"  {d / 'thrust.csv'}: not there yet"]              # what went wrong: stderr
+    text = "\n".join(said + errs)
     for word in ("1. Mass", "2. Check the inertia", "3. Thrust", "4. Motor time constant", "scale", "stopwatch",
                  "5 samples", str(d / "components.toml"), "tyto-thrust.csv", "thrust.csv: not there yet"):
         assert word in text, word
@@ -172,15 +173,18 @@ def test_guide_stops_on_eof_and_ctrl_c(tmp_path, exc):
 
     def inp(_):
         raise exc
-    assert guide(out, tmp_path, inp=inp, out=said.append) == 2
-    assert said[-1].strip() == "bench guide: stopped; nothing written" and not out.exists()
+    errs = []
+    assert guide(out, tmp_path, inp=inp, out=said.append, err=errs.append) == 2
+    assert errs == ["bench guide: stopped; nothing written"] and not out.exists()
+    assert all("stopped" not in s for s in said)
 
 
 def test_guide_cli_eof_no_traceback(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("builtins.input", lambda _: (_ for _ in ()).throw(EOFError))
     assert main(["bench", "guide", "--out", str(tmp_path / "g.toml"), "--dir", str(tmp_path)]) == 2
     cap = capsys.readouterr()
-    assert "stopped; nothing written" in cap.out and "Traceback" not in cap.out + cap.err
+    assert cap.err == "bench guide: stopped; nothing written\n" and "stopped" not in cap.out
+    assert "Traceback" not in cap.out + cap.err
 
 
 def test_every_shipped_example_runs(tmp_path, capsys):
@@ -291,3 +295,14 @@ def test_bad_inputs_write_nothing(tmp_path, capsys):
     assert main(["bench", "airframe", "--name", "x", "--out", str(out), "--motor-step", str(flat)]) == 2
     assert "did not converge" in capsys.readouterr().err
     assert not out.exists() and not list(tmp_path.glob(".never*"))
+
+
+def test_guide_with_standard_input_closed_stops_on_stderr(tmp_path):
+    import os
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-m", "xquad_hil", "bench", "guide", "--out", str(tmp_path / "g.toml"),
+                        "--dir", str(tmp_path)], preexec_fn=lambda: os.close(0), capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and p.stderr == "bench guide: stopped; nothing written\n"
+    assert "1. Mass" in p.stdout and "stopped" not in p.stdout and not (tmp_path / "g.toml").exists()

@@ -123,3 +123,21 @@ def test_printed_url_shows_the_recording_in_a_real_browser(tmp_path):
         shutil.copy(shot, keep)
     assert red > 3e-4, f"no rotor drawn (red share {red:.5f}): welcome page? see {shot}"
     assert busy > 0.08, f"page nearly blank ({busy:.3f} non-background): welcome page? see {shot}"
+
+
+def test_view_web_prints_only_the_url_on_stdout_and_stops_on_sigterm(tmp_path):
+    import select
+    import signal
+    import subprocess
+    import sys
+    rrd = _recording(tmp_path / "r.rrd")
+    p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "view", str(rrd), "--web"], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert select.select([p.stdout], [], [], 30)[0], "no URL within 30 s"
+        url = p.stdout.readline()
+    finally:
+        p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=20)
+    assert url.startswith("web viewer for r.rrd: http://127.0.0.1:") and out == ""      # the result alone
+    assert p.returncode == 143 and err.splitlines() == ["Ctrl-C to stop", "viewer stopped"]

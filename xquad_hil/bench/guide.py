@@ -9,6 +9,7 @@ stops with one line and writes nothing.
 """
 from __future__ import annotations
 
+import sys
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,9 +87,21 @@ def _analyse(step: Step, path: Path, poles: int | None) -> tuple[dict, str]:
     return r, f"time constant {fmt_pm(tau['value'] * 1e3, *(x * 1e3 for x in tau['ci95']))} ms (95 %)"
 
 
-def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, motor_poles: int | None = None) -> int:
-    """Walk the procedure; returns the exit code (0 written, 2 stopped or nothing measured)."""
-    inp = inp or input
+def _closed(prompt: str) -> str:
+    """input() when standard input is closed (not even /dev/null): the end of input."""
+    raise EOFError
+
+
+def _stderr(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, motor_poles: int | None = None,
+          err=_stderr) -> int:
+    """Walk the procedure; returns the exit code (0 written, 2 stopped or nothing measured).
+    The dialogue and the result go to `out` (standard output), what went wrong and a stop to
+    `err` (standard error)."""
+    inp = inp or (input if sys.stdin is not None else _closed)
     folder, out_path = Path(folder), Path(out_path)
     out(f"xquad-hil bench guide: {len(STEPS)} steps in the paper's order; the files go in {folder}/.")
     out(textwrap.fill("At each step press Enter when the file is there, type a path to use another "
@@ -109,12 +122,12 @@ def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, mot
                     break
                 path = Path(raw) if raw else folder / st.filename
                 if not path.exists():
-                    out(f"  {path}: not there yet")
+                    err(f"  {path}: not there yet")
                     continue
                 try:
                     _, summary = _analyse(st, path, motor_poles)
                 except (ConfigError, ValueError) as e:
-                    out(f"  {e}")
+                    err(f"  {e}")
                     continue
                 out(f"  {summary}")
                 got.setdefault(st.key, []).append(path)
@@ -123,10 +136,12 @@ def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, mot
                 if _ask("  another pendulum axis? [y/N]: ", inp).lower() not in ("y", "yes"):
                     break
     except Stop:
-        out("\nbench guide: stopped; nothing written")
+        out("")                                  # end the prompt's line
+        err("bench guide: stopped; nothing written")
         return 2
     if not got:
-        out("\nno step measured: nothing written")
+        out("")
+        err("bench guide: no step measured: nothing written")
         return 2
     from .airframe_file import airframe_from
     res = airframe_from(out_path.stem, out_path, "paper-x", inertia=got.get("inertia", [None])[0],

@@ -127,8 +127,9 @@ def start_web(path: Path, port: int | None = None, grpc_port: int | None = None,
 
 
 def view(path: Path, *, web: bool = False, open_browser: bool = False, port: int | None = None,
-         grpc_port: int | None = None, out=print) -> int:
-    """Run the viewer until it exits or Ctrl-C; the viewer process never outlives this."""
+         grpc_port: int | None = None, out=print, err=print) -> int:
+    """Run the viewer until it exits or Ctrl-C (re-raised); the viewer process never outlives
+    this. `out` gets the result (the URL), `err` what is said beside it."""
     path = Path(path)
     if not web:
         _check_file(path)
@@ -139,15 +140,15 @@ def view(path: Path, *, web: bool = False, open_browser: bool = False, port: int
     else:
         proc, url = start_web(path, port, grpc_port)
         out(f"web viewer for {path.name}: {url}")
-        out("(Ctrl-C to stop)")
+        err("Ctrl-C to stop")
         if open_browser:
             import webbrowser
             if not webbrowser.open(url):
-                out("xquad-hil: warning: no browser to open; copy the URL above")
+                err("xquad-hil: warning: no browser to open; copy the URL above")
     try:
         return proc.wait()
     except KeyboardInterrupt:
-        out("viewer stopped")
-        return 130
+        err("viewer stopped")
+        raise
     finally:                       # Ctrl-C or SIGTERM: do not leave the viewer behind
         stop_process(proc)

@@ -179,7 +179,7 @@ def serve(url: str, node, stop=lambda: False, connect_timeout_s: float | None = 
     clock = clock or Clock()
     link = Link(open_port(url), system_id=1, component_id=1)
     if ready is not None:
-        ready()
+        ready(link)
     router = Router()
     router.attach(link, node)
     sched = Scheduler(router, clock, status=(lambda _n, sc, now: status(node, link, now)) if status else None)

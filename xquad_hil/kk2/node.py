@@ -32,7 +32,8 @@ def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level
         stop=lambda: False, connect_timeout_s: float | None = None, clock=None,
         exit_after_silence_s: float | None = None,
         params: dict | None = None, status=None, ready=None) -> None:
-    """`xquad-hil kk2 --link URL`: serve one KK-2 on a link until stopped."""
+    """`xquad-hil kk2 --link URL`: serve one KK-2 on a link until stopped; `ready(link)` once
+    the link is open, `status(node, link, now)` once a second."""
     from ..control.node import serve
     node = Kk2Node(make_board(profile, feedback, self_level))
     for k, v in (params or {}).items():

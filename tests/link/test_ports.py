@@ -30,13 +30,17 @@ def _decode(data: bytes) -> tuple[list, int]:
 
 
 def _drain(port, read_peer) -> bytes:
-    """Read the peer while the port pushes its queued tail, until both are empty."""
+    """Read the peer while the port pushes its queued tail, until both are empty: the
+    port's queue, and the kernel's buffers (nothing more for 10 reads in a row: on a
+    loaded machine bytes handed to the kernel can take a few ms to reach the peer)."""
     out = bytearray()
+    quiet = 0
     for _ in range(10000):
         port.read()                     # a read flushes the queue
         chunk = read_peer()
         out += chunk
-        if not chunk and port.tx_queued == 0:
+        quiet = 0 if chunk or port.tx_queued else quiet + 1
+        if quiet >= 10:
             break
     return bytes(out)
 

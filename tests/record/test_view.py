@@ -142,3 +142,17 @@ def test_view_web_prints_only_the_url_on_stdout_and_stops_on_sigterm(tmp_path):
     assert url.startswith("web viewer for r.rrd: http://127.0.0.1:") and out == ""      # the result alone
     said = [x for x in err.splitlines() if x in ("Ctrl-C to stop", "viewer stopped")]
     assert p.returncode == 143 and said == ["Ctrl-C to stop", "viewer stopped"]     # (and Rerun's own)
+    assert not _serving(rrd), "the Rerun viewer outlived xquad-hil view"
+
+
+def _serving(path) -> list[int]:
+    """Processes whose command line names `path` (a viewer left behind)."""
+    out = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                if str(path).encode() in f.read():
+                    out.append(int(pid))
+        except OSError:
+            pass
+    return out

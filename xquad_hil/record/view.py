@@ -118,7 +118,12 @@ def start_web(path: Path, port: int | None = None, grpc_port: int | None = None,
     cmd = rerun_cmd() + ["--serve-web", "--bind", HOST, "--port", str(grpc),
                          "--web-viewer-port", str(web), str(path)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, env=env)
-    if not (_wait_listening(proc, web, timeout_s) and _wait_listening(proc, grpc, timeout_s)):
+    try:
+        up = _wait_listening(proc, web, timeout_s) and _wait_listening(proc, grpc, timeout_s)
+    except BaseException:          # Ctrl-C or SIGTERM while it starts: it does not outlive us
+        stop_process(proc)
+        raise
+    if not up:
         code = proc.poll()
         stop_process(proc)
         raise ViewError(f"{path}: the Rerun web viewer did not start on {HOST}:{web} / {grpc}"
@@ -136,16 +141,17 @@ def view(path: Path, *, web: bool = False, open_browser: bool = False, port: int
         if not has_display():
             raise ViewError(f"{path}: no display for the native viewer (DISPLAY unset): use "
                             f"`xquad-hil view {path} --web` and open the URL it prints")
-        proc = subprocess.Popen(rerun_cmd() + [str(path)])
+        proc, url = subprocess.Popen(rerun_cmd() + [str(path)]), None
     else:
         proc, url = start_web(path, port, grpc_port)
-        out(f"web viewer for {path.name}: {url}")
-        err("Ctrl-C to stop")
-        if open_browser:
-            import webbrowser
-            if not webbrowser.open(url):
-                err("xquad-hil: warning: no browser to open; copy the URL above")
-    try:
+    try:                           # from here on a stop, however early, takes the viewer with it
+        if url is not None:
+            out(f"web viewer for {path.name}: {url}")
+            err("Ctrl-C to stop")
+            if open_browser:
+                import webbrowser
+                if not webbrowser.open(url):
+                    err("xquad-hil: warning: no browser to open; copy the URL above")
         return proc.wait()
     except KeyboardInterrupt:
         err("viewer stopped")

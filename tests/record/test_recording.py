@@ -91,7 +91,7 @@ def test_sigterm_leaves_logs_readable(tmp_path):
     env = dict(os.environ)
     p = subprocess.Popen([sys.executable, "-m", "xquad_hil", "fly", "--realtime", "--log-dir", str(tmp_path)],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    wait_for_flight(tmp_path)
+    wait_for_flight(tmp_path, min_bytes=100_000)     # about 2.5 s in the tlog, however loaded the machine
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=20)
     assert p.returncode == 143, err                  # SIGTERM: 128 + 15, after closing the logs

@@ -146,8 +146,8 @@ def view(path: Path, *, web: bool = False, open_browser: bool = False, port: int
         proc, url = start_web(path, port, grpc_port)
     try:                           # from here on a stop, however early, takes the viewer with it
         if url is not None:
-            out(f"web viewer for {path.name}: {url}")
             err("Ctrl-C to stop")
+            out(f"web viewer for {path.name}: {url}")
             if open_browser:
                 import webbrowser
                 if not webbrowser.open(url):

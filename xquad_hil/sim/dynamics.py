@@ -171,6 +171,9 @@ class RigidBodyModel:
                     dp, dq, dr)
 
         def accel(vx, vy, vz, qw, qx, qy, qz, T, wn, we, wd):
+            # d's first lines, word for word: the accelerometer needs no moments, and a call
+            # from d to here would slow every RK4 stage (the test of the accelerometer against
+            # d's dv/dt and the recorded flight's digest hold the two together)
             tm = T / m
             ax = -tm * 2.0 * (qx * qz + qw * qy)
             ay = -tm * 2.0 * (qy * qz - qw * qx)

@@ -2,6 +2,7 @@
 included): no circles, nothing below the entry point imports `xquad_hil.cli`, and every
 import of our own names a module that exists."""
 import ast
+from functools import lru_cache
 from pathlib import Path
 
 import xquad_hil
@@ -44,7 +45,9 @@ def _imported(name: str, path: Path, modules: dict) -> dict[str, int]:
     return out
 
 
+@lru_cache(maxsize=1)
 def _graph():
+    """(modules, {module: {imported module: line}}), read once for all the tests here."""
     modules = _modules()
     return modules, {m: _imported(m, p, modules) for m, p in modules.items()}
 

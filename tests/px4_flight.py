@@ -210,6 +210,23 @@ class Rig:
         env = dict(os.environ, PX4_SYS_AUTOSTART="10016", PX4_SIM_MODEL="none_iris")
         self._spawn([str(build / "bin/px4"), "-d", str(build / "etc"), "-w", str(work / "px4")],
                     env, work / "px4.out", cwd=work / "px4")
+        if nolockstep:
+            restart_ekf2(build, work / "px4", work / "px4.out")
+
+
+def restart_ekf2(build: Path, px4_dir: Path, px4_out: Path, timeout_s: float = 30.0) -> None:
+    """PX4 without lockstep takes the host's uptime as its first IMU interval, which holds
+    EKF2 back for uptime / 20 (xquad_hil/hil/px4_clock.py): once the sensors flow, start
+    ekf2 afresh."""
+    t_end = time.time() + timeout_s
+    while b"Simulator connected" not in (px4_out.read_bytes() if px4_out.exists() else b""):
+        if time.time() > t_end:
+            raise RuntimeError(f"PX4 did not connect to the simulator within {timeout_s:.0f} s")
+        time.sleep(0.2)
+    time.sleep(1.0)                        # the first samples are in
+    for verb in ("stop", "start"):
+        subprocess.run([str(build / "bin/px4-ekf2"), verb], cwd=px4_dir, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=20)
 
     def _spawn(self, cmd, env, out: Path, cwd: Path) -> None:
         f = open(out, "wb")

@@ -296,6 +296,12 @@ def cmd_hil(args) -> int:
     progress.line(f"xquad-hil hil: {prof.name} on {args.link or prof.default_link}, "
                   f"{'lockstep' if sess.scheduler.lockstep else 'real time'}; waiting for the controller "
                   f"(Ctrl-C to stop)")
+    if not sess.scheduler.lockstep and _px4_sitl(prof, args.link or prof.default_link):
+        from .hil.px4_clock import nolockstep_hint
+        hint = nolockstep_hint()
+        if hint and not args.quiet:          # a warning: also when stderr is no terminal
+            progress.clear()
+            print(hint, file=sys.stderr, flush=True)
     try:
         if args.px4_params is not None:
             from .hil.px4_params import start
@@ -310,6 +316,12 @@ def cmd_hil(args) -> int:
         if not args.quiet and sess.node.c.exchanges:      # nothing flew: the error says it all
             print(hil_summary(sess), file=sys.stderr)
     return 0
+
+
+def _px4_sitl(prof, url: str) -> bool:
+    """PX4 SITL on this host: a PX4 profile whose controller comes over loopback TCP."""
+    return "px4" in prof.name and url.startswith(("tcpin://127.", "tcp://127.", "tcpin://localhost",
+                                                   "tcp://localhost"))
 
 
 def _px4_estimate(sess, prof, url: str) -> None:

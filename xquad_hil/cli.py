@@ -341,6 +341,12 @@ def cmd_hil(args) -> int:
     progress = Progress(quiet=args.quiet)
     sess = build_session(cfg, recorder_factory=rec, status=HilStatus(progress), pilot=pilot)
     stopped = False
+    if not sess.scheduler.lockstep and _px4_sitl(prof, args.link or prof.default_link):
+        from .hil.px4_clock import nolockstep_hint
+        hint = nolockstep_hint()
+        if hint and not args.quiet:          # a warning: also when stderr is no terminal
+            progress.clear()
+            print(hint, file=sys.stderr, flush=True)
     try:
         progress.line(hil_banner(prof, sess.link.port, sess.scheduler.lockstep))
         if args.px4_params is not None:
@@ -359,6 +365,12 @@ def cmd_hil(args) -> int:
         if not args.quiet and (sess.node.c.exchanges or stopped):     # an error that ends a run
             print(hil_summary(sess, stopped), flush=True)             # before any step says it all
     return 0
+
+
+def _px4_sitl(prof, url: str) -> bool:
+    """PX4 SITL on this host: a PX4 profile whose controller comes over loopback TCP."""
+    return "px4" in prof.name and url.startswith(("tcpin://127.", "tcp://127.", "tcpin://localhost",
+                                                   "tcp://localhost"))
 
 
 def _px4_estimate(sess, prof, url: str) -> None:

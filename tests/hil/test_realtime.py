@@ -28,23 +28,28 @@ class StallOnce:
             time.sleep(STALL_S)
 
 
-def test_stall_skips_steps_instead_of_bursting(logdir):
+def _fly_board(logdir, seconds: float, observers=()):
+    """The px4 (HITL) profile in real time against a board-like controller over a pty."""
     master, slave = os.openpty()
     tty.setraw(slave)
     tty.setraw(master)
     sess = build_session(SessionConfig("px4", link_url=f"fd://{master}", log_dir=logdir, lockstep=False,
-                                       speed=1.0, tag="t", connect_timeout_s=HANDSHAKE_S),
-                         observers=[StallOnce(at_step=250)])
+                                       speed=1.0, tag="t", connect_timeout_s=HANDSHAKE_S), observers=observers)
     fc = FakePx4(f"serial://{os.ttyname(slave)}:921600")
     fc.start()
     try:
-        run_until_timeout(sess, 2.0)
+        run_until_timeout(sess, seconds)
     finally:
         fc.stop = True
         fc.join(5)
         sess.close()
         os.close(slave)
     assert fc.error is None, fc.error
+    return sess, fc
+
+
+def test_stall_skips_steps_instead_of_bursting(logdir):
+    sess, fc = _fly_board(logdir, 2.0, observers=[StallOnce(at_step=250)])
     c, tm = sess.node.c, sess.scheduler.timing
     stall_steps = STALL_S / (DT_US * 1e-6)
     assert c.skipped_steps >= int(stall_steps) - 1            # the stall's steps were skipped ...
@@ -65,20 +70,7 @@ def test_stall_skips_steps_instead_of_bursting(logdir):
 
 def test_real_time_says_its_priority_once_and_gives_it_back(logdir):
     nice0 = os.getpriority(os.PRIO_PROCESS, 0)
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    tty.setraw(master)
-    sess = build_session(SessionConfig("px4", link_url=f"fd://{master}", log_dir=logdir, lockstep=False,
-                                       speed=1.0, tag="t", connect_timeout_s=HANDSHAKE_S))
-    fc = FakePx4(f"serial://{os.ttyname(slave)}:921600")
-    fc.start()
-    try:
-        run_until_timeout(sess, 0.5)
-    finally:
-        fc.stop = True
-        fc.join(5)
-        sess.close()
-        os.close(slave)
+    sess, _ = _fly_board(logdir, 0.5)
     said = [text for _, kind, text in sess.node.events if kind == "priority"]
     assert len(said) == 1 and said[0].startswith("scheduling priority: nice ")
     assert os.getpriority(os.PRIO_PROCESS, 0) == nice0

@@ -174,6 +174,21 @@ class Gcs:
         return r.mission_ack == mavlink.MAV_MISSION_ACCEPTED and len(sent) == len(items)
 
 
+def restart_ekf2(build: Path, px4_dir: Path, px4_out: Path, timeout_s: float = 30.0) -> None:
+    """PX4 without lockstep takes the host's uptime as its first IMU interval, which holds
+    EKF2 back for uptime / 20 (xquad_hil/hil/px4_clock.py): once the sensors flow, start
+    ekf2 afresh."""
+    t_end = time.time() + timeout_s
+    while b"Simulator connected" not in (px4_out.read_bytes() if px4_out.exists() else b""):
+        if time.time() > t_end:
+            raise RuntimeError(f"PX4 did not connect to the simulator within {timeout_s:.0f} s")
+        time.sleep(0.2)
+    time.sleep(1.0)                        # the first samples are in
+    for verb in ("stop", "start"):
+        subprocess.run([str(build / "bin/px4-ekf2"), verb], cwd=px4_dir, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=20)
+
+
 # -- processes ---------------------------------------------------------------
 class Rig:
     """PX4 SITL + a simulator, each in its own process group, in a temporary work dir."""
@@ -213,20 +228,6 @@ class Rig:
         if nolockstep:
             restart_ekf2(build, work / "px4", work / "px4.out")
 
-
-def restart_ekf2(build: Path, px4_dir: Path, px4_out: Path, timeout_s: float = 30.0) -> None:
-    """PX4 without lockstep takes the host's uptime as its first IMU interval, which holds
-    EKF2 back for uptime / 20 (xquad_hil/hil/px4_clock.py): once the sensors flow, start
-    ekf2 afresh."""
-    t_end = time.time() + timeout_s
-    while b"Simulator connected" not in (px4_out.read_bytes() if px4_out.exists() else b""):
-        if time.time() > t_end:
-            raise RuntimeError(f"PX4 did not connect to the simulator within {timeout_s:.0f} s")
-        time.sleep(0.2)
-    time.sleep(1.0)                        # the first samples are in
-    for verb in ("stop", "start"):
-        subprocess.run([str(build / "bin/px4-ekf2"), verb], cwd=px4_dir, check=True,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=20)
 
     def _spawn(self, cmd, env, out: Path, cwd: Path) -> None:
         f = open(out, "wb")

@@ -7,6 +7,7 @@ import sys
 import time
 
 RT_NICE = -10           # a real-time loop's niceness, where the OS grants it
+RT_FIFO = 10            # or its SCHED_FIFO priority (1-99; PX4's own threads run near 99)
 
 
 class Clock:
@@ -40,26 +41,36 @@ class Clock:
 
     @classmethod
     def raise_priority(cls, target: int = RT_NICE) -> str:
-        """Run before ordinary processes (a real-time loop): the niceness closest to `target`
-        the OS grants. Never fails; returns what it got, as one phrase."""
+        """Run before ordinary processes (a real-time loop): SCHED_FIFO where the OS grants it
+        (it sleeps between steps, so it cannot hold a core), else the niceness closest to
+        `target`. Never fails; returns what it got, as one phrase."""
+        rec = "; the recorder runs at nice 10 above its start"
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(RT_FIFO))
+            return f"scheduling priority: SCHED_FIFO {RT_FIFO} (real time, children not){rec}"
+        except (AttributeError, OSError):
+            pass
         cur = cls.priority()
         if cur is None:
             return "scheduling priority: unchanged (no nice levels on this OS)"
         for n in range(target, cur):
             try:
                 os.setpriority(os.PRIO_PROCESS, 0, n)
-                return f"scheduling priority: nice {n} (was {cur}); the recorder runs at nice 10 above its start"
+                return f"scheduling priority: nice {n} (was {cur}){rec}"
             except PermissionError:
                 continue                       # RLIMIT_NICE may grant less than asked
             except OSError:
                 break
         return (f"scheduling priority: nice {cur}, unchanged (raising it needs CAP_SYS_NICE or "
-                f"`ulimit -e`); the recorder runs at nice 10 above its start")
+                f"`ulimit -e`/`ulimit -r`){rec}")
 
     @staticmethod
     def restore_priority(nice: int) -> None:
-        """Back to `nice` after a real-time loop (lowering priority is always allowed)."""
+        """Back to the ordinary scheduler at `nice` after a real-time loop (lowering priority
+        is always allowed)."""
         try:
+            if os.sched_getscheduler(0) != os.SCHED_OTHER:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
             os.setpriority(os.PRIO_PROCESS, 0, nice)
-        except OSError:
+        except (AttributeError, OSError):
             pass

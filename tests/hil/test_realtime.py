@@ -72,5 +72,5 @@ def test_real_time_says_its_priority_once_and_gives_it_back(logdir):
     nice0 = os.getpriority(os.PRIO_PROCESS, 0)
     sess, _ = _fly_board(logdir, 0.5)
     said = [text for _, kind, text in sess.node.events if kind == "priority"]
-    assert len(said) == 1 and said[0].startswith("scheduling priority: nice ")
-    assert os.getpriority(os.PRIO_PROCESS, 0) == nice0
+    assert len(said) == 1 and said[0].startswith(("scheduling priority: SCHED_FIFO ", "scheduling priority: nice "))
+    assert os.getpriority(os.PRIO_PROCESS, 0) == nice0 and os.sched_getscheduler(0) == os.SCHED_OTHER

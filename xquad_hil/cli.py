@@ -60,6 +60,9 @@ def _speed(v: str) -> float | None:
         raise argparse.ArgumentTypeError(f"must be 'max' or a number > 0 and <= 1000, got {v!r}") from None
 
 
+PROFILE_PACE = object()      # hil --speed not given: 1, or max where the controller paces itself
+
+
 def _onoff(v: str) -> bool:
     if v not in ("on", "off"):
         raise argparse.ArgumentTypeError("use on or off")
@@ -102,13 +105,14 @@ def parser() -> argparse.ArgumentParser:
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
     h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
                    "(default: the profile's)")
-    h.add_argument("--profile", required=True, help="px4, px4-sitl, kk2, paper, or a TOML path")
+    h.add_argument("--profile", required=True, help="px4, px4-sitl, ardupilot-sitl, kk2, paper, or a TOML path")
     h.add_argument("--airframe", default="paper-x")
     h.add_argument("--rate", type=number(float, 0, 2000, lo_open=True),
                    help="sensor rate in Hz, up to 2000 (default: the profile's)")
     h.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
                    help="lockstep on/off (default: the profile's)")
-    h.add_argument("--speed", type=_speed, default=1.0, help="sim time per wall time: 1, 2, ... or max")
+    h.add_argument("--speed", type=_speed, default=PROFILE_PACE, help="sim time per wall time: 1, 2, ... "
+                   "or max (default 1; ardupilot-sitl: max, ArduPilot's own --speedup paces it)")
     h.add_argument("--seed", type=SEED, default=0)
     h.add_argument("--log-dir", type=Path, default=Path("logs"))
     h.add_argument("--no-rerun", action="store_true")
@@ -283,8 +287,11 @@ def cmd_hil(args) -> int:
     if args.signing_key:
         from .link.link import load_signing_key
         key = load_signing_key(args.signing_key)
+    speed = args.speed
+    if speed is PROFILE_PACE:         # ArduPilot paces its frames itself (--speedup): follow it
+        speed = None if prof.wire == "ardupilot-json" else 1.0
     cfg = SessionConfig(args.profile, link_url=args.link, airframe=args.airframe, rate_hz=args.rate,
-                        lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
+                        lockstep=args.lockstep, speed=speed, seed=args.seed, log_dir=args.log_dir,
                         force_layout=args.force_layout, gcs_url=args.gcs, signing_key=key,
                         flightgear=args.flightgear, connect_timeout_s=args.connect_timeout)
     pilot, scenario_s = None, None
@@ -339,6 +346,10 @@ def hil_summary(sess) -> str:
              f"  {c.failsafes} failsafes, {c.lockstep_timeouts} lockstep timeouts, {drops} dropped messages "
              f"({c.nonfinite_controls} non-finite, {c.surplus_actuators} surplus, {c.time_backwards} "
              f"time backwards, {c.foreign_msgs} foreign), {tm.overruns} overruns"]
+    if getattr(n, "frame", None) is not None:         # ArduPilot's JSON wire
+        lines.append(f"  ArduPilot: frame {n.frame} at {n.frame_rate_hz} Hz, {n.channels} channels; "
+                     f"{c.repeated_frames} repeated frames, {c.bad_packets} bad packets, "
+                     f"{c.restarts} restarts")
     lines += [f"  event {t:.2f} {k}: {txt}" for t, k, txt in n.events[-10:]]
     lines.append(f"  logs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""))
     return "\n".join(lines)

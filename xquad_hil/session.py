@@ -89,6 +89,19 @@ def _hint(profile, url: str) -> str:
     return "usb" if url.startswith("serial:") else "sitl"
 
 
+def _check_json_wire(cfg: SessionConfig, url: str, lockstep: bool) -> None:
+    """ArduPilot's JSON wire: what the command line may not ask of it."""
+    from .errors import UserError
+    if not url.startswith("udpin://"):
+        raise UserError(f"{url}: ArduPilot's JSON wire needs a udpin:// link (it sends its servo "
+                        f"packets to udp 9002 + 10 x instance)")
+    if not lockstep:
+        raise UserError("ArduPilot's JSON wire is lockstep only: ArduPilot waits for each answer")
+    if cfg.gcs_url or cfg.signing_key:
+        raise UserError("--gcs and --signing-key are for MAVLink HIL: a ground station connects "
+                        "to ArduPilot itself (tcp 5760 + 10 x instance)")
+
+
 def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory=None, status=None,
                   clock: Clock | None = None, observers=()) -> Session:
     """Wire one session. `port`: an already open port for the controller's link (loopback
@@ -106,8 +119,14 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
         from .hil.gcs import GcsFace
         face = GcsFace()
         pilot = face.pilot(fallback=pilot)     # the ground station's MANUAL_CONTROL takes over
-    node = HilNode(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz, pilot=pilot,
-                   lockstep=lockstep, hint=_hint(profile, url))
+    json_wire = profile.wire == "ardupilot-json"
+    if json_wire:
+        _check_json_wire(cfg, url, lockstep)
+        from .hil.json_face import JsonFace
+        node = JsonFace(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz)
+    else:
+        node = HilNode(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz, pilot=pilot,
+                       lockstep=lockstep, hint=_hint(profile, url))
     port = port if port is not None else open_port(url)    # first: a bad URL leaves no empty logs
     try:
         gcs_port = open_port(cfg.gcs_url) if cfg.gcs_url else None
@@ -125,8 +144,12 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
             tlog_path = paths[".tlog"]
             tlog = TlogWriter(tlog_path, lambda: node.time_usec, exclusive=False)
             closers.append(tlog.close)
-        link = Link(port, system_id=1, component_id=51, signing_key=cfg.signing_key,
-                    signing_unix_s=clock.unix_s())
+        if json_wire:
+            from .hil.json_face import JsonLink
+            link = JsonLink(port)
+        else:
+            link = Link(port, system_id=1, component_id=51, signing_key=cfg.signing_key,
+                        signing_unix_s=clock.unix_s())
         link.tap = tlog
         router.attach(link, node)
         if face is not None:

@@ -26,6 +26,9 @@ class Counters:
     failsafes: int = 0
     lockstep_timeouts: int = 0
     foreign_msgs: int = 0           # from a system other than the locked-on controller
+    bad_packets: int = 0            # ArduPilot's wire: datagrams that are no servo packet (dropped)
+    repeated_frames: int = 0        # ArduPilot's wire: a frame sent again (answered again, no step)
+    restarts: int = 0               # ArduPilot's wire: its frame count started over
 
 
 class LinkHealth:

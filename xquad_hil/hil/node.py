@@ -173,6 +173,11 @@ class HilNode:
         if self.health.enter_failsafe(self.t_s, why):
             self._update_commands()
 
+    def unanswered(self, timeout_s: float) -> str:
+        """The event text of a lockstep step the controller did not answer."""
+        return (f"lockstep: no HIL_ACTUATOR_CONTROLS for HIL_SENSOR time_usec={self.time_usec} "
+                f"within {timeout_s:.1f} s (controller stopped, or not answering each sensor step?)")
+
     @property
     def answered(self) -> int:
         """Accepted actuator messages so far (the scheduler waits for this to move)."""

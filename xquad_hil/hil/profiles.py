@@ -19,6 +19,7 @@ POSITIONS = {"front-right": 45.0, "rear-right": 135.0, "rear-left": -135.0, "fro
 STICKS = ("none", "hil_rc_inputs_raw", "manual_control")
 ARMED_FROM = ("mode_flag_128", "nonzero_controls")
 GCS = ("relay", "telemetry")
+WIRES = ("mavlink", "ardupilot-json")   # MAVLink HIL messages, or ArduPilot's JSON SITL packets
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,7 @@ class Profile:
     name: str
     description: str
     source: str
+    wire: str                       # mavlink (HIL messages) or ardupilot-json (servo packets, state lines)
     default_link: str
     lockstep: bool
     ground_truth: bool              # send HIL_STATE_QUATERNION (SITL only)
@@ -70,6 +72,7 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
     outs = t.sub("outputs")
     p = dict(
         name=t.str("name"), description=t.str("description", ""), source=str(path),
+        wire=t.str("wire", choices=WIRES),
         default_link=t.str("default_link"), lockstep=t.bool("lockstep"),
         ground_truth=t.bool("ground_truth"),
         sensor_rate_hz=rates.num("sensor_hz", positive=True, max=2000.0),
@@ -92,7 +95,7 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
     outputs = []
     for ot in outs.subs("output"):
         pos = ot.str("position", choices=tuple(POSITIONS))
-        outputs.append(Output(ot.int("index", min=0, max=15), pos, POSITIONS[pos],
+        outputs.append(Output(ot.int("index", min=0, max=31), pos, POSITIONS[pos],
                               SPIN[ot.str("spin", choices=tuple(SPIN))]))
         ot.done()
     outs.done()

@@ -263,9 +263,7 @@ class Scheduler:
                     c.lockstep_timeouts += 1
                     self._disengaged_at = node.answered
                     node.enter_failsafe(f"no answer in lockstep for {timeout:.1f} s")
-                    node.event("lockstep", f"lockstep: no HIL_ACTUATOR_CONTROLS for HIL_SENSOR "
-                               f"time_usec={node.time_usec} within {timeout:.1f} s "
-                               f"(controller stopped, or not answering each sensor step?)")
+                    node.event("lockstep", node.unanswered(timeout))
                     return
                 router.wait(deadline - now)
         finally:

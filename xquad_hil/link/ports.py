@@ -210,6 +210,26 @@ class UdpPort(Port):
             chunks.append(data)
         return b"".join(chunks)             # one datagram: that same object, no copy
 
+    def datagrams(self) -> list:
+        """Every datagram waiting (at most MAX_DATAGRAMS) as (bytes, sender), from any sender:
+        for a wire that is one message a datagram and picks its peer itself (ArduPilot's JSON)."""
+        out = []
+        for _ in range(MAX_DATAGRAMS):
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError, OSError):
+                break
+            self.rx_bytes += len(data)
+            out.append((data, addr))
+        return out
+
+    def send_to(self, data: bytes, addr) -> None:
+        try:
+            self.sock.sendto(data, addr)
+            self.tx_bytes += len(data)
+        except OSError:
+            self.tx_dropped += 1
+
     def write(self, data: bytes) -> None:
         try:
             if self.url.scheme == "udpin":

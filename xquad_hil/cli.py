@@ -141,8 +141,22 @@ def parser() -> argparse.ArgumentParser:
                    "link, SITL default udpin://127.0.0.1:14540; HITL: the board's own link")
     h.add_argument("--px4-params-link", metavar="URL", help="where to set them (default: SITL "
                    "udpin://127.0.0.1:14540, PX4's API link; HITL: the board's own link)")
+    h.add_argument("--ardupilot-params", nargs="?", const="derive", metavar="FILE",
+                   help="ardupilot-sitl: set ArduCopter parameters before flight, derived from --airframe "
+                   "or from a .parm FILE (see `xquad-hil ardupilot-params`; FRAME_CLASS/TYPE need "
+                   "them at boot: pass the file to arducopter --defaults)")
+    h.add_argument("--ardupilot-mavlink", metavar="URL", help="ardupilot-sitl: ArduPilot's MAVLink, for "
+                   "its estimate, PreArm messages, parameters and the tlog (default: SITL's SERIAL1 of "
+                   "the instance the --link port names, tcpout://127.0.0.1:5762 + 10 x instance)")
     h.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: file with 64 hex digits "
                    "or a passphrase; unsigned or wrongly signed frames are rejected")
+
+    ap = sub.add_parser("ardupilot-params", help="ArduCopter parameters that fit an airframe, as a "
+                        ".parm file (arducopter --defaults, MAVProxy, Mission Planner)")
+    ap.add_argument("airframe", help="shipped name (paper-x, paper-table2) or a TOML path")
+    ap.add_argument("--out", type=Path, help="write here (default: print)")
+    ap.add_argument("--profile", default="ardupilot-sitl", help="ArduPilot profile giving the output "
+                    "order and PWM range")
 
     pp = sub.add_parser("px4-params", help="PX4 parameters that fit an airframe, as a "
                         "QGroundControl .params file")
@@ -294,6 +308,14 @@ def cmd_hil(args) -> int:
                         lockstep=args.lockstep, speed=speed, seed=args.seed, log_dir=args.log_dir,
                         force_layout=args.force_layout, gcs_url=args.gcs, signing_key=key,
                         flightgear=args.flightgear, connect_timeout_s=args.connect_timeout)
+    from .errors import UserError
+    ardupilot = prof.wire == "ardupilot-json"
+    for flag, val, ok in (("--ardupilot-params", args.ardupilot_params, ardupilot),
+                          ("--ardupilot-mavlink", args.ardupilot_mavlink, ardupilot),
+                          ("--px4-params", args.px4_params, not ardupilot),
+                          ("--px4-estimate", args.px4_estimate, not ardupilot)):
+        if val is not None and not ok:
+            raise UserError(f"{flag} does not go with the {prof.name} profile")
     pilot, scenario_s = None, None
     if args.scenario is not None or args.joystick is not None:
         from .config import ConfigError
@@ -316,6 +338,8 @@ def cmd_hil(args) -> int:
                   report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
         if args.px4_estimate is not None:
             _px4_estimate(sess, prof, args.px4_estimate)
+        if prof.wire == "ardupilot-json":
+            _ardupilot(sess, args)
         sess.scheduler.run(duration_s=args.duration or scenario_s)
     finally:
         sess.close()
@@ -323,6 +347,17 @@ def cmd_hil(args) -> int:
         if not args.quiet and sess.node.c.exchanges:      # nothing flew: the error says it all
             print(hil_summary(sess), file=sys.stderr)
     return 0
+
+
+def _ardupilot(sess, args) -> None:
+    """ArduPilot's MAVLink beside its JSON wire: watch, estimate, parameters, tlog."""
+    from .hil.ardupilot_link import attach
+    params = None
+    if args.ardupilot_params is not None:
+        from .hil import ardupilot_params as ap
+        params = ap.for_airframe(args.airframe, args.profile) if args.ardupilot_params == "derive" \
+            else ap.read_parm(args.ardupilot_params)
+    attach(sess, args.ardupilot_mavlink, params, report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
 
 
 def _px4_estimate(sess, prof, url: str) -> None:
@@ -353,6 +388,19 @@ def hil_summary(sess) -> str:
     lines += [f"  event {t:.2f} {k}: {txt}" for t, k, txt in n.events[-10:]]
     lines.append(f"  logs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""))
     return "\n".join(lines)
+
+
+def cmd_ardupilot_params(args) -> int:
+    from .hil.ardupilot_params import for_airframe, format_parm, write_parm
+    from .sim.airframe import load_airframe
+    af = load_airframe(args.airframe)
+    text = format_parm(for_airframe(af, args.profile), af.name)
+    if args.out:
+        write_parm(args.out, text)
+        print(f"wrote {args.out}")
+    else:
+        print(text, end="")
+    return 0
 
 
 def cmd_px4_params(args) -> int:
@@ -468,7 +516,7 @@ def cmd_bench(args) -> int:
 
 COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "bench": cmd_bench, "view": cmd_view,
             "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports,
-            "px4-params": cmd_px4_params, "figures": cmd_figures, "sweep": cmd_sweep}
+            "px4-params": cmd_px4_params, "ardupilot-params": cmd_ardupilot_params, "figures": cmd_figures, "sweep": cmd_sweep}
 
 if __name__ == "__main__":
     raise SystemExit(main())

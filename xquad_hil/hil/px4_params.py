@@ -182,8 +182,9 @@ class ParamSetter:
     """PARAM_SET each parameter until PX4 echoes it (no I/O: messages in, messages out)."""
 
     def __init__(self, params: list[Param], target: tuple[int, int] = (1, 1),
-                 retry_s: float = 0.5, tries: int = 6):
+                 retry_s: float = 0.5, tries: int = 6, name: str = "PX4"):
         self.params, self.target, self.retry_s, self.tries = list(params), target, retry_s, tries
+        self.name = name
         self.pending = {p.name: p for p in self.params}
         self.sent: dict[str, tuple[float, int]] = {}       # name -> (last send time, tries)
         self.failed: list[str] = []
@@ -223,23 +224,23 @@ class ParamSetter:
 
     def summary(self) -> str:
         n = len(self.params) - len(self.failed) - len(self.rejected) - len(self.pending)
-        s = f"PX4 parameters: {n} of {len(self.params)} set"
+        s = f"{self.name} parameters: {n} of {len(self.params)} set"
         if self.failed:
-            s += f"; no answer for {', '.join(self.failed)} (does this PX4 have them?)"
+            s += f"; no answer for {', '.join(self.failed)} (does this {self.name} have them?)"
         if self.rejected:
-            s += f"; PX4 kept {', '.join(self.rejected)}"
+            s += f"; {self.name} kept {', '.join(self.rejected)}"
         return s
 
 
 class ParamNode:
-    """A router node that sets the parameters once PX4's autopilot heartbeat is seen.
+    """A router node that sets the parameters once the autopilot's heartbeat is seen.
 
     On PX4's own link (HITL: the board's link; SITL: its API link). Messages in
     (`handle`), PARAM_SETs out from the scheduler's timer (`tick`).
     """
 
-    def __init__(self, params: list[Param], report=print):
-        self.setter = ParamSetter(params)
+    def __init__(self, params: list[Param], report=print, name: str = "PX4"):
+        self.setter = ParamSetter(params, name=name)
         self.report = report
         self.seen = False
         self.reported = False

@@ -1,0 +1,388 @@
+"""Fly a real ArduCopter SITL with either simulator and measure what an ArduPilot user sees.
+
+Used by tests/hil/test_ardupilot.py and runnable by hand to compare xquad-hil with ArduPilot's
+own built-in multicopter physics on the same build and the same script:
+
+    ARDUPILOT_ROOT=/path/to/ardupilot python tests/ardupilot_flight.py xquad builtin \
+        [--instance=N] [--speedup=S] [--out=PREFIX]
+
+The script, from a ground station on ArduPilot's tcp 5760 + 10 N: wait until it is ready to
+arm (prearm checks, EKF, GPS), sit 10 s on the ground, GUIDED, arm, take off to 2.5 m, hover
+10 s, LAND; then an AUTO mission (take-off, three waypoints 15 m apart at 5 m, RTL). Heights
+are ArduPilot's estimate, up positive: -z of LOCAL_POSITION_NED. The simulation's truth, for
+either simulator, is ArduPilot's SIM_STATE (what its physics backend, ours or its own, gave it).
+CPU per step: each process's utime + stime over the hover, divided by the frames it took.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from pymavlink import mavutil
+
+import px4_flight as pf
+
+REPO = Path(__file__).resolve().parent.parent
+HOME = (47.397742, 8.545594, 488.0)        # xquad-hil's Home(): the same for both simulators
+GUIDED, AUTO, LAND = 4, 3, 9
+TAKEOFF_ALT_M, MISSION_ALT_M = 2.5, 5.0
+MISSION_OFFSETS_NE_M = pf.MISSION_OFFSETS_NE_M
+# EKF_STATUS_REPORT flags a position-holding copter needs: attitude, horizontal and vertical
+# velocity, horizontal relative and absolute position, vertical position, predicted absolute
+EKF_READY = 0x01 | 0x02 | 0x04 | 0x08 | 0x10 | 0x20 | 0x200
+EKF_CONST_POS = 0x80
+SCRIPT_PARAMS = (("RTL_ALT", 500.0), ("WPNAV_SPEED", 500.0), ("WPNAV_RADIUS", 100.0), ("AUTO_OPTIONS", 3.0))
+FRAME_HZ = 1200
+
+
+def ardupilot_root() -> Path | None:
+    r = os.environ.get("ARDUPILOT_ROOT")
+    if r and (Path(r) / "build/sitl/bin/arducopter").exists():
+        return Path(r)
+    return None
+
+
+class Gcs(pf.Gcs):
+    """The PX4 script's ground station on ArduPilot's SERIAL0, plus its own messages."""
+
+    def __init__(self, url: str, deadline_s: float = 30.0):
+        end = time.monotonic() + deadline_s
+        while True:                        # arducopter listens a moment after it starts
+            try:
+                self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190,
+                                                    autoreconnect=True)
+                break
+            except OSError:
+                if time.monotonic() > end:
+                    raise
+                time.sleep(0.2)
+        self.r = pf.Record()
+        self.target = (1, 1)
+        self.ekf_flags = 0
+        self.gps_fix = 0
+        self.truth: list = []              # (t, lat, lon, alt) from SIM_STATE
+        self.boot_ms = 0
+        self.heartbeats = 0
+
+    def _take(self, msg, t: float) -> None:
+        k = msg.get_type()
+        if k == "EKF_STATUS_REPORT":
+            self.ekf_flags = msg.flags
+        elif k == "GPS_RAW_INT":
+            self.gps_fix = msg.fix_type
+        elif k == "SIM_STATE":
+            self.truth.append((t, msg.lat, msg.lon, msg.alt))
+        elif k == "ATTITUDE":
+            self.boot_ms = msg.time_boot_ms
+        elif k == "HEARTBEAT" and msg.get_srcSystem() == 1 and msg.get_srcComponent() == 1:
+            self.heartbeats += 1
+        super()._take(msg, t)
+
+    @property
+    def ready(self) -> bool:
+        return (self.r.prearm_ok and self.r.home is not None and self.gps_fix >= 3
+                and self.ekf_flags & EKF_READY == EKF_READY and not self.ekf_flags & EKF_CONST_POS)
+
+    def set_mode(self, mode: int) -> int | None:
+        return self.command(176, 1, mode)          # MAV_CMD_DO_SET_MODE, custom mode enabled
+
+
+# -- processes ---------------------------------------------------------------------
+def cpu_s(pid: int) -> float:
+    """utime + stime of a process (s)."""
+    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class Rig:
+    """ArduCopter SITL (+ xquad-hil for sim "xquad"), each in its own session, in `work`."""
+
+    def __init__(self, sim: str, root: Path, work: Path, instance: int, speedup: float = 1.0,
+                 params: str | None = "derive", record: bool = False, seed: int = 0):
+        self.procs: list[subprocess.Popen] = []
+        self.work = work
+        work.mkdir(parents=True, exist_ok=True)
+        parm = root / "Tools/autotest/default_params/copter.parm"
+        defaults = [str(parm)]
+        binary = root / "build/sitl/bin/arducopter"
+        home = ",".join(f"{v:g}" for v in HOME) + ",0"
+        if sim == "xquad":
+            extra = work / "xquad.parm"
+            if params == "derive":
+                subprocess.run([sys.executable, "-m", "xquad_hil", "ardupilot-params", "paper-x",
+                                "--out", str(extra)], check=True, cwd=REPO, env=self._env(),
+                               stdout=subprocess.DEVNULL)
+            else:                             # copter.parm with the X layout only
+                extra.write_text("FRAME_TYPE 1\n" if params is None else Path(params).read_text())
+            defaults.append(str(extra))
+            cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "ardupilot-sitl",
+                   "--link", f"udpin://127.0.0.1:{9002 + 10 * instance}", "--log-dir", str(work / "logs"),
+                   "--seed", str(seed), "--quiet", "--connect-timeout", "120"]
+            if not record:
+                cmd.append("--no-rerun")
+            self.xquad = self._spawn(cmd, work / "xquad.out", REPO, self._env())
+            time.sleep(1.5)                   # listening on udp 9002 + 10 N
+            model = "JSON:127.0.0.1"
+        elif sim == "builtin":
+            model = "quad"
+            self.xquad = None
+        else:
+            raise ValueError(f"unknown simulator {sim!r}")
+        (work / "ap").mkdir(exist_ok=True)
+        self.t_start = time.time()
+        self.ardupilot = self._spawn([str(binary), "--model", model, "--speedup", f"{speedup:g}", "-w",
+                                      "--defaults", ",".join(defaults), "--home", home, f"-I{instance}"],
+                                     work / "arducopter.out", work / "ap", dict(os.environ))
+
+    @staticmethod
+    def _env():
+        return dict(os.environ, PYTHONPATH=str(REPO))
+
+    def _spawn(self, cmd, out: Path, cwd: Path, env) -> subprocess.Popen:
+        with open(out, "wb") as f:
+            p = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=f, stderr=subprocess.STDOUT,
+                                 stdin=subprocess.DEVNULL, start_new_session=True)
+        self.procs.append(p)
+        return p
+
+    def cpu(self) -> dict:
+        out = {"ardupilot": cpu_s(self.ardupilot.pid)}
+        if self.xquad is not None:
+            out["xquad"] = cpu_s(self.xquad.pid)
+        return out
+
+    def close(self) -> None:
+        # ArduPilot first, while the simulator still answers (it acts on SIGTERM between frames)
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    p.wait()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# -- the script -----------------------------------------------------------------------
+def _height(r, t0, t1):
+    return [-row[3] for row in pf._window(r.lpos, t0, t1)]
+
+
+def _truth_ne(truth, t0, t1):
+    """SIM_STATE rows in t0..t1 as (t, north m, east m) from HOME."""
+    lat0 = math.radians(HOME[0])
+    return [(t, math.radians(lat - HOME[0]) * 6378137.0,
+             math.radians(lon - HOME[1]) * 6378137.0 * math.cos(lat0)) for t, lat, lon, _ in
+            pf._window(truth, t0, t1)]
+
+
+def take_off_hover_land(gcs: Gcs, rig: Rig) -> dict:
+    r = gcs.r
+    out: dict = {}
+    out["guided_ack"] = gcs.set_mode(GUIDED)
+    if gcs.command(400, 1) != 0:                    # MAV_CMD_COMPONENT_ARM_DISARM
+        raise RuntimeError("arm refused: " + "; ".join(t for _, _, t in r.text[-5:]))
+    out["armed"] = gcs.pump(3, lambda: r.armed)
+    out["takeoff_ack"] = gcs.command(22, 0, 0, 0, 0, 0, 0, TAKEOFF_ALT_M)     # MAV_CMD_NAV_TAKEOFF
+    gcs.pump(12.0)
+    t0, cpu0, boot0 = time.time(), rig.cpu(), gcs.boot_ms
+    gcs.pump(10.0)
+    t1, cpu1, boot1 = time.time(), rig.cpu(), gcs.boot_ms
+    frames = (boot1 - boot0) * 1e-3 * FRAME_HZ
+    out["hover_frames"] = frames
+    out["hover_sim_per_wall"] = (boot1 - boot0) * 1e-3 / (t1 - t0)
+    for k in cpu0:
+        out[f"cpu_us_per_step_{k}"] = (cpu1[k] - cpu0[k]) / frames * 1e6
+    h = _height(r, t0, t1)
+    out["hover_height_mean_m"], out["hover_height_sd_m"] = pf._mean_sd(h)
+    out["hover_height_error_m"] = abs(out["hover_height_mean_m"] - TAKEOFF_ALT_M)
+    out["hover_max_tilt_deg"] = max(pf._tilt_deg(a) for a in pf._window(r.att, t0, t1))
+    out["hover_window_wall_s"] = (t0, t1)
+    out["land_ack"] = gcs.set_mode(LAND)
+    out["landed_disarmed"] = gcs.pump(60, lambda: not r.armed)
+    t0 = time.time()
+    gcs.pump(5.0)
+    a = _height(r, t0, time.time())
+    out["after_landing_height_m"] = sum(a) / len(a)
+    return out
+
+
+def _mission(gcs: Gcs):
+    """ArduPilot's mission: item 0 is home (it overwrites it), then take-off, waypoints, RTL."""
+    from pymavlink.dialects.v20 import common as mavlink
+    lat0, lon0 = gcs.r.home[0], gcs.r.home[1]
+    items, wps = [], []
+
+    def item(cmd, lat, lon, alt, p2=0.0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        items.append(mavlink.MAVLink_mission_item_int_message(
+            *gcs.target, len(items), frame, cmd, 0, 1, 0.0, p2, 0.0, 0.0,
+            int(round(lat * 1e7)), int(round(lon * 1e7)), alt, 0))
+    item(mavlink.MAV_CMD_NAV_WAYPOINT, lat0, lon0, 0.0, frame=mavlink.MAV_FRAME_GLOBAL)
+    item(mavlink.MAV_CMD_NAV_TAKEOFF, lat0, lon0, MISSION_ALT_M)
+    for n, e in MISSION_OFFSETS_NE_M:
+        lat = lat0 + math.degrees(n / 6378137.0)
+        lon = lon0 + math.degrees(e / (6378137.0 * math.cos(math.radians(lat0))))
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, lat, lon, MISSION_ALT_M)
+        wps.append((n, e))
+    item(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0.0)
+    return items, wps
+
+
+def fly_mission(gcs: Gcs) -> dict:
+    r = gcs.r
+    out: dict = {}
+    items, wps = _mission(gcs)
+    out["mission_uploaded"] = gcs.upload_mission(items)
+    if not out["mission_uploaded"]:
+        return out
+    hx, hy = r.home[3], r.home[4]
+    out["auto_ack"] = gcs.set_mode(AUTO)
+    t0 = time.time()
+    out["mission_armed"] = gcs.command(400, 1) == 0
+    if not out["mission_armed"]:
+        return out
+    gcs.pump(5, lambda: r.armed)
+    out["mission_landed_disarmed"] = gcs.pump(200, lambda: not r.armed)
+    t1 = time.time()
+    out["mission_s"] = t1 - t0
+    track = pf._window(r.lpos, t0, t1)
+    errs = [min(math.hypot(row[1] - (hx + n), row[2] - (hy + e)) for row in track) for n, e in wps]
+    out["waypoint_pass_error_m"] = errs
+    out["waypoint_pass_error_max_m"] = max(errs)
+    out["waypoints_reached"] = sorted({s for t, s in r.reached if t >= t0})
+    last = track[-1]
+    out["rtl_land_from_home_m"] = math.hypot(last[1] - hx, last[2] - hy)
+    tr = _truth_ne(gcs.truth, t0, t1)
+    if tr:
+        hn, he = _truth_ne([(0, r.home[0], r.home[1], 0)], -1, 1)[0][1:]
+        out["rtl_land_from_home_truth_m"] = math.hypot(tr[-1][1] - hn, tr[-1][2] - he)
+        out["waypoint_pass_error_truth_max_m"] = max(
+            min(math.hypot(n_ - (hn + n), e_ - (he + e)) for _, n_, e_ in tr) for n, e in wps)
+    out["mission_window_wall_s"] = (t0, t1)
+    return out
+
+
+def estimate_vs_truth(gcs: Gcs, t0: float, t1: float) -> dict:
+    """GLOBAL_POSITION_INT against the SIM_STATE received just before it (same ArduPilot loop)."""
+    import bisect
+    tt = [row[0] for row in gcs.truth]
+    dh, dz = [], []
+    for t, lat, lon, alt, _ in pf._window(gcs.r.gpos, t0, t1):
+        j = bisect.bisect_right(tt, t) - 1
+        if j < 0 or t - tt[j] > 0.05:
+            continue
+        _, tl, tn, ta = gcs.truth[j]
+        n = math.radians(lat - tl) * 6378137.0
+        e = math.radians(lon - tn) * 6378137.0 * math.cos(math.radians(lat))
+        dh.append(math.hypot(n, e))
+        dz.append(alt - ta)
+    if not dh:
+        return {}
+    return {"est_truth_matched": len(dh), "est_truth_horizontal_max_m": max(dh),
+            "est_minus_truth_alt_mean_m": sum(dz) / len(dz), "est_minus_truth_alt_max_abs_m": max(map(abs, dz))}
+
+
+def fly(gcs: Gcs, rig: Rig, mission: bool = True) -> dict:
+    r = gcs.r
+    out: dict = {}
+    if not gcs.pump(60, lambda: gcs.heartbeats > 0):
+        raise RuntimeError("no heartbeat from ArduPilot within 60 s")
+    for mid, hz in ((32, 50), (30, 50), (33, 50), (1, 2), (193, 2), (24, 2), (242, 1), (108, 50)):
+        gcs.interval(mid, hz)
+    for name, v in SCRIPT_PARAMS:
+        if not gcs.set_param(name, v):
+            raise RuntimeError(f"ArduPilot did not confirm {name} = {v}")
+    if not gcs.pump(120, lambda: gcs.ready):
+        raise RuntimeError(f"ArduPilot not ready to arm within 120 s (EKF flags {gcs.ekf_flags:#x}, GPS "
+                           f"fix {gcs.gps_fix}): " + "; ".join(t for _, _, t in r.text[-5:]))
+    out["ready_after_s"] = time.time() - rig.t_start
+    for name in ("MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P"):
+        r.params.pop(name, None)
+        gcs.m.mav.param_request_read_send(*gcs.target, name.encode(), -1)
+        gcs.pump(2.0, lambda: name in r.params)
+        out[name] = r.params.get(name)
+    t0 = time.time()
+    gcs.pump(10.0)
+    g = pf._window(r.lpos, t0, time.time())
+    out["ground_drift_m"] = max(math.hypot(a[1] - b[1], a[2] - b[2]) for a in g for b in g[::10])
+    zs = [-row[3] for row in g]
+    out["ground_height_move_m"] = max(zs) - min(zs)
+    out["preflight_text"] = [t for _, _, t in r.text]
+    out.update(take_off_hover_land(gcs, rig))
+    out.update({f"hover_{k}": v for k, v in estimate_vs_truth(gcs, *out["hover_window_wall_s"]).items()})
+    out["home"] = r.home
+    if mission:
+        out.update(fly_mission(gcs))
+        if "mission_window_wall_s" in out:
+            out.update({f"mission_{k}": v for k, v in
+                        estimate_vs_truth(gcs, *out["mission_window_wall_s"]).items()})
+    out["all_text"] = [t for _, _, t in r.text]
+    return out
+
+
+def run(sim: str, root: Path, work: Path, *, instance: int = 1, speedup: float = 1.0, params="derive",
+        mission: bool = True, record: bool = False) -> dict:
+    with Rig(sim, root, work, instance, speedup, params, record) as rig:
+        gcs = Gcs(f"tcp:127.0.0.1:{5760 + 10 * instance}")
+        try:
+            res = fly(gcs, rig, mission)
+        finally:
+            gcs.m.close()
+    res["sim"] = sim
+    if sim == "xquad":
+        res["xquad_out"] = (work / "xquad.out").read_text(errors="replace")
+    return res
+
+
+SUMMARY = ("ready_after_s", "MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "ground_drift_m",
+           "ground_height_move_m", "hover_height_mean_m", "hover_height_error_m", "hover_height_sd_m",
+           "hover_max_tilt_deg", "after_landing_height_m", "waypoint_pass_error_max_m",
+           "waypoint_pass_error_truth_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m",
+           "hover_est_truth_horizontal_max_m", "hover_est_minus_truth_alt_max_abs_m",
+           "mission_est_truth_horizontal_max_m", "mission_est_minus_truth_alt_max_abs_m",
+           "hover_sim_per_wall", "cpu_us_per_step_xquad", "cpu_us_per_step_ardupilot", "mission_s")
+
+
+def main(argv: list[str]) -> int:
+    root = ardupilot_root()
+    if root is None:
+        print("ardupilot_flight: set ARDUPILOT_ROOT to an ArduPilot tree with build/sitl/bin/arducopter",
+              file=sys.stderr)
+        return 2
+    opt = dict(a[2:].split("=", 1) for a in argv if a.startswith("--") and "=" in a)
+    sims = [a for a in argv if not a.startswith("--")] or ["xquad", "builtin"]
+    for sim in sims:
+        work = Path(tempfile.mkdtemp(prefix=f"ardupilot-{sim}-"))
+        res = run(sim, root, work, instance=int(opt.get("instance", 1)), speedup=float(opt.get("speedup", 1)),
+                  params=opt.get("params", "derive"), record="--record" in argv)
+        print(f"== {sim} ({work})")
+        for k in SUMMARY:
+            if k in res:
+                v = res[k]
+                print(f"  {k:40s} {v:.4f}" if isinstance(v, float) else f"  {k:40s} {v}")
+        print("  waypoint errors:", res.get("waypoint_pass_error_m"), "reached", res.get("waypoints_reached"))
+        print("  STATUSTEXT:", res.get("all_text"))
+        if "out" in opt:
+            with open(f"{opt['out']}.{sim}.json", "w") as f:
+                json.dump(res, f, indent=1, default=str)
+        if os.environ.get("ARDUPILOT_FLIGHT_KEEP") != "1":
+            shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

@@ -1,0 +1,193 @@
+"""ArduCopter parameters that fit an airframe, as a .parm file (MAVProxy / Mission Planner,
+and arducopter's own `--defaults`), each with the reason it has its value.
+
+ArduPilot's motor model (AP_Motors, Thrust_Linearization): a motor's thrust, as a fraction of
+its thrust at MOT_SPIN_MAX, is T(u) = (1 - e) u + e u^2 with e = MOT_THST_EXPO and
+u = (a - MOT_SPIN_MIN) / (MOT_SPIN_MAX - MOT_SPIN_MIN), a = (pwm - MOT_PWM_MIN) / (MOT_PWM_MAX
+- MOT_PWM_MIN) the output. Our rotors: a is the airframe's throttle, speed w(a) from its
+throttle curve, thrust K_T w^2. So:
+
+- MOT_PWM_MIN/MAX: the profile's output range (the face maps it to throttle 0..1).
+- MOT_SPIN_ARM: the throttle where the curve reaches min_speed_rad_s (any non-zero command
+  spins a rotor at least that fast); MOT_SPIN_MIN 0.03 above it (ArduPilot's own advice);
+  MOT_SPIN_MAX the throttle where the curve reaches max_speed_rad_s (thrust stops rising).
+- MOT_THST_EXPO: least-squares e of T(u) against our thrust, u in [0, 1].
+- MOT_THST_HOVER: T at the throttle whose speed carries the weight (ArduPilot's hover
+  throttle is in those thrust units); it still learns it in flight (MOT_HOVER_LEARN).
+- MOT_BAT_VOLT_MAX/MIN 0: our thrust does not sag with the battery, so no compensation.
+- FRAME_CLASS 1 (quad) / FRAME_TYPE 1 (X): the layout the profile's motor order checks.
+- ATC_RAT_*: ArduPilot's rate loops output a torque as a thrust fraction; the angular
+  acceleration one unit gives is sum_i 0.5 (|arm_i| / max |arm|) T_i arm_i / I (roll, pitch)
+  and sum_i 0.5 T_i (K_D / K_T) / I_zz (yaw), T_i a rotor's thrust at MOT_SPIN_MAX. The gains
+  ArduPilot's SITL flies its built-in quad with (`--model quad`, Tools/autotest copter.parm)
+  are scaled by that model's figure over ours, so each loop has the same bandwidth here.
+- PSC_ACCZ_P/I: the vertical acceleration loop outputs thrust; scaled by the built-in model's
+  full thrust per mass over ours, for the same reason.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import UserError
+from ..sim.airframe import Airframe
+from ..sim.environment import G0_M_S2
+from .px4_params import Param, write_qgc as write_parm
+
+REAL32 = 9            # MAV_PARAM_TYPE_REAL32: ArduPilot takes every value as a float
+SPIN_MIN_ABOVE_ARM = 0.03
+
+
+@dataclass(frozen=True)
+class BuiltinQuad:
+    """ArduPilot's built-in SITL quad (libraries/SITL/SIM_Frame: its default model, the `+`
+    layout `--model quad` flies) and the gains copter.parm and the firmware give it."""
+    mass_kg: float = 3.0
+    diagonal_m: float = 0.35
+    hover_thrust: float = 0.39               # hoverThrOut: hover thrust, fraction of full
+    expo: float = 0.65                       # propExpo
+    gains: tuple = (("ATC_RAT_RLL_P", 0.135), ("ATC_RAT_RLL_I", 0.135), ("ATC_RAT_RLL_D", 0.0036),
+                    ("ATC_RAT_PIT_P", 0.135), ("ATC_RAT_PIT_I", 0.135), ("ATC_RAT_PIT_D", 0.0036),
+                    ("ATC_RAT_YAW_P", 0.3), ("ATC_RAT_YAW_I", 0.02))      # yaw: copter.parm's
+    accz: tuple = (("PSC_ACCZ_P", 0.5), ("PSC_ACCZ_I", 1.0))
+
+    def per_unit_rad_s2(self) -> tuple[float, float, float]:
+        """Angular acceleration of one unit of roll, pitch, yaw output (rad/s^2). Inertia as
+        SIM_Frame estimates it (half the mass on a ring); + layout: two motors on each axis at
+        half the diagonal; yaw torque 0.05 D c T(c) per motor (SIM_Motor), linearised at hover."""
+        r = 0.5 * self.diagonal_m
+        ixx, izz = self.mass_kg * 0.25 * r * r, self.mass_kg * 0.5 * r * r
+        t_full = self.mass_kg * G0_M_S2 / (4 * self.hover_thrust)
+        rp = 2 * 0.5 * t_full * r / ixx
+        e = self.expo
+        c = (-(1 - e) + math.sqrt((1 - e) ** 2 + 4 * e * self.hover_thrust)) / (2 * e)   # T(c) = hover
+        slope = (1 - e) + 2 * e * c                                                   # dT/dc
+        dtorque_dc = 0.05 * self.diagonal_m * t_full * (self.hover_thrust + c * slope)
+        yaw = 4 * (0.5 / slope) * dtorque_dc / izz
+        return rp, rp, yaw
+
+    def full_thrust_per_kg(self) -> float:
+        return G0_M_S2 / self.hover_thrust
+
+
+def _rotor_full_thrust(af: Airframe, spin_max: float) -> list[float]:
+    w = af.throttle_to_speed(spin_max)
+    return [r.k_thrust * min(w, r.max_speed_rad_s) ** 2 for r in af.rotors]
+
+
+def thrust_expo(af: Airframe, spin_min: float, spin_max: float, n: int = 101) -> float:
+    """Least-squares e of (1-e) u + e u^2 to our thrust over its value at spin_max."""
+    full = sum(_rotor_full_thrust(af, spin_max))
+    num = den = 0.0
+    for k in range(n):
+        u = k / (n - 1)
+        t = sum(_rotor_full_thrust(af, spin_min + (spin_max - spin_min) * u)) / full
+        b = u * u - u                     # t - u = e (u^2 - u)
+        num += b * (t - u)
+        den += b * b
+    return min(1.0, max(-1.0, num / den))
+
+
+def per_unit_rad_s2(af: Airframe, t_full: list[float]) -> tuple[float, float, float]:
+    """Our angular acceleration of one unit of roll, pitch, yaw output (rad/s^2), with
+    ArduPilot's factors (largest 0.5) and each rotor's thrust at MOT_SPIN_MAX."""
+    i = af.inertia_kg_m2
+    xs = [abs(r.position_frd_m[0]) for r in af.rotors]
+    ys = [abs(r.position_frd_m[1]) for r in af.rotors]
+    roll = sum(0.5 * y / max(ys) * t * y for y, t in zip(ys, t_full)) / i[0][0]
+    pitch = sum(0.5 * x / max(xs) * t * x for x, t in zip(xs, t_full)) / i[1][1]
+    yaw = sum(0.5 * t * r.k_torque / r.k_thrust for r, t in zip(af.rotors, t_full)) / i[2][2]
+    return roll, pitch, yaw
+
+
+def derive(af: Airframe, pwm_min: float = 1000, pwm_max: float = 2000, g_m_s2: float = G0_M_S2,
+           ref: BuiltinQuad = BuiltinQuad()) -> list[Param]:
+    if len(af.rotors) != 4:
+        raise UserError(f"airframe {af.name}: ardupilot-params knows the quad X only "
+                        f"({len(af.rotors)} rotors)")
+    min_w = max(r.min_speed_rad_s for r in af.rotors)
+    max_w = min(r.max_speed_rad_s for r in af.rotors)
+    arm = math.ceil(100 * af.speed_to_throttle(min_w)) / 100
+    spin_min = round(arm + SPIN_MIN_ABOVE_ARM, 2)
+    spin_max = min(1.0, math.ceil(100 * af.speed_to_throttle(max_w)) / 100)
+    t_full = _rotor_full_thrust(af, spin_max)
+    weight = af.mass_kg * g_m_s2
+    if weight >= sum(t_full):
+        raise UserError(f"airframe {af.name}: {sum(t_full):.2f} N of full thrust cannot lift "
+                        f"{weight:.2f} N of weight")
+    e = thrust_expo(af, spin_min, spin_max)
+    a_hover = af.speed_to_throttle(af.hover_speed_rad_s(g_m_s2))
+    u = (a_hover - spin_min) / (spin_max - spin_min)
+    hover = (1 - e) * u + e * u * u
+    out = [Param("FRAME_CLASS", 1, REAL32, "quad"),
+           Param("FRAME_TYPE", 1, REAL32, "X: output 1 front-right, 2 rear-left, 3 front-left, 4 rear-right"),
+           Param("MOT_PWM_MIN", pwm_min, REAL32, "the profile's output range"),
+           Param("MOT_PWM_MAX", pwm_max, REAL32, ""),
+           Param("MOT_SPIN_ARM", arm, REAL32, f"throttle reaching min_speed_rad_s {min_w:g}"),
+           Param("MOT_SPIN_MIN", spin_min, REAL32, f"MOT_SPIN_ARM + {SPIN_MIN_ABOVE_ARM}"),
+           Param("MOT_SPIN_MAX", spin_max, REAL32, f"throttle reaching max_speed_rad_s {max_w:g}"),
+           Param("MOT_THST_EXPO", round(e, 3), REAL32, "fit of (1-e) u + e u^2 to K_T w(u)^2"),
+           Param("MOT_THST_HOVER", round(hover, 4), REAL32,
+                 f"T at hover throttle {a_hover:.3f} (m g {weight:.3f} N, full {sum(t_full):.3f} N)"),
+           Param("MOT_BAT_VOLT_MAX", 0, REAL32, "no battery sag in the model: no compensation"),
+           Param("MOT_BAT_VOLT_MIN", 0, REAL32, "")]
+    ours = per_unit_rad_s2(af, t_full)
+    theirs = ref.per_unit_rad_s2()
+    axis = {"RLL": 0, "PIT": 1, "YAW": 2}
+    for name, v in ref.gains:
+        k = axis[name.split("_")[2]]
+        s = theirs[k] / ours[k]
+        out.append(Param(name, float(f"{v * s:.4g}"), REAL32,
+                         f"{v:g} x {theirs[k]:.1f} / {ours[k]:.1f} rad/s^2 per unit" if name.endswith("_P") else ""))
+    s = ref.full_thrust_per_kg() / (sum(t_full) / af.mass_kg)
+    for name, v in ref.accz:
+        out.append(Param(name, round(v * s, 4), REAL32,
+                         f"{v:g} x {ref.full_thrust_per_kg():.1f} / {sum(t_full) / af.mass_kg:.1f} m/s^2 "
+                         "full thrust per mass" if name.endswith("_P") else ""))
+    return out
+
+
+def for_airframe(airframe: str | Airframe, profile: str = "ardupilot-sitl") -> list[Param]:
+    from ..sim.airframe import load_airframe
+    from .profiles import load_profile, map_outputs
+    af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+    prof = load_profile(profile)
+    map_outputs(prof, af)                    # the quad X the profile's motor order needs
+    return derive(af, prof.output_min, prof.output_max)
+
+
+def format_parm(params: list[Param], airframe_name: str) -> str:
+    """`NAME VALUE` lines, reasons as comments above them (arducopter --defaults reads it)."""
+    lines = [f"# ArduCopter parameters for xquad-hil airframe {airframe_name}",
+             "# derived by `xquad-hil ardupilot-params` (see docs/ardupilot.md)"]
+    for p in params:
+        if p.why:
+            lines.append(f"# {p.name}: {p.why}")
+        lines.append(f"{p.name} {p.value:.6g}")
+    return "\n".join(lines) + "\n"
+
+
+def read_parm(path) -> list[Param]:
+    """A .parm file: `NAME VALUE` or `NAME,VALUE` lines, # comments."""
+    from pathlib import Path
+    try:
+        text = Path(path).read_text()
+    except OSError as e:
+        raise UserError(f"{path}: {e.strerror}") from None
+    out = []
+    for n, line in enumerate(text.splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        f = line.replace(",", " ").split()
+        try:
+            name, value = f[0], float(f[1])
+        except (IndexError, ValueError):
+            raise UserError(f"{path}:{n}: expected 'NAME VALUE'") from None
+        if len(name) > 16 or not math.isfinite(value):
+            raise UserError(f"{path}:{n}: {name}: name longer than 16 or value not finite")
+        out.append(Param(name, value, REAL32))
+    return out
+
+
+__all__ = ["derive", "for_airframe", "format_parm", "read_parm", "write_parm", "BuiltinQuad"]

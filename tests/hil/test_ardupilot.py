@@ -1,0 +1,77 @@
+"""A real, unmodified ArduCopter SITL flown by xquad-hil, beside ArduPilot's own built-in
+multicopter physics on the same build and the same script (issue 23).
+
+Runs when ARDUPILOT_ROOT points at an ArduPilot tree with build/sitl/bin/arducopter; skips
+otherwise (CI has no ArduPilot). One flight per simulator, shared by the tests: ready, 10 s on
+the ground, GUIDED, arm, take off to 2.5 m, hover 10 s, LAND; then an AUTO mission of three
+waypoints ending in RTL. xquad-hil flies with the parameters `ardupilot-params` derives;
+the built-in model (`--model quad`) with copter.parm as ArduPilot's autotest does. Instance 1
+(udp 9012, tcp 5770/5772). Figures are printed (pytest -s) for the closing note.
+"""
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import ardupilot_flight as af
+
+ROOT = af.ardupilot_root()
+pytestmark = pytest.mark.skipif(ROOT is None, reason="ARDUPILOT_ROOT not set to a built ArduPilot tree")
+
+
+def _fly(sim, **kw):
+    work = Path(tempfile.mkdtemp(prefix=f"ardupilot-test-{sim}-"))
+    res = af.run(sim, ROOT, work, **kw)
+    res["work"] = work
+    print(f"\n{sim} {kw}: " + ", ".join(f"{k} {res[k]:.4f}" for k in af.SUMMARY
+                                         if isinstance(res.get(k), float)))
+    print(f"{sim} waypoint passes: {res.get('waypoint_pass_error_m')}")
+    return res
+
+
+@pytest.fixture(scope="module")
+def xq():
+    return _fly("xquad", record=True)
+
+
+@pytest.fixture(scope="module")
+def builtin():
+    return _fly("builtin")
+
+
+def test_arm_take_off_hover_land(xq):
+    assert xq["armed"] and xq["takeoff_ack"] == 0 and xq["landed_disarmed"]
+    assert xq["FRAME_TYPE"] == 1 and xq["MOT_THST_HOVER"] == pytest.approx(0.332, abs=1e-3)
+    assert abs(xq["hover_height_mean_m"] - 2.5) <= 0.1
+
+
+def test_mission_and_return_to_launch(xq):
+    assert xq["mission_uploaded"] and xq["mission_armed"] and xq["mission_landed_disarmed"]
+    assert {2, 3, 4} <= set(xq["waypoints_reached"])
+    assert xq["rtl_land_from_home_truth_m"] <= 1.0
+
+
+def test_lockstep_kept_and_the_wire_clean(xq):
+    import re
+    out = xq["xquad_out"]
+    assert "0 repeated frames, 0 bad packets, 0 restarts" in out, out
+    # at most the one at the end: ArduPilot is stopped first, then xquad-hil
+    assert int(re.search(r"(\d+) lockstep timeouts", out).group(1)) <= 1, out
+    assert 0.9 <= xq["hover_sim_per_wall"] <= 1.1          # --speedup 1 paces it, we follow
+
+
+def test_estimate_recorded_beside_the_truth(xq):
+    from xquad_hil.record.recording import read_series
+    rrd = sorted((xq["work"] / "logs").glob("*.rrd"))[-1]
+    _, err = read_series(rrd, "plots/ardupilot/error_m")
+    assert len(err) > 1000
+    assert max(e[0] for e in err[-200:]) <= 1.0             # on the ground after RTL
+
+
+# -- as good as ArduPilot's own simulator ----------------------------------------------------
+@pytest.mark.parametrize("figure", ["ready_after_s", "hover_height_error_m", "hover_height_sd_m",
+                                    "hover_max_tilt_deg", "ground_drift_m", "after_landing_height_m",
+                                    "waypoint_pass_error_max_m", "rtl_land_from_home_m"])
+def test_matches_or_beats_the_builtin_model(xq, builtin, figure):
+    a, b = abs(xq[figure]), abs(builtin[figure])
+    assert a <= b, f"{figure}: xquad-hil {a:.4f}, built-in {b:.4f}"

@@ -97,9 +97,22 @@ class Gcs(pf.Gcs):
 
 # -- processes ---------------------------------------------------------------------
 def cpu_s(pid: int) -> float:
-    """utime + stime of a process (s)."""
-    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    """utime + stime of a process and its descendants (s): xquad-hil with its recorder, which
+    runs in a session of its own."""
+    stat = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            stat[int(d.name)] = (int(f[1]), int(f[11]) + int(f[12]))     # ppid, ticks
+    keep, total = {pid}, 0
+    for p in sorted(stat):                     # children have larger pids here (no wrap-around)
+        if p in keep or stat[p][0] in keep:
+            keep.add(p)
+            total += stat[p][1]
+    return total / os.sysconf("SC_CLK_TCK")
 
 
 class Rig:
@@ -113,7 +126,7 @@ class Rig:
         parm = root / "Tools/autotest/default_params/copter.parm"
         defaults = [str(parm)]
         binary = root / "build/sitl/bin/arducopter"
-        home = ",".join(f"{v:g}" for v in HOME) + ",0"
+        home = ",".join(repr(v) for v in HOME) + ",0"
         if sim == "xquad":
             extra = work / "xquad.parm"
             if params == "derive":
@@ -125,7 +138,7 @@ class Rig:
             defaults.append(str(extra))
             cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "ardupilot-sitl",
                    "--link", f"udpin://127.0.0.1:{9002 + 10 * instance}", "--log-dir", str(work / "logs"),
-                   "--seed", str(seed), "--quiet", "--connect-timeout", "120"]
+                   "--seed", str(seed), "--connect-timeout", "120"]
             if not record:
                 cmd.append("--no-rerun")
             self.xquad = self._spawn(cmd, work / "xquad.out", REPO, self._env())

@@ -135,8 +135,8 @@ def test_a_repeated_frame_gets_the_same_answer_without_a_step(flight):
 
 def test_the_step_follows_the_frame_rate_and_time_keeps_going(flight):
     _, ap, _, script, _ = flight
-    stamps = [(it[2], ardupilot_parse(a)["timestamp"]) for it, a in zip(script, ap.answers) if a]
-    steps = [(r, t1 - t0) for (_, t0), (r, t1) in zip(stamps, stamps[1:]) if t1 != t0]
+    stamps = [(it[1], it[2], ardupilot_parse(a)["timestamp"]) for it, a in zip(script, ap.answers) if a]
+    steps = [(r, t1 - t0) for (f0, _, t0), (f1, r, t1) in zip(stamps, stamps[1:]) if f1 > f0]
     assert all(0 < dt < jc.MAX_STEP_S for _, dt in steps)             # ArduPilot's clock accepts each
     assert {round(dt * 1e6) for r, dt in steps if r == 1200} == {833}
     assert {round(dt * 1e6) for r, dt in steps if r == 400} == {2500}
@@ -159,8 +159,18 @@ def test_a_restart_is_reported_and_the_simulation_goes_on(flight):
     assert [t for _, k, t in sess.node.events if k == "restart"] == [
         next(t for _, k, t in sess.node.events if k == "restart")]
     assert "frame count went back from 979 to 0" in next(t for _, k, t in sess.node.events if k == "restart")
-    last = [ardupilot_parse(a)["timestamp"] for a in ap.answers[-25:] if a]
-    assert last == sorted(last) and len(set(last)) == len(last)
+    # the restarted ArduPilot's clock starts from one step, as the first one's did; ours goes on
+    stamps = [ardupilot_parse(a)["timestamp"] for a in ap.answers[-20:]]
+    assert stamps == pytest.approx([0.000833 * k for k in range(1, 21)], abs=1.5e-6)
+    assert sess.node.t_s > 700 * 0.000833 + 300 * 0.0025
+
+
+def test_the_first_answer_is_one_step_whatever_the_wait_before(flight):
+    # ArduPilot takes 1 / (first timestamp) as its frame rate when it is below 0.1 s: our boot
+    # steps before its first packet must not show in it
+    sess, ap, *_ = flight
+    assert ardupilot_parse(ap.answers[0])["timestamp"] == pytest.approx(0.000833, abs=1e-7)
+    assert sess.node.c.exchanges > sess.node.c.actuator_msgs        # there were boot steps
 
 
 def test_output_0_alone_spins_the_papers_m4(flight):
@@ -189,6 +199,7 @@ def test_a_new_sender_after_silence_takes_over(tmp_path, logdir):
     kinds = [k for _, k, _ in sess.node.events if k in ("lockstep", "restart")]
     assert kinds[:2] == ["lockstep", "restart"]        # (a last timeout may follow the stop)
     assert sum(a is not None for a in second.answers) == 50
+    assert ardupilot_parse(second.answers[0])["timestamp"] == pytest.approx(0.000833, abs=1e-7)
     assert any("after 127.0.0.1" in t and "went silent" in t for _, _, t in sess.node.events)
 
 

@@ -6,6 +6,9 @@ state line answers. In the scheduler's lockstep step that is the controller's an
 (a new frame), one physics step of 1 / frame_rate seconds with those outputs, and the
 state after it going back as the next step's "sensors". A frame sent again (ArduPilot
 resends after 1 s without an answer) gets the same line again, without a step.
+The line's timestamp counts from the first frame of the ArduPilot being served: ArduPilot
+sets its frame rate to 1 / (timestamp step) when that is below 0.1 s, so a first step of
+our whole boot wait (say 60 ms) would pin it at 16 Hz, the step following it ever after.
 
 `JsonLink` moves datagrams (servo packets in, with their sender; lines out to the
 sender being answered); `JsonFace` decides which sender it serves, keeps frames,
@@ -85,6 +88,7 @@ class JsonFace(HilNode):
         super().__init__(sim, profile, output_map, rate_hz=rate_hz, pilot=pilot, lockstep=lockstep,
                          hint=hint)
         self.t_us = 0
+        self.stamp0_us = 0                   # t_us when the ArduPilot served now sent its first frame
         self.peer = None
         self.frame: int | None = None        # count of the last frame taken
         self.frame_dt_us = self.dt_us        # its step
@@ -135,6 +139,7 @@ class JsonFace(HilNode):
                 # answered already: the answer again (it was lost); not yet: it is coming
                 return [self.reply] if self.stepped and self.reply is not None else NO_REPLY
             c.restarts += 1
+            self.stamp0_us = self.t_us
             self.event("restart", f"ArduPilot's frame count went back from {self.frame} to {fc} at "
                        f"t={self.t_s:.2f} s: ArduPilot restarted; the simulation keeps its state")
         self._take(pkt)
@@ -150,6 +155,7 @@ class JsonFace(HilNode):
                        f"after {self.peer[0]}:{self.peer[1]} went silent: ArduPilot restarted?")
             self.frame = None
         self.peer = src
+        self.stamp0_us = self.t_us
         if link is not None:
             link.peer = src
 
@@ -209,7 +215,7 @@ class JsonFace(HilNode):
             self.stepped = True
             tr, imu = sim.truth, sim.imu
             self.reply = json_codec.state_line(
-                self.t_s, imu.gyro_frd_rad_s, imu.accel_frd_m_s2, tr.pos_ned_m, tr.vel_ned_m_s,
+                (self.t_us - self.stamp0_us) * 1e-6, imu.gyro_frd_rad_s, imu.accel_frd_m_s2, tr.pos_ned_m, tr.vel_ned_m_s,
                 tr.q_ned_frd, json_codec.rangefinder_m(tr.pos_ned_m, tr.q_ned_frd))
             self.reply_due = True
 

@@ -79,7 +79,7 @@ class Gcs(pf.Gcs):
         elif k == "GPS_RAW_INT":
             self.gps_fix = msg.fix_type
         elif k == "SIM_STATE":
-            self.truth.append((t, msg.lat, msg.lon, msg.alt))
+            self.truth.append((t, msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))   # its lat, lon: degE7 floats
         elif k == "ATTITUDE":
             self.boot_ms = msg.time_boot_ms
         elif k == "HEARTBEAT" and msg.get_srcSystem() == 1 and msg.get_srcComponent() == 1:
@@ -314,7 +314,7 @@ def fly(gcs: Gcs, rig: Rig, mission: bool = True) -> dict:
     out: dict = {}
     if not gcs.pump(60, lambda: gcs.heartbeats > 0):
         raise RuntimeError("no heartbeat from ArduPilot within 60 s")
-    for mid, hz in ((32, 50), (30, 50), (33, 50), (1, 2), (193, 2), (24, 2), (242, 1), (108, 50)):
+    for mid, hz in ((32, 50), (30, 50), (33, 50), (1, 10), (193, 10), (24, 10), (242, 1), (108, 50)):
         gcs.interval(mid, hz)
     for name, v in SCRIPT_PARAMS:
         if not gcs.set_param(name, v):

@@ -173,6 +173,13 @@ def test_the_first_answer_is_one_step_whatever_the_wait_before(flight):
     assert sess.node.c.exchanges > sess.node.c.actuator_msgs        # there were boot steps
 
 
+def test_the_imu_is_the_truth_for_ardupilots_own_sensor_model(flight):
+    # at rest on the ground, motors off: exactly -g, no rate (ArduPilot adds its SIM_* noise)
+    got = ardupilot_parse(flight[1].answers[0])
+    assert got["accel_body"] == pytest.approx((0.0, 0.0, -9.80665), abs=1e-9)
+    assert got["gyro"] == (0.0, 0.0, 0.0) and got["rng_1"] == 0.0
+
+
 def test_output_0_alone_spins_the_papers_m4(flight):
     rotors = flight[4]["rotors"]                   # airframe order M1..M4
     assert rotors[3] > 100 and rotors[0] == rotors[1] == rotors[2] == 0.0

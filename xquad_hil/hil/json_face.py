@@ -213,10 +213,10 @@ class JsonFace(HilNode):
             self._sim_events = len(ev)
         if answering:
             self.stepped = True
-            tr, imu = sim.truth, sim.imu
+            tr = sim.truth       # ideal IMU: ArduPilot's SITL adds its own sensor noise (SIM_ACC*_RND, ...)
             self.reply = json_codec.state_line(
-                (self.t_us - self.stamp0_us) * 1e-6, imu.gyro_frd_rad_s, imu.accel_frd_m_s2, tr.pos_ned_m, tr.vel_ned_m_s,
-                tr.q_ned_frd, json_codec.rangefinder_m(tr.pos_ned_m, tr.q_ned_frd))
+                (self.t_us - self.stamp0_us) * 1e-6, tr.omega_frd_rad_s, tr.specific_force_frd_m_s2,
+                tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, json_codec.rangefinder_m(tr.pos_ned_m, tr.q_ned_frd))
             self.reply_due = True
 
     def unanswered(self, timeout_s: float) -> str:

@@ -12,6 +12,8 @@ arm (prearm checks, EKF, GPS), sit 10 s on the ground, GUIDED, arm, take off to 
 are ArduPilot's estimate, up positive: -z of LOCAL_POSITION_NED. The simulation's truth, for
 either simulator, is ArduPilot's SIM_STATE (what its physics backend, ours or its own, gave it).
 CPU per step: each process's utime + stime over the hover, divided by the frames it took.
+Waits are in ArduPilot's own clock (time_boot_ms), so a loaded machine changes no figure
+but the wall time.
 """
 from __future__ import annotations
 
@@ -91,6 +93,12 @@ class Gcs(pf.Gcs):
         return (self.r.prearm_ok and self.r.home is not None and self.gps_fix >= 3
                 and self.ekf_flags & EKF_READY == EKF_READY and not self.ekf_flags & EKF_CONST_POS)
 
+    def wait_sim(self, seconds: float) -> None:
+        """Read until ArduPilot's own clock (ATTITUDE time_boot_ms) has advanced `seconds`:
+        the script's waits are simulated time, whatever the machine's load."""
+        end = self.boot_ms + 1000 * seconds
+        self.pump(20 * seconds + 10, lambda: self.boot_ms >= end)
+
     def set_mode(self, mode: int) -> int | None:
         return self.command(176, 1, mode)          # MAV_CMD_DO_SET_MODE, custom mode enabled
 
@@ -119,7 +127,8 @@ class Rig:
     """ArduCopter SITL (+ xquad-hil for sim "xquad"), each in its own session, in `work`."""
 
     def __init__(self, sim: str, root: Path, work: Path, instance: int, speedup: float = 1.0,
-                 params: str | None = "derive", record: bool = False, seed: int = 0):
+                 params: str | None = "derive", record: bool = False, seed: int = 0,
+                 airframe: str = "paper-x"):
         self.procs: list[subprocess.Popen] = []
         self.work = work
         work.mkdir(parents=True, exist_ok=True)
@@ -130,7 +139,7 @@ class Rig:
         if sim == "xquad":
             extra = work / "xquad.parm"
             if params == "derive":
-                subprocess.run([sys.executable, "-m", "xquad_hil", "ardupilot-params", "paper-x",
+                subprocess.run([sys.executable, "-m", "xquad_hil", "ardupilot-params", airframe,
                                 "--out", str(extra)], check=True, cwd=REPO, env=self._env(),
                                stdout=subprocess.DEVNULL)
             else:                             # copter.parm with the X layout only
@@ -138,7 +147,7 @@ class Rig:
             defaults.append(str(extra))
             cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "ardupilot-sitl",
                    "--link", f"udpin://127.0.0.1:{9002 + 10 * instance}", "--log-dir", str(work / "logs"),
-                   "--seed", str(seed), "--connect-timeout", "120"]
+                   "--seed", str(seed), "--connect-timeout", "120", "--airframe", airframe]
             if not record:
                 cmd.append("--no-rerun")
             self.xquad = self._spawn(cmd, work / "xquad.out", REPO, self._env())
@@ -211,9 +220,9 @@ def take_off_hover_land(gcs: Gcs, rig: Rig) -> dict:
         raise RuntimeError("arm refused: " + "; ".join(t for _, _, t in r.text[-5:]))
     out["armed"] = gcs.pump(3, lambda: r.armed)
     out["takeoff_ack"] = gcs.command(22, 0, 0, 0, 0, 0, 0, TAKEOFF_ALT_M)     # MAV_CMD_NAV_TAKEOFF
-    gcs.pump(12.0)
+    gcs.wait_sim(12.0)
     t0, cpu0, boot0 = time.time(), rig.cpu(), gcs.boot_ms
-    gcs.pump(10.0)
+    gcs.wait_sim(10.0)
     t1, cpu1, boot1 = time.time(), rig.cpu(), gcs.boot_ms
     frames = (boot1 - boot0) * 1e-3 * FRAME_HZ
     out["hover_frames"] = frames
@@ -228,7 +237,7 @@ def take_off_hover_land(gcs: Gcs, rig: Rig) -> dict:
     out["land_ack"] = gcs.set_mode(LAND)
     out["landed_disarmed"] = gcs.pump(60, lambda: not r.armed)
     t0 = time.time()
-    gcs.pump(5.0)
+    gcs.wait_sim(5.0)
     a = _height(r, t0, time.time())
     out["after_landing_height_m"] = sum(a) / len(a)
     return out
@@ -322,14 +331,15 @@ def fly(gcs: Gcs, rig: Rig, mission: bool = True) -> dict:
     if not gcs.pump(120, lambda: gcs.ready):
         raise RuntimeError(f"ArduPilot not ready to arm within 120 s (EKF flags {gcs.ekf_flags:#x}, GPS "
                            f"fix {gcs.gps_fix}): " + "; ".join(t for _, _, t in r.text[-5:]))
-    out["ready_after_s"] = time.time() - rig.t_start
+    out["ready_after_wall_s"] = time.time() - rig.t_start
+    out["ready_after_s"] = gcs.boot_ms * 1e-3          # ArduPilot's own clock from its start
     for name in ("MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P"):
         r.params.pop(name, None)
         gcs.m.mav.param_request_read_send(*gcs.target, name.encode(), -1)
         gcs.pump(2.0, lambda: name in r.params)
         out[name] = r.params.get(name)
     t0 = time.time()
-    gcs.pump(10.0)
+    gcs.wait_sim(10.0)
     g = pf._window(r.lpos, t0, time.time())
     out["ground_drift_m"] = max(math.hypot(a[1] - b[1], a[2] - b[2]) for a in g for b in g[::10])
     zs = [-row[3] for row in g]
@@ -348,8 +358,8 @@ def fly(gcs: Gcs, rig: Rig, mission: bool = True) -> dict:
 
 
 def run(sim: str, root: Path, work: Path, *, instance: int = 1, speedup: float = 1.0, params="derive",
-        mission: bool = True, record: bool = False) -> dict:
-    with Rig(sim, root, work, instance, speedup, params, record) as rig:
+        mission: bool = True, record: bool = False, airframe: str = "paper-x") -> dict:
+    with Rig(sim, root, work, instance, speedup, params, record, airframe=airframe) as rig:
         gcs = Gcs(f"tcp:127.0.0.1:{5760 + 10 * instance}")
         try:
             res = fly(gcs, rig, mission)
@@ -361,7 +371,7 @@ def run(sim: str, root: Path, work: Path, *, instance: int = 1, speedup: float =
     return res
 
 
-SUMMARY = ("ready_after_s", "MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "ground_drift_m",
+SUMMARY = ("ready_after_s", "ready_after_wall_s", "MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "ground_drift_m",
            "ground_height_move_m", "hover_height_mean_m", "hover_height_error_m", "hover_height_sd_m",
            "hover_max_tilt_deg", "after_landing_height_m", "waypoint_pass_error_max_m",
            "waypoint_pass_error_truth_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m",
@@ -381,7 +391,8 @@ def main(argv: list[str]) -> int:
     for sim in sims:
         work = Path(tempfile.mkdtemp(prefix=f"ardupilot-{sim}-"))
         res = run(sim, root, work, instance=int(opt.get("instance", 1)), speedup=float(opt.get("speedup", 1)),
-                  params=opt.get("params", "derive"), record="--record" in argv)
+                  params=opt.get("params", "derive"), record="--record" in argv,
+                  airframe=opt.get("airframe", "paper-x"))
         print(f"== {sim} ({work})")
         for k in SUMMARY:
             if k in res:

@@ -21,7 +21,6 @@ import json
 import math
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -123,8 +122,10 @@ def cpu_s(pid: int) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
-class Rig:
-    """ArduCopter SITL (+ xquad-hil for sim "xquad"), each in its own session, in `work`."""
+class Rig(pf.Rig):
+    """ArduCopter SITL (+ xquad-hil for sim "xquad"), each in its own session, in `work`.
+    Stopped in reverse order (pf.Rig.close): ArduPilot first, while the simulator still
+    answers (it acts on SIGTERM between frames), then xquad-hil (Ctrl-C: logs closed)."""
 
     def __init__(self, sim: str, root: Path, work: Path, instance: int, speedup: float = 1.0,
                  params: str | None = "derive", record: bool = False, seed: int = 0,
@@ -136,11 +137,13 @@ class Rig:
         defaults = [str(parm)]
         binary = root / "build/sitl/bin/arducopter"
         home = ",".join(repr(v) for v in HOME) + ",0"
+        env = dict(os.environ, PYTHONPATH=str(REPO))
+        self.xquad = None
         if sim == "xquad":
             extra = work / "xquad.parm"
             if params == "derive":
                 subprocess.run([sys.executable, "-m", "xquad_hil", "ardupilot-params", airframe,
-                                "--out", str(extra)], check=True, cwd=REPO, env=self._env(),
+                                "--out", str(extra)], check=True, cwd=REPO, env=env,
                                stdout=subprocess.DEVNULL)
             else:                             # copter.parm with the X layout only
                 extra.write_text("FRAME_TYPE 1\n" if params is None else Path(params).read_text())
@@ -150,53 +153,26 @@ class Rig:
                    "--seed", str(seed), "--connect-timeout", "120", "--airframe", airframe]
             if not record:
                 cmd.append("--no-rerun")
-            self.xquad = self._spawn(cmd, work / "xquad.out", REPO, self._env())
+            self._spawn(cmd, env, work / "xquad.out", REPO)
+            self.xquad = self.procs[-1]
             time.sleep(1.5)                   # listening on udp 9002 + 10 N
             model = "JSON:127.0.0.1"
         elif sim == "builtin":
             model = "quad"
-            self.xquad = None
         else:
             raise ValueError(f"unknown simulator {sim!r}")
         (work / "ap").mkdir(exist_ok=True)
         self.t_start = time.time()
-        self.ardupilot = self._spawn([str(binary), "--model", model, "--speedup", f"{speedup:g}", "-w",
-                                      "--defaults", ",".join(defaults), "--home", home, f"-I{instance}"],
-                                     work / "arducopter.out", work / "ap", dict(os.environ))
-
-    @staticmethod
-    def _env():
-        return dict(os.environ, PYTHONPATH=str(REPO))
-
-    def _spawn(self, cmd, out: Path, cwd: Path, env) -> subprocess.Popen:
-        with open(out, "wb") as f:
-            p = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=f, stderr=subprocess.STDOUT,
-                                 stdin=subprocess.DEVNULL, start_new_session=True)
-        self.procs.append(p)
-        return p
+        self._spawn([str(binary), "--model", model, "--speedup", f"{speedup:g}", "-w",
+                     "--defaults", ",".join(defaults), "--home", home, f"-I{instance}"],
+                    dict(os.environ), work / "arducopter.out", work / "ap")
+        self.ardupilot = self.procs[-1]
 
     def cpu(self) -> dict:
         out = {"ardupilot": cpu_s(self.ardupilot.pid)}
         if self.xquad is not None:
             out["xquad"] = cpu_s(self.xquad.pid)
         return out
-
-    def close(self) -> None:
-        # ArduPilot first, while the simulator still answers (it acts on SIGTERM between frames)
-        for p in reversed(self.procs):
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    os.killpg(p.pid, signal.SIGKILL)
-                    p.wait()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 # -- the script -----------------------------------------------------------------------

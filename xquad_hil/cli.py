@@ -390,30 +390,28 @@ def hil_summary(sess) -> str:
     return "\n".join(lines)
 
 
-def cmd_ardupilot_params(args) -> int:
-    from .hil.ardupilot_params import for_airframe, format_parm, write_parm
+def _params_out(args, derive, fmt) -> int:
+    """Parameters for an airframe, to --out (atomically) or stdout."""
+    from .hil.px4_params import write_qgc
     from .sim.airframe import load_airframe
     af = load_airframe(args.airframe)
-    text = format_parm(for_airframe(af, args.profile), af.name)
-    if args.out:
-        write_parm(args.out, text)
-        print(f"wrote {args.out}")
-    else:
-        print(text, end="")
-    return 0
-
-
-def cmd_px4_params(args) -> int:
-    from .hil.px4_params import for_airframe, format_qgc, write_qgc
-    from .sim.airframe import load_airframe
-    af = load_airframe(args.airframe)
-    text = format_qgc(for_airframe(af, args.profile), af.name)
+    text = fmt(derive(af, args.profile), af.name)
     if args.out:
         write_qgc(args.out, text)
         print(f"wrote {args.out}")
     else:
         print(text, end="")
     return 0
+
+
+def cmd_ardupilot_params(args) -> int:
+    from .hil.ardupilot_params import for_airframe, format_parm
+    return _params_out(args, for_airframe, format_parm)
+
+
+def cmd_px4_params(args) -> int:
+    from .hil.px4_params import for_airframe, format_qgc
+    return _params_out(args, for_airframe, format_qgc)
 
 
 def cmd_ports(args) -> int:

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from ..errors import UserError
 from ..sim.airframe import Airframe
 from ..sim.environment import G0_M_S2
-from .px4_params import Param, write_qgc as write_parm
+from .px4_params import Param
 
 REAL32 = 9            # MAV_PARAM_TYPE_REAL32: ArduPilot takes every value as a float
 SPIN_MIN_ABOVE_ARM = 0.03
@@ -190,4 +190,4 @@ def read_parm(path) -> list[Param]:
     return out
 
 
-__all__ = ["derive", "for_airframe", "format_parm", "read_parm", "write_parm", "BuiltinQuad"]
+__all__ = ["derive", "for_airframe", "format_parm", "read_parm", "BuiltinQuad"]

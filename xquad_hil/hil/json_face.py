@@ -197,23 +197,13 @@ class JsonFace(HilNode):
     def step(self) -> None:
         """One physics step: the frame's 1 / frame_rate with its outputs, or the nominal step
         while no frame waits (ArduPilot not yet started, or gone); then the answer."""
-        sim = self.sim
-        if self.health.check_timeouts(self.t_s):
-            self._update_commands()
         answering = not self.stepped
         dt_us = self.frame_dt_us if answering else self.dt_us
-        sim.step(dt_us * 1e-6, self.cmd)
+        self._physics(self.t_s, dt_us * 1e-6)
         self.t_us += dt_us
-        self.k += 1
-        self.c.exchanges += 1
-        ev = sim.events
-        if len(ev) > self._sim_events:
-            for e in ev[self._sim_events:]:
-                self.events.append((e.t_s, e.kind, e.text))
-            self._sim_events = len(ev)
         if answering:
             self.stepped = True
-            tr = sim.truth       # ideal IMU: ArduPilot's SITL adds its own sensor noise (SIM_ACC*_RND, ...)
+            tr = self.sim.truth       # ideal IMU: ArduPilot's SITL adds its own sensor noise (SIM_ACC*_RND, ...)
             self.reply = json_codec.state_line(
                 (self.t_us - self.stamp0_us) * 1e-6, tr.omega_frd_rad_s, tr.specific_force_frd_m_s2,
                 tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, json_codec.rangefinder_m(tr.pos_ned_m, tr.q_ned_frd))

@@ -202,10 +202,14 @@ class HilNode:
 
     def step(self) -> None:
         """Advance physics from t_k to t_k+1 with the current commands."""
+        self._physics(self.k * self.dt_s, self.dt_s)
+
+    def _physics(self, t_s: float, dt_s: float) -> None:
+        """Timeouts at t_s, one physics step of dt_s with the current commands, its events."""
         sim = self.sim
-        if self.health.check_timeouts(self.k * self.dt_s):
+        if self.health.check_timeouts(t_s):
             self._update_commands()
-        sim.step(self.dt_s, self.cmd)
+        sim.step(dt_s, self.cmd)
         self.k += 1
         self.c.exchanges += 1
         ev = sim.events

@@ -219,3 +219,41 @@ def test_bad_options_are_one_line(capsys, logdir, args, why):
     rc = main(["hil", "--profile", "ardupilot-sitl", "--no-rerun", "--quiet", "--log-dir", str(logdir), *args])
     err = capsys.readouterr().err
     assert rc == 2 and why in err and err.count("\n") == 1
+
+
+# -- handshake diagnosis ------------------------------------------------------------------------
+def test_no_servo_packets_is_one_line_naming_what_to_start(capsys, logdir):
+    rc = main(["hil", "--profile", "ardupilot-sitl", "--link", "udpin://127.0.0.1:0", "--connect-timeout",
+               "0.3", "--no-rerun", "--quiet", "--log-dir", str(logdir),
+               "--ardupilot-mavlink", "tcpout://127.0.0.1:9"])       # port 0 names no instance
+    err = capsys.readouterr().err
+    assert rc == 3 and err.count("\n") == 1
+    assert "waiting for servo packets -- no servo packets: start arducopter --model JSON:127.0.0.1" in err
+    assert "tcp 5760 + 10 N" in err
+
+
+def _from_ardupilot(msg):
+    from pymavlink.dialects.v20 import common as mavlink
+    buf = msg.pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1))
+    return mavlink.MAVLink(None).decode(bytearray(buf))
+
+
+def test_disarmed_stage_says_what_ardupilot_waits_for(logdir):
+    from pymavlink.dialects.v20 import common as mavlink
+    from xquad_hil.hil.ardupilot_link import ArduPilotWatch, mavlink_url
+    sess = session(logdir)
+    fly(sess, FakeArduPilot(sess.link.port.local_port, frames(0, 20)))
+    face = sess.node
+    assert face.stage == "actuators, disarmed" and "arm from the ground station" in face.diagnosis()
+    watch = ArduPilotWatch(face)
+    asks = watch.handle(_from_ardupilot(mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0, 3)))
+    assert [(a.command, a.param1) for a in asks] == [(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, m) for m in
+                                                      (30.0, 33.0, 1.0)]
+    watch.handle(_from_ardupilot(mavlink.MAVLink_statustext_message(4, b"PreArm: EKF attitude is bad")))
+    assert face.diagnosis() == "ArduPilot is not ready to arm: PreArm: EKF attitude is bad"
+    watch.handle(_from_ardupilot(mavlink.MAVLink_sys_status_message(0, 0, mavlink.MAV_SYS_STATUS_PREARM_CHECK,
+                                                                    0, 0, 0, 0, 0, 0, 0, 0, 0, 0)))
+    assert "arm from the ground station" in face.diagnosis()
+    assert ("controller", "ArduPilot: ready to arm") in [(k, t) for _, k, t in face.events]
+    assert mavlink_url("udpin://127.0.0.1:9032") == "tcpout://127.0.0.1:5792"      # -I 3: SERIAL1

@@ -159,6 +159,10 @@ class Rig(pf.Rig):
             model = "JSON:127.0.0.1"
         elif sim == "builtin":
             model = "quad"
+        elif sim == "builtin-x":                  # its X variant, for comparison with the same layout
+            model = "x"
+            (work / "x.parm").write_text("FRAME_TYPE 1\n")
+            defaults.append(str(work / "x.parm"))
         else:
             raise ValueError(f"unknown simulator {sim!r}")
         (work / "ap").mkdir(exist_ok=True)

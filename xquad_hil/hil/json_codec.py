@@ -26,7 +26,12 @@ MAX_STEP_S = 0.1              # ArduPilot's clock advances only for 0 < step < 0
 
 
 class BadPacket(ValueError):
-    """A datagram that is not a servo packet; the message says why, in a few words."""
+    """A datagram that is not a servo packet; the message says why, in a few words.
+    `kind`: short, magic or length."""
+
+    def __init__(self, kind: str, why: str):
+        super().__init__(why)
+        self.kind = kind
 
 
 class ServoPacket(NamedTuple):
@@ -39,13 +44,13 @@ class ServoPacket(NamedTuple):
 def parse_servo(data: bytes) -> ServoPacket:
     """A servo packet of either layout; BadPacket for a wrong magic or length."""
     if len(data) < _HEADER.size:
-        raise BadPacket(f"{len(data)} bytes, shorter than a servo packet header")
+        raise BadPacket("short", f"{len(data)} bytes, shorter than a servo packet header")
     magic = _HEADER.unpack_from(data)[0]
     layout = _LAYOUT.get(magic)
     if layout is None:
-        raise BadPacket(f"magic {magic}, expected {MAGIC_16} (16 channels) or {MAGIC_32} (32)")
+        raise BadPacket("magic", f"magic {magic}, expected {MAGIC_16} (16 channels) or {MAGIC_32} (32)")
     if len(data) != layout.size:
-        raise BadPacket(f"{len(data)} bytes with magic {magic}, expected {layout.size}")
+        raise BadPacket("length", f"{len(data)} bytes with magic {magic}, expected {layout.size}")
     v = layout.unpack(data)
     return ServoPacket(v[1], v[2], v[3:])
 

@@ -31,7 +31,7 @@ class Received(NamedTuple):
     """One datagram: a servo packet, or why it is not one."""
     src: tuple                     # (host, port) of the sender
     packet: json_codec.ServoPacket | None
-    error: str | None
+    error: json_codec.BadPacket | None
 
 
 class JsonLink:
@@ -51,7 +51,7 @@ class JsonLink:
                 self.rx_msgs += 1
             except json_codec.BadPacket as e:
                 self.bad_frames += 1
-                out.append(Received(src, None, str(e)))
+                out.append(Received(src, None, e))
         return out
 
     def send_all(self, lines) -> None:
@@ -119,7 +119,7 @@ class JsonFace(HilNode):
         c = self.c
         if rx.packet is None:
             c.bad_packets += 1
-            self._once(("bad", rx.error.split(",")[0].split()[-1]), "json",
+            self._once(("bad", rx.error.kind), "json",
                        f"dropped a datagram from {rx.src[0]}:{rx.src[1]} that is no servo packet: "
                        f"{rx.error} (counted as bad_packets)")
             return NO_REPLY

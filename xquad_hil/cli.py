@@ -38,6 +38,9 @@ def _speed(v: str) -> float | None:
         raise argparse.ArgumentTypeError(f"must be 'max' or a number > 0 and <= 1000, got {v!r}") from None
 
 
+PROFILE_PACE = object()      # hil --speed not given: 1, or max where the controller paces itself
+
+
 def _onoff(v: str) -> bool:
     if v not in ("on", "off"):
         raise argparse.ArgumentTypeError("use on or off")
@@ -94,13 +97,14 @@ def parser() -> argparse.ArgumentParser:
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
     h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
                    "(default: the profile's)")
-    h.add_argument("--profile", required=True, help="px4, px4-sitl, kk2, paper, or a TOML path")
+    h.add_argument("--profile", required=True, help="px4, px4-sitl, ardupilot-sitl, kk2, paper, or a TOML path")
     h.add_argument("--airframe", default="paper-x")
     h.add_argument("--rate", type=number(float, 0, 2000, lo_open=True),
                    help="sensor rate in Hz, up to 2000 (default: the profile's)")
     h.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
                    help="lockstep on/off (default: the profile's)")
-    h.add_argument("--speed", type=_speed, default=1.0, help="sim time per wall time: 1, 2, ... or max")
+    h.add_argument("--speed", type=_speed, default=PROFILE_PACE, help="sim time per wall time: 1, 2, ... "
+                   "or max (default 1; ardupilot-sitl: max, ArduPilot's own --speedup paces it)")
     h.add_argument("--seed", type=SEED, default=0)
     h.add_argument("--log-dir", type=Path, default=Path("logs"))
     h.add_argument("--no-rerun", action="store_true")
@@ -129,8 +133,22 @@ def parser() -> argparse.ArgumentParser:
                    "link, SITL default udpin://127.0.0.1:14540; HITL: the board's own link")
     h.add_argument("--px4-params-link", metavar="URL", help="where to set them (default: SITL "
                    "udpin://127.0.0.1:14540, PX4's API link; HITL: the board's own link)")
+    h.add_argument("--ardupilot-params", nargs="?", const="derive", metavar="FILE",
+                   help="ardupilot-sitl: set ArduCopter parameters before flight, derived from --airframe "
+                   "or from a .parm FILE (see `xquad-hil ardupilot-params`; FRAME_CLASS/TYPE need "
+                   "them at boot: pass the file to arducopter --defaults)")
+    h.add_argument("--ardupilot-mavlink", metavar="URL", help="ardupilot-sitl: ArduPilot's MAVLink, for "
+                   "its estimate, PreArm messages, parameters and the tlog (default: SITL's SERIAL1 of "
+                   "the instance the --link port names, tcpout://127.0.0.1:5762 + 10 x instance)")
     h.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: file with 64 hex digits "
                    "or a passphrase; unsigned or wrongly signed frames are rejected")
+
+    ap = sub.add_parser("ardupilot-params", help="ArduCopter parameters that fit an airframe, as a "
+                        ".parm file (arducopter --defaults, MAVProxy, Mission Planner)")
+    ap.add_argument("airframe", help="shipped name (paper-x, paper-table2) or a TOML path")
+    ap.add_argument("--out", type=Path, help="write here (default: print)")
+    ap.add_argument("--profile", default="ardupilot-sitl", help="ArduPilot profile giving the output "
+                    "order and PWM range")
 
     pp = sub.add_parser("px4-params", help="PX4 parameters that fit an airframe, as a "
                         "QGroundControl .params file")
@@ -324,10 +342,21 @@ def cmd_hil(args) -> int:
     if args.signing_key:
         from .link.link import load_signing_key
         key = load_signing_key(args.signing_key)
+    speed = args.speed
+    if speed is PROFILE_PACE:         # ArduPilot paces its frames itself (--speedup): follow it
+        speed = None if prof.wire == "ardupilot-json" else 1.0
     cfg = SessionConfig(args.profile, link_url=args.link, airframe=args.airframe, rate_hz=args.rate,
-                        lockstep=args.lockstep, speed=args.speed, seed=args.seed, log_dir=args.log_dir,
+                        lockstep=args.lockstep, speed=speed, seed=args.seed, log_dir=args.log_dir,
                         force_layout=args.force_layout, gcs_url=args.gcs, signing_key=key,
                         flightgear=args.flightgear, connect_timeout_s=args.connect_timeout)
+    from .errors import UserError
+    ardupilot = prof.wire == "ardupilot-json"
+    for flag, val, ok in (("--ardupilot-params", args.ardupilot_params, ardupilot),
+                          ("--ardupilot-mavlink", args.ardupilot_mavlink, ardupilot),
+                          ("--px4-params", args.px4_params, not ardupilot),
+                          ("--px4-estimate", args.px4_estimate, not ardupilot)):
+        if val is not None and not ok:
+            raise UserError(f"{flag} does not go with the {prof.name} profile")
     pilot, scenario_s = None, None
     if args.scenario is not None or args.joystick is not None:
         from .config import ConfigError
@@ -355,6 +384,8 @@ def cmd_hil(args) -> int:
                   report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
         if args.px4_estimate is not None:
             _px4_estimate(sess, prof, args.px4_estimate)
+        if prof.wire == "ardupilot-json":
+            _ardupilot(sess, args)
         sess.scheduler.run(duration_s=args.duration or scenario_s)
     except KeyboardInterrupt:
         stopped = True
@@ -371,6 +402,17 @@ def _px4_sitl(prof, url: str) -> bool:
     """PX4 SITL on this host: a PX4 profile whose controller comes over loopback TCP."""
     return "px4" in prof.name and url.startswith(("tcpin://127.", "tcp://127.", "tcpin://localhost",
                                                    "tcp://localhost"))
+
+
+def _ardupilot(sess, args) -> None:
+    """ArduPilot's MAVLink beside its JSON wire: watch, estimate, parameters, tlog."""
+    from .hil.ardupilot_link import attach
+    params = None
+    if args.ardupilot_params is not None:
+        from .hil import ardupilot_params as ap
+        params = ap.for_airframe(args.airframe, args.profile) if args.ardupilot_params == "derive" \
+            else ap.read_parm(args.ardupilot_params)
+    attach(sess, args.ardupilot_mavlink, params, report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
 
 
 def _px4_estimate(sess, prof, url: str) -> None:
@@ -397,22 +439,37 @@ def hil_summary(sess, stopped: bool = False) -> str:
     if not sess.scheduler.lockstep:
         lines.append(f"  real time: longest stall {tm.longest_stall_s * 1e3:.1f} ms, {c.skipped_steps} sensor steps "
                      f"skipped (physics caught up, never sent stale)")
+    if getattr(n, "frame", None) is not None:         # ArduPilot's JSON wire
+        lines.append(f"  ArduPilot: frame {n.frame} at {n.frame_rate_hz} Hz, {n.channels} channels; "
+                     f"{c.repeated_frames} repeated frames, {c.bad_packets} bad packets, "
+                     f"{c.restarts} restarts")
     lines += [f"  event {t:.2f} {k}: {txt}" for t, k, txt in n.events[-10:]]
     lines.append(f"  logs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""))
     return "\n".join(lines)
 
 
-def cmd_px4_params(args) -> int:
-    from .hil.px4_params import for_airframe, format_qgc, write_qgc
+def _params_out(args, derive, fmt) -> int:
+    """Parameters for an airframe, to --out (atomically) or stdout."""
+    from .hil.px4_params import write_qgc
     from .sim.airframe import load_airframe
     af = load_airframe(args.airframe)
-    text = format_qgc(for_airframe(af, args.profile), af.name)
+    text = fmt(derive(af, args.profile), af.name)
     if args.out:
         write_qgc(args.out, text)
         print(f"wrote {args.out}")
     else:
         print(text, end="")
     return 0
+
+
+def cmd_ardupilot_params(args) -> int:
+    from .hil.ardupilot_params import for_airframe, format_parm
+    return _params_out(args, for_airframe, format_parm)
+
+
+def cmd_px4_params(args) -> int:
+    from .hil.px4_params import for_airframe, format_qgc
+    return _params_out(args, for_airframe, format_qgc)
 
 
 def cmd_ports(args) -> int:
@@ -551,7 +608,7 @@ def cmd_bench(args) -> int:
 
 COMMANDS = {"fly": cmd_fly, "hil": cmd_hil, "kk2": cmd_kk2, "controller": cmd_controller, "bench": cmd_bench, "view": cmd_view,
             "replay": cmd_replay, "perf": cmd_perf, "ports": cmd_ports,
-            "px4-params": cmd_px4_params, "figures": cmd_figures, "sweep": cmd_sweep}
+            "px4-params": cmd_px4_params, "ardupilot-params": cmd_ardupilot_params, "figures": cmd_figures, "sweep": cmd_sweep}
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -174,6 +174,11 @@ class HilNode:
         if self.health.enter_failsafe(self.t_s, why):
             self._update_commands()
 
+    def unanswered(self, timeout_s: float) -> str:
+        """The event text of a lockstep step the controller did not answer."""
+        return (f"lockstep: no HIL_ACTUATOR_CONTROLS for HIL_SENSOR time_usec={self.time_usec} "
+                f"within {timeout_s:.1f} s (controller stopped, or not answering each sensor step?)")
+
     @property
     def answered(self) -> int:
         """Accepted actuator messages so far (the scheduler waits for this to move)."""
@@ -199,10 +204,14 @@ class HilNode:
 
     def step(self) -> None:
         """Advance physics from t_k to t_k+1 with the current commands."""
+        self._physics(self.k * self.dt_s, self.dt_s)
+
+    def _physics(self, t_s: float, dt_s: float) -> None:
+        """Timeouts at t_s, one physics step of dt_s with the current commands, its events."""
         sim = self.sim
-        if self.health.check_timeouts(self.k * self.dt_s):
+        if self.health.check_timeouts(t_s):
             self._update_commands()
-        sim.step(self.dt_s, self.cmd)
+        sim.step(dt_s, self.cmd)
         self.k += 1
         self.c.exchanges += 1
         ev = sim.events

@@ -1,0 +1,114 @@
+"""A real, unmodified ArduCopter SITL flown by xquad-hil, beside ArduPilot's own built-in
+multicopter physics on the same build and the same script (issue 23).
+
+Runs when ARDUPILOT_ROOT points at an ArduPilot tree with build/sitl/bin/arducopter; skips
+otherwise (CI has no ArduPilot). One flight per simulator, shared by the tests: ready, 10 s on
+the ground, GUIDED, arm, take off to 2.5 m, hover 10 s, LAND; then an AUTO mission of three
+waypoints ending in RTL. xquad-hil flies with the parameters `ardupilot-params` derives;
+the built-in model (`--model quad`) with copter.parm as ArduPilot's autotest does. Instance 1
+(udp 9012, tcp 5770/5772). Figures are printed (pytest -s) for the closing note.
+"""
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import ardupilot_flight as af
+
+ROOT = af.ardupilot_root()
+pytestmark = pytest.mark.skipif(ROOT is None, reason="ARDUPILOT_ROOT not set to a built ArduPilot tree")
+
+
+def _fly(sim, **kw):
+    work = Path(tempfile.mkdtemp(prefix=f"ardupilot-test-{sim}-"))
+    res = af.run(sim, ROOT, work, **kw)
+    res["work"] = work
+    print(f"\n{sim} {kw}: " + ", ".join(f"{k} {res[k]:.4f}" for k in af.SUMMARY
+                                         if isinstance(res.get(k), float)))
+    print(f"{sim} waypoint passes: {res.get('waypoint_pass_error_m')}")
+    return res
+
+
+@pytest.fixture(scope="module")
+def xq():
+    return _fly("xquad", record=True)
+
+
+@pytest.fixture(scope="module")
+def builtin():
+    return _fly("builtin")
+
+
+def test_arm_take_off_hover_land(xq):
+    assert xq["armed"] and xq["takeoff_ack"] == 0 and xq["landed_disarmed"]
+    assert xq["FRAME_TYPE"] == 1 and xq["MOT_THST_HOVER"] == pytest.approx(0.332, abs=1e-3)
+    assert abs(xq["hover_height_mean_m"] - 2.5) <= 0.1
+
+
+def test_mission_and_return_to_launch(xq):
+    assert xq["mission_uploaded"] and xq["mission_armed"] and xq["mission_landed_disarmed"]
+    assert {2, 3, 4} <= set(xq["waypoints_reached"])
+    assert xq["rtl_land_from_home_truth_m"] <= 1.0
+
+
+def test_lockstep_kept_and_the_wire_clean(xq):
+    import re
+    out = xq["xquad_out"]
+    assert "0 repeated frames, 0 bad packets, 0 restarts" in out, out
+    # at most the one at the end: ArduPilot is stopped first, then xquad-hil
+    assert int(re.search(r"(\d+) lockstep timeouts", out).group(1)) <= 1, out
+    assert 0.9 <= xq["hover_sim_per_wall"] <= 1.1          # --speedup 1 paces it, we follow
+
+
+def test_estimate_recorded_beside_the_truth(xq):
+    from xquad_hil.record.recording import read_series
+    rrd = sorted((xq["work"] / "logs").glob("*.rrd"))[-1]
+    _, err = read_series(rrd, "plots/ardupilot/error_m")
+    assert len(err) > 1000
+    assert max(e[0] for e in err[-200:]) <= 1.0             # on the ground after RTL
+
+
+# -- as good as ArduPilot's own simulator ----------------------------------------------------
+# Five flights each (docs/ardupilot.md): xquad-hil's figure first, the built-in's second.
+@pytest.mark.parametrize("figure", ["ready_after_s", "hover_height_error_m", "hover_height_sd_m",
+                                    "rtl_land_from_home_truth_m"])
+def test_matches_or_beats_the_builtin_model(xq, builtin, figure):
+    a, b = abs(xq[figure]), abs(builtin[figure])
+    assert a <= b, f"{figure}: xquad-hil {a:.4f}, built-in {b:.4f}"
+
+
+def test_ground_drift_is_the_builtins(xq, builtin):
+    # the vehicle is held still in both: the drift is ArduPilot's own GPS and EKF, 0.0240-0.0241 m
+    # with ours, 0.0238-0.0239 with its own (the same within a hundredth)
+    assert xq["ground_drift_m"] <= builtin["ground_drift_m"] * 1.02
+
+
+WATCH = "short of the built-in model, kept to watch (docs/ardupilot.md): "
+
+
+def test_height_after_landing_within_three_centimetres(xq):
+    assert abs(xq["after_landing_height_m"]) <= 0.03
+
+
+@pytest.mark.xfail(reason="run-to-run noise decides (docs/ardupilot.md): ArduPilot's height estimate "
+                   "after landing, 0.002-0.025 m off with ours, 0.014-0.019 with its own", strict=False)
+def test_height_after_landing_as_close_as_the_builtins(xq, builtin):
+    assert abs(xq["after_landing_height_m"]) <= abs(builtin["after_landing_height_m"])
+
+
+@pytest.mark.xfail(reason=WATCH + "max tilt 0.37-0.39 deg against 0.36: the paper's motors lag 50 ms, "
+                   "the built-in's not at all (with 10 ms motors ours is 0.362)", strict=False)
+def test_hover_tilt_as_small_as_the_builtins(xq, builtin):
+    assert xq["hover_max_tilt_deg"] <= builtin["hover_max_tilt_deg"]
+
+
+@pytest.mark.xfail(reason=WATCH + "worst pass 0.93-0.94 m against 0.85 (truth 0.90-0.91 against 0.82-0.83): "
+                   "not explained yet (10 ms motors and twice the drag: 0.913)", strict=False)
+def test_waypoint_passes_as_close_as_the_builtins(xq, builtin):
+    assert xq["waypoint_pass_error_max_m"] <= builtin["waypoint_pass_error_max_m"]
+
+
+@pytest.mark.xfail(reason=WATCH + "ArduPilot's estimate puts the RTL landing 0.023-0.037 m from home "
+                   "against 0.004-0.025, while the truth is 0.024-0.032 against 0.038-0.045", strict=False)
+def test_rtl_estimate_lands_as_close_as_the_builtins(xq, builtin):
+    assert xq["rtl_land_from_home_m"] <= builtin["rtl_land_from_home_m"]

@@ -485,29 +485,34 @@ def estimate_vs_truth(gpos, truth, t0: float, t1: float) -> dict:
 
 def ulog_sensor_stream(work: Path) -> dict:
     """The sensor stream as PX4 logged it (sensor_combined, stamped by PX4 on arrival when
-    it runs without lockstep), while airborne by PX4's land detector: its largest gap and
-    its closest pair (a burst of stale samples reads as intervals far below a period)."""
+    it runs without lockstep), while airborne by PX4's land detector, over every log of
+    the run (PX4 starts a file at each arming): its largest gap and its closest pair (a
+    burst of stale samples reads as intervals far below a period)."""
     from pyulog import ULog
     logs = sorted((work / "px4").rglob("*.ulg"))
-    if not logs:
-        return {}
-    u = ULog(str(logs[-1]), ["sensor_combined", "vehicle_land_detected"])
-    t = u.get_dataset("sensor_combined").data["timestamp"]
-    ld = u.get_dataset("vehicle_land_detected").data
-    spans, up = [], None
-    for ts, landed in zip(ld["timestamp"], ld["landed"]):
-        if not landed and up is None:
-            up = ts
-        elif landed and up is not None:
-            spans.append((up, ts))
-            up = None
-    if up is not None:
-        spans.append((up, t[-1]))
-    d = [(b - a) * 1e-3 for a, b in zip(t, t[1:]) if any(s0 <= a and b <= s1 for s0, s1 in spans)]
-    if not d:
-        return {"ulog": str(logs[-1])}
-    return {"ulog": str(logs[-1]), "sensor_gap_max_airborne_ms": max(d), "sensor_gap_min_airborne_ms": min(d),
-            "sensor_gaps_over_15ms": sum(x > 15.0 for x in d), "sensor_samples_airborne": len(d) + 1}
+    d: list[float] = []
+    for path in logs:
+        u = ULog(str(path), ["sensor_combined", "vehicle_land_detected"])
+        try:
+            t = u.get_dataset("sensor_combined").data["timestamp"]
+            ld = u.get_dataset("vehicle_land_detected").data
+        except (KeyError, IndexError, ValueError):
+            continue
+        spans, up = [], None
+        for ts, landed in zip(ld["timestamp"], ld["landed"]):
+            if not landed and up is None:
+                up = ts
+            elif landed and up is not None:
+                spans.append((up, ts))
+                up = None
+        if up is not None:
+            spans.append((up, t[-1]))
+        d += [(b - a) * 1e-3 for a, b in zip(t, t[1:]) if any(s0 <= a and b <= s1 for s0, s1 in spans)]
+    out = {"ulogs": [str(p) for p in logs]}
+    if d:
+        out.update({"sensor_gap_max_airborne_ms": max(d), "sensor_gap_min_airborne_ms": min(d),
+                    "sensor_gaps_over_15ms": sum(x > 15.0 for x in d), "sensor_samples_airborne": len(d) + 1})
+    return out
 
 
 def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: Path | None = None,

@@ -7,6 +7,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from ..link import fastpath
 from ..sim.environment import G0_M_S2
 from ..sim.frames import euler_from_quat
 
@@ -16,9 +17,9 @@ SENSOR_FIELDS = ACCEL | GYRO | MAG | BARO        # 0x1BFF, as jMAVSim sends
 MODE_FLAG_SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED          # 128
 G_MG = 1000.0 / G0_M_S2
 
-HilSensor = mavlink.MAVLink_hil_sensor_message
+HilSensor = fastpath.HilSensor                    # pymavlink's messages, framed faster
 HilGps = mavlink.MAVLink_hil_gps_message
-HilState = mavlink.MAVLink_hil_state_quaternion_message
+HilState = fastpath.HilStateQuaternion
 HilRc = mavlink.MAVLink_hil_rc_inputs_raw_message
 ManualControl = mavlink.MAVLink_manual_control_message
 SystemTime = mavlink.MAVLink_system_time_message

@@ -2,7 +2,9 @@
 message, pack and send. A tap (the tlog writer) sees both directions.
 
 pymavlink does the framing (MAVLink 2, robust parsing: bad bytes become
-counted drops, the frames around them still decode).
+counted drops, the frames around them still decode); on an unsigned link the
+controller's HIL_ACTUATOR_CONTROLS of each step is decoded by `fastpath`, with the
+same result.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..errors import UserError
+from .fastpath import take_actuators
 from .ports import Port
 
 BAD_DATA = mavlink.MAVLink_bad_data
@@ -43,8 +46,11 @@ class Link:
     """Messages over a port. `poll()` returns every message now waiting (never blocks)."""
 
     def __init__(self, port: Port, system_id: int = 1, component_id: int = 1, *,
-                 signing_key: bytes | None = None, signing_unix_s: float | None = None):
+                 signing_key: bytes | None = None, signing_unix_s: float | None = None, fast: bool = True):
+        """fast=False: pymavlink decodes every frame (the reference `fastpath` is tested against);
+        a signing link always does."""
         self.port = port
+        self.fast = fast and signing_key is None
         self.tap = None               # .frame(bytes) for every frame in either direction (tlog)
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
@@ -71,6 +77,16 @@ class Link:
     def _parse(self, data: bytes) -> list:
         mav = self.mav
         out: list = []
+        if self.fast and not mav.buf:             # nothing of an earlier read waits in pymavlink
+            i = take_actuators(data, out)
+            if out:
+                self.rx_msgs += len(out)
+                if self.tap is not None:
+                    for m in out:
+                        self.tap.frame(m._msgbuf)
+                if i == len(data):
+                    return out
+                data = data[i:]
         while True:
             try:
                 m = mav.parse_char(data)

@@ -1,0 +1,125 @@
+"""Fast framing for the messages of every step: HIL_SENSOR and HIL_STATE_QUATERNION out,
+HIL_ACTUATOR_CONTROLS in.
+
+pymavlink packs through a header object, a CRC object and per-field struct calls, and
+decodes any message through a generic loop that builds it field by field: 15 us of Python
+per lockstep step, three to five times that when the step runs cold after a sleep. Here
+each of the three has one precomputed struct and one CRC call, and builds exactly the bytes
+pymavlink builds (the same sequence numbers: `MAVLink.send` still counts them) and the same
+message, a subclass of pymavlink's own (tests/link/test_fastpath.py holds both side by side).
+
+Unsigned MAVLink 2 only: a signing link packs through pymavlink (`pack` falls back), and
+`Link` does not call `take_actuators` for it. A frame that is not a whole, well-formed
+HIL_ACTUATOR_CONTROLS with a good CRC is left to pymavlink, which counts the bad ones.
+"""
+from __future__ import annotations
+
+import struct
+
+from fastcrc.crc16 import mcrf4xx
+from pymavlink.dialects.v20 import common as mavlink
+
+MAGIC_V2 = 0xFD
+HEADER_LEN = 10
+_HEADER = struct.Struct("<BBBBBBBHB")          # magic, len, incompat, compat, seq, sys, comp, id (24 bit)
+_CRC = struct.Struct("<H")
+
+
+def frame(mav, msg_id: int, crc_extra: bytes, payload: bytes) -> bytes:
+    """An unsigned MAVLink 2 frame from `mav`'s ids and sequence number, as pymavlink's
+    `_pack` builds it: trailing zero bytes of the payload cut (one byte at least kept)."""
+    p = payload.rstrip(b"\0") or payload[:1]
+    head = _HEADER.pack(MAGIC_V2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                        msg_id & 0xFFFF, msg_id >> 16)
+    crc = mcrf4xx(crc_extra, mcrf4xx(p, mcrf4xx(head[1:])))
+    return head + p + _CRC.pack(crc)
+
+
+def _packed(msg, base, mav, force_mavlink1: bool, payload: bytes) -> bytes:
+    """`msg` framed here, or by pymavlink's `base.pack` when signing or MAVLink 1."""
+    if force_mavlink1 or mav.signing.sign_outgoing:
+        return base.pack(msg, mav, force_mavlink1)
+    msg._msgbuf = buf = frame(mav, base.id, msg._extra, payload)   # not msg.id: HIL_SENSOR has an id field
+    return buf
+
+
+class HilSensor(mavlink.MAVLink_hil_sensor_message):
+    """HIL_SENSOR, packed in one struct call (same constructor and fields as pymavlink's)."""
+    _wire = mavlink.MAVLink_hil_sensor_message.unpacker.pack
+    _extra = bytes((mavlink.MAVLink_hil_sensor_message.crc_extra,))
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        return _packed(self, mavlink.MAVLink_hil_sensor_message, mav, force_mavlink1, self._wire(
+            self.time_usec, self.xacc, self.yacc, self.zacc, self.xgyro, self.ygyro, self.zgyro,
+            self.xmag, self.ymag, self.zmag, self.abs_pressure, self.diff_pressure, self.pressure_alt,
+            self.temperature, self.fields_updated, self.id))
+
+
+class HilStateQuaternion(mavlink.MAVLink_hil_state_quaternion_message):
+    """HIL_STATE_QUATERNION, packed in one struct call (same constructor and fields)."""
+    _wire = mavlink.MAVLink_hil_state_quaternion_message.unpacker.pack
+    _extra = bytes((mavlink.MAVLink_hil_state_quaternion_message.crc_extra,))
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        q = self.attitude_quaternion
+        return _packed(self, mavlink.MAVLink_hil_state_quaternion_message, mav, force_mavlink1, self._wire(
+            self.time_usec, q[0], q[1], q[2], q[3], self.rollspeed, self.pitchspeed, self.yawspeed,
+            self.lat, self.lon, self.alt, self.vx, self.vy, self.vz, self.ind_airspeed, self.true_airspeed,
+            self.xacc, self.yacc, self.zacc))
+
+
+# -- HIL_ACTUATOR_CONTROLS in ---------------------------------------------------------------
+_ACT = mavlink.MAVLink_hil_actuator_controls_message
+ACTUATOR_ID = _ACT.id
+_ACT_SIZE = _ACT.unpacker.size                  # 81: time_usec, flags, controls[16], mode
+_ACT_UNPACK = _ACT.unpacker.unpack
+_ACT_EXTRA = bytes((_ACT.crc_extra,))
+_ACT_ID_BYTES = bytes((ACTUATOR_ID & 0xFF, (ACTUATOR_ID >> 8) & 0xFF, ACTUATOR_ID >> 16))
+_ZEROS = bytes(_ACT_SIZE)
+_new = object.__new__
+
+
+class ActuatorControls(_ACT):
+    """A HIL_ACTUATOR_CONTROLS decoded from its frame without pymavlink's generic decoder:
+    the same fields, msgbuf and header as pymavlink's message (its header built on demand)."""
+
+    @property
+    def _header(self):
+        h = self._hdr
+        return mavlink.MAVLink_header(ACTUATOR_ID, h[0], h[1], h[2], h[3], h[4], h[5])
+
+    def get_srcSystem(self) -> int:
+        return self._hdr[4]
+
+    def get_srcComponent(self) -> int:
+        return self._hdr[5]
+
+
+_ACT_TEMPLATE = {"_crc": 0, "_fieldnames": _ACT.fieldnames, "_type": _ACT.msgname, "_signed": False,
+                 "_link_id": None, "_instances": None, "_instance_field": _ACT.instance_field,
+                 "_instance_offset": _ACT.instance_offset}
+
+
+def take_actuators(data: bytes, out: list) -> int:
+    """Decode the whole, unsigned HIL_ACTUATOR_CONTROLS frames with a good CRC at the start
+    of `data` onto `out`; returns where the first other byte starts (len(data): all taken)."""
+    i, n = 0, len(data)
+    while n - i >= HEADER_LEN + 2 and data[i] == MAGIC_V2 and data[i + 2] == 0 \
+            and data[i + 7:i + 10] == _ACT_ID_BYTES:
+        plen = data[i + 1]
+        end = i + HEADER_LEN + plen + 2
+        if end > n or plen > _ACT_SIZE or plen == 0:
+            break
+        crc = data[end - 2] | data[end - 1] << 8
+        if mcrf4xx(_ACT_EXTRA, mcrf4xx(data[i + 1:end - 2])) != crc:
+            break                                  # pymavlink reads it and counts it bad
+        buf = data[i:end]
+        t = _ACT_UNPACK(buf[HEADER_LEN:end - i - 2] + _ZEROS[plen:] if plen < _ACT_SIZE
+                        else buf[HEADER_LEN:HEADER_LEN + _ACT_SIZE])
+        m = _new(ActuatorControls)
+        m.__dict__ = {**_ACT_TEMPLATE, "time_usec": t[0], "controls": list(t[2:18]), "mode": t[18],
+                      "flags": t[1], "_msgbuf": buf, "_payload": buf[6:-2], "_crc": crc,
+                      "_hdr": (0, buf[3], plen, buf[4], buf[5], buf[6])}
+        out.append(m)
+        i = end
+    return i

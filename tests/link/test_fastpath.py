@@ -7,6 +7,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from xquad_hil.hil import codec
 from xquad_hil.link import Link, mem_pair
 from xquad_hil.link.fastpath import ActuatorControls
+from xquad_hil.link.tlog import TlogWriter
 
 KEY = bytes(range(32))
 
@@ -25,11 +26,12 @@ def _state_args(r: random.Random):
             r.randrange(65536), r.randrange(65536), *(r.randrange(-32768, 32768) for _ in range(3)))
 
 
-def _sent(signing: bool, fast: bool) -> list[bytes]:
+def _sent(signing: bool, fast: bool, tlog=None) -> list[bytes]:
     """300 steps' frames (sequence numbers wrap), as the link writes them."""
     a, b = mem_pair()
     kw = {"signing_key": KEY, "signing_unix_s": 1.7e9} if signing else {}
     link = Link(a, 1, 51, **kw)
+    link.tap = tlog
     r = random.Random(5)
     sensor = codec.HilSensor if fast else mavlink.MAVLink_hil_sensor_message
     state = codec.HilState if fast else mavlink.MAVLink_hil_state_quaternion_message
@@ -42,11 +44,20 @@ def _sent(signing: bool, fast: bool) -> list[bytes]:
     return list(b.q)
 
 
-def test_packing_is_byte_for_byte_pymavlinks_including_sequence_numbers():
-    fast, ref = _sent(signing=False, fast=True), _sent(signing=False, fast=False)
+def test_packing_is_byte_for_byte_pymavlinks_including_sequence_numbers(tmp_path):
+    tlog = TlogWriter(tmp_path / "a.tlog", lambda: 1_700_000_000_000_000)
+    fast, ref = _sent(signing=False, fast=True, tlog=tlog), _sent(signing=False, fast=False)
+    tlog.close()
     assert len(fast) == 301 and fast == ref
     assert sum(f[1] < 62 for f in fast[:-1]) == 43          # zero tails cut (62: id and 2 bytes of fields)
     assert fast[-1][1] == 1 and fast[0][4] == 0 and fast[-1][4] == (300 + 240) % 256    # seq wraps
+    logged, raw = [], (tmp_path / "a.tlog").read_bytes()
+    while raw:                                    # the tlog: each frame behind its 8-byte stamp
+        n = 8 + 12 + raw[9]
+        assert raw[:8] == (1_700_000_000_000_000).to_bytes(8, "big")
+        logged.append(raw[8:n])
+        raw = raw[n:]
+    assert len(logged) == 300 + 240 + 1 and b"".join(logged) == b"".join(fast)
 
 
 def test_a_signing_link_packs_through_pymavlink():
@@ -99,10 +110,10 @@ def _stream(seed: int) -> list[bytes]:
 
 class _Tap:
     def __init__(self):
-        self.frames = []
+        self.seen = []
 
     def frame(self, buf):
-        self.frames.append(bytes(buf))
+        self.seen.append(bytes(buf))
 
 
 def _received(reads, fast: bool):
@@ -113,7 +124,7 @@ def _received(reads, fast: bool):
     for d in reads:
         a.write(d)
         got += link.poll()
-    return got, link.stats(), link.tap.frames
+    return got, link.stats(), link.tap.seen
 
 
 def test_parsing_gives_pymavlinks_messages_and_counts_the_same_bad_frames():
@@ -132,6 +143,8 @@ def test_parsing_gives_pymavlinks_messages_and_counts_the_same_bad_frames():
             assert (f.get_srcSystem(), f.get_srcComponent(), f.get_seq()) == \
                 (m.get_srcSystem(), m.get_srcComponent(), m.get_seq())
             assert vars(f.get_header()) == vars(m.get_header())
+            assert (f.get_payload(), f.get_crc(), f.get_signed(), f.get_link_id(), f.get_msgId()) == \
+                (m.get_payload(), m.get_crc(), m.get_signed(), m.get_link_id(), m.get_msgId())
             if m.get_type() == "HIL_ACTUATOR_CONTROLS":
                 assert type(f.controls) is list and f.controls == m.controls
                 assert (f.time_usec, f.mode, f.flags) == (m.time_usec, m.mode, m.flags)

@@ -43,10 +43,35 @@ def _packed(msg, base, mav, force_mavlink1: bool, payload: bytes) -> bytes:
     return buf
 
 
-class HilSensor(mavlink.MAVLink_hil_sensor_message):
+class _Light:
+    """What pymavlink's message constructor sets on each instance that is the same for all
+    of them, held by the class. After a fast pack only `get_msgbuf()` tells the frame (its
+    header, payload and CRC are the constructor's)."""
+    _payload = _crc = _link_id = _instances = None
+    _signed = False
+    _msgbuf = b""
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        cls._type, cls._fieldnames = cls.msgname, cls.fieldnames
+        cls._instance_field, cls._instance_offset = cls.instance_field, cls.instance_offset
+        cls._header = mavlink.MAVLink_header(cls.id)       # replaced, never changed, by pymavlink's _pack
+
+
+class HilSensor(_Light, mavlink.MAVLink_hil_sensor_message):
     """HIL_SENSOR, packed in one struct call (same constructor and fields as pymavlink's)."""
     _wire = mavlink.MAVLink_hil_sensor_message.unpacker.pack
     _extra = bytes((mavlink.MAVLink_hil_sensor_message.crc_extra,))
+
+    def __init__(self, time_usec: int, xacc: float, yacc: float, zacc: float, xgyro: float, ygyro: float,
+                 zgyro: float, xmag: float, ymag: float, zmag: float, abs_pressure: float,
+                 diff_pressure: float, pressure_alt: float, temperature: float, fields_updated: int,
+                 id: int = 0):
+        self.__dict__ = {"time_usec": time_usec, "xacc": xacc, "yacc": yacc, "zacc": zacc, "xgyro": xgyro,
+                         "ygyro": ygyro, "zgyro": zgyro, "xmag": xmag, "ymag": ymag, "zmag": zmag,
+                         "abs_pressure": abs_pressure, "diff_pressure": diff_pressure,
+                         "pressure_alt": pressure_alt, "temperature": temperature,
+                         "fields_updated": fields_updated, "id": id}
 
     def pack(self, mav, force_mavlink1: bool = False) -> bytes:
         return _packed(self, mavlink.MAVLink_hil_sensor_message, mav, force_mavlink1, self._wire(
@@ -55,10 +80,19 @@ class HilSensor(mavlink.MAVLink_hil_sensor_message):
             self.temperature, self.fields_updated, self.id))
 
 
-class HilStateQuaternion(mavlink.MAVLink_hil_state_quaternion_message):
+class HilStateQuaternion(_Light, mavlink.MAVLink_hil_state_quaternion_message):
     """HIL_STATE_QUATERNION, packed in one struct call (same constructor and fields)."""
     _wire = mavlink.MAVLink_hil_state_quaternion_message.unpacker.pack
     _extra = bytes((mavlink.MAVLink_hil_state_quaternion_message.crc_extra,))
+
+    def __init__(self, time_usec: int, attitude_quaternion, rollspeed: float, pitchspeed: float,
+                 yawspeed: float, lat: int, lon: int, alt: int, vx: int, vy: int, vz: int,
+                 ind_airspeed: int, true_airspeed: int, xacc: int, yacc: int, zacc: int):
+        self.__dict__ = {"time_usec": time_usec, "attitude_quaternion": attitude_quaternion,
+                         "rollspeed": rollspeed, "pitchspeed": pitchspeed, "yawspeed": yawspeed,
+                         "lat": lat, "lon": lon, "alt": alt, "vx": vx, "vy": vy, "vz": vz,
+                         "ind_airspeed": ind_airspeed, "true_airspeed": true_airspeed,
+                         "xacc": xacc, "yacc": yacc, "zacc": zacc}
 
     def pack(self, mav, force_mavlink1: bool = False) -> bytes:
         q = self.attitude_quaternion
@@ -81,23 +115,38 @@ _new = object.__new__
 
 class ActuatorControls(_ACT):
     """A HIL_ACTUATOR_CONTROLS decoded from its frame without pymavlink's generic decoder:
-    the same fields, msgbuf and header as pymavlink's message (its header built on demand)."""
+    the same fields, msgbuf, header, payload and CRC as pymavlink's message (read from the
+    frame when asked)."""
+    _type, _fieldnames = _ACT.msgname, _ACT.fieldnames
+    _instance_field, _instance_offset = _ACT.instance_field, _ACT.instance_offset
+    _signed, _link_id, _instances = False, None, None
 
     @property
     def _header(self):
-        h = self._hdr
-        return mavlink.MAVLink_header(ACTUATOR_ID, h[0], h[1], h[2], h[3], h[4], h[5])
+        b = self._msgbuf
+        return mavlink.MAVLink_header(ACTUATOR_ID, b[2], b[3], b[1], b[4], b[5], b[6])
+
+    @property
+    def _payload(self):
+        return self._msgbuf[6:-2]         # pymavlink's own slice, kept as it is
+
+    @property
+    def _crc(self) -> int:
+        b = self._msgbuf
+        return b[-2] | b[-1] << 8
+
+    def get_msgId(self) -> int:
+        return ACTUATOR_ID
 
     def get_srcSystem(self) -> int:
-        return self._hdr[4]
+        return self._msgbuf[5]
 
     def get_srcComponent(self) -> int:
-        return self._hdr[5]
+        return self._msgbuf[6]
 
-
-_ACT_TEMPLATE = {"_crc": 0, "_fieldnames": _ACT.fieldnames, "_type": _ACT.msgname, "_signed": False,
-                 "_link_id": None, "_instances": None, "_instance_field": _ACT.instance_field,
-                 "_instance_offset": _ACT.instance_offset}
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        """Sent on (not the usual way): packed by pymavlink as a message of its own."""
+        return _ACT(self.time_usec, self.controls, self.mode, self.flags).pack(mav, force_mavlink1)
 
 
 def take_actuators(data: bytes, out: list) -> int:
@@ -110,16 +159,13 @@ def take_actuators(data: bytes, out: list) -> int:
         end = i + HEADER_LEN + plen + 2
         if end > n or plen > _ACT_SIZE or plen == 0:
             break
-        crc = data[end - 2] | data[end - 1] << 8
-        if mcrf4xx(_ACT_EXTRA, mcrf4xx(data[i + 1:end - 2])) != crc:
+        if mcrf4xx(_ACT_EXTRA, mcrf4xx(data[i + 1:end - 2])) != data[end - 2] | data[end - 1] << 8:
             break                                  # pymavlink reads it and counts it bad
-        buf = data[i:end]
-        t = _ACT_UNPACK(buf[HEADER_LEN:end - i - 2] + _ZEROS[plen:] if plen < _ACT_SIZE
-                        else buf[HEADER_LEN:HEADER_LEN + _ACT_SIZE])
+        t = _ACT_UNPACK(data[i + HEADER_LEN:end - 2] + _ZEROS[plen:] if plen < _ACT_SIZE
+                        else data[i + HEADER_LEN:end - 2])
         m = _new(ActuatorControls)
-        m.__dict__ = {**_ACT_TEMPLATE, "time_usec": t[0], "controls": list(t[2:18]), "mode": t[18],
-                      "flags": t[1], "_msgbuf": buf, "_payload": buf[6:-2], "_crc": crc,
-                      "_hdr": (0, buf[3], plen, buf[4], buf[5], buf[6])}
+        m.__dict__ = {"time_usec": t[0], "controls": list(t[2:18]), "mode": t[18], "flags": t[1],
+                      "_msgbuf": data[i:end]}
         out.append(m)
         i = end
     return i

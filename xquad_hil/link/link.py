@@ -33,10 +33,7 @@ class _Out:
 
     def write(self, buf) -> None:
         link = self.link
-        if link._batch is not None:
-            link._batch.append(buf)
-        else:
-            link.port.write(buf)
+        link.port.write(buf)
         link.tx_msgs += 1
         if link.tap is not None:
             link.tap.frame(bytes(buf))
@@ -51,12 +48,11 @@ class Link:
         a signing link always does."""
         self.port = port
         self.fast = fast and signing_key is None
-        self.tap = None               # .frame(bytes) for every frame in either direction (tlog)
+        self.tap = None               # .frame(bytes) / .frames([bytes]) for every frame, both ways (tlog)
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
         self.send = self.mav.send     # hot path: pack and write, no extra call frame
         self.rx_msgs = self.tx_msgs = self.bad_frames = self.bad_signatures = 0
-        self._batch: list | None = None
         if signing_key is not None:
             if signing_unix_s is None:
                 raise ValueError("signing needs the wall-clock time (signing_unix_s) for its timestamps")
@@ -141,18 +137,19 @@ class Link:
 
     def send_all(self, msgs) -> None:
         """Several messages in one write: one system call (and one wake-up of the peer)
-        instead of one per frame, which on a VM costs 25-45 us of CPU each."""
-        if len(msgs) == 1:
-            self.mav.send(msgs[0])
+        instead of one per frame, which on a VM costs 25-45 us of CPU each. Packed as
+        pymavlink's `send` packs (the same sequence numbers), without its call chain."""
+        mav = self.mav
+        bufs = []
+        for m in msgs:
+            bufs.append(m.pack(mav))
+            mav.seq = (mav.seq + 1) % 256
+        if not bufs:
             return
-        self._batch = batch = []
-        try:
-            for m in msgs:
-                self.mav.send(m)
-        finally:
-            self._batch = None
-            if batch:
-                self.port.write(b"".join(batch))
+        self.tx_msgs += len(bufs)
+        self.port.write(bufs[0] if len(bufs) == 1 else b"".join(bufs))
+        if self.tap is not None:
+            self.tap.frames(bufs)
 
     def send_raw(self, buf: bytes) -> None:
         """An already framed message (forwarded traffic keeps its own ids and signature)."""

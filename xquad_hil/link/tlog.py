@@ -39,6 +39,14 @@ class TlogWriter:
         except OSError as e:
             raise self._failed(e) from None
 
+    def frames(self, bufs) -> None:
+        """Several frames of one moment (a step's messages), one stamp and one write."""
+        t = _BE64(self.clock_us())
+        try:
+            self.f.write(b"".join([t + b for b in bufs]))
+        except OSError as e:
+            raise self._failed(e) from None
+
     def flush(self) -> None:
         if not self.f.closed:
             try:

@@ -185,3 +185,40 @@ def test_spin_margin_is_the_wakeups_99th_percentile_less_the_budget_within_its_b
     for _ in range(512):
         m.late(30e-6)                                # wake-ups within the budget: no spin to speak of
     assert m.margin_s == 20e-6
+
+
+def test_repeated_outputs_give_the_commands_a_recomputation_would():
+    """A controller idle on the ground sends the same outputs every step: the node reuses its
+    checked controls, yet arming by heartbeat, failsafe and clamping act as on new ones."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from xquad_hil.hil.node import HilNode
+    from xquad_hil.hil.outputs import rotor_commands
+    from xquad_hil.session import output_map
+    from xquad_hil.sim.simulator import Simulator
+    af, prof = load_airframe(), load_profile("px4-sitl")
+    omap = output_map(prof, af)
+    node = HilNode(Simulator(af, seed=0), prof, omap)
+    hb = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)
+    hb.pack(mavlink.MAVLink(None, 1, 1))                       # gives it a source: system 1
+    node.handle(hb)
+
+    def answer(controls, mode=129):
+        m = mavlink.MAVLink_hil_actuator_controls_message(
+            node.time_usec, list(controls) + [0.0] * (16 - len(controls)), mode, 0)
+        m.pack(mavlink.MAVLink(None, 1, 1))
+        node.handle(m)
+        node.step()
+        return node.sample(0.0, 0, 0.0).rotor_cmd_rad_s
+
+    hover = (0.6, 0.6, 0.6, 1.5)                               # the last one clamped to 1.0
+    want = tuple(rotor_commands({0: 0.6, 1: 0.6, 2: 0.6, 3: 1.0}, omap, af.throttle_to_speed))
+    assert answer(hover) == answer(hover) == want and node.c.clamped_controls == 2
+    node.handle(hb)                                             # a heartbeat without the armed flag
+    assert not node.armed
+    assert answer(hover, mode=0) == (0.0,) * 4                  # the same outputs, disarmed
+    assert answer(hover) == want                                # armed again
+    node.enter_failsafe("test")
+    assert node.sample(0.0, 0, 0.0).rotor_cmd_rad_s == (0.0,) * 4
+    assert answer(hover) == want and not node.failsafe          # the same outputs clear it
+    assert node.c.clamped_controls == 5

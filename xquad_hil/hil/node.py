@@ -53,6 +53,8 @@ class HilNode:
         self.health = LinkHealth(profile, self.events, self.c, hint)
         self.out = Outgoing(profile, self.c)
         self.values: dict[int, float] = {}
+        self._last_raw = self._last_ctl = None   # the last accepted controls, as sent and checked
+        self._cmd_for = None                  # (armed, failsafe) self.cmd was computed for
         self.armed = False
         self.cmd = [0.0] * len(sim.airframe.rotors)
         self.controller_debug = None
@@ -139,10 +141,15 @@ class HilNode:
                               (c.actuator_msgs and msg.time_usec < self.time_usec)):
             c.surplus_actuators += 1          # one answer per sensor step (late ones for an earlier
             return                            # step included); the rest change nothing
-        ctl = check_controls(msg.controls, self.map)
-        if ctl.nonfinite:
-            c.nonfinite_controls += 1         # hold the last good controls
-            return
+        raw = msg.controls
+        same = raw == self._last_raw          # a controller idle on the ground repeats itself
+        if not same:
+            ctl = check_controls(raw, self.map)
+            if ctl.nonfinite:
+                c.nonfinite_controls += 1     # hold the last good controls
+                return
+            self._last_raw, self._last_ctl = raw, ctl
+        ctl = self._last_ctl
         if ctl.clamped:
             c.clamped_controls += ctl.clamped
         self._last_act_us = msg.time_usec
@@ -156,7 +163,8 @@ class HilNode:
             armed = armed_by_outputs(ctl.values, self.map)
         if armed != self.armed:
             self._set_armed(armed)
-        self._update_commands()
+        if not (same and self._cmd_for == (armed, self.health.failsafe)):
+            self._update_commands()           # else: the commands of these outputs already
 
     def _set_armed(self, armed: bool) -> None:
         if armed != self.armed:
@@ -165,6 +173,7 @@ class HilNode:
                        f"controller {'armed' if armed else 'disarmed'} at t={self.t_s:.2f} s")
 
     def _update_commands(self) -> None:
+        self._cmd_for = (self.armed, self.health.failsafe)     # with self.values
         if not self.armed or self.health.failsafe:
             self.cmd = [0.0] * self.map.n_rotors
         else:

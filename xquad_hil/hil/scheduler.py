@@ -315,7 +315,7 @@ class Scheduler:
         if target - now > 20e-6:
             clock.sleep(target - now)
             now = mono()
-            if now >= target:
+            if spin and now >= target:     # what the margin is calibrated on (unused without a spin)
                 sm.late(now - target)
         if spin:
             self.timing.spin_margin_s = margin

@@ -13,7 +13,7 @@ from procs import recorder_of, wait_recorder_exit
 from xquad_hil import Simulator, load_airframe
 from xquad_hil.hil.health import Counters
 from xquad_hil.hil.node import StepSample
-from xquad_hil.record.process import RecorderProcess
+from xquad_hil.record.process import BATCH_S, RecorderProcess
 from xquad_hil.record.recording import Recorder, read_chunks, read_events, read_series
 
 ENV = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
@@ -76,6 +76,6 @@ def test_kill9_of_the_bridge_alone_loses_only_the_last_batch(tmp_path):
         rb = ch.to_record_batch()
         if "wall_time" in rb.schema.names:
             last_wall = max(last_wall, rb.column(rb.schema.names.index("wall_time")).cast("int64").to_numpy().max() * 1e-9)
-    # rows reach the recorder every 50 ms of wall time; the slow rows that carry wall time
+    # rows reach the recorder every BATCH_S of wall time; the slow rows that carry wall time
     # are every 8th step (20 ms at 400 Hz)
-    assert 0.0 <= t_kill - last_wall <= 0.1, t_kill - last_wall
+    assert 0.0 <= t_kill - last_wall <= BATCH_S + 0.05, t_kill - last_wall

@@ -14,7 +14,7 @@ scheduler waits for the recording to be open (`wait_ready`) only before the firs
 Lifetime: the child runs in its own session (Ctrl-C on the terminal, or a signal to the
 bridge's process group, does not reach it), ignores SIGINT and SIGTERM, and ends when its
 pipe closes, after writing everything it got: a kill -9 of the bridge loses at most the
-last batch (50 ms). A recording error (a full disk) is the child's one line on its
+last batch (BATCH_S). A recording error (a full disk) is the child's one line on its
 stdout; the loop raises it.
 """
 from __future__ import annotations
@@ -29,7 +29,10 @@ from pathlib import Path
 from ..errors import UserError
 from .schema import run_meta, schema_row
 
-BATCH_S = 0.05          # wall time between writes to the child
+# Wall time between writes to the child: what a kill -9 of the bridge may lose (the bar is
+# 0.5 s). Each write wakes the child: at 250 Hz beside the perf peer its process took 38 us
+# a step in 50 ms batches, 26 in 0.25 s ones (medians of 3 interleaved runs).
+BATCH_S = 0.25
 # The child's Rerun blocks when it records to a file only: Rerun's cost is per block (a few ms
 # of CPU for two dozen entities), so longer blocks cost less (at 250 Hz about 65 us a step at
 # 0.35 s, 35 at 1 s). The child outlives the bridge and writes all it got however the bridge

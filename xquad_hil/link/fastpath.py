@@ -29,24 +29,16 @@ def frame(mav, msg_id: int, crc_extra: bytes, payload: bytes) -> bytes:
     """An unsigned MAVLink 2 frame from `mav`'s ids and sequence number, as pymavlink's
     `_pack` builds it: trailing zero bytes of the payload cut (one byte at least kept)."""
     p = payload.rstrip(b"\0") or payload[:1]
-    head = _HEADER.pack(MAGIC_V2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
-                        msg_id & 0xFFFF, msg_id >> 16)
-    crc = mcrf4xx(crc_extra, mcrf4xx(p, mcrf4xx(head[1:])))
-    return head + p + _CRC.pack(crc)
-
-
-def _packed(msg, base, mav, force_mavlink1: bool, payload: bytes) -> bytes:
-    """`msg` framed here, or by pymavlink's `base.pack` when signing or MAVLink 1."""
-    if force_mavlink1 or mav.signing.sign_outgoing:
-        return base.pack(msg, mav, force_mavlink1)
-    msg._msgbuf = buf = frame(mav, base.id, msg._extra, payload)   # not msg.id: HIL_SENSOR has an id field
-    return buf
+    body = _HEADER.pack(MAGIC_V2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                        msg_id & 0xFFFF, msg_id >> 16) + p
+    return body + _CRC.pack(mcrf4xx(body[1:] + crc_extra))
 
 
 class _Light:
     """What pymavlink's message constructor sets on each instance that is the same for all
-    of them, held by the class. After a fast pack only `get_msgbuf()` tells the frame (its
-    header, payload and CRC are the constructor's)."""
+    of them, held by the class. `pack` frames it here, or through pymavlink when signing or
+    for MAVLink 1; after a fast pack only `get_msgbuf()` tells the frame (its header,
+    payload and CRC stay the constructor's)."""
     _payload = _crc = _link_id = _instances = None
     _signed = False
     _msgbuf = b""
@@ -56,6 +48,7 @@ class _Light:
         cls._type, cls._fieldnames = cls.msgname, cls.fieldnames
         cls._instance_field, cls._instance_offset = cls.instance_field, cls.instance_offset
         cls._header = mavlink.MAVLink_header(cls.id)       # replaced, never changed, by pymavlink's _pack
+        cls._id = cls.id             # the message id (an instance's `id` is HIL_SENSOR's sensor id field)
 
 
 class HilSensor(_Light, mavlink.MAVLink_hil_sensor_message):
@@ -74,10 +67,13 @@ class HilSensor(_Light, mavlink.MAVLink_hil_sensor_message):
                          "fields_updated": fields_updated, "id": id}
 
     def pack(self, mav, force_mavlink1: bool = False) -> bytes:
-        return _packed(self, mavlink.MAVLink_hil_sensor_message, mav, force_mavlink1, self._wire(
+        if force_mavlink1 or mav.signing.sign_outgoing:
+            return mavlink.MAVLink_hil_sensor_message.pack(self, mav, force_mavlink1)
+        self._msgbuf = buf = frame(mav, self._id, self._extra, self._wire(
             self.time_usec, self.xacc, self.yacc, self.zacc, self.xgyro, self.ygyro, self.zgyro,
             self.xmag, self.ymag, self.zmag, self.abs_pressure, self.diff_pressure, self.pressure_alt,
             self.temperature, self.fields_updated, self.id))
+        return buf
 
 
 class HilStateQuaternion(_Light, mavlink.MAVLink_hil_state_quaternion_message):
@@ -95,11 +91,14 @@ class HilStateQuaternion(_Light, mavlink.MAVLink_hil_state_quaternion_message):
                          "xacc": xacc, "yacc": yacc, "zacc": zacc}
 
     def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        if force_mavlink1 or mav.signing.sign_outgoing:
+            return mavlink.MAVLink_hil_state_quaternion_message.pack(self, mav, force_mavlink1)
         q = self.attitude_quaternion
-        return _packed(self, mavlink.MAVLink_hil_state_quaternion_message, mav, force_mavlink1, self._wire(
+        self._msgbuf = buf = frame(mav, self._id, self._extra, self._wire(
             self.time_usec, q[0], q[1], q[2], q[3], self.rollspeed, self.pitchspeed, self.yawspeed,
             self.lat, self.lon, self.alt, self.vx, self.vy, self.vz, self.ind_airspeed, self.true_airspeed,
             self.xacc, self.yacc, self.zacc))
+        return buf
 
 
 # -- HIL_ACTUATOR_CONTROLS in ---------------------------------------------------------------
@@ -159,7 +158,7 @@ def take_actuators(data: bytes, out: list) -> int:
         end = i + HEADER_LEN + plen + 2
         if end > n or plen > _ACT_SIZE or plen == 0:
             break
-        if mcrf4xx(_ACT_EXTRA, mcrf4xx(data[i + 1:end - 2])) != data[end - 2] | data[end - 1] << 8:
+        if mcrf4xx(data[i + 1:end - 2] + _ACT_EXTRA) != data[end - 2] | data[end - 1] << 8:
             break                                  # pymavlink reads it and counts it bad
         t = _ACT_UNPACK(data[i + HEADER_LEN:end - 2] + _ZEROS[plen:] if plen < _ACT_SIZE
                         else data[i + HEADER_LEN:end - 2])

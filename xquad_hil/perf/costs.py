@@ -36,16 +36,22 @@ def sim_costs(n: int = 5000) -> dict:
 
 
 def codec_costs(n: int = 5000) -> dict:
+    """Each side's framing: the bridge packs HIL_SENSOR and parses HIL_ACTUATOR_CONTROLS
+    (`link.fastpath`; pymavlink's own beside it), a controller the other way (pymavlink)."""
     from pymavlink.dialects.v20 import common as mavlink
+    from ..link.fastpath import HilSensor, take_actuators
     mav = mavlink.MAVLink(None, 1, 51)
     rx = mavlink.MAVLink(None)
     s = sensor_msg(mavlink)
+    fast = HilSensor(*(getattr(s, f) for f in s.fieldnames))
     a = mavlink.MAVLink_hil_actuator_controls_message(1, [0.5] * 4 + [0.0] * 12, PX4_ARMED, 1)
     bs, ba = s.pack(mav), a.pack(mav)
-    return {"hil_sensor_pack_us": round(_us(lambda: s.pack(mav), n), 2),
+    return {"hil_sensor_pack_us": round(_us(lambda: fast.pack(mav), n), 2),
+            "hil_sensor_pack_pymavlink_us": round(_us(lambda: s.pack(mav), n), 2),
             "hil_sensor_parse_us": round(_us(lambda: rx.parse_buffer(bs), n), 2),
             "hil_actuator_pack_us": round(_us(lambda: a.pack(mav), n), 2),
-            "hil_actuator_parse_us": round(_us(lambda: rx.parse_buffer(ba), n), 2),
+            "hil_actuator_parse_us": round(_us(lambda: take_actuators(ba, []), n), 2),
+            "hil_actuator_parse_pymavlink_us": round(_us(lambda: rx.parse_buffer(ba), n), 2),
             "hil_sensor_bytes": len(bs), "hil_actuator_bytes": len(ba)}
 
 

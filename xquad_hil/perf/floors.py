@@ -1,11 +1,14 @@
 """This machine's floors: the same work as a figure with nothing but what cannot be left
-out. A bound no implementation gets under here, now; never a target."""
+out. A bound no implementation gets under here, now; never a target. The step's own
+messages go through the bridge's framing (pymavlink, with `link.fastpath` for HIL_SENSOR,
+HIL_STATE_QUATERNION and HIL_ACTUATOR_CONTROLS), so no bridge beats its floor by framing."""
 from __future__ import annotations
 
 import select
 import socket
 import time
 
+from ..link.fastpath import take_actuators
 from ..proc import stop_process
 from .meters import WARM_S, period_stats, process_cpu_s
 from .peers import child, pong_link, sensor_msg
@@ -23,15 +26,16 @@ def bare_sim():
 
 
 def pingpong_floor(seconds: float = 1.5) -> dict:
-    """Bare pymavlink over UDP between two processes: HIL_SENSOR packed and sent, the
-    answer received and parsed, nothing else. What no bridge can beat on this machine."""
+    """Bare framing over UDP between two processes (the pong: pymavlink): HIL_SENSOR packed
+    and sent, the answer received and parsed, nothing else. What no bridge can beat on this
+    machine."""
     from pymavlink.dialects.v20 import common as mavlink
     with pong_link() as (s, mav):
         n, t_end = 0, None
         t0 = time.perf_counter()
         while True:
             s.send(sensor_msg(mavlink, n + 1).pack(mav))
-            while not mav.parse_buffer(s.recv(65536)):
+            while not take_actuators(s.recv(65536), []):
                 pass
             n += 1
             if t_end is None:
@@ -62,7 +66,7 @@ def paced_floor(rate_hz: float = 250.0, seconds: float = 8.0) -> dict:
             s.send(sensor_msg(mavlink, k + 1).pack(mav))
             t_next += dt
             time.sleep(max(0.0, t_next - time.monotonic()))
-            while not mav.parse_buffer(s.recv(65536)):
+            while not take_actuators(s.recv(65536), []):
                 pass
             sim.step(dt, cmd)
         cpu = (process_cpu_s() - cpu0) / (n - warm)
@@ -75,7 +79,7 @@ def lockstep_floor(seconds: float = 10.0, rate_hz: float = 250.0) -> dict:
     for) built from the simulator's samples, packed and sent in one write; after the
     answer (polled as the scheduler polls, parsed), one simulator step. No routing, link
     health, output map, tlog, recording or housekeeping: what no bridge that steps this
-    physics through pymavlink's framing gets under on this machine, now."""
+    physics through this framing gets under on this machine, now."""
     from pymavlink.dialects.v20 import common as mavlink
     from ..hil import codec
     sim, cmd = bare_sim()
@@ -118,8 +122,10 @@ def lockstep_floor(seconds: float = 10.0, rate_hz: float = 250.0) -> dict:
                     continue
                 if not data:
                     raise RuntimeError(f"lockstep floor: the peer left at step {k}")
-                for m in mav.parse_buffer(data) or ():
-                    answered = answered or m.get_type() == "HIL_ACTUATOR_CONTROLS"
+                got: list = []
+                rest = data[take_actuators(data, got):]          # the peer's first reads: heartbeat too
+                answered = answered or bool(got) or any(m.get_type() == "HIL_ACTUATOR_CONTROLS"
+                                                        for m in (mav.parse_buffer(rest) or ()) if rest)
             wait += pc() - tw
             sim.step(dt, cmd)
         steps = n - warm
@@ -161,10 +167,10 @@ def wakeup_floor(rate_hz: float, seconds: float, margin_s: float = 200e-6) -> di
 
 def mem_floor(rate_hz: float = 400.0, seconds: float = 10.0) -> dict:
     """The in-process loop's unavoidable work and nothing else: a simulator step, HIL_SENSOR
-    built, packed and parsed with pymavlink, the KK-2's control law (armed, flying),
+    built, packed and parsed (the KK-2's side with pymavlink), the KK-2's control law (armed, flying),
     HIL_ACTUATOR_CONTROLS built, packed and parsed, rotor speeds from it. No router, link
     health, output map, sticks message, ground truth, telemetry or tlog: what no
-    in-process loop through pymavlink's framing can beat on this machine."""
+    in-process loop through this framing can beat on this machine."""
     from pymavlink.dialects.v20 import common as mavlink
     from ..hil import codec
     from ..kk2.control import Kk2
@@ -176,14 +182,14 @@ def mem_floor(rate_hz: float = 400.0, seconds: float = 10.0) -> dict:
 
     to_fc, to_sim = Frames(), Frames()
     bridge, board = mavlink.MAVLink(to_fc, 1, 51), mavlink.MAVLink(to_sim, 1, 1)
-    rx_fc, rx_sim = mavlink.MAVLink(None), mavlink.MAVLink(None)
-    rx_fc.robust_parsing = rx_sim.robust_parsing = True
+    rx_fc = mavlink.MAVLink(None)
+    rx_fc.robust_parsing = True
     kk = Kk2()
     dt_us = int(round(1e6 / rate_hz))
     dt, arm_steps = dt_us * 1e-6, int(rate_hz)        # rudder right for 1 s arms it (0.64 s hold)
     zeros = [0.0] * 12
-    hil_sensor, actuators, parse_fc, parse_sim = (codec.hil_sensor, mavlink.MAVLink_hil_actuator_controls_message,
-                                                  rx_fc.parse_char, rx_sim.parse_char)
+    hil_sensor, actuators, parse_fc = codec.hil_sensor, mavlink.MAVLink_hil_actuator_controls_message, rx_fc.parse_char
+    got: list = []
     n = int(seconds * rate_hz)
     clock = time.perf_counter
     t0 = clock()
@@ -197,6 +203,7 @@ def mem_floor(rate_hz: float = 400.0, seconds: float = 10.0) -> dict:
         m = parse_fc(to_fc.pop())
         outs = kk.loop(m.time_usec * 1e-6, (m.xgyro, m.ygyro, m.zgyro), (m.xacc, m.yacc, m.zacc))
         board.send(actuators(m.time_usec, outs + zeros, 129, 1))
-        c = parse_sim(to_sim.pop()).controls
+        take_actuators(to_sim.pop(), got)
+        c = got.pop().controls
         cmd = [speed(c[0]), speed(c[1]), speed(c[2]), speed(c[3])]
     return {"exchanges_per_s": round(n / (clock() - t0), 1), "armed": kk.armed}

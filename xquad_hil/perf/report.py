@@ -32,8 +32,12 @@ def table(r: dict) -> str:
     s, c, L = r["sim"], r["codec"], []
     L.append(f"dynamics step                 {s['dynamics_us']:8.2f} us   (sensors {s['sensors_us']:.2f} us, "
              f"whole sim.step {s['sim_step_us']:.2f} us)")
-    L.append(f"HIL_SENSOR pack / parse       {c['hil_sensor_pack_us']:8.2f} / {c['hil_sensor_parse_us']:.2f} us")
-    L.append(f"HIL_ACTUATOR pack / parse     {c['hil_actuator_pack_us']:8.2f} / {c['hil_actuator_parse_us']:.2f} us")
+    L.append(f"HIL_SENSOR pack / parse       {c['hil_sensor_pack_us']:8.2f} / {c['hil_sensor_parse_us']:.2f} us"
+             + (f" (pymavlink's pack {c['hil_sensor_pack_pymavlink_us']:.2f})"
+                if "hil_sensor_pack_pymavlink_us" in c else ""))
+    L.append(f"HIL_ACTUATOR pack / parse     {c['hil_actuator_pack_us']:8.2f} / {c['hil_actuator_parse_us']:.2f} us"
+             + (f" (pymavlink's parse {c['hil_actuator_parse_pymavlink_us']:.2f})"
+                if "hil_actuator_parse_pymavlink_us" in c else ""))
     for k, v in r["round_trip"].items():
         L.append(f"round trip {k:4s}               {v['median_us']:8.1f} us median, {v['p99_us']:.1f} us p99")
     for k, v in r["closed_loop"].items():

@@ -2,11 +2,12 @@
 HIL_ACTUATOR_CONTROLS in.
 
 pymavlink packs through a header object, a CRC object and per-field struct calls, and
-decodes any message through a generic loop that builds it field by field: 15 us of Python
-per lockstep step, three to five times that when the step runs cold after a sleep. Here
-each of the three has one precomputed struct and one CRC call, and builds exactly the bytes
-pymavlink builds (the same sequence numbers: `MAVLink.send` still counts them) and the same
-message, a subclass of pymavlink's own (tests/link/test_fastpath.py holds both side by side).
+decodes any message through a generic loop that builds it field by field: about 15 us of
+Python per lockstep step in a warm loop, several times that when the step runs cold after
+a sleep. Here each of the three has one precomputed struct and one CRC call, and builds
+exactly the bytes pymavlink builds (from the link's `MAVLink` object: its ids, its sequence
+numbers) and the same message, a subclass of pymavlink's own (tests/link/test_fastpath.py
+holds both side by side).
 
 Unsigned MAVLink 2 only: a signing link packs through pymavlink (`pack` falls back), and
 `Link` does not call `take_actuators` for it. A frame that is not a whole, well-formed

@@ -2,7 +2,9 @@
 message, pack and send. A tap (the tlog writer) sees both directions.
 
 pymavlink does the framing (MAVLink 2, robust parsing: bad bytes become
-counted drops, the frames around them still decode).
+counted drops, the frames around them still decode); on an unsigned link the
+controller's HIL_ACTUATOR_CONTROLS of each step is decoded by `fastpath`, with the
+same result.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..errors import UserError
+from .fastpath import take_actuators
 from .ports import Port
 
 BAD_DATA = mavlink.MAVLink_bad_data
@@ -30,10 +33,7 @@ class _Out:
 
     def write(self, buf) -> None:
         link = self.link
-        if link._batch is not None:
-            link._batch.append(buf)
-        else:
-            link.port.write(buf)
+        link.port.write(buf)
         link.tx_msgs += 1
         if link.tap is not None:
             link.tap.frame(bytes(buf))
@@ -43,14 +43,16 @@ class Link:
     """Messages over a port. `poll()` returns every message now waiting (never blocks)."""
 
     def __init__(self, port: Port, system_id: int = 1, component_id: int = 1, *,
-                 signing_key: bytes | None = None, signing_unix_s: float | None = None):
+                 signing_key: bytes | None = None, signing_unix_s: float | None = None, fast: bool = True):
+        """fast=False: pymavlink decodes every frame (the reference `fastpath` is tested against);
+        a signing link always does."""
         self.port = port
-        self.tap = None               # .frame(bytes) for every frame in either direction (tlog)
+        self.fast = fast and signing_key is None
+        self.tap = None               # .frame(bytes) / .frames([bytes]) for every frame, both ways (tlog)
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
         self.send = self.mav.send     # hot path: pack and write, no extra call frame
         self.rx_msgs = self.tx_msgs = self.bad_frames = self.bad_signatures = 0
-        self._batch: list | None = None
         if signing_key is not None:
             if signing_unix_s is None:
                 raise ValueError("signing needs the wall-clock time (signing_unix_s) for its timestamps")
@@ -71,6 +73,16 @@ class Link:
     def _parse(self, data: bytes) -> list:
         mav = self.mav
         out: list = []
+        if self.fast and not mav.buf:             # nothing of an earlier read waits in pymavlink
+            i = take_actuators(data, out)
+            if out:
+                self.rx_msgs += len(out)
+                if self.tap is not None:
+                    for m in out:
+                        self.tap.frame(m._msgbuf)
+                if i == len(data):
+                    return out
+                data = data[i:]
         while True:
             try:
                 m = mav.parse_char(data)
@@ -125,18 +137,19 @@ class Link:
 
     def send_all(self, msgs) -> None:
         """Several messages in one write: one system call (and one wake-up of the peer)
-        instead of one per frame, which on a VM costs 25-45 us of CPU each."""
-        if len(msgs) == 1:
-            self.mav.send(msgs[0])
+        instead of one per frame, which on a VM costs 25-45 us of CPU each. Packed as
+        pymavlink's `send` packs (the same sequence numbers), without its call chain."""
+        mav = self.mav
+        bufs = []
+        for m in msgs:
+            bufs.append(m.pack(mav))
+            mav.seq = (mav.seq + 1) % 256
+        if not bufs:
             return
-        self._batch = batch = []
-        try:
-            for m in msgs:
-                self.mav.send(m)
-        finally:
-            self._batch = None
-            if batch:
-                self.port.write(b"".join(batch))
+        self.tx_msgs += len(bufs)
+        self.port.write(bufs[0] if len(bufs) == 1 else b"".join(bufs))
+        if self.tap is not None:
+            self.tap.frames(bufs)
 
     def send_raw(self, buf: bytes) -> None:
         """An already framed message (forwarded traffic keeps its own ids and signature)."""

@@ -59,9 +59,13 @@ class DirectLoop:
         self.events.append((self.t_s, kind, text))
 
     def run(self, duration_s: float) -> None:
+        # The hot loop: everything a step needs bound to locals, samples built with
+        # tuple.__new__ (their NamedTuple constructors are Python calls), the answer's
+        # rotor mapping inlined; what comes at 50 Hz or 10 Hz stays behind its test.
         sim, slot, pilot, p = self.sim, self.slot, self.pilot, self.profile
         dt_s, dt_us = self.dt_s, self.dt_us
-        imu_wire, imu_from_wire, call, step = codec.imu_wire, codec.imu_from_wire, slot.call, sim.step
+        imu_wire, imu_from_wire, controls_wire = codec.imu_wire, codec.imu_from_wire, codec.controls_wire
+        call, step, new = slot.call, sim.step, tuple.__new__
         truth_fed = slot.truth_fed
         ref_at = getattr(pilot, "reference", None) if p.feed_reference else None
         sticks_on = pilot is not None and p.sticks != "none"
@@ -69,26 +73,32 @@ class DirectLoop:
         next_sticks_t = 0.0
         gps = frame = frame_t = None
         pending_params: list = []
-        c = self.c
+        c, events, sim_events = self.c, self.events, sim.events
+        observers = [o.step for o in self.observers]
         clock = self.clock
         mono = clock.monotonic if clock is not None else None
+        unix = clock.unix_s if clock is not None else None
         t_wall0 = mono() if mono else 0.0
         cpu0 = time.process_time()
         next_status = t_wall0
         pending_obs = False
         n_ev = 0
+        paced = bool(self.speed) and mono is not None
         wall_period = dt_s / self.speed if self.speed else 0.0
+        lin, speed = self._linear, self._speed
+        w0, span, w1 = lin if lin is not None else (0.0, 0.0, 0.0)
+        stopped = [0.0] * len(self.cmd)
+        end_s = duration_s - EPS_S
         k = self.k
         try:
-            while k * dt_s < duration_s - EPS_S:
+            while k * dt_s < end_s:
                 t = k * dt_s                     # the bridge's time; the controller's from integer us
                 t_ctrl = (k * dt_us) * 1e-6
-                truth = sim.truth
                 ref = None
                 if ref_at is not None:
                     r = ref_at(t)
                     ref = codec.reference_from_wire(codec.reference_wire(r)) if r is not None else None
-                inp_truth = codec.state_from_wire(codec.state_wire(truth)) if truth_fed else None
+                inp_truth = codec.state_from_wire(codec.state_wire(sim.truth)) if truth_fed else None
                 inp_gps, inp_frame, inp_frame_t = gps, frame, frame_t
                 if pending_params:               # PARAM_SET sent with the last sensors
                     for name, value in pending_params:
@@ -104,42 +114,55 @@ class DirectLoop:
                     gps = None
                 if sticks_on and t + EPS_S >= next_sticks_t:
                     next_sticks_t += sticks_period
-                    s = self.sticks = pilot.sticks(t, truth)
+                    s = self.sticks = pilot.sticks(t, sim.truth)
                     if s is not None:
                         frame, frame_t = codec.stick_frame(pilot.pulses(s)), t_ctrl
                     for m in pilot.messages(t):
                         pending_params.append((m.param_id, m.param_value))
-                if pending_obs:
-                    self._observe()
+                if pending_obs and observers:    # the last step's sample, with this step's sticks
+                    sample = new(StepSample, (sim.truth, sim.imu, tuple(self.cmd), self.sticks,
+                                              self.controller_debug, c, 0.0, 0, unix() if unix else 0.0,
+                                              events))
+                    for o in observers:
+                        o(sample)
                 if k & 255 == 0 and mono is not None:
                     if self.status is not None and mono() >= next_status:
                         next_status = mono() + 1.0
                         self.status(self)
-                if self.speed and mono is not None:
+                if paced:
                     wait = t_wall0 + (k + 1) * dt_s / self.speed - mono()
                     if wait > 0:
                         clock.sleep(wait)
                 if self.fault is None:
                     try:
-                        cmd = call(Inputs(t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
-                                          inp_frame, inp_frame_t, ref, inp_truth))
+                        cmd = call(new(Inputs, (t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
+                                                inp_frame, inp_frame_t, ref, inp_truth)))
                         if wall_period and slot.last_s > wall_period:
                             self.dropped += 1        # in real time a late answer misses its step
-                        else:
-                            self._answer(cmd)
+                        else:                        # as the HIL node takes HIL_ACTUATOR_CONTROLS
+                            c.actuator_msgs += 1
+                            armed = cmd.armed
+                            if cmd.messages or cmd.telemetry is not None or armed != self.armed:
+                                self._news(cmd)
+                            if not armed:
+                                self.cmd = stopped
+                            elif lin is not None:    # the airframe's curve is a line: inlined
+                                self.cmd = [0.0 if not u > 0.0 else w0 + span * u if u < 1.0 else w1
+                                            for u in controls_wire(cmd.rotors)]
+                            else:                    # as Airframe.throttle_to_speed, bit for bit
+                                self.cmd = [speed(u) if u > 0.0 else 0.0 for u in controls_wire(cmd.rotors)]
                     except ControllerFault as e:
                         self.fault = e
                         c.failsafes += 1
                         self.event("failsafe", f"{e}: motors stopped")
-                        self.cmd = [0.0] * len(self.cmd)
+                        self.cmd = stopped
                 step(dt_s, self.cmd)
                 k = self.k = k + 1
                 c.sensor_msgs = c.exchanges = k
-                ev = sim.events
-                if len(ev) > n_ev:
-                    for e in ev[n_ev:]:
-                        self.events.append((e.t_s, e.kind, e.text))
-                    n_ev = len(ev)
+                if len(sim_events) > n_ev:
+                    for e in sim_events[n_ev:]:
+                        events.append((e.t_s, e.kind, e.text))
+                    n_ev = len(sim_events)
                 pending_obs = True
         finally:
             if pending_obs:
@@ -150,29 +173,6 @@ class DirectLoop:
 
     def _say(self, text: str) -> None:
         self.event("controller", text.encode()[:STATUS_TEXT].decode(errors="replace"))
-
-    def _answer(self, cmd) -> None:
-        """As the HIL node takes HIL_ACTUATOR_CONTROLS: float32 controls, the armed flag."""
-        self.c.actuator_msgs += 1
-        if cmd.messages or cmd.telemetry is not None or cmd.armed != self.armed:
-            self._news(cmd)
-        out = self.cmd
-        if cmd.armed:
-            i = 0
-            lin = self._linear
-            if lin is not None:                  # the airframe's curve is a line: inlined
-                w0, span, w1 = lin               # as Airframe.throttle_to_speed, bit for bit
-                for u in codec.controls_wire(cmd.rotors):
-                    out[i] = 0.0 if not u > 0.0 else w0 + span * u if u < 1.0 else w1
-                    i += 1
-            else:
-                speed = self._speed
-                for u in codec.controls_wire(cmd.rotors):
-                    out[i] = speed(u) if u > 0.0 else 0.0
-                    i += 1
-        else:
-            for i in range(len(out)):
-                out[i] = 0.0
 
     def _news(self, cmd) -> None:
         """What a loop says besides its rotors: text, telemetry, arming."""

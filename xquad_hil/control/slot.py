@@ -8,8 +8,8 @@ from __future__ import annotations
 import inspect
 import math
 import os
-import time
 import traceback
+from time import perf_counter
 
 from ..errors import UserError
 from . import params as P
@@ -83,14 +83,13 @@ class Slot:
         self.last_s = 0.0              # wall time of the last loop
 
     def call(self, inp) -> Command:
-        clock = time.perf_counter
-        t0 = clock()
+        t0 = perf_counter()
         try:
             cmd = self.c.update(inp)
         except Exception as e:         # the user's bug: their frames, under one line
             line, detail = describe(e, user_frames(e.__traceback__))
             raise ControllerFault(f"controller {line}", detail) from None
-        dt = self.last_s = clock() - t0
+        dt = self.last_s = perf_counter() - t0
         self.busy_s += dt
         self.loops += 1
         if dt > self.period_s:

@@ -23,6 +23,19 @@ FIGURES = ("rms_pos_err_m", "max_pos_err_m", "rms_att_err_deg", "max_att_err_deg
 EVERY = 4                              # figures and recorded series from every 4th step (100 Hz at 400 Hz)
 
 
+def shaft_power_w(k_q, w) -> float:
+    """sum over rotors of K_Q w^3 (W): the aerodynamic drag torque K_Q w^2 times the speed w
+    (k_q and w in airframe order, w in rad/s), summed in that order."""
+    if len(w) == 4:                   # unrolled for a quadrotor: the same sum, in the same order
+        k0, k1, k2, k3 = k_q
+        w0, w1, w2, w3 = w
+        return k0 * w0 * w0 * w0 + k1 * w1 * w1 * w1 + k2 * w2 * w2 * w2 + k3 * w3 * w3 * w3
+    e = 0.0
+    for k, x in zip(k_q, w):
+        e += k * x * x * x
+    return e
+
+
 class Tracking:
     """Observer: `.step(StepSample)`, `.result()` -> the figures (NaN where undefined)."""
 
@@ -50,13 +63,10 @@ class Tracking:
         tr = s.truth
         t = tr.t_s
         if self.t_prev is not None:
-            e = 0.0
-            for k, w in zip(self.k_q, tr.rotor_speed_rad_s):
-                e += k * w * w * w
-            self.energy_j += e * (t - self.t_prev)
+            self.energy_j += shaft_power_w(self.k_q, tr.rotor_speed_rad_s) * (t - self.t_prev)
         self.t_prev = t
-        self.steps += 1
-        if self.steps % EVERY:
+        n = self.steps = self.steps + 1
+        if n % EVERY:
             return
         ref = self.ref_at(t)
         p = tr.pos_ned_m

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+from ..control.tracking import shaft_power_w
 from ..kk2.control import ANGLE, RATE_PITCH, RATE_ROLL, RATE_YAW
 
 SETTLE_BAND = 0.05          # settling band, fraction of the step size
@@ -94,17 +95,18 @@ class FlightMetrics:
         self._hold = [(s.t_s, s.throttle, s.target_down_m) for s in scenario.steps
                       if s.throttle is not None or s.target_down_m is not None]
         self._hold_i, self._holding, self._target = 0, False, -2.0   # the pilot's starting target
+        self._hold_next_t = self._hold[0][0] if self._hold else math.inf
         self._cos_min = 1.0
         self.att_sq, self.att_n = 0.0, 0
         self.alt_sq, self.alt_n = 0.0, 0
         self.energy_j = 0.0
-        self.t_prev = None
+        self.last = None              # the last step's truth (its time, crash and landed flags)
         self.y_max = -math.inf
         self.t_last_out = None        # last time the step response was outside the band
         self.step_seen = False
         self.t_win_last = None
-        self.crashed = self.landed = False
         self.max_alt_m = 0.0
+        self._sticks = self._sp = None   # the last sticks seen and their (roll, pitch) set-points (deg)
 
     def step(self, s) -> None:
         tr = s.truth
@@ -114,33 +116,26 @@ class FlightMetrics:
         c = 1 - 2 * (qx * qx + qy * qy)
         if c < self._cos_min:
             self._cos_min = c
-        if self.t_prev is not None:
-            dt = t - self.t_prev
-            e = 0.0
-            for k, w in zip(self.k_q, tr.rotor_speed_rad_s):
-                e += k * w * w * w
-            self.energy_j += e * dt
-        self.t_prev = t
-        self.crashed, self.landed = tr.crashed, tr.landed
-        if -tr.pos_ned_m[2] > self.max_alt_m:
-            self.max_alt_m = -tr.pos_ned_m[2]
+        last = self.last
+        if last is not None:
+            self.energy_j += shaft_power_w(self.k_q, tr.rotor_speed_rad_s) * (t - last.t_s)
+        self.last = tr
+        alt = -tr.pos_ned_m[2]
+        if alt > self.max_alt_m:
+            self.max_alt_m = alt
         st = s.sticks
-        airborne = not tr.landed
         roll = pitch = None
-        if self.self_level and airborne and st is not None:
+        if self.self_level and st is not None and not tr.landed:
+            if st is not self._sticks:   # new sticks come at the receiver's rate, not each step
+                self._sticks = st
+                self._sp = (_stick(st.roll) * ANGLE * self.stk["roll"], _stick(st.pitch) * ANGLE * self.stk["pitch"])
             roll, pitch = _roll_pitch_deg(q)
-            er = roll - _stick(st.roll) * ANGLE * self.stk["roll"]
-            ep = pitch - _stick(st.pitch) * ANGLE * self.stk["pitch"]
+            er = roll - self._sp[0]
+            ep = pitch - self._sp[1]
             self.att_sq += er * er + ep * ep
             self.att_n += 1
-        hs = self._hold
-        while self._hold_i < len(hs) and hs[self._hold_i][0] <= t + 1e-9:
-            _, thr, tgt = hs[self._hold_i]
-            if thr is not None:
-                self._holding = thr == "hold"
-            if tgt is not None:
-                self._target = tgt
-            self._hold_i += 1
+        if self._hold_next_t <= t + 1e-9:
+            self._advance_hold(t)
         if self._holding:
             e = tr.pos_ned_m[2] - self._target
             self.alt_sq += e * e
@@ -162,6 +157,18 @@ class FlightMetrics:
                 if abs(y - 1.0) > SETTLE_BAND or self.t_last_out is None:
                     self.t_last_out = t
 
+    def _advance_hold(self, t: float) -> None:
+        """The pilot's throttle hold and target down from the scenario's steps up to t."""
+        hs = self._hold
+        while self._hold_i < len(hs) and hs[self._hold_i][0] <= t + 1e-9:
+            _, thr, tgt = hs[self._hold_i]
+            if thr is not None:
+                self._holding = thr == "hold"
+            if tgt is not None:
+                self._target = tgt
+            self._hold_i += 1
+        self._hold_next_t = hs[self._hold_i][0] if self._hold_i < len(hs) else math.inf
+
     def result(self) -> dict:
         nan = math.nan
         settle = over = nan
@@ -171,12 +178,12 @@ class FlightMetrics:
             if self.t_last_out < self.t_win_last:
                 settle = self.t_last_out - self.step_in[1]
         return {
-            "crashed": int(self.crashed),
+            "crashed": int(self.last is not None and self.last.crashed),
             "max_tilt_deg": math.degrees(math.acos(max(-1.0, min(1.0, self._cos_min)))),
             "rms_att_err_deg": math.sqrt(self.att_sq / self.att_n) if self.att_n else nan,
             "rms_alt_err_m": math.sqrt(self.alt_sq / self.alt_n) if self.alt_n else nan,
             "settling_s": settle, "overshoot_pct": over, "energy_j": self.energy_j,
-            "max_altitude_m": self.max_alt_m, "landed": int(self.landed),
+            "max_altitude_m": self.max_alt_m, "landed": int(self.last is not None and self.last.landed),
         }
 
 

@@ -31,6 +31,7 @@ Heartbeat = mavlink.MAVLink_heartbeat_message
 # (the HIL messages below) or go straight to a controller in this process (control/direct.py)
 _F32_13 = struct.Struct("<13f")
 _F32_4 = struct.Struct("<4f")
+_new = tuple.__new__      # a NamedTuple from its fields without its Python-level __new__ (hot path)
 
 
 def f32(values) -> tuple:
@@ -54,7 +55,7 @@ def hil_sensor(time_usec: int, imu, sensor_id: int = 0, fields: int = SENSOR_FIE
 
 def imu_from_wire(t_s: float, w) -> ImuReading:
     """A controller's ImuReading from imu_wire's values (or a HIL_SENSOR's, same order)."""
-    return ImuReading(t_s, (w[0], w[1], w[2]), (w[3], w[4], w[5]), (w[6], w[7], w[8]), w[9], w[11], w[12])
+    return _new(ImuReading, (t_s, w[0:3], w[3:6], w[6:9], w[9], w[11], w[12]))
 
 
 def hil_sensor_wire(m) -> tuple:
@@ -158,7 +159,7 @@ def position_target_wire(m) -> tuple | None:
 
 def controls_wire(rotors) -> tuple:
     """A controller's rotor commands as HIL_ACTUATOR_CONTROLS carries them (float32)."""
-    return f32(tuple(rotors))
+    return f32(rotors)
 
 
 def hil_state_quaternion(time_usec: int, truth):

@@ -40,7 +40,8 @@ def canned(**over) -> dict:
         "direct": {"scenario": "hover", "rate_hz": 400.0, "steps": 8000, "real_time_factor": 90.0,
                    "runs": [90.0] * 3, "wall_real_time_factor": 85.0, "us_per_step": 27.8,
                    "physics_us_per_step": 18.0, "controller_us_per_step": 5.0, "floor_us_per_step": 23.0,
-                   "floor_real_time_factor": 108.7, "overhead_us_per_step": 4.8},
+                   "floor_real_time_factor": 108.7, "overhead_us_per_step": 4.8,
+                   "floor_in_turns_us_per_step": 25.0, "own_work_beyond_turns_us_per_step": 2.8},
         "px4": {"seconds": 30.0, "ratio_to_jmavsim": 1.1,
                 "xquad": {"us_per_step": 220.0, "cpu_pct_core": 5.5, "px4_cpu_pct_core": 10.0, "seconds": 30.0},
                 "jmavsim": {"us_per_step": 200.0, "cpu_pct_core": 5.0, "px4_cpu_pct_core": 10.0, "seconds": 30.0}},
@@ -200,6 +201,8 @@ def test_direct_flight_figures_hang_together():
     assert d["steps"] == 4000 and d["rate_hz"] == 400.0
     assert d["floor_us_per_step"] == pytest.approx(d["physics_us_per_step"] + d["controller_us_per_step"], abs=0.02)
     assert d["overhead_us_per_step"] == pytest.approx(d["us_per_step"] - d["floor_us_per_step"], abs=0.02)
+    assert d["own_work_beyond_turns_us_per_step"] == pytest.approx(
+        d["us_per_step"] - d["floor_in_turns_us_per_step"], abs=0.02)
     assert d["physics_us_per_step"] > 0 and d["controller_us_per_step"] > 0
 
 

@@ -82,17 +82,25 @@ class Trajectory:
             elif pc.kind in ("circle", "figure8") and i + 1 < len(pieces):
                 p = self._loop(pc, p_start, pieces[i + 1].t_s - pc.t_s).pos_ned_m
             self._plan.append((pc, p_start, moves))
+        self._i, self._t_last, self._last = -1, None, None
 
     def at(self, t: float) -> Reference | None:
-        cur = None
-        for entry in self._plan:
-            if entry[0].t_s <= t + 1e-9:
-                cur = entry
-            else:
-                break
-        if cur is None:
+        if t == self._t_last:            # the controller's and the tracking figures' look-up
+            return self._last
+        ref = self._at(t)
+        self._t_last, self._last = t, ref
+        return ref
+
+    def _at(self, t: float) -> Reference | None:
+        plan, i = self._plan, self._i    # the piece under way at the last look-up (-1: none)
+        if self._t_last is not None and t < self._t_last:
+            i = -1                       # time went back: from the first piece again
+        while i + 1 < len(plan) and plan[i + 1][0].t_s <= t + 1e-9:
+            i += 1
+        self._i = i
+        if i < 0:
             return None
-        pc, p_start, moves = cur
+        pc, p_start, moves = plan[i]
         if pc.kind == "off":
             return None
         if pc.kind == "step":

@@ -5,7 +5,7 @@ alone, replayed from a recording of that flight (same seed, same inputs, same
 commands). What the flight costs beyond that floor is the direct slot's own work:
 wire rounding, inputs, checks, output mapping, the summary's observers. Beside it, the
 same replay with the two taking turns step by step, as they do in a flight: each then
-runs slower than in a hot loop of its own (on a 2-vCPU VM by some 5 us a step), a cost
+runs slower than in a hot loop of its own (on a 2-vCPU VM by some 6 us a step), a cost
 of interleaving them that no slot can avoid.
 """
 from __future__ import annotations

@@ -158,7 +158,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
                         crash_ends_flight=sc.crash_ends_flight)
     sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
                          clock=clock, observers=[metrics, *limit, *observers])
-    track = Tracking(pilot.reference, sc.reference, af, sess.recorder)
+    track = Tracking(pilot.reference, sc.reference, af, sess.recorder, energy=metrics)
     sess.scheduler.observers.insert(1, track)
     if sess.recorder is not None:
         from .hil.estimate import TelemetryTap
@@ -294,7 +294,7 @@ def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, 
         def tel(t_s, values, series=rec.series):
             for k, v in values.items():
                 series(f"plots/ctrl/{k}", t_s, [float(v)])
-    track = Tracking(pilot.reference, sc.reference, af, rec)
+    track = Tracking(pilot.reference, sc.reference, af, rec, energy=flight.metrics)
     loop = DirectLoop(sim, slot, profile, rate_hz=rate, pilot=pilot,
                       observers=[observers[0], track, *observers[1:], *([rec] if rec is not None else [])],
                       clock=clock, speed=speed, status=status, telemetry=tel)

@@ -39,8 +39,11 @@ def shaft_power_w(k_q, w) -> float:
 class Tracking:
     """Observer: `.step(StepSample)`, `.result()` -> the figures (NaN where undefined)."""
 
-    def __init__(self, reference, pieces, airframe, recorder=None):
+    def __init__(self, reference, pieces, airframe, recorder=None, energy=None):
+        """energy: an observer of the same steps that sums the same shaft energy (the sweep's
+        FlightMetrics), whose `energy_j` this reports instead of summing it a second time."""
         self.ref_at = reference                       # t -> Reference | None
+        self.energy = energy
         self.k_q = [r.k_torque for r in airframe.rotors]
         self.recorder = recorder
         self.n = 0
@@ -62,9 +65,10 @@ class Tracking:
     def step(self, s) -> None:
         tr = s.truth
         t = tr.t_s
-        if self.t_prev is not None:
-            self.energy_j += shaft_power_w(self.k_q, tr.rotor_speed_rad_s) * (t - self.t_prev)
-        self.t_prev = t
+        if self.energy is None:
+            if self.t_prev is not None:
+                self.energy_j += shaft_power_w(self.k_q, tr.rotor_speed_rad_s) * (t - self.t_prev)
+            self.t_prev = t
         n = self.steps = self.steps + 1
         if n % EVERY:
             return
@@ -125,4 +129,5 @@ class Tracking:
         return {"rms_pos_err_m": math.sqrt(self.sq / n) if n else nan, "max_pos_err_m": self.max if n else nan,
                 "rms_att_err_deg": math.sqrt(self.att_sq / n) if n else nan,
                 "max_att_err_deg": self.att_max if n else nan,
-                "settling_s": settle, "overshoot_pct": over, "energy_j": self.energy_j}
+                "settling_s": settle, "overshoot_pct": over,
+                "energy_j": self.energy_j if self.energy is None else self.energy.energy_j}

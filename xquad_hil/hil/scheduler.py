@@ -233,10 +233,11 @@ class Scheduler:
     def _realtime_step(self, next_tick: float, step_wall: float) -> float:
         """One step in real time (step_wall 0: as fast as it goes); returns the next tick.
 
-        A step that starts a period or more late (the OS, a neighbour) does not send the
-        missed steps back to back: a board stamps each sample when it arrives, so a burst
-        reads as motion. The physics steps through them unsent (counted) to the wall
-        clock, and only the newest sample goes out."""
+        A board stamps each sample when it arrives, so a sample sent late reads as motion:
+        the missed steps are never sent back to back. A tick that starts half a period or
+        more late is not sent at all: the physics steps through it and any others missed
+        (counted) to the nearest tick, waits for it if it is still ahead, and sends that;
+        so every sample goes out within half a period of its tick."""
         node, router, tm = self.node, self.router, self.timing
         self._service(self.clock.monotonic())
         if step_wall:
@@ -249,10 +250,12 @@ class Scheduler:
                 tm.longest_stall_s = err
             if err > step_wall:
                 tm.overruns += 1
-                missed = int(err / step_wall)
+            missed = int(err / step_wall + 0.5)
+            if missed:
                 router.pump_all()
                 node.skip(missed)
                 next_tick += missed * step_wall
+                self._sleep_until(next_tick)
             next_tick += step_wall
         router.pump_all()
         self.link.send_all(node.sensor_messages())

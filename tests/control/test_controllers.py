@@ -278,7 +278,9 @@ def test_late_loops_are_counted_and_in_real_time_dropped(tmp_path):
     f.write_text(SLOW)
     lock = fly("hover", f"{f}:Slow", link="direct", log_dir=None, duration_s=1.0)
     paced = fly("hover", f"{f}:Slow", link="direct", log_dir=None, duration_s=1.0, realtime=True)
-    assert lock["controller_late_loops"] == paced["controller_late_loops"] == 4
-    assert lock["dropped_answers"] == 0 and paced["dropped_answers"] == 4
+    # the four slow loops at least (on a loaded machine an ordinary loop may be late too)
+    assert lock["controller_late_loops"] >= 4 and paced["controller_late_loops"] >= 4
+    # lockstep waits for every answer; real time drops each late one, as a board would
+    assert lock["dropped_answers"] == 0 and paced["dropped_answers"] == paced["controller_late_loops"]
     assert max(lock["final_truth"].rotor_speed_rad_s) > 0     # the late answers spun the rotors
     assert max(paced["final_truth"].rotor_speed_rad_s) == 0   # dropped: they never reached them

@@ -238,7 +238,9 @@ class Rig:
     def close(self) -> None:
         for p in reversed(self.procs):        # PX4 first, then the simulator
             if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT if p is self.procs[0] else signal.SIGTERM)
+                # SIGTERM, not SIGINT: a shell's background job ignores SIGINT, and so would
+                # the simulator (it then never wrote its summary and was killed)
+                os.killpg(p.pid, signal.SIGTERM)
                 try:
                     p.wait(10)
                 except subprocess.TimeoutExpired:

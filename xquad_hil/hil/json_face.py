@@ -221,7 +221,7 @@ class JsonFace(HilNode):
         return JSON_STAGES[2] if self.armed else JSON_STAGES[1]
 
     def diagnosis(self, link_stats: dict | None = None) -> str:
-        stage, ls = self.stage, link_stats or {}
+        stage = self.stage
         if stage == JSON_STAGES[0]:
             if self.c.bad_packets:
                 return (f"{self.c.bad_packets} datagrams here but no servo packet: not ArduPilot's "

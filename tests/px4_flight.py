@@ -500,9 +500,10 @@ def ulog_sensor_stream(work: Path) -> dict:
             ld = u.get_dataset("vehicle_land_detected").data
         except (KeyError, IndexError, ValueError):
             continue
-        spans, up = [], None
+        spans, up, settled = [], None, False
         for ts, landed in zip(ld["timestamp"], ld["landed"]):
-            if not landed and up is None:
+            settled = settled or bool(landed)      # before its first "landed" it has not decided
+            if settled and not landed and up is None:
                 up = ts
             elif landed and up is not None:
                 spans.append((up, ts))

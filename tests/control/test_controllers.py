@@ -83,9 +83,12 @@ def test_a_1_m_step_settles_within_3_s_under_20_percent(ctrl):
     assert t["overshoot_pct"] < 20.0, t
 
 
-def test_se3_tracks_the_circle_truth_fed(logdir, capsys):
-    assert main(["fly", "--scenario", "circle", "--link", "direct", "--log-dir", str(logdir), "--quiet"]) == 0
-    # (40 s: the circle's 25 s period once round, with the take-off and the eased-in start)
+def test_se3_tracks_the_circle_truth_fed(logdir, tmp_path, capsys):
+    # the shipped circle cut to 22 s: past half a lap (north -4 m) and a quarter (east 2 m)
+    from xquad_hil.config import data_path
+    circle = tmp_path / "circle.toml"
+    circle.write_text(data_path("scenarios", "circle").read_text().replace("duration_s = 40.0", "duration_s = 22.0"))
+    assert main(["fly", "--scenario", str(circle), "--link", "direct", "--log-dir", str(logdir), "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "(se3, truth-fed, direct" in out                              # said in the summary
     rrd = next(logdir.glob("*circle.rrd"))

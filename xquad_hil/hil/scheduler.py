@@ -208,7 +208,9 @@ class Scheduler:
             if lockstep:
                 self._lockstep_step(step_wall)
             else:
-                next_tick = self._realtime_step(next_tick, step_wall)
+                left = None if duration_s is None or t_answer is None else \
+                    int((t_answer + duration_s - node.t_s) / node.dt_s + 1e-6)
+                next_tick = self._realtime_step(next_tick, step_wall, left)
 
     def _lockstep_step(self, step_wall: float) -> None:
         """One step in lockstep. The controller waits for this step's sensors (once it
@@ -230,14 +232,15 @@ class Scheduler:
         node.step()
         self._pending_obs = True
 
-    def _realtime_step(self, next_tick: float, step_wall: float) -> float:
+    def _realtime_step(self, next_tick: float, step_wall: float, left: int | None = None) -> float:
         """One step in real time (step_wall 0: as fast as it goes); returns the next tick.
 
         A board stamps each sample when it arrives, so a sample sent late reads as motion:
         the missed steps are never sent back to back. A tick that starts half a period or
         more late is not sent at all: the physics steps through it and any others missed
         (counted) to the nearest tick, waits for it if it is still ahead, and sends that;
-        so every sample goes out within half a period of its tick."""
+        so every sample goes out within half a period of its tick. `left`: the steps the run
+        has left (a catch-up never steps past its end)."""
         node, router, tm = self.node, self.router, self.timing
         self._service(self.clock.monotonic())
         if step_wall:
@@ -251,6 +254,8 @@ class Scheduler:
             if err > step_wall:
                 tm.overruns += 1
             missed = int(err / step_wall + 0.5)
+            if left is not None and missed >= left:
+                missed = max(0, left - 1)
             if missed:
                 router.pump_all()
                 node.skip(missed)

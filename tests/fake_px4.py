@@ -132,8 +132,8 @@ def free_port(kind=socket.SOCK_STREAM):
 
 
 def fly(bridge_url, fc_url, logdir, profile="px4-sitl", duration=3.0, lockstep=True, speed=None,
-        fc_kw=None, seed=0, port=None, connect_s=HANDSHAKE_S):
-    sess = build_session(SessionConfig(profile, link_url=bridge_url, seed=seed, log_dir=logdir, lockstep=lockstep, speed=speed, tag="t", connect_timeout_s=connect_s), port=port)
+        fc_kw=None, seed=0, port=None, connect_s=HANDSHAKE_S, observers=()):
+    sess = build_session(SessionConfig(profile, link_url=bridge_url, seed=seed, log_dir=logdir, lockstep=lockstep, speed=speed, tag="t", connect_timeout_s=connect_s), port=port, observers=observers)
     fc = FakePx4(fc_url, **(fc_kw or {}))
     fc.start()
     try:

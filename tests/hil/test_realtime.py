@@ -9,8 +9,7 @@ import tty
 
 import pytest
 
-from fake_px4 import HANDSHAKE_S, FakePx4, run_until_timeout
-from xquad_hil.session import SessionConfig, build_session
+from fake_px4 import fly
 
 STALL_S = 0.040          # the 30-44 ms stalls seen against a free-running PX4
 DT_US = 4000             # the px4 profile's 250 Hz
@@ -33,19 +32,11 @@ def _fly_board(logdir, seconds: float, observers=()):
     master, slave = os.openpty()
     tty.setraw(slave)
     tty.setraw(master)
-    sess = build_session(SessionConfig("px4", link_url=f"fd://{master}", log_dir=logdir, lockstep=False,
-                                       speed=1.0, tag="t", connect_timeout_s=HANDSHAKE_S), observers=observers)
-    fc = FakePx4(f"serial://{os.ttyname(slave)}:921600")
-    fc.start()
     try:
-        run_until_timeout(sess, seconds)
+        return fly(f"fd://{master}", f"serial://{os.ttyname(slave)}:921600", logdir, profile="px4",
+                   duration=seconds, lockstep=False, speed=1.0, observers=observers)
     finally:
-        fc.stop = True
-        fc.join(5)
-        sess.close()
         os.close(slave)
-    assert fc.error is None, fc.error
-    return sess, fc
 
 
 def test_stall_skips_steps_instead_of_bursting(logdir):

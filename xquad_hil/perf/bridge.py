@@ -103,13 +103,12 @@ def bridge_vs_peer(rate_hz: float, seconds: float, *, lockstep: bool, speed, log
 
 
 def _timing(sess, rate_hz: float, seconds: float) -> dict:
-    """Period errors of the steps after the start-up the CPU meter also leaves out."""
+    """Period errors of the steps after the start-up the CPU meter also leaves out; the
+    sensor steps the scheduler skipped, as the node counted them (the whole run)."""
     tm = sess.scheduler.timing
     warm = int(WARM_S * rate_hz)
     out = period_stats(tm.period_err_s[warm:], rate_hz, seconds, tm.spin_margin_s)
-    late = [e for e in tm.period_err_s[warm:] if e > 1.0 / rate_hz]
-    # each late step's missed periods were stepped through unsent (the scheduler's catch-up)
-    out["skipped_steps"] = sum(int(e * rate_hz) for e in late)
+    out["skipped_steps"] = sess.node.c.skipped_steps
     out["longest_stall_ms"] = round(max(tm.period_err_s[warm:], default=0.0) * 1e3, 2)
     return out
 

@@ -439,6 +439,9 @@ def hil_summary(sess, stopped: bool = False) -> str:
     if not sess.scheduler.lockstep:
         lines.append(f"  real time: longest stall {tm.longest_stall_s * 1e3:.1f} ms, {c.skipped_steps} sensor steps "
                      f"skipped (physics caught up, never sent stale)")
+        probe = sess.scheduler.probe
+        if probe is not None and probe.worst[1]:
+            lines.append(f"  worst stall: {probe.worst[1]}")
     if getattr(n, "frame", None) is not None:         # ArduPilot's JSON wire
         lines.append(f"  ArduPilot: frame {n.frame} at {n.frame_rate_hz} Hz, {n.channels} channels; "
                      f"{c.repeated_frames} repeated frames, {c.bad_packets} bad packets, "

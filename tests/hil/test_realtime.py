@@ -3,7 +3,9 @@
 A board in HITL stamps each HIL_SENSOR when it arrives. After a stall the bridge
 steps the physics through the missed steps unsent (counted) and sends only the
 newest sample, paced as before; here over a pty, the link a USB board is on."""
+import gc
 import os
+import re
 import time
 import tty
 
@@ -57,6 +59,34 @@ def test_stall_skips_steps_instead_of_bursting(logdir):
     # simulated time kept to the wall clock through the stall
     wall = fc.recv_wall[-1] - fc.recv_wall[0]
     assert (t[-1] - t[0]) * 1e-6 == pytest.approx(wall, abs=0.02)
+    # the stall's account puts the time where it went: in the step before, logging
+    stalls = [txt for _, kind, txt in sess.node.events if kind == "stall"]
+    assert stalls and stalls == sess.scheduler.probe.accounts
+    late, log = (float(re.search(p, stalls[0]).group(1)) for p in (r"tick ([\d.]+) ms late", r"log ([\d.]+)"))
+    assert late >= STALL_S * 1e3 * 0.9 and log >= STALL_S * 1e3 * 0.95
+
+
+class Collect:
+    """An observer that makes a full garbage collection scan many objects, once."""
+
+    def __init__(self, at_step: int):
+        self.at, self.n, self.junk = at_step, 0, None
+
+    def step(self, sample) -> None:
+        self.n += 1
+        if self.n == self.at:
+            self.junk = [[i] for i in range(400_000)]      # alive: the collector must scan them
+            gc.collect()
+
+
+def test_a_stall_in_the_garbage_collector_is_named(logdir):
+    sess, _ = _fly_board(logdir, 1.5, observers=[Collect(at_step=150)])
+    stalls = [txt for _, kind, txt in sess.node.events if kind == "stall"]
+    if not stalls:
+        pytest.skip("this machine collects 400,000 objects in under 10 ms")
+    gc_ms = float(re.search(r"garbage collector ([\d.]+) ms", stalls[0]).group(1))
+    late = float(re.search(r"tick ([\d.]+) ms late", stalls[0]).group(1))
+    assert gc_ms >= 0.5 * late
 
 
 def test_real_time_says_its_priority_once_and_gives_it_back(logdir):

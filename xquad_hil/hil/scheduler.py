@@ -17,6 +17,7 @@ import gc
 from dataclasses import dataclass, field
 
 from ..errors import ConnectTimeout
+from .stalls import STALL_S, StallProbe, StepMarks
 
 IDLE_WAIT_S = 0.1           # longest block while idle (timers are 1 Hz; stop flags are polled)
 HOT_SPIN_S = 0.001          # at full speed, poll this long for the next message before blocking
@@ -83,6 +84,8 @@ class Scheduler:
         self._port_lost = False
         self._disengaged_at = 0
         self._pending_obs = False
+        self.probe: StallProbe | None = None     # real time: the account of each stall
+        self._marks, self._prev_marks = StepMarks(), StepMarks()
 
     # -- housekeeping once per loop -------------------------------------------------
     def _service(self, now: float) -> None:
@@ -181,8 +184,13 @@ class Scheduler:
         # Everything built so far lives as long as the run: out of the collector's sight, a
         # full collection scans only what the loop makes (a few ms of pause, not 10-40).
         gc.freeze()
+        self.probe = StallProbe(self.clock) if realtime else None
         try:
-            self._loop(duration_s)
+            if self.probe is not None:
+                with self.probe:
+                    self._loop(duration_s)
+            else:
+                self._loop(duration_s)
         finally:
             gc.unfreeze()
             if nice0 is not None:
@@ -241,10 +249,13 @@ class Scheduler:
         (counted) to the nearest tick, waits for it if it is still ahead, and sends that;
         so every sample goes out within half a period of its tick. `left`: the steps the run
         has left (a catch-up never steps past its end)."""
-        node, router, tm = self.node, self.router, self.timing
-        self._service(self.clock.monotonic())
+        node, router, tm, mono = self.node, self.router, self.timing, self.clock.monotonic
+        m, probe = self._marks, self.probe
+        m.start = mono()
+        self._service(m.start)
+        m.serviced = mono()
         if step_wall:
-            now = self._sleep_until(next_tick)
+            now = m.woke = self._sleep_until(next_tick)
             err = now - next_tick
             tm.last_err_s = err
             if len(tm.period_err_s) < 2_000_000:
@@ -253,6 +264,13 @@ class Scheduler:
                 tm.longest_stall_s = err
             if err > step_wall:
                 tm.overruns += 1
+            if probe is not None:
+                m.gc_s = probe.gc_s
+                probe.tick(now)
+                if err >= STALL_S:
+                    text = probe.account(err, self._prev_marks, m, next_tick)
+                    if text is not None:
+                        node.event("stall", text)
             missed = int(err / step_wall + 0.5)
             if left is not None and missed >= left:
                 missed = max(0, left - 1)
@@ -264,10 +282,14 @@ class Scheduler:
             next_tick += step_wall
         router.pump_all()
         self.link.send_all(node.sensor_messages())
+        m.sent = mono()
         self._observe()            # log the last step while the controller computes
+        m.logged = mono()
         router.pump_all()
         node.step()
         self._pending_obs = True
+        m.stepped = mono()
+        self._marks, self._prev_marks = self._prev_marks, m
         return next_tick
 
     @property

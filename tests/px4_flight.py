@@ -518,6 +518,23 @@ def ulog_sensor_stream(work: Path) -> dict:
     return out
 
 
+def bridge_timing(summary: str) -> dict:
+    """The bridge's own real-time figures, from the summary `hil` prints at its end: the
+    latest tick, the steps skipped, the shortest time between two sensor sends (a burst of
+    stale samples would be far below a period), and the worst stall's account."""
+    import re
+    m = re.search(r"longest stall ([0-9.]+) ms, (\d+) sensor steps skipped .*?closest sensor sends "
+                  r"([0-9.]+) ms apart", summary, re.S)
+    out = {}
+    if m:
+        out = {"bridge_longest_stall_ms": float(m.group(1)), "bridge_skipped_steps": int(m.group(2)),
+               "bridge_closest_sends_ms": float(m.group(3))}
+    w = re.search(r"worst stall: (.*)", summary)
+    if w:
+        out["bridge_worst_stall"] = w.group(1).strip()
+    return out
+
+
 def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: Path | None = None,
         seed: int = 0, hovers: int = 1, extra=(), nolockstep: bool = False) -> dict:
     gcs = Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
@@ -529,6 +546,8 @@ def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: P
     res["sim"] = sim
     if nolockstep:
         res.update(ulog_sensor_stream(work))
+        if sim == "xquad":
+            res.update(bridge_timing((work / "xquad.out").read_text(errors="replace")))
     # PX4 reports its arming checks as events (which pymavlink does not decode) and on its console.
     lines = (work / "px4.out").read_text(errors="replace").splitlines()
     res["px4_warnings"] = sorted({ln.split("]", 1)[-1].strip() for ln in lines
@@ -558,7 +577,8 @@ SUMMARY = ("ready_after_s", "MPC_THR_HOVER", "EKF2_GPS_DELAY", "ground_height_fi
            "mission_est_minus_truth_alt_max_abs_m", "mission_est_truth_horizontal_max_m",
            "takeoff_liftoff_s", "takeoff_climb_rate_max_m_s", "takeoff_rise_s", "takeoff_settle_s",
            "takeoff_overshoot_m", "takeoff_max_tilt_deg", "hover_thrust_mean", "hover_thrust_guess_error",
-           "sensor_gap_max_airborne_ms", "sensor_gap_min_airborne_ms", "sensor_gaps_over_15ms")
+           "sensor_gap_max_airborne_ms", "sensor_gap_min_airborne_ms", "sensor_gaps_over_15ms",
+           "bridge_longest_stall_ms", "bridge_skipped_steps", "bridge_closest_sends_ms")
 
 
 def main(argv: list[str]) -> int:

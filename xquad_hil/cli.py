@@ -438,7 +438,8 @@ def hil_summary(sess, stopped: bool = False) -> str:
              f"time backwards, {c.foreign_msgs} foreign), {tm.overruns} overruns"]
     if not sess.scheduler.lockstep:
         lines.append(f"  real time: longest stall {tm.longest_stall_s * 1e3:.1f} ms, {c.skipped_steps} sensor steps "
-                     f"skipped (physics caught up, never sent stale)")
+                     f"skipped (physics caught up, never sent stale), closest sensor sends "
+                     f"{tm.closest_sends_s * 1e3:.2f} ms apart")
         probe = sess.scheduler.probe
         if probe is not None and probe.worst[1]:
             lines.append(f"  worst stall: {probe.worst[1]}")

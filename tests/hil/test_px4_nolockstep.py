@@ -32,8 +32,10 @@ def test_no_sensor_gap_over_15_ms_while_airborne(xq):
 
 
 def test_no_burst_after_a_late_step(xq):
-    # stale samples sent back to back arrive 0.01-0.04 ms apart; paced ones a period apart
-    assert xq["sensor_gap_min_airborne_ms"] > 0.25 * PERIOD_MS
+    # Measured at the bridge's send: stale samples sent back to back would leave 0.01-0.04 ms
+    # apart; paced ones leave about a period apart, less one tick's lateness. (PX4's log has its own close
+    # pairs, jMAVSim's too: its receiving thread, reading late, stamps two samples at once.)
+    assert xq["bridge_closest_sends_ms"] > 0.25 * PERIOD_MS
 
 
 def test_strict_hover(xq):

@@ -56,6 +56,7 @@ def test_stall_skips_steps_instead_of_bursting(logdir):
     # no burst: the ten samples after the hole arrive at the step rate, not back to back
     after = fc.recv_wall[k + 1:k + 11]
     assert len(after) == 10 and after[-1] - after[0] > 5 * DT_US * 1e-6
+    assert tm.closest_sends_s > 0.25 * DT_US * 1e-6       # the bridge's own measure of the same
     # simulated time kept to the wall clock through the stall
     wall = fc.recv_wall[-1] - fc.recv_wall[0]
     assert (t[-1] - t[0]) * 1e-6 == pytest.approx(wall, abs=0.02)

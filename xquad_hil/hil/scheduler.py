@@ -33,6 +33,7 @@ class Timing:
     last_err_s: float = 0.0
     wait_s: float = 0.0            # wall time spent waiting for the controller's answers (lockstep)
     spin_margin_s: float = 0.0     # the calibrated spin before a deadline, as it is now
+    closest_sends_s: float = float("inf")   # real time: the shortest wall time between two sensor sends
 
 
 class SpinMargin:
@@ -280,9 +281,14 @@ class Scheduler:
                 next_tick += missed * step_wall
                 self._sleep_until(next_tick)
             next_tick += step_wall
-        router.pump_all()
+        else:
+            router.pump_all()
+        # From the tick to the send only the sensors are built: what arrived meanwhile is
+        # read after the send, before the physics step that uses it.
         self.link.send_all(node.sensor_messages())
         m.sent = mono()
+        if step_wall and m.sent - self._prev_marks.sent < tm.closest_sends_s:
+            tm.closest_sends_s = m.sent - self._prev_marks.sent     # a burst would show here
         self._observe()            # log the last step while the controller computes
         m.logged = mono()
         router.pump_all()

@@ -40,14 +40,15 @@ class Clock:
             return None
 
     @classmethod
-    def raise_priority(cls, target: int = RT_NICE) -> str:
-        """Run before ordinary processes (a real-time loop): SCHED_FIFO where the OS grants it
-        (it sleeps between steps, so it cannot hold a core), else the niceness closest to
-        `target`. Never fails; returns what it got, as one phrase."""
+    def raise_priority(cls, target: int = RT_NICE, fifo: int = RT_FIFO) -> str:
+        """Run before ordinary processes (a real-time loop): SCHED_FIFO `fifo` (1-99; 0: not
+        asked) where the OS grants it (it sleeps between steps, so it cannot hold a core), else
+        the niceness closest to `target`. Never fails; returns what it got, as one phrase."""
         rec = "; the recorder runs at nice 10 above its start"
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(RT_FIFO))
-            return f"scheduling priority: SCHED_FIFO {RT_FIFO} (real time, children not){rec}"
+            if fifo:
+                os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(fifo))
+                return f"scheduling priority: SCHED_FIFO {fifo} (real time, children not){rec}"
         except (AttributeError, OSError):
             pass
         cur = cls.priority()

@@ -96,3 +96,19 @@ def test_real_time_says_its_priority_once_and_gives_it_back(logdir):
     said = [text for _, kind, text in sess.node.events if kind == "priority"]
     assert len(said) == 1 and said[0].startswith(("scheduling priority: SCHED_FIFO ", "scheduling priority: nice "))
     assert os.getpriority(os.PRIO_PROCESS, 0) == nice0 and os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+@pytest.mark.parametrize("fifo", [0, 37])
+def test_the_priority_asked_for_is_the_one_taken(fifo):
+    from xquad_hil.clock import Clock
+    nice0 = Clock.priority()
+    try:
+        said = Clock.raise_priority(fifo=fifo)
+        if fifo and os.sched_getscheduler(0) == os.SCHED_FIFO:
+            assert said.startswith(f"scheduling priority: SCHED_FIFO {fifo} ")
+            assert os.sched_getparam(0).sched_priority == fifo
+        else:                                  # 0, or no permission: niceness only
+            assert said.startswith("scheduling priority: nice ") and os.sched_getscheduler(0) == os.SCHED_OTHER
+    finally:
+        Clock.restore_priority(nice0)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER and Clock.priority() == nice0

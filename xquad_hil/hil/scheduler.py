@@ -16,6 +16,7 @@ from __future__ import annotations
 import gc
 from dataclasses import dataclass, field
 
+from ..clock import RT_FIFO
 from ..errors import ConnectTimeout
 from .stalls import STALL_S, StallProbe, StepMarks
 
@@ -63,11 +64,13 @@ class SpinMargin:
 class Scheduler:
     def __init__(self, router, clock, node=None, link=None, *, lockstep: bool = True,
                  speed: float | None = 1.0, status=None, observers=(), spin_s: float | None = None,
-                 boot_wait_s: float = 0.02, connect_timeout_s: float | None = None, flushers=()):
+                 boot_wait_s: float = 0.02, connect_timeout_s: float | None = None, flushers=(),
+                 rt_priority: int = RT_FIFO):
         """spin_s: the longest spin before a real-time deadline (default: a fifth of the
         step period, at most 200 us); the spin actually used is calibrated below that."""
         self.router, self.clock, self.node, self.link = router, clock, node, link
         self.lockstep, self.speed = lockstep, speed
+        self.rt_priority = rt_priority       # real time: SCHED_FIFO priority to ask for (0: niceness only)
         self.status = status                 # callable(node, scheduler) once a second
         self.observers = list(observers)     # .step(StepSample) after each step
         self.flushers = list(flushers)       # .flush() once a second (tlogs)
@@ -181,7 +184,7 @@ class Scheduler:
         realtime = bool(self.speed) and not self.lockstep
         nice0 = self.clock.priority() if realtime else None
         if realtime:
-            node.event("priority", self.clock.raise_priority())
+            node.event("priority", self.clock.raise_priority(fifo=self.rt_priority))
         # Everything built so far lives as long as the run: out of the collector's sight, a
         # full collection scans only what the loop makes (a few ms of pause, not 10-40).
         gc.freeze()

@@ -104,7 +104,7 @@ def test_the_priority_asked_for_is_the_one_taken(fifo):
     nice0 = Clock.priority()
     try:
         said = Clock.raise_priority(fifo=fifo)
-        if fifo and os.sched_getscheduler(0) == os.SCHED_FIFO:
+        if fifo and os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO:
             assert said.startswith(f"scheduling priority: SCHED_FIFO {fifo} ")
             assert os.sched_getparam(0).sched_priority == fifo
         else:                                  # 0, or no permission: niceness only

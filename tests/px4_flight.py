@@ -5,6 +5,7 @@ jMAVSim, PX4's own simulator, on the same PX4 build:
 
     PX4_ROOT=/path/to/PX4-Autopilot python tests/px4_flight.py xquad jmavsim \
         [--px4-params[=FILE]] [--seed=N] [--hovers=N] [--out=PREFIX] [--nolockstep] [--runs=N]
+        [--bridge="MORE HIL ARGS"]
 
 --nolockstep flies PX4 built without lockstep (build/px4_sitl_nolockstep: a board's
 free-running clock) with both simulators in real time and xquad-hil's default
@@ -595,10 +596,12 @@ def main(argv: list[str]) -> int:
     seed = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--seed=")), 0))
     hovers = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--hovers=")), 1))
     runs = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--runs=")), 1))
+    # --bridge=ARGS: more arguments for xquad-hil's `hil`, e.g. --bridge="--rt-priority 98"
+    bridge = tuple(next((a.split("=", 1)[1] for a in argv if a.startswith("--bridge=")), "").split())
     for n, sim in enumerate([s for s in sims for _ in range(runs)]):
         work = Path(tempfile.mkdtemp(prefix=f"px4-{sim}-"))
         res = run(sim, root, work, px4_params=params if sim == "xquad" else None, seed=seed, hovers=hovers,
-                  nolockstep=nolockstep)
+                  nolockstep=nolockstep, extra=bridge if sim == "xquad" else ())
         print(f"== {sim} ({work})", flush=True)
         for k in SUMMARY:
             if k in res:

@@ -30,7 +30,7 @@ def canned(**over) -> dict:
         "realtime": {k: {"rate_hz": hz, "seconds": 10, "steps": 2500, "period_err_p50_us": 5.0,
                          "period_err_p99_us": 150.0, "period_err_max_us": 900.0, "overruns": 0,
                          "longest_overrun_periods": 0.0, "spin_margin_us": 60.0, "longest_stall_ms": 0.9,
-                         "skipped_steps": 0}
+                         "skipped_steps": 0, "closest_sends_ms": 3.9, "worst_stall": ""}
                      for k, hz in (("250hz", 250.0), ("250hz_no_recorder", 250.0), ("1000hz", 1000.0))},
         "logging": {"us_per_step": 8.0, "steps": 24000, "mb_per_flight_minute": 3.0},
         "startup": {"hil_answering_s": 0.3, "hil_runs_s": [0.3] * 3, "help_s": 0.1},
@@ -134,6 +134,7 @@ def test_unmeasured_figure_is_neither_met_nor_missed():
 def test_table_lines_fit_a_terminal_and_name_every_figure():
     text = report.table(canned())
     assert "whole sim.step                   14.00 us   (1.40x the RK4 step alone)" in text
+    assert "0 sensor steps skipped (never sent stale), closest sends 3.9 ms apart" in text
     for word in ("dynamics step", "round trip udp", "closed loop udp_400hz", "closed loop mem_400hz",
                  "bare pymavlink ping-pong", "lockstep max", "paced 1x", "real time 1000hz", "logging",
                  "hil start to answering", "idle CPU", "memory", "serial 57600", "machine",

@@ -110,6 +110,9 @@ def _timing(sess, rate_hz: float, seconds: float) -> dict:
     out = period_stats(tm.period_err_s[warm:], rate_hz, seconds, tm.spin_margin_s)
     out["skipped_steps"] = sess.node.c.skipped_steps
     out["longest_stall_ms"] = round(max(tm.period_err_s[warm:], default=0.0) * 1e3, 2)
+    out["closest_sends_ms"] = round(tm.closest_sends_s * 1e3, 3)
+    probe = sess.scheduler.probe
+    out["worst_stall"] = probe.worst[1] if probe is not None else ""
     return out
 
 

@@ -75,7 +75,9 @@ def table(r: dict) -> str:
                  f"{v['longest_overrun_periods']} periods), spin {v['spin_margin_us']} us, over {v['seconds']} s")
         if "longest_stall_ms" in v:
             L.append(f"  longest stall {v['longest_stall_ms']} ms, {v['skipped_steps']} sensor steps skipped "
-                     f"(never sent stale)")
+                     f"(never sent stale), closest sends {v.get('closest_sends_ms')} ms apart")
+            if v.get("worst_stall"):
+                L.append(f"  worst stall: {v['worst_stall']}")
     g = r["logging"]
     L.append(f"logging                       {g['us_per_step']:8.2f} us/step in the loop (close included), recorder process "
              f"{_fmt(g.get('recorder_process_cpu_us_per_step'))} us/step, {g['mb_per_flight_minute']} MB "

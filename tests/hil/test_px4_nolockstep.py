@@ -33,9 +33,9 @@ def test_no_sensor_gap_over_15_ms_while_airborne(xq):
 
 def test_no_burst_after_a_late_step(xq):
     # Measured at the bridge's send: stale samples sent back to back would leave 0.01-0.04 ms
-    # apart; paced ones leave about a period apart, less one tick's lateness. (PX4's log has its own close
+    # apart; paced ones leave at least half a period apart. (PX4's log has its own close
     # pairs, jMAVSim's too: its receiving thread, reading late, stamps two samples at once.)
-    assert xq["bridge_closest_sends_ms"] > 0.25 * PERIOD_MS
+    assert xq["bridge_closest_sends_ms"] >= 0.5 * PERIOD_MS
 
 
 def test_strict_hover(xq):

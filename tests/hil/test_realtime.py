@@ -56,7 +56,7 @@ def test_stall_skips_steps_instead_of_bursting(logdir):
     # no burst: the ten samples after the hole arrive at the step rate, not back to back
     after = fc.recv_wall[k + 1:k + 11]
     assert len(after) == 10 and after[-1] - after[0] > 5 * DT_US * 1e-6
-    assert tm.closest_sends_s > 0.25 * DT_US * 1e-6       # the bridge's own measure of the same
+    assert tm.closest_sends_s >= 0.5 * DT_US * 1e-6       # the bridge's own measure of the same
     # simulated time kept to the wall clock through the stall
     wall = fc.recv_wall[-1] - fc.recv_wall[0]
     assert (t[-1] - t[0]) * 1e-6 == pytest.approx(wall, abs=0.02)
@@ -112,3 +112,22 @@ def test_the_priority_asked_for_is_the_one_taken(fifo):
     finally:
         Clock.restore_priority(nice0)
     assert os.sched_getscheduler(0) == os.SCHED_OTHER and Clock.priority() == nice0
+
+
+@pytest.mark.parametrize("late_ms, last_send_ms, skip", [
+    (0.0, -4.0, 0),         # on time, the last send a period ago
+    (1.9, -4.0, 0),         # under half a period late: sent
+    (2.1, -4.0, 1),         # over: the next tick, 1.9 ms ahead
+    (12.2, -30.0, 3),       # a stall: to the nearest tick (0.2 ms behind)
+    (12.2, 12.1, 4),        # ... which would follow a send that only just ended: one more
+    (0.0, -0.1, 1),         # on time, but the last send (its tick 4 ms ago) ended 3.9 ms late
+])
+def test_which_ticks_a_late_step_skips(late_ms, last_send_ms, skip):
+    from xquad_hil.hil.scheduler import _ticks_to_skip
+    period = DT_US * 1e-6
+    tick = 100.0
+    n = _ticks_to_skip(tick, tick + late_ms * 1e-3, tick + last_send_ms * 1e-3, period)
+    assert n == skip
+    send = max(tick + late_ms * 1e-3, tick + n * period)
+    assert send - (tick + n * period) < 0.5 * period                 # within half a period of its tick
+    assert send - (tick + last_send_ms * 1e-3) >= 0.5 * period - 1e-12   # and of the send before

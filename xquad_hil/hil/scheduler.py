@@ -14,6 +14,7 @@ the margin follows the 99th percentile of how late the OS woke us recently, less
 from __future__ import annotations
 
 import gc
+import math
 from dataclasses import dataclass, field
 
 from ..clock import RT_FIFO
@@ -59,6 +60,17 @@ class SpinMargin:
             m = lat[int(self.q * (len(lat) - 1))] - self.budget
             self.margin_s = self.lo if m < self.lo else self.hi if m > self.hi else m
             lat.clear()
+
+
+def _ticks_to_skip(tick_s: float, now_s: float, last_send_s: float, period_s: float) -> int:
+    """How many ticks to step through unsent from `tick_s` (woken at `now_s`; the last send
+    ended at `last_send_s`): to the nearest tick, and past any within half a period of the
+    last send."""
+    missed = int((now_s - tick_s) / period_s + 0.5)
+    floor_s = last_send_s + 0.5 * period_s
+    if max(now_s, tick_s + missed * period_s) < floor_s:
+        missed = math.ceil((floor_s - tick_s) / period_s)
+    return missed
 
 
 class Scheduler:
@@ -249,10 +261,12 @@ class Scheduler:
 
         A board stamps each sample when it arrives, so a sample sent late reads as motion:
         the missed steps are never sent back to back. A tick that starts half a period or
-        more late is not sent at all: the physics steps through it and any others missed
-        (counted) to the nearest tick, waits for it if it is still ahead, and sends that;
-        so every sample goes out within half a period of its tick. `left`: the steps the run
-        has left (a catch-up never steps past its end)."""
+        more late, or within half a period of the last send's end (a send the OS held up),
+        is not sent at all: the physics steps through it and any others missed (counted)
+        to the tick `_ticks_to_skip` names, waits for it if it is still ahead, and sends
+        that. So every sample goes out within half a period of its tick and at least half
+        a period after the one before. `left`: the steps the run has left (a catch-up
+        never steps past its end)."""
         node, router, tm, mono = self.node, self.router, self.timing, self.clock.monotonic
         m, probe = self._marks, self.probe
         m.start = mono()
@@ -275,7 +289,7 @@ class Scheduler:
                     text = probe.account(err, self._prev_marks, m, next_tick)
                     if text is not None:
                         node.event("stall", text)
-            missed = int(err / step_wall + 0.5)
+            missed = _ticks_to_skip(next_tick, now, self._prev_marks.sent, step_wall)
             if left is not None and missed >= left:
                 missed = max(0, left - 1)
             if missed:

@@ -38,6 +38,8 @@ from pathlib import Path
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from xquad_hil.hil.px4_clock import HINT_MIN_WAIT_S, ekf_wait_s, host_monotonic_s
+
 REPO = Path(__file__).resolve().parent.parent
 JMAVSIM_JAR = Path(os.environ.get("JMAVSIM_JAR", "/tmp/jmavsim/out/production/jmavsim_run.jar"))
 GCS_URL = "udpin:127.0.0.1:14550"
@@ -175,15 +177,20 @@ class Gcs:
         return r.mission_ack == mavlink.MAV_MISSION_ACCEPTED and len(sent) == len(items)
 
 
-def restart_ekf2(build: Path, px4_dir: Path, px4_out: Path, timeout_s: float = 30.0) -> None:
+def restart_ekf2(build: Path, px4_dir: Path, px4_out: Path, sim_out: Path | None = None,
+                 timeout_s: float = 30.0) -> None:
     """PX4 without lockstep takes the host's uptime as its first IMU interval, which holds
-    EKF2 back for uptime / 20 (xquad_hil/hil/px4_clock.py): once the sensors flow, start
-    ekf2 afresh."""
+    EKF2 back for uptime / 20 on a host up under 71.6 min (xquad_hil/hil/px4_clock.py):
+    once the sensors flow, start ekf2 afresh. The sensors flow once PX4 says "Simulator
+    connected", and for xquad-hil once its stage reaches "actuators" (`sim_out`: it may
+    first wait for its recorder to start: a restart before that, with no sensors in,
+    left PX4's height 0.6 m off for the first seconds on a loaded machine)."""
     t_end = time.time() + timeout_s
-    while b"Simulator connected" not in (px4_out.read_bytes() if px4_out.exists() else b""):
-        if time.time() > t_end:
-            raise RuntimeError(f"PX4 did not connect to the simulator within {timeout_s:.0f} s")
-        time.sleep(0.2)
+    for out, word in ((px4_out, b"Simulator connected"), (sim_out, b"xquad-hil: actuators")):
+        while out is not None and word not in (out.read_bytes() if out.exists() else b""):
+            if time.time() > t_end:
+                raise RuntimeError(f"{out.name}: no {word.decode()!r} within {timeout_s:.0f} s")
+            time.sleep(0.2)
     time.sleep(1.0)                        # the first samples are in
     for verb in ("stop", "start"):
         subprocess.run([str(build / "bin/px4-ekf2"), verb], cwd=px4_dir, check=True,
@@ -226,8 +233,8 @@ class Rig:
         env = dict(os.environ, PX4_SYS_AUTOSTART="10016", PX4_SIM_MODEL="none_iris")
         self._spawn([str(build / "bin/px4"), "-d", str(build / "etc"), "-w", str(work / "px4")],
                     env, work / "px4.out", cwd=work / "px4")
-        if nolockstep:
-            restart_ekf2(build, work / "px4", work / "px4.out")
+        if nolockstep and ekf_wait_s(host_monotonic_s()) >= HINT_MIN_WAIT_S:
+            restart_ekf2(build, work / "px4", work / "px4.out", work / "xquad.out" if sim == "xquad" else None)
 
 
     def _spawn(self, cmd, env, out: Path, cwd: Path) -> None:

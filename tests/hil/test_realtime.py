@@ -85,8 +85,10 @@ def test_a_stall_in_the_garbage_collector_is_named(logdir):
     stalls = [txt for _, kind, txt in sess.node.events if kind == "stall"]
     if not stalls:
         pytest.skip("this machine collects 400,000 objects in under 10 ms")
-    gc_ms = float(re.search(r"garbage collector ([\d.]+) ms", stalls[0]).group(1))
-    late = float(re.search(r"tick ([\d.]+) ms late", stalls[0]).group(1))
+    def figures(text):
+        return tuple(float(re.search(p, text).group(1))
+                     for p in (r"garbage collector ([\d.]+) ms", r"tick ([\d.]+) ms late"))
+    gc_ms, late = max(map(figures, stalls))       # the collection's (a busy machine may add others)
     assert gc_ms >= 0.5 * late
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 from .airframe import Airframe
+from .frames import dcm_frd_to_ned_rows
 
 # State slices: name, frame and unit once.
 POS_NED_M = slice(0, 3)
@@ -61,8 +62,9 @@ class RigidBodyModel:
         self.c_r = af.rot_drag_n_m_s if drag else 0.0
         self._lag_dt = None
         self._lag = None
-        self._d, self._accel = self._make_deriv()
+        self._d, self._specific_force = self._make_deriv()
         self._rotor_consts = tuple(zip(self.rx, self.ry, self.s, self.kt, self.kd, self.jr))
+        self._stages = _quad_stages(self._rotor_consts, self.lag_factors) if self.n == 4 else self._stages_any
 
     def clamp_command(self, u: list[float]) -> list[float]:
         """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor."""
@@ -113,24 +115,17 @@ class RigidBodyModel:
         integrator uses, plus the ground's push (NED down, m/s^2) while the landing gear
         works; at rest on the ground dv/dt = 0 (the ground carries the weight).
         """
-        if at_rest:
-            an = ae = ad = 0.0
-        else:
-            an, ae, ad = self._accel(x[3], x[4], x[5], x[6], x[7], x[8], x[9], wr[0], wind[0], wind[1], wind[2])
-        ad += ground_acc_d_m_s2 - self.g
-        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-        return (an * (1 - 2 * (qy * qy + qz * qz)) + ae * 2 * (qx * qy + qw * qz) + ad * 2 * (qx * qz - qw * qy),
-                an * 2 * (qx * qy - qw * qz) + ae * (1 - 2 * (qx * qx + qz * qz)) + ad * 2 * (qy * qz + qw * qx),
-                an * 2 * (qx * qz + qw * qy) + ae * 2 * (qy * qz - qw * qx) + ad * (1 - 2 * (qx * qx + qy * qy)))
+        return self._specific_force(x[3], x[4], x[5], x[6], x[7], x[8], x[9], wr[0], wind[0], wind[1],
+                                    wind[2], at_rest, ground_acc_d_m_s2)
 
     def _make_deriv(self):
-        """Build the derivative of (vel, q, omega), and of vel alone (the accelerometer's
-        part: the same expressions, so the same bits), as closures over the constants."""
+        """Build the derivative of (vel, q, omega), and the specific force from vel's part
+        (the same expressions, so the same bits), as closures over the constants."""
         m, g, c, cr = self.m, self.g, self.c_t, self.c_r
         I, J = self.I, self.Iinv
         ix, iy, iz = I[0][0], I[1][1], I[2][2]
         diag = self.diag
-        sqrt = math.sqrt
+        sqrt, dcm = math.sqrt, dcm_frd_to_ned_rows
 
         def d(vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
             T, tx, ty, tz, h = wr
@@ -170,22 +165,30 @@ class RigidBodyModel:
                     0.5 * (qw * r + qx * q - qy * p),
                     dp, dq, dr)
 
-        def accel(vx, vy, vz, qw, qx, qy, qz, T, wn, we, wd):
-            # d's first lines, word for word: the accelerometer needs no moments, and a call
-            # from d to here would slow every RK4 stage (the test of the accelerometer against
-            # d's dv/dt and the recorded flight's digest hold the two together)
-            tm = T / m
-            ax = -tm * 2.0 * (qx * qz + qw * qy)
-            ay = -tm * 2.0 * (qy * qz - qw * qx)
-            az = -tm * (1.0 - 2.0 * (qx * qx + qy * qy)) + g
-            if c:
-                ux, uy, uz = vx - wn, vy - we, vz - wd
-                sp = sqrt(ux * ux + uy * uy + uz * uz) * c / m
-                ax -= sp * ux
-                ay -= sp * uy
-                az -= sp * uz
-            return ax, ay, az
-        return d, accel
+        def specific_force(vx, vy, vz, qw, qx, qy, qz, T, wn, we, wd, at_rest, ground_acc_d):
+            # R(q) once: its last column turns the thrust into NED, its transpose the result
+            # into FRD. dv/dt is d's first lines with that column (2 (a b) == (2 a) b exactly:
+            # the same bits); a call from d to here would slow every RK4 stage (the test of the
+            # accelerometer against d's dv/dt and the recorded flight's digest hold them together)
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = dcm(qw, qx, qy, qz)
+            if at_rest:
+                an = ae = ad = 0.0          # the ground carries the weight
+            else:
+                tm = T / m
+                an = -tm * r02
+                ae = -tm * r12
+                ad = -tm * r22 + g
+                if c:
+                    ux, uy, uz = vx - wn, vy - we, vz - wd
+                    sp = sqrt(ux * ux + uy * uy + uz * uz) * c / m
+                    an -= sp * ux
+                    ae -= sp * uy
+                    ad -= sp * uz
+            ad += ground_acc_d - g
+            return (an * r00 + ae * r10 + ad * r20,
+                    an * r01 + ae * r11 + ad * r21,
+                    an * r02 + ae * r12 + ad * r22)
+        return d, specific_force
 
     def rotor_profile(self, w0: list[float], u: list[float], dt: float):
         """Rotor speeds and accelerations at t = 0, dt/2, dt of a step (exact lag)."""
@@ -201,12 +204,17 @@ class RigidBodyModel:
             a_end.append(a * e_full)
         return (w0, a0), (w_mid, a_mid), (w_end, a_end)
 
+    def _stages_any(self, w0: list[float], u: list[float], dt: float):
+        """The wrench at t, t + dt/2 and t + dt of a step, and the speeds at its end."""
+        (wa, aa), (wb, ab), (wc, ac) = self.rotor_profile(w0, u, dt)
+        wrench = self.wrench
+        return wrench(wa, aa), wrench(wb, ab), wrench(wc, ac), wc
+
     def rk4(self, x: list[float], w0: list[float], u: list[float], dt: float,
             wind: tuple[float, float, float]):
         """One RK4 step. Returns (new state, new rotor speeds, wrench at the end)."""
-        (wa, aa), (wb, ab), (wc, ac) = self.rotor_profile(w0, u, dt)
-        wrench, d = self.wrench, self._d
-        r0, rm, re = wrench(wa, aa), wrench(wb, ab), wrench(wc, ac)
+        r0, rm, re, wc = self._stages(w0, u, dt)
+        d = self._d
         wn, we, wd = wind
         x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
         h = 0.5 * dt
@@ -244,6 +252,41 @@ class RigidBodyModel:
               x11 + s * (a11 + 2.0 * (b11 + c11) + e11),
               x12 + s * (a12 + 2.0 * (b12 + c12) + e12)]
         return xn, wc, re
+
+
+def _quad_stages(consts, lag_factors):
+    """`_stages_any` for four rotors, unrolled: the same operations in the same order (the
+    sums start from 0.0 as `wrench`'s do: 0.0 + a is not a when a is -0.0), without the
+    lists and loops. consts: (x, y, spin, K_T, K_D, J_r) per rotor; lag_factors: the model's."""
+    (rx0, ry0, s0, kt0, kd0, jr0), (rx1, ry1, s1, kt1, kd1, jr1), \
+        (rx2, ry2, s2, kt2, kd2, jr2), (rx3, ry3, s3, kt3, kd3, jr3) = consts
+    sj0, sj1, sj2, sj3 = s0 * jr0, s1 * jr1, s2 * jr2, s3 * jr3
+    lag_dt = lag = None
+
+    def wrench(w0, w1, w2, w3, a0, a1, a2, a3):
+        f0, f1, f2, f3 = kt0 * w0 * w0, kt1 * w1 * w1, kt2 * w2 * w2, kt3 * w3 * w3
+        return (0.0 + f0 + f1 + f2 + f3,
+                0.0 - ry0 * f0 - ry1 * f1 - ry2 * f2 - ry3 * f3,
+                0.0 + rx0 * f0 + rx1 * f1 + rx2 * f2 + rx3 * f3,
+                0.0 - s0 * (kd0 * w0 * w0 + jr0 * a0) - s1 * (kd1 * w1 * w1 + jr1 * a1)
+                - s2 * (kd2 * w2 * w2 + jr2 * a2) - s3 * (kd3 * w3 * w3 + jr3 * a3),
+                0.0 + sj0 * w0 + sj1 * w1 + sj2 * w2 + sj3 * w3)
+
+    def stages(w, u, dt):
+        nonlocal lag_dt, lag
+        if dt != lag_dt:
+            lag, lag_dt = lag_factors(dt), dt
+        (h0, e0, i0), (h1, e1, i1), (h2, e2, i2), (h3, e3, i3) = lag
+        w0, w1, w2, w3 = w
+        u0, u1, u2, u3 = u
+        d0, d1, d2, d3 = w0 - u0, w1 - u1, w2 - u2, w3 - u3
+        a0, a1, a2, a3 = -d0 * i0, -d1 * i1, -d2 * i2, -d3 * i3
+        wc = [u0 + d0 * e0, u1 + d1 * e1, u2 + d2 * e2, u3 + d3 * e3]
+        return (wrench(w0, w1, w2, w3, a0, a1, a2, a3),
+                wrench(u0 + d0 * h0, u1 + d1 * h1, u2 + d2 * h2, u3 + d3 * h3,
+                       a0 * h0, a1 * h1, a2 * h2, a3 * h3),
+                wrench(*wc, a0 * e0, a1 * e1, a2 * e2, a3 * e3), wc)
+    return stages
 
 
 def _inv3(a):

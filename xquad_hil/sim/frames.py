@@ -28,10 +28,17 @@ def euler_from_quat(q) -> tuple[float, float, float]:
 
 def dcm_frd_to_ned(q) -> list[list[float]]:
     """R such that v_ned = R v_frd."""
-    w, x, y, z = q
-    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = dcm_frd_to_ned_rows(*q)
+    return [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]
+
+
+def dcm_frd_to_ned_rows(w: float, x: float, y: float, z: float) -> tuple[float, ...]:
+    """dcm_frd_to_ned's nine elements, row by row, as one flat tuple (the hot loop's form)."""
+    xx, yy, zz = x * x, y * y, z * z
+    xy, wz, xz, wy, yz, wx = x * y, w * z, x * z, w * y, y * z, w * x
+    return (1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy))
 
 
 def dcm_ned_to_frd(roll: float, pitch: float, yaw: float) -> list[list[float]]:

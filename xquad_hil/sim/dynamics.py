@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 from .airframe import Airframe
-from .frames import dcm_frd_to_ned_rows
 
 # State slices: name, frame and unit once.
 POS_NED_M = slice(0, 3)
@@ -57,18 +56,27 @@ class RigidBodyModel:
         self.wmin = [r.min_speed_rad_s for r in af.rotors]
         self.wmax = [r.max_speed_rad_s for r in af.rotors]
         self._limits = tuple(zip(self.wmin, self.wmax))
+        # the quad's in-range test, one chain: c > 0 and lo <= c is lo' <= c with lo' the
+        # smallest positive float when lo is 0 (False for 0, -0.0 and NaN, as the loop's)
+        self._inside4 = tuple(v for lo, hi in self._limits for v in (max(lo, math.ulp(0.0)), hi)) \
+            if len(self._limits) == 4 else None
         self.n = len(af.rotors)
         self.c_t = af.drag_n_s2_m2 if drag else 0.0
         self.c_r = af.rot_drag_n_m_s if drag else 0.0
         self._lag_dt = None
         self._lag = None
-        self._d, self._specific_force = self._make_deriv()
+        self._d, self.specific_force_frd = self._make_deriv()
         self._rotor_consts = tuple(zip(self.rx, self.ry, self.s, self.kt, self.kd, self.jr))
         self._stages = _quad_stages(self._rotor_consts, self.lag_factors) if self.n == 4 else self._stages_any
 
     def clamp_command(self, u: list[float]) -> list[float]:
         """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor."""
         out = list(u)
+        if len(out) == 4 and self._inside4:          # the usual case: all four in range
+            c0, c1, c2, c3 = out
+            l0, h0, l1, h1, l2, h2, l3, h3 = self._inside4
+            if l0 <= c0 <= h0 and l1 <= c1 <= h1 and l2 <= c2 <= h2 and l3 <= c3 <= h3:
+                return out
         if len(out) != self.n:
             if len(out) < self.n:
                 raise ValueError(f"expected {self.n} rotor speed commands, got {len(out)}")
@@ -107,17 +115,6 @@ class RigidBodyModel:
                     wind_n, wind_e, wind_d)
         return [x[3], x[4], x[5], *d]
 
-    def specific_force_frd(self, x: list[float], wr, wind, at_rest: bool,
-                           ground_acc_d_m_s2: float = 0.0) -> tuple[float, float, float]:
-        """Non-gravitational force per unit mass in FRD (m/s^2): R^T (dv/dt - g_ned).
-
-        The one formula for what an accelerometer reads, from the same derivative the
-        integrator uses, plus the ground's push (NED down, m/s^2) while the landing gear
-        works; at rest on the ground dv/dt = 0 (the ground carries the weight).
-        """
-        return self._specific_force(x[3], x[4], x[5], x[6], x[7], x[8], x[9], wr[0], wind[0], wind[1],
-                                    wind[2], at_rest, ground_acc_d_m_s2)
-
     def _make_deriv(self):
         """Build the derivative of (vel, q, omega), and the specific force from vel's part
         (the same expressions, so the same bits), as closures over the constants."""
@@ -125,7 +122,7 @@ class RigidBodyModel:
         I, J = self.I, self.Iinv
         ix, iy, iz = I[0][0], I[1][1], I[2][2]
         diag = self.diag
-        sqrt, dcm = math.sqrt, dcm_frd_to_ned_rows
+        sqrt = math.sqrt
 
         def d(vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
             T, tx, ty, tz, h = wr
@@ -165,12 +162,19 @@ class RigidBodyModel:
                     0.5 * (qw * r + qx * q - qy * p),
                     dp, dq, dr)
 
-        def specific_force(vx, vy, vz, qw, qx, qy, qz, T, wn, we, wd, at_rest, ground_acc_d):
-            # R(q) once: its last column turns the thrust into NED, its transpose the result
-            # into FRD. dv/dt is d's first lines with that column (2 (a b) == (2 a) b exactly:
-            # the same bits); a call from d to here would slow every RK4 stage (the test of the
-            # accelerometer against d's dv/dt and the recorded flight's digest hold them together)
-            r00, r01, r02, r10, r11, r12, r20, r21, r22 = dcm(qw, qx, qy, qz)
+        def specific_force_frd(vx, vy, vz, r_frd_to_ned, T, wind, at_rest, ground_acc_d_m_s2):
+            """Non-gravitational force per unit mass in FRD (m/s^2): R^T (dv/dt - g_ned).
+
+            The one formula for what an accelerometer reads, from the same derivative the
+            integrator uses (velocity NED m/s, the attitude's dcm_frd_to_ned_rows, thrust T in
+            N, the wind (n, e, d) m/s), plus the ground's push (NED down, m/s^2) while the landing gear
+            works; at rest on the ground dv/dt = 0 (the ground carries the weight).
+            """
+            # R's last column turns the thrust into NED, its transpose the result into FRD. dv/dt
+            # is d's first lines with that column (2 (a b) == (2 a) b exactly: the same bits); a
+            # call from d to here would slow every RK4 stage (the test of the accelerometer
+            # against d's dv/dt and the recorded flight's digest hold them together)
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_frd_to_ned
             if at_rest:
                 an = ae = ad = 0.0          # the ground carries the weight
             else:
@@ -179,16 +183,17 @@ class RigidBodyModel:
                 ae = -tm * r12
                 ad = -tm * r22 + g
                 if c:
+                    wn, we, wd = wind
                     ux, uy, uz = vx - wn, vy - we, vz - wd
                     sp = sqrt(ux * ux + uy * uy + uz * uz) * c / m
                     an -= sp * ux
                     ae -= sp * uy
                     ad -= sp * uz
-            ad += ground_acc_d - g
+            ad += ground_acc_d_m_s2 - g
             return (an * r00 + ae * r10 + ad * r20,
                     an * r01 + ae * r11 + ad * r21,
                     an * r02 + ae * r12 + ad * r22)
-        return d, specific_force
+        return d, specific_force_frd
 
     def rotor_profile(self, w0: list[float], u: list[float], dt: float):
         """Rotor speeds and accelerations at t = 0, dt/2, dt of a step (exact lag)."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import atan2, cos, hypot, sin, sqrt
 
 G0_M_S2 = 9.80665
 # WGS-84
@@ -66,21 +67,21 @@ def geodetic_to_ecef(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[floa
 
 
 EP2 = E2 / (1.0 - E2)         # second eccentricity squared
+DEG_PER_RAD = 180.0 / math.pi  # math.degrees' own factor: x * it is math.degrees(x), bit for bit
 
 
 def ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]:
     """ECEF (m) -> (lat deg, lon deg, ellipsoidal alt m): Bowring's closed form.
 
     Within 3.5e-11 deg (latitude) and 5 um (altitude) of the iterated solution from
-    -20 km to +100 m and 50 km around home (tests/test_sensors_env.py checks 1e-9 deg)."""
-    lon = math.atan2(y, x)
-    p = math.hypot(x, y)
-    th = math.atan2(z * A_M, p * B_M)
-    st, ct = math.sin(th), math.cos(th)
-    lat = math.atan2(z + EP2 * B_M * st * st * st, p - E2 * A_M * ct * ct * ct)
-    sl, cl = math.sin(lat), math.cos(lat)
-    alt = p * cl + z * sl - A_M * math.sqrt(1.0 - E2 * sl * sl)
-    return math.degrees(lat), math.degrees(lon), alt
+    -20 km to +100 m and 50 km around home (tests/sim/test_sensors.py checks 1e-9 deg)."""
+    p = hypot(x, y)
+    th = atan2(z * A_M, p * B_M)
+    st, ct = sin(th), cos(th)
+    lat = atan2(z + EP2 * B_M * st * st * st, p - E2 * A_M * ct * ct * ct)
+    sl, cl = sin(lat), cos(lat)
+    alt = p * cl + z * sl - A_M * sqrt(1.0 - E2 * sl * sl)
+    return lat * DEG_PER_RAD, atan2(y, x) * DEG_PER_RAD, alt
 
 
 class GeoFrame:

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .environment import GeoFrame, isa_pressure_pa, isa_temperature_c
+from .frames import dcm_frd_to_ned_rows
 
 
 _new = tuple.__new__        # a NamedTuple from its fields without its Python-level __new__ (hot path)
@@ -114,15 +115,16 @@ class Sensors:
         self._mag_ned_ga = geo.home.mag_ned_ga
         self._sigma = (cfg.accel_noise_m_s2, cfg.gyro_noise_rad_s, cfg.mag_noise_ga, cfg.baro_noise_m)
 
-    def imu(self, truth, dt: float) -> ImuSample:
-        """IMU + mag + baro from a Truth sample, dt (s) after the previous one."""
-        qw, qx, qy, qz = truth.q_ned_frd
+    def imu(self, truth, dt: float, r_frd_to_ned: tuple[float, ...] | None = None) -> ImuSample:
+        """IMU + mag + baro from a Truth sample, dt (s) after the previous one. r_frd_to_ned:
+        `dcm_frd_to_ned_rows` of its attitude, when the caller has it already."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_frd_to_ned or dcm_frd_to_ned_rows(*truth.q_ned_frd)
         f_frd, w_frd = truth.specific_force_frd_m_s2, truth.omega_frd_rad_s
         bn, be, bd = self._mag_ned_ga
         # R^T b: the NED field in FRD body axes.
-        mx = (1 - 2 * (qy * qy + qz * qz)) * bn + 2 * (qx * qy + qw * qz) * be + 2 * (qx * qz - qw * qy) * bd
-        my = 2 * (qx * qy - qw * qz) * bn + (1 - 2 * (qx * qx + qz * qz)) * be + 2 * (qy * qz + qw * qx) * bd
-        mz = 2 * (qx * qz + qw * qy) * bn + 2 * (qy * qz - qw * qx) * be + (1 - 2 * (qx * qx + qy * qy)) * bd
+        mx = r00 * bn + r10 * be + r20 * bd
+        my = r01 * bn + r11 * be + r21 * bd
+        mz = r02 * bn + r12 * be + r22 * bd
         alt = truth.alt_m
         if self.on:
             if dt != self._dt:
@@ -131,14 +133,15 @@ class Sensors:
                 self.wg = self.cfg.gyro_bias_walk_rad_s_sqrt_s * r
                 self._dt = dt
             n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13, n14, n15 = self.noise.take(16)
-            ba, bg, wa, wg = self.ba, self.bg, self.wa, self.wg
-            ba[0] += wa * n0; ba[1] += wa * n1; ba[2] += wa * n2
-            bg[0] += wg * n3; bg[1] += wg * n4; bg[2] += wg * n5
+            (a0, a1, a2), (g0, g1, g2), wa, wg = self.ba, self.bg, self.wa, self.wg
+            a0, a1, a2 = a0 + wa * n0, a1 + wa * n1, a2 + wa * n2
+            g0, g1, g2 = g0 + wg * n3, g1 + wg * n4, g2 + wg * n5
+            self.ba, self.bg = [a0, a1, a2], [g0, g1, g2]
             sa, sg, sm, sb = self._sigma
             f0, f1, f2 = f_frd
             w0, w1, w2 = w_frd
-            accel = (f0 + ba[0] + sa * n6, f1 + ba[1] + sa * n7, f2 + ba[2] + sa * n8)
-            gyro = (w0 + bg[0] + sg * n9, w1 + bg[1] + sg * n10, w2 + bg[2] + sg * n11)
+            accel = (f0 + a0 + sa * n6, f1 + a1 + sa * n7, f2 + a2 + sa * n8)
+            gyro = (w0 + g0 + sg * n9, w1 + g1 + sg * n10, w2 + g2 + sg * n11)
             mag = (mx + sm * n12, my + sm * n13, mz + sm * n14)
             alt_meas = alt + sb * n15
         else:

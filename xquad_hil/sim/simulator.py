@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 from .airframe import Airframe
 from .dynamics import RigidBodyModel, state_vector
+from .frames import dcm_frd_to_ned_rows
 from .environment import G0_M_S2, GeoFrame, Home, Wind, WindConfig
 from .sensors import GpsSample, ImuSample, Noise, SensorConfig, Sensors
 
@@ -74,6 +75,7 @@ class Simulator:
         self.model = RigidBodyModel(airframe, g_m_s2, drag)
         self.ground = ground
         self.geo = GeoFrame(home)
+        self._specific_force, self._geodetic = self.model.specific_force_frd, self.geo.ned_to_geodetic
         self.noise = Noise(seed)
         self.wind = Wind(wind, Noise(seed + 7919))   # own stream: wind on/off keeps sensor noise equal
         self._wind_on = wind.enabled                 # WindConfig is frozen
@@ -107,7 +109,7 @@ class Simulator:
             self._settle()
         self._wrench = self.model.wrench(self._w, [0.0] * n)
         self.truth = self._truth()
-        self.imu: ImuSample = self.sensors.imu(self.truth, 0.0)
+        self.imu: ImuSample = self.sensors.imu(self.truth, 0.0, self._r)
         self.gps: GpsSample | None = None
 
     @property
@@ -115,14 +117,13 @@ class Simulator:
         return self.truth
 
     def _truth(self) -> Truth:
-        x = self._x
-        a = self._ground_acc_d
-        landed = self.landed
-        f = self.model.specific_force_frd(x, self._wrench, self._wind, landed and not a, a)
-        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
-        lat, lon, alt = self.geo.ned_to_geodetic(x0, x1, x2)     # the barometer reads alt each step
+        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = self._x
+        a, landed, wind = self._ground_acc_d, self.landed, self._wind
+        self._r = r = dcm_frd_to_ned_rows(x6, x7, x8, x9)      # the accelerometer's and the magnetometer's
+        f = self._specific_force(x3, x4, x5, r, self._wrench[0], wind, landed and not a, a)
+        lat, lon, alt = self._geodetic(x0, x1, x2)      # the barometer reads alt each step
         return _new(Truth, (self.t, (x0, x1, x2), (x3, x4, x5), (x6, x7, x8, x9), (x10, x11, x12), f,
-                            lat, lon, alt, tuple(self._w), self._wind, landed, self.crashed))
+                            lat, lon, alt, tuple(self._w), wind, landed, self.crashed))
 
     # -- stepping ------------------------------------------------------------
     def step(self, dt_s: float, rotor_speed_cmd_rad_s) -> Truth:
@@ -134,7 +135,8 @@ class Simulator:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
         m = self.model
         u = m.clamp_command(rotor_speed_cmd_rad_s)
-        wind = self._wind = self.wind.step(dt_s) if self._wind_on else (0.0, 0.0, 0.0)
+        if self._wind_on:
+            self._wind = self.wind.step(dt_s)
         if self.landed and not (self.crashed and self.crash_ends_flight):   # a wreck stays down
             (_, _), (_, _), (w_end, a_end) = m.rotor_profile(self._w, u, dt_s)
             wr = m.wrench(w_end, a_end)
@@ -145,7 +147,7 @@ class Simulator:
                 self._w, self._wrench = w_end, wr
         self._ground_acc_d = 0.0
         if not self.landed:
-            x, w, wr = m.rk4(self._x, self._w, u, dt_s, wind)
+            x, w, wr = m.rk4(self._x, self._w, u, dt_s, self._wind)
             self._x, self._w, self._wrench = x, w, wr
             if self.ground:
                 if x[2] > 0.0:
@@ -158,7 +160,7 @@ class Simulator:
         self.t += dt_s
         self.truth = truth = self._truth()
         sensors = self.sensors
-        self.imu = sensors.imu(truth, dt_s)
+        self.imu = sensors.imu(truth, dt_s, self._r)
         self.gps = sensors.gps(truth)
         return truth
 

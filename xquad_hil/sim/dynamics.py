@@ -213,11 +213,11 @@ class RigidBodyModel:
         """The wrench at t, t + dt/2 and t + dt of a step, and the speeds at its end."""
         (wa, aa), (wb, ab), (wc, ac) = self.rotor_profile(w0, u, dt)
         wrench = self.wrench
-        return wrench(wa, aa), wrench(wb, ab), wrench(wc, ac), wc
+        return wrench(wa, aa), wrench(wb, ab), wrench(wc, ac), tuple(wc)
 
     def rk4(self, x: list[float], w0: list[float], u: list[float], dt: float,
             wind: tuple[float, float, float]):
-        """One RK4 step. Returns (new state, new rotor speeds, wrench at the end)."""
+        """One RK4 step. Returns (new state, new rotor speeds (a tuple), wrench at the end)."""
         r0, rm, re, wc = self._stages(w0, u, dt)
         d = self._d
         wn, we, wd = wind
@@ -286,7 +286,7 @@ def _quad_stages(consts, lag_factors):
         u0, u1, u2, u3 = u
         d0, d1, d2, d3 = w0 - u0, w1 - u1, w2 - u2, w3 - u3
         a0, a1, a2, a3 = -d0 * i0, -d1 * i1, -d2 * i2, -d3 * i3
-        wc = [u0 + d0 * e0, u1 + d1 * e1, u2 + d2 * e2, u3 + d3 * e3]
+        wc = (u0 + d0 * e0, u1 + d1 * e1, u2 + d2 * e2, u3 + d3 * e3)
         return (wrench(w0, w1, w2, w3, a0, a1, a2, a3),
                 wrench(u0 + d0 * h0, u1 + d1 * h1, u2 + d2 * h2, u3 + d3 * h3,
                        a0 * h0, a1 * h1, a2 * h2, a3 * h3),

@@ -36,9 +36,9 @@ def dcm_frd_to_ned_rows(w: float, x: float, y: float, z: float) -> tuple[float, 
     """dcm_frd_to_ned's nine elements, row by row, as one flat tuple (the hot loop's form)."""
     xx, yy, zz = x * x, y * y, z * z
     xy, wz, xz, wy, yz, wx = x * y, w * z, x * z, w * y, y * z, w * x
-    return (1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
-            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy))
+    return (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),      # float literals: the
+            2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),      # interpreter's fast
+            2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy))      # path, the same bits
 
 
 def dcm_ned_to_frd(roll: float, pitch: float, yaw: float) -> list[list[float]]:

@@ -115,17 +115,22 @@ class Sensors:
         self._mag_ned_ga = geo.home.mag_ned_ga
         self._sigma = (cfg.accel_noise_m_s2, cfg.gyro_noise_rad_s, cfg.mag_noise_ga, cfg.baro_noise_m)
 
-    def imu(self, truth, dt: float, r_frd_to_ned: tuple[float, ...] | None = None) -> ImuSample:
-        """IMU + mag + baro from a Truth sample, dt (s) after the previous one. r_frd_to_ned:
-        `dcm_frd_to_ned_rows` of its attitude, when the caller has it already."""
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_frd_to_ned or dcm_frd_to_ned_rows(*truth.q_ned_frd)
-        f_frd, w_frd = truth.specific_force_frd_m_s2, truth.omega_frd_rad_s
+    def imu(self, truth, dt: float) -> ImuSample:
+        """IMU + mag + baro from a Truth sample, dt (s) after the previous one."""
+        return self.imu_of(truth.t_s, truth.specific_force_frd_m_s2, truth.omega_frd_rad_s,
+                           dcm_frd_to_ned_rows(*truth.q_ned_frd), truth.alt_m, dt)
+
+    def imu_of(self, t_s: float, f_frd, w_frd, r_frd_to_ned: tuple[float, ...], alt: float,
+               dt: float) -> ImuSample:
+        """`imu` from the parts of a true state (the simulator's hot path): time (s), specific
+        force and body rates (FRD; m/s^2, rad/s), the attitude's `dcm_frd_to_ned_rows`, and
+        the altitude (m)."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_frd_to_ned
         bn, be, bd = self._mag_ned_ga
         # R^T b: the NED field in FRD body axes.
         mx = r00 * bn + r10 * be + r20 * bd
         my = r01 * bn + r11 * be + r21 * bd
         mz = r02 * bn + r12 * be + r22 * bd
-        alt = truth.alt_m
         if self.on:
             if dt != self._dt:
                 r = math.sqrt(dt)
@@ -146,7 +151,7 @@ class Sensors:
             alt_meas = alt + sb * n15
         else:
             accel, gyro, mag, alt_meas = f_frd, w_frd, (mx, my, mz), alt
-        return _new(ImuSample, (truth.t_s, accel, gyro, mag, isa_pressure_pa(alt_meas) * 0.01,
+        return _new(ImuSample, (t_s, accel, gyro, mag, isa_pressure_pa(alt_meas) * 0.01,
                                 isa_temperature_c(alt), alt_meas))
 
     def gps(self, truth) -> GpsSample | None:

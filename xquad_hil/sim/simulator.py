@@ -80,6 +80,7 @@ class Simulator:
         self.wind = Wind(wind, Noise(seed + 7919))   # own stream: wind on/off keeps sensor noise equal
         self._wind_on = wind.enabled                 # WindConfig is frozen
         self.sensors = Sensors(sensors, self.geo, self.noise, noise)
+        self._imu, self._gps = self.sensors.imu_of, self.sensors.gps
         self.events: list[Event] = []
         self.reset()
 
@@ -96,7 +97,7 @@ class Simulator:
             raise ValueError("expected 3/3/4/3 state components")
         self._x = state_vector(pos_ned_m, vel_ned_m_s, [v / nq for v in q], omega_frd_rad_s)
         n = self.model.n
-        self._w = [0.0] * n if rotor_speed_rad_s is None else [float(v) for v in rotor_speed_rad_s]
+        self._w = (0.0,) * n if rotor_speed_rad_s is None else tuple(float(v) for v in rotor_speed_rad_s)
         if len(self._w) != n:
             raise ValueError(f"expected {n} rotor speeds")
         self.t = 0.0
@@ -108,22 +109,27 @@ class Simulator:
         if self.ground and self._x[2] >= 0.0:
             self._settle()
         self._wrench = self.model.wrench(self._w, [0.0] * n)
-        self.truth = self._truth()
-        self.imu: ImuSample = self.sensors.imu(self.truth, 0.0, self._r)
+        self.truth: Truth
+        self.imu: ImuSample
+        self._sample(0.0)
         self.gps: GpsSample | None = None
 
     @property
     def state(self) -> Truth:
         return self.truth
 
-    def _truth(self) -> Truth:
+    def _sample(self, dt: float) -> Truth:
+        """Sample the state after a step of dt (s): `truth`, and `imu` from the same numbers."""
         x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = self._x
-        a, landed, wind = self._ground_acc_d, self.landed, self._wind
-        self._r = r = dcm_frd_to_ned_rows(x6, x7, x8, x9)      # the accelerometer's and the magnetometer's
+        a, landed, wind, t = self._ground_acc_d, self.landed, self._wind, self.t
+        r = dcm_frd_to_ned_rows(x6, x7, x8, x9)         # the accelerometer's and the magnetometer's
         f = self._specific_force(x3, x4, x5, r, self._wrench[0], wind, landed and not a, a)
         lat, lon, alt = self._geodetic(x0, x1, x2)      # the barometer reads alt each step
-        return _new(Truth, (self.t, (x0, x1, x2), (x3, x4, x5), (x6, x7, x8, x9), (x10, x11, x12), f,
-                            lat, lon, alt, tuple(self._w), wind, landed, self.crashed))
+        omega = (x10, x11, x12)
+        self.truth = truth = _new(Truth, (t, (x0, x1, x2), (x3, x4, x5), (x6, x7, x8, x9), omega, f,
+                                          lat, lon, alt, self._w, wind, landed, self.crashed))
+        self.imu = self._imu(t, f, omega, r, alt, dt)
+        return truth
 
     # -- stepping ------------------------------------------------------------
     def step(self, dt_s: float, rotor_speed_cmd_rad_s) -> Truth:
@@ -144,7 +150,7 @@ class Simulator:
                 self.landed = False
                 self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
             else:
-                self._w, self._wrench = w_end, wr
+                self._w, self._wrench = tuple(w_end), wr
         self._ground_acc_d = 0.0
         if not self.landed:
             x, w, wr = m.rk4(self._x, self._w, u, dt_s, self._wind)
@@ -158,10 +164,8 @@ class Simulator:
                 elif self.contact:
                     self.contact = False     # lifted off again before coming to rest
         self.t += dt_s
-        self.truth = truth = self._truth()
-        sensors = self.sensors
-        self.imu = sensors.imu(truth, dt_s, self._r)
-        self.gps = sensors.gps(truth)
+        truth = self._sample(dt_s)
+        self.gps = self._gps(truth)
         return truth
 
     # -- ground ------------------------------------------------------------------
@@ -186,7 +190,7 @@ class Simulator:
             self.crashed = True
             if self.crash_ends_flight:
                 n = self.model.n
-                self._w = [0.0] * n
+                self._w = (0.0,) * n
                 self._wrench = self.model.wrench(self._w, [0.0] * n)
             self.events.append(Event(t, "crash", f"crash at t={t:.3f} s: hit the ground at "
                                      f"{v:.2f} m/s (limit {self.airframe.crash_speed_m_s:.2f})"))

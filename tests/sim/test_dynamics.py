@@ -240,3 +240,36 @@ def test_accelerometer_reads_the_integrators_specific_force_with_drag_and_wind()
         checked += 1
     assert checked == 500 and worst < 1e-9
     assert np.linalg.norm(sim.truth.vel_ned_m_s) > 0.5            # the wind and drag did act
+
+
+def _bits(values) -> list[bytes]:
+    """The exact doubles (so -0.0 differs from 0.0, and NaN compares)."""
+    import struct
+    return [struct.pack("<d", v) for v in values]
+
+
+def test_the_quads_fast_paths_give_the_general_bits():
+    """Four rotors take unrolled paths (the clamp's in-range chain, the RK4's rotor stages):
+    they must give what the general loops give, bit for bit, stopped rotors and signed zeros
+    included. A fifth command takes the clamp's loop (it is dropped); the stages' end is what
+    `rotor_profile` and `wrench` say."""
+    from dataclasses import replace
+    af0 = replace(AF, rotors=tuple(replace(r, min_speed_rad_s=0.0) for r in AF.rotors))
+    rng = np.random.default_rng(5)
+    for af in (AF, af0):
+        m = Simulator(af).model
+        lo, hi = af.rotors[0].min_speed_rad_s, af.rotors[0].max_speed_rad_s
+        edge = [0.0, -0.0, float("nan"), 5e-324, lo, hi, hi * 1.5, -3.0, 0.5 * (lo + hi), lo * 0.5]
+        for _ in range(200):
+            cmd = [float(v) for v in rng.choice(edge, 4)]
+            assert _bits(m.clamp_command(cmd)) == _bits(m.clamp_command(cmd + [0.0]))
+        x = [0.0, 0.0, -10.0, 0.1, -0.2, 0.3, 0.9, 0.1, -0.2, 0.3, 0.2, -0.1, 0.5]
+        stopped = [([0.0] * 4, [0.0] * 4), ([-0.0] * 4, [0.0] * 4), ([0.0, -0.0, 0.0, -0.0], [0.0] * 4)]
+        for k in range(200):
+            w0 = [float(v) for v in rng.choice([0.0, -0.0, lo, hi, float(rng.uniform(lo, hi))], 4)]
+            u = m.clamp_command([float(v) for v in rng.choice([0.0, lo, hi, float(rng.uniform(lo, hi))], 4)])
+            if k < len(stopped):
+                w0, u = stopped[k]
+            _, w_end, wr_end = m.rk4(x, w0, u, 0.004, (0.0, 0.0, 0.0))
+            _, _, (w_ref, a_ref) = m.rotor_profile(w0, u, 0.004)
+            assert _bits(w_end) == _bits(w_ref) and _bits(wr_end) == _bits(m.wrench(w_ref, a_ref))

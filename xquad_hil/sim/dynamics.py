@@ -165,18 +165,17 @@ class RigidBodyModel:
         def specific_force_frd(vx, vy, vz, r_frd_to_ned, T, wind, at_rest, ground_acc_d_m_s2):
             """Non-gravitational force per unit mass in FRD (m/s^2): R^T (dv/dt - g_ned).
 
-            The one formula for what an accelerometer reads, from the same derivative the
-            integrator uses (velocity NED m/s, the attitude's dcm_frd_to_ned_rows, thrust T in
-            N, the wind (n, e, d) m/s), plus the ground's push (NED down, m/s^2) while the landing gear
-            works; at rest on the ground dv/dt = 0 (the ground carries the weight).
+            The one formula for what an accelerometer reads: velocity (NED, m/s), R of the
+            attitude (`frames.dcm_frd_to_ned_rows`), thrust T (N), wind (NED, m/s); plus the
+            ground's push (NED down, m/s^2) while the landing gear works; at rest on the
+            ground dv/dt = 0 (the ground carries the weight).
             """
-            # R's last column turns the thrust into NED, its transpose the result into FRD. dv/dt
-            # is d's first lines with that column (2 (a b) == (2 a) b exactly: the same bits); a
-            # call from d to here would slow every RK4 stage (the test of the accelerometer
-            # against d's dv/dt and the recorded flight's digest hold them together)
+            # dv/dt is d's first lines with R's last column (2.0 * (a * b) is (2.0 * a) * b
+            # exactly: the same bits); a call from d to here would slow every RK4 stage (the
+            # accelerometer's test against d's dv/dt and the recorded flight's digest hold them)
             r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_frd_to_ned
             if at_rest:
-                an = ae = ad = 0.0          # the ground carries the weight
+                an = ae = ad = 0.0
             else:
                 tm = T / m
                 an = -tm * r02

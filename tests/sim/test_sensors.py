@@ -133,14 +133,16 @@ def _geodetic_iterated(x, y, z, iterations=8):
     return math.degrees(lat), math.degrees(math.atan2(y, x)), p / math.cos(lat) - n
 
 
-def test_ecef_to_geodetic_closed_form_matches_iteration():
-    from xquad_hil.sim.environment import ecef_to_geodetic, geodetic_to_ecef
+def test_geodetic_closed_form_matches_iteration():
+    """Bowring's closed form (in ned_to_geodetic) against the iteration, over the globe."""
+    from xquad_hil.sim.environment import geodetic_to_ecef
+    geo = GeoFrame(Home())
     rng = np.random.default_rng(1)
     worst_deg = worst_m = 0.0
     for lat, lon, alt in zip(rng.uniform(-85, 85, 2000), rng.uniform(-180, 180, 2000),
                              rng.uniform(-1000, 20000, 2000)):
         xyz = geodetic_to_ecef(lat, lon, alt)
-        got, ref = ecef_to_geodetic(*xyz), _geodetic_iterated(*xyz)
+        got, ref = geo.ned_to_geodetic(*geo.geodetic_to_ned(lat, lon, alt)), _geodetic_iterated(*xyz)
         worst_deg = max(worst_deg, abs(got[0] - ref[0]), abs(got[1] - ref[1]))
         worst_m = max(worst_m, abs(got[2] - ref[2]))
     assert worst_deg < 1e-9 and worst_m < 1e-4

@@ -67,21 +67,8 @@ def geodetic_to_ecef(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[floa
 
 
 EP2 = E2 / (1.0 - E2)         # second eccentricity squared
+EP2_B_M, E2_A_M = EP2 * B_M, E2 * A_M                 # Bowring's products, as it multiplies them first
 DEG_PER_RAD = 180.0 / math.pi  # math.degrees' own factor: x * it is math.degrees(x), bit for bit
-
-
-def ecef_to_geodetic(x: float, y: float, z: float) -> tuple[float, float, float]:
-    """ECEF (m) -> (lat deg, lon deg, ellipsoidal alt m): Bowring's closed form.
-
-    Within 3.5e-11 deg (latitude) and 5 um (altitude) of the iterated solution from
-    -20 km to +100 m and 50 km around home (tests/sim/test_sensors.py checks 1e-9 deg)."""
-    p = hypot(x, y)
-    th = atan2(z * A_M, p * B_M)
-    st, ct = sin(th), cos(th)
-    lat = atan2(z + EP2 * B_M * st * st * st, p - E2 * A_M * ct * ct * ct)
-    sl, cl = sin(lat), cos(lat)
-    alt = p * cl + z * sl - A_M * sqrt(1.0 - E2 * sl * sl)
-    return lat * DEG_PER_RAD, atan2(y, x) * DEG_PER_RAD, alt
 
 
 class GeoFrame:
@@ -100,9 +87,19 @@ class GeoFrame:
         self.r_north_m = A_M * (1.0 - E2) / w ** 3 + home.alt_m  # meridian
 
     def ned_to_geodetic(self, n: float, e: float, d: float) -> tuple[float, float, float]:
+        """NED (m) from home -> (lat deg, lon deg, ellipsoidal alt m), through ECEF and
+        Bowring's closed form: within 3.5e-11 deg (latitude) and 5 um (altitude) of the
+        iterated solution from -20 km to +100 m and 50 km around home (the barometer reads
+        alt each step; tests/sim/test_sensors.py checks 1e-9 deg over the globe)."""
         ox, oy, oz, nx, ex, dx, ny, ey, dy, nz, ez, dz = self._to_ecef
-        return ecef_to_geodetic(ox + nx * n + ex * e + dx * d, oy + ny * n + ey * e + dy * d,
-                                oz + nz * n + ez * e + dz * d)
+        x, y, z = ox + nx * n + ex * e + dx * d, oy + ny * n + ey * e + dy * d, oz + nz * n + ez * e + dz * d
+        p = hypot(x, y)
+        th = atan2(z * A_M, p * B_M)
+        st, ct = sin(th), cos(th)
+        lat = atan2(z + EP2_B_M * st * st * st, p - E2_A_M * ct * ct * ct)
+        sl, cl = sin(lat), cos(lat)
+        alt = p * cl + z * sl - A_M * sqrt(1.0 - E2 * sl * sl)
+        return lat * DEG_PER_RAD, atan2(y, x) * DEG_PER_RAD, alt
 
     def geodetic_to_ned(self, lat_deg: float, lon_deg: float, alt_m: float):
         x, y, z = geodetic_to_ecef(lat_deg, lon_deg, alt_m)

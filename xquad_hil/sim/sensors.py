@@ -106,6 +106,7 @@ class Sensors:
 
     def __init__(self, cfg: SensorConfig, geo: GeoFrame, noise: Noise, enabled: bool = True):
         self.cfg, self.geo, self.noise, self.on = cfg, geo, noise, enabled
+        self._take = noise.take
         self.ba = [0.0, 0.0, 0.0]
         self.bg = [0.0, 0.0, 0.0]
         self.gps_err = [0.0, 0.0, 0.0]
@@ -137,7 +138,7 @@ class Sensors:
                 self.wa = self.cfg.accel_bias_walk_m_s2_sqrt_s * r
                 self.wg = self.cfg.gyro_bias_walk_rad_s_sqrt_s * r
                 self._dt = dt
-            n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13, n14, n15 = self.noise.take(16)
+            n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13, n14, n15 = self._take(16)
             (a0, a1, a2), (g0, g1, g2), wa, wg = self.ba, self.bg, self.wa, self.wg
             a0, a1, a2 = a0 + wa * n0, a1 + wa * n1, a2 + wa * n2
             g0, g1, g2 = g0 + wg * n3, g1 + wg * n4, g2 + wg * n5

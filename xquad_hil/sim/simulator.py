@@ -23,8 +23,8 @@ from typing import NamedTuple
 
 from .airframe import Airframe
 from .dynamics import RigidBodyModel, state_vector
-from .frames import dcm_frd_to_ned_rows
 from .environment import G0_M_S2, GeoFrame, Home, Wind, WindConfig
+from .frames import dcm_frd_to_ned_rows
 from .sensors import GpsSample, ImuSample, Noise, SensorConfig, Sensors
 
 # Landing gear: natural frequency of the critically damped contact (1/s). 40 rad/s

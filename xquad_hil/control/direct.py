@@ -74,7 +74,10 @@ class DirectLoop:
         gps = frame = frame_t = None
         pending_params: list = []
         c, events, sim_events = self.c, self.events, sim.events
-        observers = [o.step for o in self.observers]
+        observers = [o.step for o in self.observers if not hasattr(o, "step_block")]
+        blocks = [o.step_block for o in self.observers if hasattr(o, "step_block")]
+        truths, sticks = self._block = ([], [])   # the steps not yet handed to `blocks`
+        add_truth, add_sticks = truths.append, sticks.append
         clock = self.clock
         mono = clock.monotonic if clock is not None else None
         unix = clock.unix_s if clock is not None else None
@@ -119,14 +122,19 @@ class DirectLoop:
                         frame, frame_t = codec.stick_frame(pilot.pulses(s)), t_ctrl
                     for m in pilot.messages(t):
                         pending_params.append((m.param_id, m.param_value))
-                if pending_obs and observers:    # the last step's sample, with this step's sticks
-                    sample = new(StepSample, (sim.truth, sim.imu, tuple(self.cmd), self.sticks,
-                                              self.controller_debug, c, 0.0, 0, unix() if unix else 0.0,
-                                              events))
-                    for o in observers:
-                        o(sample)
-                if k & 255 == 0 and mono is not None:
-                    if self.status is not None and mono() >= next_status:
+                if pending_obs:                  # the last step's sample, with this step's sticks
+                    if observers:
+                        sample = new(StepSample, (sim.truth, sim.imu, tuple(self.cmd), self.sticks,
+                                                  self.controller_debug, c, 0.0, 0, unix() if unix else 0.0,
+                                                  events))
+                        for o in observers:
+                            o(sample)
+                    add_truth(sim.truth)
+                    add_sticks(self.sticks)
+                if k & 255 == 0:
+                    if blocks and truths:
+                        self._hand_block(blocks)
+                    if mono is not None and self.status is not None and mono() >= next_status:
                         next_status = mono() + 1.0
                         self.status(self)
                 if paced:
@@ -190,9 +198,21 @@ class DirectLoop:
                        f"controller {'armed' if cmd.armed else 'disarmed'} at t={self.t_s:.2f} s")
 
     def _observe(self) -> None:
+        """The last step's sample, and every step not yet handed to the block observers."""
         sim = self.sim
+        self._block[0].append(sim.truth)
+        self._block[1].append(self.sticks)
+        self._hand_block([o.step_block for o in self.observers if hasattr(o, "step_block")])
         wall = self.clock.unix_s() if self.clock is not None else 0.0
         s = StepSample(sim.truth, sim.imu, tuple(self.cmd), self.sticks, self.controller_debug, self.c,
                        0.0, 0, wall, self.events)
         for o in self.observers:
-            o.step(s)
+            if not hasattr(o, "step_block"):
+                o.step(s)
+
+    def _hand_block(self, blocks) -> None:
+        truths, sticks = self._block
+        for b in blocks:
+            b(truths, sticks)
+        truths.clear()
+        sticks.clear()

@@ -63,15 +63,25 @@ class Tracking:
         self.steps = 0
 
     def step(self, s) -> None:
-        tr = s.truth
+        self.step_block((s.truth,), None)
+
+    def step_block(self, truths, sticks=None) -> None:
+        """A block of steps (each step's Truth; the sticks are not used): as step by step."""
+        n, t_prev, energy_j = self.steps, self.t_prev, self.energy_j
+        own_energy, k_q = self.energy is None, self.k_q
+        for tr in truths:
+            if own_energy:
+                t = tr.t_s
+                if t_prev is not None:
+                    energy_j += shaft_power_w(k_q, tr.rotor_speed_rad_s) * (t - t_prev)
+                t_prev = t
+            n += 1
+            if not n % EVERY:
+                self._figures(tr)
+        self.steps, self.t_prev, self.energy_j = n, t_prev, energy_j
+
+    def _figures(self, tr) -> None:
         t = tr.t_s
-        if self.energy is None:
-            if self.t_prev is not None:
-                self.energy_j += shaft_power_w(self.k_q, tr.rotor_speed_rad_s) * (t - self.t_prev)
-            self.t_prev = t
-        n = self.steps = self.steps + 1
-        if n % EVERY:
-            return
         ref = self.ref_at(t)
         p = tr.pos_ned_m
         if ref is None:

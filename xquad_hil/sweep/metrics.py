@@ -109,53 +109,70 @@ class FlightMetrics:
         self._sticks = self._sp = None   # the last sticks seen and their (roll, pitch) set-points (deg)
 
     def step(self, s) -> None:
-        tr = s.truth
-        t = tr.t_s
-        q = tr.q_ned_frd
-        _, qx, qy, _ = q
-        c = 1 - 2 * (qx * qx + qy * qy)
-        if c < self._cos_min:
-            self._cos_min = c
-        last = self.last
-        if last is not None:
-            self.energy_j += shaft_power_w(self.k_q, tr.rotor_speed_rad_s) * (t - last.t_s)
-        self.last = tr
-        alt = -tr.pos_ned_m[2]
-        if alt > self.max_alt_m:
-            self.max_alt_m = alt
-        st = s.sticks
-        roll = pitch = None
-        if self.self_level and st is not None and not tr.landed:
-            if st is not self._sticks:   # new sticks come at the receiver's rate, not each step
-                self._sticks = st
-                self._sp = (_stick(st.roll) * ANGLE * self.stk["roll"], _stick(st.pitch) * ANGLE * self.stk["pitch"])
-            roll, pitch = _roll_pitch_deg(q)
-            er = roll - self._sp[0]
-            ep = pitch - self._sp[1]
-            self.att_sq += er * er + ep * ep
-            self.att_n += 1
-        if self._hold_next_t <= t + 1e-9:
-            self._advance_hold(t)
-        if self._holding:
-            e = tr.pos_ned_m[2] - self._target
-            self.alt_sq += e * e
-            self.alt_n += 1
-        if self.step_in is not None:
-            ax, t0, _, _, t1 = self.step_in
-            if t0 <= t + 1e-9 and t < t1 - 1e-9:
-                self.step_seen = True
-                self.t_win_last = t
-                if self.step_kind == "angle":
-                    if roll is None:
-                        roll, pitch = _roll_pitch_deg(q)
-                    x = roll if ax == "roll" else pitch
-                else:
-                    x = tr.omega_frd_rad_s[("roll", "pitch", "yaw").index(ax)] * DEG
-                y = (x - self.sp0) / self.span
-                if y > self.y_max:
-                    self.y_max = y
-                if abs(y - 1.0) > SETTLE_BAND or self.t_last_out is None:
-                    self.t_last_out = t
+        self.step_block((s.truth,), (s.sticks,))
+
+    def step_block(self, truths, sticks) -> None:
+        """A block of steps: each step's Truth and the pilot's sticks then (or None). The
+        same figures as step by step, in the same order of operations (bit for bit)."""
+        cos_min, energy, last, max_alt = self._cos_min, self.energy_j, self.last, self.max_alt_m
+        att_sq, att_n, alt_sq, alt_n = self.att_sq, self.att_n, self.alt_sq, self.alt_n
+        k_q, self_level, stk_roll, stk_pitch = self.k_q, self.self_level, self.stk["roll"], self.stk["pitch"]
+        seen, sp = self._sticks, self._sp
+        holding, target, hold_next_t = self._holding, self._target, self._hold_next_t
+        step_in = self.step_in
+        for tr, st in zip(truths, sticks):
+            t = tr.t_s
+            q = tr.q_ned_frd
+            _, qx, qy, _ = q
+            c = 1 - 2 * (qx * qx + qy * qy)
+            if c < cos_min:
+                cos_min = c
+            if last is not None:
+                energy += shaft_power_w(k_q, tr.rotor_speed_rad_s) * (t - last.t_s)
+            last = tr
+            pos = tr.pos_ned_m
+            if -pos[2] > max_alt:
+                max_alt = -pos[2]
+            roll = pitch = None
+            if self_level and st is not None and not tr.landed:
+                if st is not seen:       # new sticks come at the receiver's rate, not each step
+                    seen = st
+                    sp = (_stick(st.roll) * ANGLE * stk_roll, _stick(st.pitch) * ANGLE * stk_pitch)
+                roll, pitch = _roll_pitch_deg(q)
+                er = roll - sp[0]
+                ep = pitch - sp[1]
+                att_sq += er * er + ep * ep
+                att_n += 1
+            if hold_next_t <= t + 1e-9:
+                self._advance_hold(t)
+                holding, target, hold_next_t = self._holding, self._target, self._hold_next_t
+            if holding:
+                e = pos[2] - target
+                alt_sq += e * e
+                alt_n += 1
+            if step_in is not None:
+                ax, t0, _, _, t1 = step_in
+                if t0 <= t + 1e-9 and t < t1 - 1e-9:
+                    self._respond(t, ax, q, roll, pitch, tr.omega_frd_rad_s)
+        self._cos_min, self.energy_j, self.last, self.max_alt_m = cos_min, energy, last, max_alt
+        self.att_sq, self.att_n, self.alt_sq, self.alt_n = att_sq, att_n, alt_sq, alt_n
+        self._sticks, self._sp = seen, sp
+
+    def _respond(self, t: float, ax: str, q, roll, pitch, omega_frd_rad_s) -> None:
+        """One step inside the first stick step's window: the normalised response."""
+        self.step_seen = True
+        self.t_win_last = t
+        if self.step_kind == "angle":
+            if roll is None:
+                roll, pitch = _roll_pitch_deg(q)
+            x = roll if ax == "roll" else pitch
+        else:
+            x = omega_frd_rad_s[("roll", "pitch", "yaw").index(ax)] * DEG
+        y = (x - self.sp0) / self.span
+        if y > self.y_max:
+            self.y_max = y
+        if abs(y - 1.0) > SETTLE_BAND or self.t_last_out is None:
+            self.t_last_out = t
 
     def _advance_hold(self, t: float) -> None:
         """The pilot's throttle hold and target down from the scenario's steps up to t."""

@@ -129,8 +129,9 @@ class DirectLoop:
                                                   events))
                         for o in observers:
                             o(sample)
-                    add_truth(sim.truth)
-                    add_sticks(self.sticks)
+                    if blocks:
+                        add_truth(sim.truth)
+                        add_sticks(self.sticks)
                 if k & 255 == 0:
                     if blocks and truths:
                         self._hand_block(blocks)

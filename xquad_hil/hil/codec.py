@@ -30,15 +30,16 @@ Heartbeat = mavlink.MAVLink_heartbeat_message
 
 # -- one rounding, two placements: a sample's wire values, whether they then become bytes
 # (the HIL messages below) or go straight to a controller in this process (control/direct.py)
-_F32_13 = struct.Struct("<13f")
-_F32_4 = struct.Struct("<4f")
+_F32 = {n: struct.Struct(f"<{n}f") for n in (4, 13, 58)}   # the common lengths; others added once
+_F32_13 = _F32[13]
 _new = tuple.__new__      # a NamedTuple from its fields without its Python-level __new__ (hot path)
 
 
 def f32(values) -> tuple:
     """Each value rounded to float32, as a MAVLink float field carries it."""
-    n = len(values)
-    s = _F32_13 if n == 13 else _F32_4 if n == 4 else struct.Struct(f"<{n}f")
+    s = _F32.get(len(values))
+    if s is None:
+        s = _F32[len(values)] = struct.Struct(f"<{len(values)}f")
     return s.unpack(s.pack(*values))
 
 
@@ -158,9 +159,7 @@ def position_target_wire(m) -> tuple | None:
     return (m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz, m.yaw, m.yaw_rate)
 
 
-def controls_wire(rotors) -> tuple:
-    """A controller's rotor commands as HIL_ACTUATOR_CONTROLS carries them (float32)."""
-    return f32(rotors)
+controls_wire = f32       # a controller's rotor commands as HIL_ACTUATOR_CONTROLS carries them
 
 
 def hil_state_quaternion(time_usec: int, truth):

@@ -23,17 +23,30 @@ FIGURES = ("rms_pos_err_m", "max_pos_err_m", "rms_att_err_deg", "max_att_err_deg
 EVERY = 4                              # figures and recorded series from every 4th step (100 Hz at 400 Hz)
 
 
-def shaft_power_w(k_q, w) -> float:
-    """sum over rotors of K_Q w^3 (W): the aerodynamic drag torque K_Q w^2 times the speed w
-    (k_q and w in airframe order, w in rad/s), summed in that order."""
-    if len(w) == 4:                   # unrolled for a quadrotor: the same sum, in the same order
+def shaft_energy_j(k_q, truths, t_prev: float | None, e_j: float) -> tuple[float, float | None]:
+    """e_j (J) plus the rotor shaft energy over a block of steps (Truth samples in time order),
+    each step's sum over rotors of K_Q w^3 (W: the aerodynamic drag torque K_Q w^2 times the
+    speed w, k_q in airframe order, w rad/s) times the time since the step before (t_prev for
+    the first; None: the first step adds nothing); summed step by step, rotors in order.
+    Returns (e_j, the last step's t_s)."""
+    if len(k_q) == 4:                 # unrolled for a quadrotor: the same sums, in the same order
         k0, k1, k2, k3 = k_q
-        w0, w1, w2, w3 = w
-        return k0 * w0 * w0 * w0 + k1 * w1 * w1 * w1 + k2 * w2 * w2 * w2 + k3 * w3 * w3 * w3
-    e = 0.0
-    for k, x in zip(k_q, w):
-        e += k * x * x * x
-    return e
+        for tr in truths:
+            t = tr.t_s
+            if t_prev is not None:
+                w0, w1, w2, w3 = tr.rotor_speed_rad_s
+                e_j += (k0 * w0 * w0 * w0 + k1 * w1 * w1 * w1 + k2 * w2 * w2 * w2 + k3 * w3 * w3 * w3) * (t - t_prev)
+            t_prev = t
+        return e_j, t_prev
+    for tr in truths:
+        t = tr.t_s
+        if t_prev is not None:
+            p = 0.0
+            for k, x in zip(k_q, tr.rotor_speed_rad_s):
+                p += k * x * x * x
+            e_j += p * (t - t_prev)
+        t_prev = t
+    return e_j, t_prev
 
 
 class Tracking:
@@ -67,18 +80,12 @@ class Tracking:
 
     def step_block(self, truths, sticks=None) -> None:
         """A block of steps (each step's Truth; the sticks are not used): as step by step."""
-        n, t_prev, energy_j = self.steps, self.t_prev, self.energy_j
-        own_energy, k_q = self.energy is None, self.k_q
-        for tr in truths:
-            if own_energy:
-                t = tr.t_s
-                if t_prev is not None:
-                    energy_j += shaft_power_w(k_q, tr.rotor_speed_rad_s) * (t - t_prev)
-                t_prev = t
-            n += 1
-            if not n % EVERY:
-                self._figures(tr)
-        self.steps, self.t_prev, self.energy_j = n, t_prev, energy_j
+        if self.energy is None:
+            self.energy_j, self.t_prev = shaft_energy_j(self.k_q, truths, self.t_prev, self.energy_j)
+        n = self.steps
+        for tr in truths[EVERY - 1 - n % EVERY::EVERY]:      # the steps counted 4, 8, 12, ...
+            self._figures(tr)
+        self.steps = n + len(truths)
 
     def _figures(self, tr) -> None:
         t = tr.t_s
@@ -107,7 +114,8 @@ class Tracking:
         nf = math.sqrt(fx * fx + fy * fy + fz * fz) or 1.0
         w, x, y, z = tr.q_ned_frd                      # body -z in NED: -(third column of R)
         bx, by, bz = -2 * (x * z + w * y), -2 * (y * z - w * x), -(1 - 2 * (x * x + y * y))
-        c = max(-1.0, min(1.0, (bx * fx + by * fy + bz * fz) / nf))
+        c = (bx * fx + by * fy + bz * fz) / nf
+        c = 1.0 if not c <= 1.0 else -1.0 if c < -1.0 else c   # as max(-1, min(1, c)), NaN too
         ang = math.degrees(math.acos(c))
         self.att_sq += ang * ang
         if ang > self.att_max:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from ..control.tracking import shaft_power_w
+from ..control.tracking import shaft_energy_j
 from ..kk2.control import ANGLE, RATE_PITCH, RATE_ROLL, RATE_YAW
 
 SETTLE_BAND = 0.05          # settling band, fraction of the step size
@@ -71,8 +71,9 @@ def first_step(scenario) -> tuple[str, float, float, float, float] | None:
 
 def _roll_pitch_deg(q) -> tuple[float, float]:
     w, x, y, z = q
-    return (math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)) * DEG,
-            math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))) * DEG)
+    s = 2 * (w * y - z * x)
+    s = 1.0 if not s <= 1.0 else -1.0 if s < -1.0 else s     # as max(-1, min(1, s)), NaN too
+    return math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)) * DEG, math.asin(s) * DEG
 
 
 class FlightMetrics:
@@ -114,9 +115,12 @@ class FlightMetrics:
     def step_block(self, truths, sticks) -> None:
         """A block of steps: each step's Truth and the pilot's sticks then (or None). The
         same figures as step by step, in the same order of operations (bit for bit)."""
-        cos_min, energy, last, max_alt = self._cos_min, self.energy_j, self.last, self.max_alt_m
+        if truths:
+            self.energy_j = shaft_energy_j(self.k_q, truths, self.last.t_s if self.last is not None else None,
+                                           self.energy_j)[0]
+        cos_min, max_alt = self._cos_min, self.max_alt_m
         att_sq, att_n, alt_sq, alt_n = self.att_sq, self.att_n, self.alt_sq, self.alt_n
-        k_q, self_level, stk_roll, stk_pitch = self.k_q, self.self_level, self.stk["roll"], self.stk["pitch"]
+        self_level, stk_roll, stk_pitch = self.self_level, self.stk["roll"], self.stk["pitch"]
         seen, sp = self._sticks, self._sp
         holding, target, hold_next_t = self._holding, self._target, self._hold_next_t
         step_in = self.step_in
@@ -127,9 +131,6 @@ class FlightMetrics:
             c = 1 - 2 * (qx * qx + qy * qy)
             if c < cos_min:
                 cos_min = c
-            if last is not None:
-                energy += shaft_power_w(k_q, tr.rotor_speed_rad_s) * (t - last.t_s)
-            last = tr
             pos = tr.pos_ned_m
             if -pos[2] > max_alt:
                 max_alt = -pos[2]
@@ -154,7 +155,8 @@ class FlightMetrics:
                 ax, t0, _, _, t1 = step_in
                 if t0 <= t + 1e-9 and t < t1 - 1e-9:
                     self._respond(t, ax, q, roll, pitch, tr.omega_frd_rad_s)
-        self._cos_min, self.energy_j, self.last, self.max_alt_m = cos_min, energy, last, max_alt
+        self._cos_min, self.max_alt_m = cos_min, max_alt
+        self.last = truths[-1] if truths else self.last
         self.att_sq, self.att_n, self.alt_sq, self.alt_n = att_sq, att_n, alt_sq, alt_n
         self._sticks, self._sp = seen, sp
 

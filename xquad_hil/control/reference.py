@@ -33,18 +33,20 @@ from .api import Reference
 
 KINDS = ("hold", "waypoints", "circle", "figure8", "step", "off")
 ZERO3 = (0.0, 0.0, 0.0)
+_new = tuple.__new__       # a Reference without its NamedTuple's Python-level __new__ (each loop)
 
 
 def min_jerk(p0, p1, t: float, T: float):
-    """Rest-to-rest minimum-jerk move p0 -> p1 over T s: (pos, vel, acc) at t."""
+    """Rest-to-rest minimum-jerk move p0 -> p1 (NED m) over T s: (pos, vel, acc) at t."""
     if t >= T or T <= 0:
         return tuple(p1), ZERO3, ZERO3
     s = t / T
     f = s ** 3 * (10 - 15 * s + 6 * s * s)
     df = 30 * s * s * (1 - s) ** 2 / T
     ddf = 60 * s * (1 - 3 * s + 2 * s * s) / (T * T)
-    d = [b - a for a, b in zip(p0, p1)]
-    return (tuple(a + f * x for a, x in zip(p0, d)), tuple(df * x for x in d), tuple(ddf * x for x in d))
+    a0, a1, a2 = p0
+    d0, d1, d2 = p1[0] - a0, p1[1] - a1, p1[2] - a2
+    return (a0 + f * d0, a1 + f * d1, a2 + f * d2), (df * d0, df * d1, df * d2), (ddf * d0, ddf * d1, ddf * d2)
 
 
 def move_time(p0, p1, speed: float) -> float:
@@ -110,7 +112,7 @@ class Trajectory:
         for t0, p0, p1, T in reversed(moves):
             if t >= t0 - 1e-9:
                 p, v, a = min_jerk(p0, p1, t - t0, T)
-                return Reference(p, v, a, pc.yaw_rad, 0.0)
+                return _new(Reference, (p, v, a, pc.yaw_rad, 0.0))
         return Reference(tuple(p_start), ZERO3, ZERO3, pc.yaw_rad, 0.0)
 
     @staticmethod

@@ -24,6 +24,9 @@ Kk2Params = dataclasses.make_dataclass(
                   for f in dataclasses.fields(Settings)], frozen=True)
 
 
+_new = tuple.__new__
+
+
 def _pulse(v: float, centre: int = 1500) -> int:
     return int(round(centre + 500.0 * v))
 
@@ -105,7 +108,7 @@ class Kk2Controller(Controller):
         tel = None
         if self._loops % self.telemetry_every == 0:
             tel = dict(zip(TELEMETRY, (*b.rate_sp, *b.p_term, *b.i_term, *b.angles_deg())))
-        return Command(rotors, b.armed, tel, msgs)
+        return _new(Command, (rotors, b.armed, tel, msgs))   # NamedTuple's Python-level __new__ skipped
 
     @staticmethod
     def debug_array(telemetry) -> list[float]:

@@ -43,6 +43,7 @@ class DirectLoop:
         self.cmd = [0.0] * len(sim.airframe.rotors)
         self.fault: ControllerFault | None = None
         self.controller_debug = None
+        self._samples = True                 # some observer takes a StepSample each step
         self.sticks = None                   # the pilot's last sticks (the recording's)
         self._speed = sim.airframe.throttle_to_speed
         curve = sim.airframe.throttle_curve
@@ -75,6 +76,7 @@ class DirectLoop:
         pending_params: list = []
         c, events, sim_events = self.c, self.events, sim.events
         observers = [o.step for o in self.observers if not hasattr(o, "step_block")]
+        self._samples = bool(observers)
         blocks = [o.step_block for o in self.observers if hasattr(o, "step_block")]
         truths, sticks = self._block = ([], [])   # the steps not yet handed to `blocks`
         add_truth, add_sticks = truths.append, sticks.append
@@ -190,7 +192,8 @@ class DirectLoop:
         if cmd.telemetry is not None:            # as a link carries it: the board's array, or by name
             arr = getattr(self.slot.c, "debug_array", None)
             if arr is not None:
-                self.controller_debug = arr(cmd.telemetry)
+                if self._samples:                # only a StepSample carries it (the recorder's)
+                    self.controller_debug = arr(cmd.telemetry)
             elif self.telemetry is not None:
                 self.telemetry(self.t_s, cmd.telemetry)
         if cmd.armed != self.armed:

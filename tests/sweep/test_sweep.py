@@ -3,6 +3,7 @@
 import csv
 import io
 import json
+import math
 import os
 import signal
 import socket
@@ -18,7 +19,7 @@ from xquad_hil.cli import main
 from xquad_hil.config import ConfigError
 from xquad_hil.fly import fly
 from xquad_hil.pilot import load_scenario
-from xquad_hil.sweep.metrics import FlightMetrics, first_step, set_point
+from xquad_hil.sweep.metrics import TRACKING, FlightMetrics, first_step, set_point
 from xquad_hil.sweep.run import Progress
 from xquad_hil.sweep.spec import load_spec, plan
 from xquad_hil.sweep.metrics import stick_scaling
@@ -168,6 +169,34 @@ def test_step_detection_and_set_points():
     assert set_point("roll", 0.2222, True, stk) == (pytest.approx(0.222 * 45.0), "angle")
     assert set_point("yaw", 0.2, True, stk) == (pytest.approx(50.0), "rate")      # 0.2 of 250 deg/s
     assert set_point("pitch", 1.0, False, {**stk, "pitch": 15.0}) == (pytest.approx(75.0), "rate")
+
+
+class _EachStep:
+    """An observer of one StepSample after another (it has no step_block), for `inner`."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def step(self, s):
+        self.inner.step(s)
+
+
+def test_direct_figures_from_blocks_are_those_step_by_step():
+    """A direct flight hands the summary's observers its steps 256 at a time: the same figures,
+    bit for bit, as the same observers fed each step's sample on the same flight."""
+    from xquad_hil.control.tracking import Tracking
+    from xquad_hil.pilot import ScenarioPilot
+    from xquad_hil.sim.airframe import load_airframe
+    sc, af = load_scenario("roll-step"), load_airframe("paper-x")
+    m = FlightMetrics(sc, af, stick_scaling({}))
+    tr = Tracking(ScenarioPilot(sc, 0.5).reference, sc.reference, af)      # summing its own energy
+    s = fly("roll-step", link="direct", log_dir=None, duration_s=7.1, observers=[_EachStep(m), _EachStep(tr)])
+    each, track = m.result(), tr.result()
+    assert s["exchanges"] % 256 and each["settling_s"] > 0 and track["rms_pos_err_m"] > 0   # a partial block; both
+    assert {k: s[k] for k in each} == each                                                  # figures defined
+    assert {col: s[col] for col in TRACKING} == {col: None if math.isnan(track[k]) else track[k]  # None: JSON's
+                                                  for col, k in TRACKING.items()}              # empty figure
+    assert track["energy_j"] == each["energy_j"]
 
 
 def test_full_roll_step_metrics_are_those_of_a_settling_step():

@@ -216,7 +216,9 @@ class DirectLoop:
 
     def _hand_block(self, blocks) -> None:
         truths, sticks = self._block
-        for b in blocks:
-            b(truths, sticks)
-        truths.clear()
-        sticks.clear()
+        try:
+            for b in blocks:
+                b(truths, sticks)
+        finally:                                 # handed once, even if an observer raised
+            truths.clear()
+            sticks.clear()

@@ -18,6 +18,7 @@ from .slot import ControllerFault
 
 EPS_S = 1e-9
 STATUS_TEXT = 50                       # STATUSTEXT's length: what a link would carry
+BLOCK_STEPS = 256                      # steps handed to block observers at once; the status line's check
 
 
 class DirectLoop:
@@ -63,6 +64,8 @@ class DirectLoop:
         # The hot loop: everything a step needs bound to locals, samples built with
         # tuple.__new__ (their NamedTuple constructors are Python calls), the answer's
         # rotor mapping inlined; what comes at 50 Hz or 10 Hz stays behind its test.
+        # Observers with `step_block` get BLOCK_STEPS steps at once (each step's Truth and
+        # sticks): their work in a loop of its own, not between the physics and the controller.
         sim, slot, pilot, p = self.sim, self.slot, self.pilot, self.profile
         dt_s, dt_us = self.dt_s, self.dt_us
         imu_wire, imu_from_wire, controls_wire = codec.imu_wire, codec.imu_from_wire, codec.controls_wire
@@ -134,7 +137,7 @@ class DirectLoop:
                     if blocks:
                         add_truth(sim.truth)
                         add_sticks(self.sticks)
-                if k & 255 == 0:
+                if not k % BLOCK_STEPS:
                     if blocks and truths:
                         self._hand_block(blocks)
                     if mono is not None and self.status is not None and mono() >= next_status:

@@ -50,7 +50,8 @@ def shaft_energy_j(k_q, truths, t_prev: float | None, e_j: float) -> tuple[float
 
 
 class Tracking:
-    """Observer: `.step(StepSample)`, `.result()` -> the figures (NaN where undefined)."""
+    """Observer: `.step(StepSample)` (or `.step_block` for many), `.result()` -> the figures
+    (NaN where undefined)."""
 
     def __init__(self, reference, pieces, airframe, recorder=None, energy=None):
         """energy: an observer of the same steps that sums the same shaft energy (the sweep's

@@ -24,7 +24,7 @@ Kk2Params = dataclasses.make_dataclass(
                   for f in dataclasses.fields(Settings)], frozen=True)
 
 
-_new = tuple.__new__
+_new = tuple.__new__     # a Command from its fields, each loop
 
 
 def _pulse(v: float, centre: int = 1500) -> int:

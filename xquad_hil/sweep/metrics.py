@@ -77,7 +77,8 @@ def _roll_pitch_deg(q) -> tuple[float, float]:
 
 
 class FlightMetrics:
-    """Observer: `.step(StepSample)` each step, `.result()` the metrics at the end.
+    """Observer: `.step(StepSample)` each step (or `.step_block` for many), `.result()` the
+    metrics at the end.
 
     scenario: pilot.Scenario; airframe: the one flown (for K_Q); stk: the KK-2's stick
     scaling in effect ({"roll": STK_ROLL, "pitch": STK_PITCH, "yaw": STK_YAW}).

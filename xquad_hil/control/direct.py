@@ -18,6 +18,7 @@ from .slot import ControllerFault
 
 EPS_S = 1e-9
 STATUS_TEXT = 50                       # STATUSTEXT's length: what a link would carry
+BLOCK_STEPS = 256                      # steps handed to block observers at once; the status line's check
 
 
 class DirectLoop:
@@ -43,6 +44,7 @@ class DirectLoop:
         self.cmd = [0.0] * len(sim.airframe.rotors)
         self.fault: ControllerFault | None = None
         self.controller_debug = None
+        self._samples = True                 # some observer takes a StepSample each step
         self.sticks = None                   # the pilot's last sticks (the recording's)
         self._speed = sim.airframe.throttle_to_speed
         curve = sim.airframe.throttle_curve
@@ -62,6 +64,8 @@ class DirectLoop:
         # The hot loop: everything a step needs bound to locals, samples built with
         # tuple.__new__ (their NamedTuple constructors are Python calls), the answer's
         # rotor mapping inlined; what comes at 50 Hz or 10 Hz stays behind its test.
+        # Observers with `step_block` get BLOCK_STEPS steps at once (each step's Truth and
+        # sticks): their work in a loop of its own, not between the physics and the controller.
         sim, slot, pilot, p = self.sim, self.slot, self.pilot, self.profile
         dt_s, dt_us = self.dt_s, self.dt_us
         imu_wire, imu_from_wire, controls_wire = codec.imu_wire, codec.imu_from_wire, codec.controls_wire
@@ -74,7 +78,11 @@ class DirectLoop:
         gps = frame = frame_t = None
         pending_params: list = []
         c, events, sim_events = self.c, self.events, sim.events
-        observers = [o.step for o in self.observers]
+        observers = [o.step for o in self.observers if not hasattr(o, "step_block")]
+        self._samples = bool(observers)
+        blocks = [o.step_block for o in self.observers if hasattr(o, "step_block")]
+        truths, sticks = self._block = ([], [])   # the steps not yet handed to `blocks`
+        add_truth, add_sticks = truths.append, sticks.append
         clock = self.clock
         mono = clock.monotonic if clock is not None else None
         unix = clock.unix_s if clock is not None else None
@@ -119,14 +127,20 @@ class DirectLoop:
                         frame, frame_t = codec.stick_frame(pilot.pulses(s)), t_ctrl
                     for m in pilot.messages(t):
                         pending_params.append((m.param_id, m.param_value))
-                if pending_obs and observers:    # the last step's sample, with this step's sticks
-                    sample = new(StepSample, (sim.truth, sim.imu, tuple(self.cmd), self.sticks,
-                                              self.controller_debug, c, 0.0, 0, unix() if unix else 0.0,
-                                              events))
-                    for o in observers:
-                        o(sample)
-                if k & 255 == 0 and mono is not None:
-                    if self.status is not None and mono() >= next_status:
+                if pending_obs:                  # the last step's sample, with this step's sticks
+                    if observers:
+                        sample = new(StepSample, (sim.truth, sim.imu, tuple(self.cmd), self.sticks,
+                                                  self.controller_debug, c, 0.0, 0, unix() if unix else 0.0,
+                                                  events))
+                        for o in observers:
+                            o(sample)
+                    if blocks:
+                        add_truth(sim.truth)
+                        add_sticks(self.sticks)
+                if not k % BLOCK_STEPS:
+                    if blocks and truths:
+                        self._hand_block(blocks)
+                    if mono is not None and self.status is not None and mono() >= next_status:
                         next_status = mono() + 1.0
                         self.status(self)
                 if paced:
@@ -181,7 +195,8 @@ class DirectLoop:
         if cmd.telemetry is not None:            # as a link carries it: the board's array, or by name
             arr = getattr(self.slot.c, "debug_array", None)
             if arr is not None:
-                self.controller_debug = arr(cmd.telemetry)
+                if self._samples:                # only a StepSample carries it (the recorder's)
+                    self.controller_debug = arr(cmd.telemetry)
             elif self.telemetry is not None:
                 self.telemetry(self.t_s, cmd.telemetry)
         if cmd.armed != self.armed:
@@ -190,9 +205,23 @@ class DirectLoop:
                        f"controller {'armed' if cmd.armed else 'disarmed'} at t={self.t_s:.2f} s")
 
     def _observe(self) -> None:
+        """The last step's sample, and every step not yet handed to the block observers."""
         sim = self.sim
+        self._block[0].append(sim.truth)
+        self._block[1].append(self.sticks)
+        self._hand_block([o.step_block for o in self.observers if hasattr(o, "step_block")])
         wall = self.clock.unix_s() if self.clock is not None else 0.0
         s = StepSample(sim.truth, sim.imu, tuple(self.cmd), self.sticks, self.controller_debug, self.c,
                        0.0, 0, wall, self.events)
         for o in self.observers:
-            o.step(s)
+            if not hasattr(o, "step_block"):
+                o.step(s)
+
+    def _hand_block(self, blocks) -> None:
+        truths, sticks = self._block
+        try:
+            for b in blocks:
+                b(truths, sticks)
+        finally:                                 # handed once, even if an observer raised
+            truths.clear()
+            sticks.clear()

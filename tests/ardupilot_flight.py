@@ -13,7 +13,9 @@ are ArduPilot's estimate, up positive: -z of LOCAL_POSITION_NED. The simulation'
 either simulator, is ArduPilot's SIM_STATE (what its physics backend, ours or its own, gave it).
 CPU per step: each process's utime + stime over the hover, divided by the frames it took.
 Waits are in ArduPilot's own clock (time_boot_ms), so a loaded machine changes no figure
-but the wall time.
+but the wall time. After the flight, ArduPilot's own dataflash log gives what it planned in the
+mission: its position controller's target (PSCN/PSCE, 10 Hz) beside its estimate, the same
+rows for either simulator.
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 from pymavlink import mavutil
 
@@ -70,6 +73,7 @@ class Gcs(pf.Gcs):
         self.ekf_flags = 0
         self.gps_fix = 0
         self.truth: list = []              # (t, lat, lon, alt) from SIM_STATE
+        self.truth_att: list = []          # (t, roll rad, pitch rad) from SIM_STATE
         self.boot_ms = 0
         self.heartbeats = 0
 
@@ -81,6 +85,7 @@ class Gcs(pf.Gcs):
             self.gps_fix = msg.fix_type
         elif k == "SIM_STATE":
             self.truth.append((t, msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))   # its lat, lon: degE7 floats
+            self.truth_att.append((t, msg.roll, msg.pitch))
         elif k == "ATTITUDE":
             self.boot_ms = msg.time_boot_ms
         elif k == "HEARTBEAT" and msg.get_srcSystem() == 1 and msg.get_srcComponent() == 1:
@@ -213,6 +218,7 @@ def take_off_hover_land(gcs: Gcs, rig: Rig) -> dict:
     out["hover_height_mean_m"], out["hover_height_sd_m"] = pf._mean_sd(h)
     out["hover_height_error_m"] = abs(out["hover_height_mean_m"] - TAKEOFF_ALT_M)
     out["hover_max_tilt_deg"] = max(pf._tilt_deg(a) for a in pf._window(r.att, t0, t1))
+    out["hover_max_tilt_truth_deg"] = max(pf._tilt_deg(a) for a in pf._window(gcs.truth_att, t0, t1))
     out["hover_window_wall_s"] = (t0, t1)
     out["land_ack"] = gcs.set_mode(LAND)
     out["landed_disarmed"] = gcs.pump(60, lambda: not r.armed)
@@ -252,6 +258,7 @@ def fly_mission(gcs: Gcs) -> dict:
     if not out["mission_uploaded"]:
         return out
     hx, hy = r.home[3], r.home[4]
+    out["mission_waypoints_local_ne_m"] = [(hx + n, hy + e) for n, e in wps]
     out["auto_ack"] = gcs.set_mode(AUTO)
     t0 = time.time()
     out["mission_armed"] = gcs.command(400, 1) == 0
@@ -276,6 +283,49 @@ def fly_mission(gcs: Gcs) -> dict:
             min(math.hypot(n_ - (hn + n), e_ - (he + e)) for _, n_, e_ in tr) for n, e in wps)
     out["mission_window_wall_s"] = (t0, t1)
     return out
+
+
+class PlanRow(NamedTuple):
+    """One row of ArduPilot's position controller log (PSCN + PSCE), m, EKF-origin NED."""
+    target_n: float
+    target_e: float
+    est_n: float
+    est_e: float
+
+
+def plan_figures(logs: Path, waypoints_ne_m) -> dict:
+    """From ArduPilot's dataflash log of the flight (the last .BIN in `logs`): in the AUTO
+    mission, how close its position target passes each waypoint (what it planned: the
+    s-curve turns inside WPNAV_RADIUS, so the plan itself passes about that far off), how
+    close its estimate passes, and the largest horizontal distance between estimate and
+    target (how well the vehicle follows the plan). All in its EKF-origin NED frame, where
+    HOME_POSITION's x, y put the waypoints."""
+    from pymavlink import DFReader
+    bins = sorted(logs.glob("*.BIN"))
+    if not bins or not waypoints_ne_m:
+        return {}
+    log = DFReader.DFReader_binary(str(bins[-1]))
+    north: dict = {}
+    rows, auto = [], False
+    while (m := log.recv_match(type=["MODE", "PSCN", "PSCE"])) is not None:
+        k = m.get_type()
+        if k == "MODE":
+            auto = auto or m.Mode == AUTO          # from the mission's start to the log's end (disarm)
+        elif auto and k == "PSCN":
+            north[m.TimeUS] = m
+        elif auto and m.TimeUS in north:
+            n = north.pop(m.TimeUS)
+            rows.append(PlanRow(n.TPN, m.TPE, n.PN, m.PE))
+    if not rows:
+        return {}
+
+    def worst_pass(ne):
+        return max(min(math.hypot(*(a - b for a, b in zip(ne(row), wp))) for row in rows)
+                   for wp in waypoints_ne_m)
+    return {"waypoint_plan_pass_max_m": worst_pass(lambda r: (r.target_n, r.target_e)),
+            "waypoint_log_pass_max_m": worst_pass(lambda r: (r.est_n, r.est_e)),
+            "mission_track_error_max_m": max(math.hypot(r.est_n - r.target_n, r.est_e - r.target_e)
+                                             for r in rows)}
 
 
 def estimate_vs_truth(gcs: Gcs, t0: float, t1: float) -> dict:
@@ -345,6 +395,7 @@ def run(sim: str, root: Path, work: Path, *, instance: int = 1, speedup: float =
             res = fly(gcs, rig, mission)
         finally:
             gcs.m.close()
+    res.update(plan_figures(work / "ap" / "logs", res.get("mission_waypoints_local_ne_m")))
     res["sim"] = sim
     if sim == "xquad":
         res["xquad_out"] = (work / "xquad.out").read_text(errors="replace")
@@ -353,8 +404,9 @@ def run(sim: str, root: Path, work: Path, *, instance: int = 1, speedup: float =
 
 SUMMARY = ("ready_after_s", "ready_after_wall_s", "MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "ground_drift_m",
            "ground_height_move_m", "hover_height_mean_m", "hover_height_error_m", "hover_height_sd_m",
-           "hover_max_tilt_deg", "after_landing_height_m", "waypoint_pass_error_max_m",
-           "waypoint_pass_error_truth_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m",
+           "hover_max_tilt_deg", "hover_max_tilt_truth_deg", "after_landing_height_m", "waypoint_pass_error_max_m",
+           "waypoint_pass_error_truth_max_m", "waypoint_plan_pass_max_m", "waypoint_log_pass_max_m",
+           "mission_track_error_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m",
            "hover_est_truth_horizontal_max_m", "hover_est_minus_truth_alt_max_abs_m",
            "mission_est_truth_horizontal_max_m", "mission_est_minus_truth_alt_max_abs_m",
            "hover_sim_per_wall", "cpu_us_per_step_xquad", "cpu_us_per_step_ardupilot", "mission_s")

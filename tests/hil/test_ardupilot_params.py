@@ -61,8 +61,13 @@ def test_rate_gains_give_the_builtin_quads_loop_gain():
     full = [r.k_thrust * 760.0 ** 2 for r in af.rotors]
     ours = ap.per_unit_rad_s2(af, full)
     theirs = ref.per_unit_rad_s2()
+    tau = af.rotors[0].time_constant_s
+    gains = dict(ref.gains)
     for name, default in ref.gains:
         k = {"RLL": 0, "PIT": 1, "YAW": 2}[name.split("_")[2]]
+        if name.endswith("_D"):          # the motor's lag gets lead: D/P longer by tau
+            default += gains[name[:-1] + "P"] * tau
+            assert v[name] / v[name[:-1] + "P"] == pytest.approx(0.0036 / 0.135 + 0.05, rel=1e-3)
         assert v[name] * ours[k] == pytest.approx(default * theirs[k], rel=1e-3)
     # paper-x by hand: roll 4 x 0.5 x 8.2 N x 0.16 m / 0.009042
     assert ours[0] == pytest.approx(4 * 0.5 * 1.42e-5 * 760 ** 2 * 0.16 / 0.009042)

@@ -20,7 +20,12 @@ throttle curve, thrust K_T w^2. So:
   acceleration one unit gives is sum_i 0.5 (|arm_i| / max |arm|) T_i arm_i / I (roll, pitch)
   and sum_i 0.5 T_i (K_D / K_T) / I_zz (yaw), T_i a rotor's thrust at MOT_SPIN_MAX. The gains
   ArduPilot's SITL flies its built-in quad with (`--model quad`, Tools/autotest copter.parm)
-  are scaled by that model's figure over ours, so each loop has the same bandwidth here.
+  are scaled by that model's figure over ours, so each loop has the same gain here. The
+  built-in's motors follow their command at once (SIM_Motor slews the whole range in 7 ms);
+  ours lag it by the time constant tau. Roll and pitch D get P x tau more (D/P grows by
+  tau): the derivative's lead then cancels the motor's lag, and the rate loop's closed-loop
+  peak is the built-in's (1.04) instead of 1.11 (a linear model of the loop with its 20 Hz
+  filters; docs/ardupilot.md).
 - PSC_ACCZ_P/I: the vertical acceleration loop outputs thrust; scaled by the built-in model's
   full thrust per mass over ours, for the same reason.
 """
@@ -134,11 +139,16 @@ def derive(af: Airframe, pwm_min: float = 1000, pwm_max: float = 2000, g_m_s2: f
     ours = per_unit_rad_s2(af, t_full)
     theirs = ref.per_unit_rad_s2()
     axis = {"RLL": 0, "PIT": 1, "YAW": 2}
+    gains = dict(ref.gains)
+    tau = max(r.time_constant_s for r in af.rotors)
     for name, v in ref.gains:
         k = axis[name.split("_")[2]]
         s = theirs[k] / ours[k]
-        out.append(Param(name, float(f"{v * s:.4g}"), REAL32,
-                         f"{v:g} x {theirs[k]:.1f} / {ours[k]:.1f} rad/s^2 per unit" if name.endswith("_P") else ""))
+        why = f"{v:g} x {theirs[k]:.1f} / {ours[k]:.1f} rad/s^2 per unit" if name.endswith("_P") else ""
+        if name.endswith("_D"):              # lead for the motor's lag: D/P longer by tau
+            v += gains[name[:-1] + "P"] * tau
+            why = f"(D + P x motor lag {tau:g} s) x the same ratio"
+        out.append(Param(name, float(f"{v * s:.4g}"), REAL32, why))
     s = ref.full_thrust_per_kg() / (sum(t_full) / af.mass_kg)
     for name, v in ref.accz:
         out.append(Param(name, round(v * s, 4), REAL32,

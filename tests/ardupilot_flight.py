@@ -219,6 +219,7 @@ def take_off_hover_land(gcs: Gcs, rig: Rig) -> dict:
     out["hover_height_error_m"] = abs(out["hover_height_mean_m"] - TAKEOFF_ALT_M)
     out["hover_max_tilt_deg"] = max(pf._tilt_deg(a) for a in pf._window(r.att, t0, t1))
     out["hover_max_tilt_truth_deg"] = max(pf._tilt_deg(a) for a in pf._window(gcs.truth_att, t0, t1))
+    out.update(attitude_error(r.att, gcs.truth_att, t0, t1))
     out["hover_window_wall_s"] = (t0, t1)
     out["land_ack"] = gcs.set_mode(LAND)
     out["landed_disarmed"] = gcs.pump(60, lambda: not r.armed)
@@ -328,6 +329,24 @@ def plan_figures(logs: Path, waypoints_ne_m) -> dict:
                                              for r in rows)}
 
 
+def attitude_error(att, truth_att, t0: float, t1: float) -> dict:
+    """ArduPilot's estimated roll and pitch (ATTITUDE) against the truth of the same loop (the
+    SIM_STATE received just before it): the mean of the error (deg, its length) and how far
+    the error wanders from that mean (deg, the largest)."""
+    import bisect
+    tt = [row[0] for row in truth_att]
+    err = []
+    for t, roll, pitch in pf._window(att, t0, t1):
+        j = bisect.bisect_right(tt, t) - 1
+        if j >= 0 and t - tt[j] <= 0.02:
+            err.append((roll - truth_att[j][1], pitch - truth_att[j][2]))
+    if not err:
+        return {}
+    mr, mp = (sum(e[k] for e in err) / len(err) for k in (0, 1))
+    return {"hover_att_error_mean_deg": math.degrees(math.hypot(mr, mp)),
+            "hover_att_error_wander_deg": math.degrees(max(math.hypot(a - mr, b - mp) for a, b in err))}
+
+
 def estimate_vs_truth(gcs: Gcs, t0: float, t1: float) -> dict:
     """GLOBAL_POSITION_INT against the SIM_STATE received just before it (same ArduPilot loop)."""
     import bisect
@@ -363,7 +382,7 @@ def fly(gcs: Gcs, rig: Rig, mission: bool = True) -> dict:
                            f"fix {gcs.gps_fix}): " + "; ".join(t for _, _, t in r.text[-5:]))
     out["ready_after_wall_s"] = time.time() - rig.t_start
     out["ready_after_s"] = gcs.boot_ms * 1e-3          # ArduPilot's own clock from its start
-    for name in ("MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P"):
+    for name in ("MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "INS_GYROFFS_X"):
         r.params.pop(name, None)
         gcs.m.mav.param_request_read_send(*gcs.target, name.encode(), -1)
         gcs.pump(2.0, lambda: name in r.params)
@@ -402,9 +421,11 @@ def run(sim: str, root: Path, work: Path, *, instance: int = 1, speedup: float =
     return res
 
 
-SUMMARY = ("ready_after_s", "ready_after_wall_s", "MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "ground_drift_m",
+SUMMARY = ("ready_after_s", "ready_after_wall_s", "MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "INS_GYROFFS_X",
+           "ground_drift_m",
            "ground_height_move_m", "hover_height_mean_m", "hover_height_error_m", "hover_height_sd_m",
-           "hover_max_tilt_deg", "hover_max_tilt_truth_deg", "after_landing_height_m", "waypoint_pass_error_max_m",
+           "hover_max_tilt_deg", "hover_max_tilt_truth_deg", "hover_att_error_mean_deg",
+           "hover_att_error_wander_deg", "after_landing_height_m", "waypoint_pass_error_max_m",
            "waypoint_pass_error_truth_max_m", "waypoint_plan_pass_max_m", "waypoint_log_pass_max_m",
            "mission_track_error_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m",
            "hover_est_truth_horizontal_max_m", "hover_est_minus_truth_alt_max_abs_m",

@@ -42,6 +42,7 @@ def builtin():
 def test_arm_take_off_hover_land(xq):
     assert xq["armed"] and xq["takeoff_ack"] == 0 and xq["landed_disarmed"]
     assert xq["FRAME_TYPE"] == 1 and xq["MOT_THST_HOVER"] == pytest.approx(0.332, abs=1e-3)
+    assert xq["INS_GYROFFS_X"] not in (None, 0.0)          # calibrated at boot, as the built-in's are
     assert abs(xq["hover_height_mean_m"] - 2.5) <= 0.1
 
 
@@ -71,7 +72,7 @@ def test_estimate_recorded_beside_the_truth(xq):
 # -- as good as ArduPilot's own simulator ----------------------------------------------------
 # Five flights each (docs/ardupilot.md): xquad-hil's figure first, the built-in's second.
 @pytest.mark.parametrize("figure", ["ready_after_s", "hover_height_error_m", "hover_height_sd_m",
-                                    "rtl_land_from_home_truth_m"])
+                                    "rtl_land_from_home_truth_m", "mission_track_error_max_m"])
 def test_matches_or_beats_the_builtin_model(xq, builtin, figure):
     a, b = abs(xq[figure]), abs(builtin[figure])
     assert a <= b, f"{figure}: xquad-hil {a:.4f}, built-in {b:.4f}"
@@ -96,14 +97,23 @@ def test_height_after_landing_as_close_as_the_builtins(xq, builtin):
     assert abs(xq["after_landing_height_m"]) <= abs(builtin["after_landing_height_m"])
 
 
-@pytest.mark.xfail(reason=WATCH + "max tilt 0.37-0.39 deg against 0.36: the paper's motors lag 50 ms, "
-                   "the built-in's not at all (with 10 ms motors ours is 0.362)", strict=False)
+@pytest.mark.xfail(reason=WATCH + "max tilt of ArduPilot's estimate 0.366-0.379 deg against 0.357-0.363: "
+                   "0.27 deg of it is its EKF's attitude error in both, which wanders 0.054 deg about that "
+                   "with ours, 0.047 with its own; the true tilt is 0.07-0.09 deg in both", strict=False)
 def test_hover_tilt_as_small_as_the_builtins(xq, builtin):
     assert xq["hover_max_tilt_deg"] <= builtin["hover_max_tilt_deg"]
 
 
-@pytest.mark.xfail(reason=WATCH + "worst pass 0.93-0.94 m against 0.85 (truth 0.90-0.91 against 0.82-0.83): "
-                   "not explained yet (10 ms motors and twice the drag: 0.913)", strict=False)
+def test_both_fly_the_same_plan(xq, builtin):
+    # ArduPilot's position target turns each corner about WPNAV_RADIUS (1 m) inside it, the same in
+    # both; sampled at 10 Hz in its log, so the closest approach is good to a centimetre or two
+    assert xq["waypoint_plan_pass_max_m"] == pytest.approx(1.0, abs=0.05)
+    assert xq["waypoint_plan_pass_max_m"] == pytest.approx(builtin["waypoint_plan_pass_max_m"], abs=0.02)
+
+
+@pytest.mark.xfail(reason="not a shortfall (docs/ardupilot.md): ArduPilot's plan passes each corner 1.01 m "
+                   "off in both; the built-in comes closer (0.85 m) by straying 0.32 m inside its plan, "
+                   "ours strays 0.12-0.19 m (mission_track_error_max_m, which ours beats)", strict=False)
 def test_waypoint_passes_as_close_as_the_builtins(xq, builtin):
     assert xq["waypoint_pass_error_max_m"] <= builtin["waypoint_pass_error_max_m"]
 

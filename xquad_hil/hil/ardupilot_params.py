@@ -28,6 +28,9 @@ throttle curve, thrust K_T w^2. So:
   filters; docs/ardupilot.md).
 - PSC_ACCZ_P/I: the vertical acceleration loop outputs thrust; scaled by the built-in model's
   full thrust per mass over ours, for the same reason.
+- INS_GYR_CAL 1: ArduPilot's JSON backend turns its boot-time gyro calibration off (an outside
+  physics program may not hold the vehicle still); ours rests on its ground contact while
+  ArduPilot boots, so it calibrates at boot as a real copter and the built-in model do.
 """
 from __future__ import annotations
 
@@ -135,7 +138,9 @@ def derive(af: Airframe, pwm_min: float = 1000, pwm_max: float = 2000, g_m_s2: f
            Param("MOT_THST_HOVER", round(hover, 4), REAL32,
                  f"T at hover throttle {a_hover:.3f} (m g {weight:.3f} N, full {sum(t_full):.3f} N)"),
            Param("MOT_BAT_VOLT_MAX", 0, REAL32, "no battery sag in the model: no compensation"),
-           Param("MOT_BAT_VOLT_MIN", 0, REAL32, "")]
+           Param("MOT_BAT_VOLT_MIN", 0, REAL32, ""),
+           Param("INS_GYR_CAL", 1, REAL32, "calibrate the gyros at boot: the vehicle rests on the ground "
+                 "(SIM_JSON turns it off)")]
     ours = per_unit_rad_s2(af, t_full)
     theirs = ref.per_unit_rad_s2()
     axis = {"RLL": 0, "PIT": 1, "YAW": 2}

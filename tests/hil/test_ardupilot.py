@@ -70,17 +70,23 @@ def test_estimate_recorded_beside_the_truth(xq):
 
 
 # -- as good as ArduPilot's own simulator ----------------------------------------------------
-# Five flights each (docs/ardupilot.md): xquad-hil's figure first, the built-in's second.
-@pytest.mark.parametrize("figure", ["ready_after_s", "hover_height_error_m", "hover_height_sd_m",
+# 9 and 12 flights (docs/ardupilot.md): xquad-hil's figure first, the built-in's second.
+@pytest.mark.parametrize("figure", ["hover_height_error_m", "hover_height_sd_m",
                                     "rtl_land_from_home_truth_m", "mission_track_error_max_m"])
 def test_matches_or_beats_the_builtin_model(xq, builtin, figure):
     a, b = abs(xq[figure]), abs(builtin[figure])
     assert a <= b, f"{figure}: xquad-hil {a:.4f}, built-in {b:.4f}"
 
 
+def test_ready_time_is_the_builtins(xq, builtin):
+    # ArduPilot's own boot in both (gyro calibration, EKF alignment, GPS): 41.44-41.53 s with ours,
+    # 41.43-41.52 with its own; the script sees readiness in status messages that come at 10 Hz
+    assert abs(xq["ready_after_s"] - builtin["ready_after_s"]) <= 0.1
+
+
 def test_ground_drift_is_the_builtins(xq, builtin):
-    # the vehicle is held still in both: the drift is ArduPilot's own GPS and EKF, 0.0240-0.0241 m
-    # with ours, 0.0238-0.0239 with its own (the same within a hundredth)
+    # the vehicle is held still in both: the drift is ArduPilot's own GPS and EKF, 0.0240-0.0243 m
+    # with ours, 0.0237-0.0239 with its own (the same within a hundredth)
     assert xq["ground_drift_m"] <= builtin["ground_drift_m"] * 1.02
 
 
@@ -92,14 +98,14 @@ def test_height_after_landing_within_three_centimetres(xq):
 
 
 @pytest.mark.xfail(reason="run-to-run noise decides (docs/ardupilot.md): ArduPilot's height estimate "
-                   "after landing, 0.002-0.025 m off with ours, 0.014-0.019 with its own", strict=False)
+                   "after landing, 0.005-0.030 m off with ours, 0.010-0.019 with its own", strict=False)
 def test_height_after_landing_as_close_as_the_builtins(xq, builtin):
     assert abs(xq["after_landing_height_m"]) <= abs(builtin["after_landing_height_m"])
 
 
-@pytest.mark.xfail(reason=WATCH + "max tilt of ArduPilot's estimate 0.366-0.379 deg against 0.357-0.363: "
-                   "0.27 deg of it is its EKF's attitude error in both, which wanders 0.054 deg about that "
-                   "with ours, 0.047 with its own; the true tilt is 0.07-0.09 deg in both", strict=False)
+@pytest.mark.xfail(reason=WATCH + "max tilt of ArduPilot's estimate 0.366-0.387 deg against 0.353-0.366: "
+                   "0.27 deg of it is its EKF's attitude error, the same in both, wandering 0.047 deg with "
+                   "ours, 0.048 with its own; the true tilt is as small (0.085 deg against 0.090)", strict=False)
 def test_hover_tilt_as_small_as_the_builtins(xq, builtin):
     assert xq["hover_max_tilt_deg"] <= builtin["hover_max_tilt_deg"]
 
@@ -112,13 +118,13 @@ def test_both_fly_the_same_plan(xq, builtin):
 
 
 @pytest.mark.xfail(reason="not a shortfall (docs/ardupilot.md): ArduPilot's plan passes each corner 1.01 m "
-                   "off in both; the built-in comes closer (0.85 m) by straying 0.32 m inside its plan, "
-                   "ours strays 0.12-0.19 m (mission_track_error_max_m, which ours beats)", strict=False)
+                   "off in both; the built-in comes closer (0.85 m) by straying 0.32 m from its plan, ours "
+                   "0.13 m (farthest from the plan; ours beats it)", strict=False)
 def test_waypoint_passes_as_close_as_the_builtins(xq, builtin):
     assert xq["waypoint_pass_error_max_m"] <= builtin["waypoint_pass_error_max_m"]
 
 
-@pytest.mark.xfail(reason=WATCH + "ArduPilot's estimate puts the RTL landing 0.023-0.037 m from home "
-                   "against 0.004-0.025, while the truth is 0.024-0.032 against 0.038-0.045", strict=False)
+@pytest.mark.xfail(reason=WATCH + "ArduPilot's estimate puts the RTL landing 0.022-0.039 m from home "
+                   "against 0.004-0.029, while the truth is 0.024-0.040 against 0.032-0.045", strict=False)
 def test_rtl_estimate_lands_as_close_as_the_builtins(xq, builtin):
     assert xq["rtl_land_from_home_m"] <= builtin["rtl_land_from_home_m"]

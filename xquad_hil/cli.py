@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from .argtypes import number
+from .clock import RT_FIFO
 
 # Exit codes: 2 for a user error (bad option, file, URL), 3 for a wait that ran out,
 # 130 for Ctrl-C, 143 for SIGTERM (128 + the signal number, as a shell reports it).
@@ -108,9 +109,9 @@ def parser() -> argparse.ArgumentParser:
     h.add_argument("--seed", type=SEED, default=0)
     h.add_argument("--log-dir", type=Path, default=Path("logs"))
     h.add_argument("--no-rerun", action="store_true")
-    h.add_argument("--rt-priority", type=number(int, 0, 99), metavar="N",
-                   help="real time: the SCHED_FIFO priority to ask for, 1-99 (default: the profile's, "
-                   "10; px4-sitl 99; 0: none, the best niceness only); without permission, the best niceness")
+    h.add_argument("--rt-priority", type=number(int, 0, 99), default=RT_FIFO, metavar="N",
+                   help=f"real time: the SCHED_FIFO priority to ask for, 1-99 (default {RT_FIFO}; "
+                   "0: none, the best niceness only); without permission, the best niceness")
     h.add_argument("--quiet", action="store_true", help="no live status line, hints or summary")
     h.add_argument("--spawn", action="store_true")
     h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "

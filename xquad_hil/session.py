@@ -18,6 +18,7 @@ from .sim.airframe import Airframe, load_airframe
 from .sim.environment import WindConfig
 from .sim.sensors import SensorConfig
 from .sim.simulator import Simulator
+from .clock import RT_FIFO
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,7 @@ class SessionConfig:
     flightgear: str | None = None
     connect_timeout_s: float | None = None
     crash_ends_flight: bool = True       # False: a crashed vehicle may lift off again
-    rt_priority: int | None = None       # real time: the SCHED_FIFO priority asked for (0: none;
-                                         # None: the profile's)
+    rt_priority: int = RT_FIFO           # real time: the SCHED_FIFO priority asked for (0: none)
 
 
 @dataclass
@@ -177,9 +177,7 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
             c()
         raise
     sched = Scheduler(router, clock, node, link, lockstep=lockstep, speed=cfg.speed, status=status,
-                      observers=observers,
-                      rt_priority=profile.rt_priority if cfg.rt_priority is None else cfg.rt_priority,
-                      connect_timeout_s=cfg.connect_timeout_s,
+                      observers=observers, rt_priority=cfg.rt_priority, connect_timeout_s=cfg.connect_timeout_s,
                       flushers=[tlog] if tlog is not None else [])
     sess = Session(sim, node, link, router, sched, run, tlog_path, closers=closers, seed=cfg.seed,
                    gcs_link=gcs, gcs_face=face)

@@ -63,7 +63,6 @@ class Profile:
     controller: dict | None = None  # raw [controller] table (the emulated KK-2 reads it strictly)
     feed_reference: bool = False    # optional `feed`: SET_POSITION_TARGET_LOCAL_NED each step, before
     feed_truth: bool = False        # HIL_SENSOR (the scenario's reference); ODOMETRY (the true state)
-    rt_priority: int = 10           # real time: the SCHED_FIFO priority the bridge asks for (1-99)
 
     def sensor_dt_us(self, rate_hz: float | None = None) -> int:
         return int(round(1e6 / (rate_hz or self.sensor_rate_hz)))
@@ -94,7 +93,6 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
         lockstep_timeout_s=t.num("lockstep_timeout_s", positive=True),
         gcs=t.str("gcs", choices=GCS),
         output_min=outs.num("min"), output_max=outs.num("max"),
-        rt_priority=t.int("rt_priority", 10, min=1, max=99),
     )
     rates.done()
     outputs = []

@@ -7,6 +7,10 @@ jMAVSim, PX4's own simulator, on the same PX4 build:
         [--px4-params[=FILE]] [--seed=N] [--hovers=N] [--out=PREFIX] [--nolockstep] [--runs=N]
         [--bridge="MORE HIL ARGS"]
 
+PX4_FLIGHT_PIN_PX4=0 PX4_FLIGHT_PIN_SIM=1 keep PX4 and the simulator on CPUs of their own
+(taskset lists: on a small machine PX4 SITL's own SCHED_FIFO threads otherwise share the
+simulator's cores).
+
 --nolockstep flies PX4 built without lockstep (build/px4_sitl_nolockstep: a board's
 free-running clock) with both simulators in real time and xquad-hil's default
 logging, and reads the sensor stream's gaps while airborne from PX4's own ulog.
@@ -238,6 +242,9 @@ class Rig:
 
 
     def _spawn(self, cmd, env, out: Path, cwd: Path) -> None:
+        cpu = os.environ.get("PX4_FLIGHT_PIN_SIM" if "px4" not in Path(cmd[0]).name else "PX4_FLIGHT_PIN_PX4")
+        if cpu:                            # e.g. PX4 on CPU 0, the simulator on CPU 1
+            cmd = ["taskset", "-c", cpu, *cmd]
         f = open(out, "wb")
         self.procs.append(subprocess.Popen(cmd, env=env, cwd=cwd, stdout=f, stderr=subprocess.STDOUT,
                                            stdin=subprocess.DEVNULL, start_new_session=True))

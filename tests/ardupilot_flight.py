@@ -382,11 +382,7 @@ def fly(gcs: Gcs, rig: Rig, mission: bool = True) -> dict:
                            f"fix {gcs.gps_fix}): " + "; ".join(t for _, _, t in r.text[-5:]))
     out["ready_after_wall_s"] = time.time() - rig.t_start
     out["ready_after_s"] = gcs.boot_ms * 1e-3          # ArduPilot's own clock from its start
-    for name in ("MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "INS_GYROFFS_X"):
-        r.params.pop(name, None)
-        gcs.m.mav.param_request_read_send(*gcs.target, name.encode(), -1)
-        gcs.pump(2.0, lambda: name in r.params)
-        out[name] = r.params.get(name)
+    out.update(gcs.read_params("MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "INS_GYROFFS_X"))
     t0 = time.time()
     gcs.wait_sim(10.0)
     g = pf._window(r.lpos, t0, time.time())

@@ -151,6 +151,16 @@ class Gcs:
     def interval(self, msg_id: int, hz: float) -> None:
         self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz, wait_s=1.0)
 
+    def read_params(self, *names: str) -> dict:
+        """Each parameter as the autopilot answers now (None where it does not within 2 s)."""
+        out = {}
+        for name in names:
+            self.r.params.pop(name, None)
+            self.m.mav.param_request_read_send(*self.target, name.encode(), -1)
+            self.pump(2.0, lambda: name in self.r.params)
+            out[name] = self.r.params.get(name)
+        return out
+
     def set_param(self, name: str, value: float, int_type: bool = False) -> bool:
         t = mavlink.MAV_PARAM_TYPE_INT32 if int_type else mavlink.MAV_PARAM_TYPE_REAL32
         v = value
@@ -389,11 +399,7 @@ def fly(gcs: Gcs, *, mission: bool = True, hovers: int = 1, log=print) -> dict:
         raise RuntimeError("PX4 not ready to arm within 90 s: " +
                            "; ".join(t for _, _, t in r.text[-5:]))
     out["ready_after_s"] = time.time() - t_start
-    for name in ("MPC_THR_HOVER", "EKF2_GPS_DELAY"):      # EKF2_GPS_DELAY: ms, PX4 SITL sets 10
-        r.params.pop(name, None)
-        gcs.m.mav.param_request_read_send(*gcs.target, name.encode(), -1)
-        gcs.pump(2.0, lambda: name in r.params)
-        out[name] = r.params.get(name)
+    out.update(gcs.read_params("MPC_THR_HOVER", "EKF2_GPS_DELAY"))   # EKF2_GPS_DELAY: ms, SITL sets 10
     # On the ground, ready, 10 s: how far does the height estimate move?
     t0 = time.time()
     gcs.pump(10.0)

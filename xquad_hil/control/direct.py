@@ -44,7 +44,8 @@ class DirectLoop:
         self.cmd = [0.0] * len(sim.airframe.rotors)
         self.fault: ControllerFault | None = None
         self.controller_debug = None
-        self._samples = True                 # some observer takes a StepSample each step
+        self._steppers = [o.step for o in self.observers if not hasattr(o, "step_block")]
+        self._blocks = [o.step_block for o in self.observers if hasattr(o, "step_block")]
         self.sticks = None                   # the pilot's last sticks (the recording's)
         self._speed = sim.airframe.throttle_to_speed
         curve = sim.airframe.throttle_curve
@@ -78,9 +79,7 @@ class DirectLoop:
         gps = frame = frame_t = None
         pending_params: list = []
         c, events, sim_events = self.c, self.events, sim.events
-        observers = [o.step for o in self.observers if not hasattr(o, "step_block")]
-        self._samples = bool(observers)
-        blocks = [o.step_block for o in self.observers if hasattr(o, "step_block")]
+        observers, blocks = self._steppers, self._blocks    # per step; BLOCK_STEPS at a time
         truths, sticks = self._block = ([], [])   # the steps not yet handed to `blocks`
         add_truth, add_sticks = truths.append, sticks.append
         clock = self.clock
@@ -195,7 +194,7 @@ class DirectLoop:
         if cmd.telemetry is not None:            # as a link carries it: the board's array, or by name
             arr = getattr(self.slot.c, "debug_array", None)
             if arr is not None:
-                if self._samples:                # only a StepSample carries it (the recorder's)
+                if self._steppers:               # only a StepSample carries it (the recorder's)
                     self.controller_debug = arr(cmd.telemetry)
             elif self.telemetry is not None:
                 self.telemetry(self.t_s, cmd.telemetry)
@@ -209,13 +208,12 @@ class DirectLoop:
         sim = self.sim
         self._block[0].append(sim.truth)
         self._block[1].append(self.sticks)
-        self._hand_block([o.step_block for o in self.observers if hasattr(o, "step_block")])
+        self._hand_block(self._blocks)
         wall = self.clock.unix_s() if self.clock is not None else 0.0
         s = StepSample(sim.truth, sim.imu, tuple(self.cmd), self.sticks, self.controller_debug, self.c,
                        0.0, 0, wall, self.events)
-        for o in self.observers:
-            if not hasattr(o, "step_block"):
-                o.step(s)
+        for step in self._steppers:
+            step(s)
 
     def _hand_block(self, blocks) -> None:
         truths, sticks = self._block

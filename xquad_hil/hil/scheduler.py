@@ -304,8 +304,9 @@ class Scheduler:
         # read after the send, before the physics step that uses it.
         self.link.send_all(node.sensor_messages())
         m.sent = mono()
-        if step_wall and m.sent - self._prev_marks.sent < tm.closest_sends_s:
-            tm.closest_sends_s = m.sent - self._prev_marks.sent     # a burst would show here
+        gap = m.sent - self._prev_marks.sent
+        if step_wall and gap < tm.closest_sends_s:
+            tm.closest_sends_s = gap        # a burst would show here
         self._observe()            # log the last step while the controller computes
         m.logged = mono()
         router.pump_all()

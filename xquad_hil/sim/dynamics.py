@@ -70,13 +70,14 @@ class RigidBodyModel:
         self._stages = _quad_stages(self._rotor_consts, self.lag_factors) if self.n == 4 else self._stages_any
 
     def clamp_command(self, u: list[float]) -> list[float]:
-        """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor."""
-        out = list(u)
-        if len(out) == 4 and self._inside4:          # the usual case: all four in range
-            c0, c1, c2, c3 = out
+        """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor.
+        All four of a quadrotor's in range (the usual case): `u` itself, not copied."""
+        if self._inside4 and type(u) in (list, tuple) and len(u) == 4:
+            c0, c1, c2, c3 = u
             l0, h0, l1, h1, l2, h2, l3, h3 = self._inside4
             if l0 <= c0 <= h0 and l1 <= c1 <= h1 and l2 <= c2 <= h2 and l3 <= c3 <= h3:
-                return out
+                return u
+        out = list(u)
         if len(out) != self.n:
             if len(out) < self.n:
                 raise ValueError(f"expected {self.n} rotor speed commands, got {len(out)}")

@@ -106,9 +106,8 @@ class Sensors:
 
     def __init__(self, cfg: SensorConfig, geo: GeoFrame, noise: Noise, enabled: bool = True):
         self.cfg, self.geo, self.noise, self.on = cfg, geo, noise, enabled
-        self._take = noise.take
-        self.ba = [0.0, 0.0, 0.0]
-        self.bg = [0.0, 0.0, 0.0]
+        self.ba = (0.0, 0.0, 0.0)     # the biases (FRD): accelerometer m/s^2, gyroscope rad/s
+        self.bg = (0.0, 0.0, 0.0)
         self.gps_err = [0.0, 0.0, 0.0]
         self.queue: deque[tuple[float, GpsSample]] = deque()
         self.next_gps_t = cfg.gps_start_s
@@ -118,14 +117,35 @@ class Sensors:
 
     def imu(self, truth, dt: float) -> ImuSample:
         """IMU + mag + baro from a Truth sample, dt (s) after the previous one."""
+        self.draw(dt)
         return self.imu_of(truth.t_s, truth.specific_force_frd_m_s2, truth.omega_frd_rad_s,
-                           dcm_frd_to_ned_rows(*truth.q_ned_frd), truth.alt_m, dt)
+                           dcm_frd_to_ned_rows(*truth.q_ned_frd), truth.alt_m)
 
-    def imu_of(self, t_s: float, f_frd, w_frd, r_frd_to_ned: tuple[float, ...], alt: float,
-               dt: float) -> ImuSample:
-        """`imu` from the parts of a true state (the simulator's hot path): time (s), specific
-        force and body rates (FRD; m/s^2, rad/s), the attitude's `dcm_frd_to_ned_rows`, and
-        the altitude (m)."""
+    def draw(self, dt: float) -> None:
+        """A new sample's randomness, dt (s) after the previous one: the biases' random walks
+        advance and its noise is taken from the stream, in the stream's order, whether or not
+        the sample is ever built (`imu_of` builds it from these)."""
+        if self.on:
+            if dt != self._dt:
+                r = math.sqrt(dt)
+                self.wa = self.cfg.accel_bias_walk_m_s2_sqrt_s * r
+                self.wg = self.cfg.gyro_bias_walk_rad_s_sqrt_s * r
+                self._dt = dt
+            noise = self.noise                 # Noise.take(16), its usual case inlined
+            i = noise.i
+            if i + 16 <= len(noise.buf):
+                noise.i = i + 16
+                self._n = n = noise.buf[i:i + 16]
+            else:
+                self._n = n = noise.take(16)
+            (a0, a1, a2), (g0, g1, g2), wa, wg = self.ba, self.bg, self.wa, self.wg
+            self.ba = (a0 + wa * n[0], a1 + wa * n[1], a2 + wa * n[2])
+            self.bg = (g0 + wg * n[3], g1 + wg * n[4], g2 + wg * n[5])
+
+    def imu_of(self, t_s: float, f_frd, w_frd, r_frd_to_ned: tuple[float, ...], alt: float) -> ImuSample:
+        """The sample of the last `draw` from the parts of a true state (the simulator's hot
+        path): time (s), specific force and body rates (FRD; m/s^2, rad/s), the attitude's
+        `dcm_frd_to_ned_rows`, and the altitude (m)."""
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_frd_to_ned
         bn, be, bd = self._mag_ned_ga
         # R^T b: the NED field in FRD body axes.
@@ -133,16 +153,8 @@ class Sensors:
         my = r01 * bn + r11 * be + r21 * bd
         mz = r02 * bn + r12 * be + r22 * bd
         if self.on:
-            if dt != self._dt:
-                r = math.sqrt(dt)
-                self.wa = self.cfg.accel_bias_walk_m_s2_sqrt_s * r
-                self.wg = self.cfg.gyro_bias_walk_rad_s_sqrt_s * r
-                self._dt = dt
-            n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13, n14, n15 = self._take(16)
-            (a0, a1, a2), (g0, g1, g2), wa, wg = self.ba, self.bg, self.wa, self.wg
-            a0, a1, a2 = a0 + wa * n0, a1 + wa * n1, a2 + wa * n2
-            g0, g1, g2 = g0 + wg * n3, g1 + wg * n4, g2 + wg * n5
-            self.ba, self.bg = [a0, a1, a2], [g0, g1, g2]
+            _, _, _, _, _, _, n6, n7, n8, n9, n10, n11, n12, n13, n14, n15 = self._n
+            (a0, a1, a2), (g0, g1, g2) = self.ba, self.bg
             sa, sg, sm, sb = self._sigma
             f0, f1, f2 = f_frd
             w0, w1, w2 = w_frd

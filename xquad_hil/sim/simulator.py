@@ -63,7 +63,8 @@ class Event:
 
 
 class Simulator:
-    """After each `step`: `truth` (Truth), `imu` (ImuSample), `gps` (GpsSample or None)."""
+    """After each `step`: `truth` (Truth), `imu` (ImuSample, built when first read), `gps`
+    (GpsSample or None)."""
 
     def __init__(self, airframe: Airframe, seed: int = 0, drag: bool = True, ground: bool = True,
                  noise: bool = True, *, home: Home = Home(), wind: WindConfig = WindConfig(),
@@ -80,7 +81,7 @@ class Simulator:
         self.wind = Wind(wind, Noise(seed + 7919))   # own stream: wind on/off keeps sensor noise equal
         self._wind_on = wind.enabled                 # WindConfig is frozen
         self.sensors = Sensors(sensors, self.geo, self.noise, noise)
-        self._imu, self._gps = self.sensors.imu_of, self.sensors.gps
+        self._imu, self._draw, self._gps = self.sensors.imu_of, self.sensors.draw, self.sensors.gps
         self.events: list[Event] = []
         self.reset()
 
@@ -110,7 +111,6 @@ class Simulator:
             self._settle()
         self._wrench = self.model.wrench(self._w, [0.0] * n)
         self.truth: Truth
-        self.imu: ImuSample
         self._sample(0.0)
         self.gps: GpsSample | None = None
 
@@ -119,17 +119,29 @@ class Simulator:
         return self.truth
 
     def _sample(self, dt: float) -> Truth:
-        """Sample the state after a step of dt (s): `truth`, and `imu` from the same numbers."""
+        """Sample the state after a step of dt (s): `truth` now; the IMU's randomness is drawn
+        now too (the stream keeps its order), its sample is built from the same numbers when
+        `imu` is first read."""
         x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = self._x
         a, landed, wind, t = self._ground_acc_d, self.landed, self._wind, self.t
-        r = dcm_frd_to_ned_rows(x6, x7, x8, x9)         # the accelerometer's and the magnetometer's
+        self._r = r = dcm_frd_to_ned_rows(x6, x7, x8, x9)      # the accelerometer's and the magnetometer's
         f = self._specific_force(x3, x4, x5, r, self._wrench[0], wind, landed and not a, a)
-        lat, lon, alt = self._geodetic(x0, x1, x2)      # the barometer reads alt each step
-        omega = (x10, x11, x12)
-        self.truth = truth = _new(Truth, (t, (x0, x1, x2), (x3, x4, x5), (x6, x7, x8, x9), omega, f,
+        lat, lon, alt = self._geodetic(x0, x1, x2)
+        self.truth = truth = _new(Truth, (t, (x0, x1, x2), (x3, x4, x5), (x6, x7, x8, x9), (x10, x11, x12), f,
                                           lat, lon, alt, self._w, wind, landed, self.crashed))
-        self.imu = self._imu(t, f, omega, r, alt, dt)
+        self._draw(dt)
+        self._imu_sample = None
         return truth
+
+    @property
+    def imu(self) -> ImuSample:
+        """The IMU, magnetometer and barometer after the last step (built when first read)."""
+        s = self._imu_sample
+        if s is None:
+            tr = self.truth
+            s = self._imu_sample = self._imu(tr.t_s, tr.specific_force_frd_m_s2, tr.omega_frd_rad_s, self._r,
+                                             tr.alt_m)
+        return s
 
     # -- stepping ------------------------------------------------------------
     def step(self, dt_s: float, rotor_speed_cmd_rad_s) -> Truth:

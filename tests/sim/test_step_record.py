@@ -73,3 +73,25 @@ def fly() -> str:
 def test_a_flight_gives_the_recorded_samples_bit_for_bit():
     assert fly() == RECORDED
 
+
+
+def test_an_imu_read_late_or_not_at_all_is_the_same_sample():
+    """The IMU is built when first read: reading it on some steps only, or after the GPS,
+    gives the samples of a flight that read it every step (its noise is drawn each step)."""
+    af = load_airframe("paper-x")
+    hover = af.hover_speed_rad_s()
+
+    def flight(read_every: int) -> list:
+        sim = Simulator(af, seed=5, wind=WindConfig(gust_sigma_m_s=0.5))
+        sim.reset(pos_ned_m=(0.0, 0.0, -1.0), rotor_speed_rad_s=[hover] * 4)
+        out = []
+        for k in range(700):
+            sim.step(DT_S, _commands(k, hover))
+            if k % read_every == 0:
+                gps = _gps(sim.gps)
+                out.append((k, _imu(sim.imu), gps))
+        return out
+
+    every = flight(1)
+    some = flight(7)
+    assert some == every[::7] and len(some) == 100

@@ -67,7 +67,8 @@ class RigidBodyModel:
         self._lag = None
         self._d, self.specific_force_frd = self._make_deriv()
         self._rotor_consts = tuple(zip(self.rx, self.ry, self.s, self.kt, self.kd, self.jr))
-        self._stages = _quad_stages(self._rotor_consts, self.lag_factors) if self.n == 4 else self._stages_any
+        self._stages, self.end_of_step = _quad_stages(self._rotor_consts, self.lag_factors) if self.n == 4 \
+            else (self._stages_any, self._end_any)     # end_of_step(w, u, dt) -> (wrench, speeds) at dt
 
     def clamp_command(self, u: list[float]) -> list[float]:
         """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor.
@@ -215,6 +216,11 @@ class RigidBodyModel:
         wrench = self.wrench
         return wrench(wa, aa), wrench(wb, ab), wrench(wc, ac), tuple(wc)
 
+    def _end_any(self, w0: list[float], u: list[float], dt: float):
+        """The wrench at the end of a step and the speeds then (`_stages_any`'s last two)."""
+        (_, _), (_, _), (wc, ac) = self.rotor_profile(w0, u, dt)
+        return self.wrench(wc, ac), tuple(wc)
+
     def rk4(self, x: list[float], w0: list[float], u: list[float], dt: float,
             wind: tuple[float, float, float]):
         """One RK4 step. Returns (new state, new rotor speeds (a tuple), wrench at the end)."""
@@ -260,7 +266,7 @@ class RigidBodyModel:
 
 
 def _quad_stages(consts, lag_factors):
-    """`_stages_any` for four rotors, unrolled: the same operations in the same order (the
+    """`_stages_any` and `_end_any` for four rotors, unrolled: the same operations in the same order (the
     sums start from 0.0 as `wrench`'s do: 0.0 + a is not a when a is -0.0), without the
     lists and loops. consts: (x, y, spin, K_T, K_D, J_r) per rotor; lag_factors: the model's."""
     (rx0, ry0, s0, kt0, kd0, jr0), (rx1, ry1, s1, kt1, kd1, jr1), \
@@ -291,7 +297,19 @@ def _quad_stages(consts, lag_factors):
                 wrench(u0 + d0 * h0, u1 + d1 * h1, u2 + d2 * h2, u3 + d3 * h3,
                        a0 * h0, a1 * h1, a2 * h2, a3 * h3),
                 wrench(*wc, a0 * e0, a1 * e1, a2 * e2, a3 * e3), wc)
-    return stages
+
+    def end(w, u, dt):
+        """stages' last two alone: the wrench at the step's end and the speeds then."""
+        nonlocal lag_dt, lag
+        if dt != lag_dt:
+            lag, lag_dt = lag_factors(dt), dt
+        (_, e0, i0), (_, e1, i1), (_, e2, i2), (_, e3, i3) = lag
+        w0, w1, w2, w3 = w
+        u0, u1, u2, u3 = u
+        d0, d1, d2, d3 = w0 - u0, w1 - u1, w2 - u2, w3 - u3
+        wc = (u0 + d0 * e0, u1 + d1 * e1, u2 + d2 * e2, u3 + d3 * e3)
+        return wrench(*wc, -d0 * i0 * e0, -d1 * i1 * e1, -d2 * i2 * e2, -d3 * i3 * e3), wc
+    return stages, end
 
 
 def _inv3(a):

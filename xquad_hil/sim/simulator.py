@@ -156,13 +156,12 @@ class Simulator:
         if self._wind_on:
             self._wind = self.wind.step(dt_s)
         if self.landed and not (self.crashed and self.crash_ends_flight):   # a wreck stays down
-            (_, _), (_, _), (w_end, a_end) = m.rotor_profile(self._w, u, dt_s)
-            wr = m.wrench(w_end, a_end)
+            wr, w_end = m.end_of_step(self._w, u, dt_s)
             if wr[0] > m.m * self.g:
                 self.landed = False
                 self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
             else:
-                self._w, self._wrench = tuple(w_end), wr
+                self._w, self._wrench = w_end, wr
         self._ground_acc_d = 0.0
         if not self.landed:
             x, w, wr = m.rk4(self._x, self._w, u, dt_s, self._wind)

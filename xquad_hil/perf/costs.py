@@ -18,7 +18,8 @@ def _us(f, n: int) -> float:
 
 def sim_costs(n: int = 500, rounds: int = 40) -> dict:
     """Per call (us): the model's RK4 step alone (the reference: the same 13 states,
-    plain floats), the sensors' sample, and the whole `Simulator.step`; each timed over
+    plain floats), the sensors' sample, the whole `Simulator.step` (its truth built, the IMU
+    left until read), and a step whose IMU is read, as a bridge reads it; each timed over
     `n` steps of a fresh flight 5 km up, the rounds interleaved, the best round kept (the
     least disturbed by the rest of the machine)."""
     from ..sim.airframe import load_airframe
@@ -50,7 +51,13 @@ def sim_costs(n: int = 500, rounds: int = 40) -> dict:
         for _ in range(n):
             st(0.004, cmd)
 
-    best = {f: float("inf") for f in (rk4, sensors, step)}
+    def step_read(sim):                       # as a bridge steps: its IMU read each step
+        st = sim.step
+        for _ in range(n):
+            st(0.004, cmd)
+            _ = sim.imu
+
+    best = {f: float("inf") for f in (rk4, sensors, step, step_read)}
     clock = time.perf_counter
     for _ in range(rounds):
         for f in best:
@@ -60,6 +67,7 @@ def sim_costs(n: int = 500, rounds: int = 40) -> dict:
             best[f] = min(best[f], (clock() - t0) / n * 1e6)
     dyn, sens, whole = best[rk4], best[sensors], best[step]
     return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(whole, 2),
+            "sim_step_imu_read_us": round(best[step_read], 2),
             "dyn_plus_sensors_us": round(dyn + sens, 2), "step_vs_rk4": round(whole / dyn, 3)}
 
 

@@ -62,21 +62,25 @@ def direct_flight(runs: int = 3, scenario: str = "hover") -> dict:
         per_step.append(s["loop_cpu_s"] / s["exchanges"] * 1e6)
         rtf.append(round(s["sim_duration_s"] / s["loop_cpu_s"], 1))
         wall_rtf.append(s["real_time_factor"])
-        step = Simulator(af, seed=0, sensors=sensors).step
+        sim = Simulator(af, seed=0, sensors=sensors)
+        step = sim.step
         t0 = clock()
         for c in cmds:
             step(dt, c)
+            _ = sim.imu                          # the physics' samples, as the flight reads them
         phys.append((clock() - t0) / len(cmds) * 1e6)
         update = loaded.new(af, prof.sensor_rate_hz).update
         t0 = clock()
         for inp in inputs:
             update(inp)
         law.append((clock() - t0) / len(inputs) * 1e6)
-        step, update = Simulator(af, seed=0, sensors=sensors).step, loaded.new(af, prof.sensor_rate_hz).update
+        sim, update = Simulator(af, seed=0, sensors=sensors), loaded.new(af, prof.sensor_rate_hz).update
+        step = sim.step
         t0 = clock()
         for inp, c in zip(inputs, cmds):       # the same two, taking turns as in a flight
             update(inp)
             step(dt, c)
+            _ = sim.imu
         both.append((clock() - t0) / len(cmds) * 1e6)
     wall, floor = statistics.median(per_step), statistics.median(phys) + statistics.median(law)
     turns = statistics.median(both)

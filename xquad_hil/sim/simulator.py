@@ -107,6 +107,7 @@ class Simulator:
         self.crashed = False
         self.contact = False            # landing gear touching, not yet at rest
         self._ground_acc_d = 0.0        # ground reaction per unit mass this step (m/s^2, NED down)
+        self._rest = None               # (r, f, lat, lon, alt) of the pose at rest, while it rests
         if self.ground and self._x[2] >= 0.0:
             self._settle()
         self._wrench = self.model.wrench(self._w, [0.0] * n)
@@ -124,9 +125,15 @@ class Simulator:
         `imu` is first read."""
         x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = self._x
         a, landed, wind, t = self._ground_acc_d, self.landed, self._wind, self.t
-        self._r = r = dcm_frd_to_ned_rows(x6, x7, x8, x9)      # the accelerometer's and the magnetometer's
-        f = self._specific_force(x3, x4, x5, r, self._wrench[0], wind, landed and not a, a)
-        lat, lon, alt = self._geodetic(x0, x1, x2)
+        at_rest = landed and not a
+        if at_rest and self._rest is not None:          # the pose of the last step at rest
+            r, f, lat, lon, alt = self._rest
+        else:
+            r = dcm_frd_to_ned_rows(x6, x7, x8, x9)        # the accelerometer's and the magnetometer's
+            f = self._specific_force(x3, x4, x5, r, self._wrench[0], wind, at_rest, a)
+            lat, lon, alt = self._geodetic(x0, x1, x2)
+            self._rest = (r, f, lat, lon, alt) if at_rest else None
+        self._r = r
         self.truth = truth = _new(Truth, (t, (x0, x1, x2), (x3, x4, x5), (x6, x7, x8, x9), (x10, x11, x12), f,
                                           lat, lon, alt, self._w, wind, landed, self.crashed))
         self._draw(dt)
@@ -164,6 +171,7 @@ class Simulator:
                 self._w, self._wrench = w_end, wr
         self._ground_acc_d = 0.0
         if not self.landed:
+            self._rest = None
             x, w, wr = m.rk4(self._x, self._w, u, dt_s, self._wind)
             self._x, self._w, self._wrench = x, w, wr
             if self.ground:

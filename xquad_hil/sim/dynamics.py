@@ -283,11 +283,14 @@ def _quad_stages(consts, lag_factors):
                 - s2 * (kd2 * w2 * w2 + jr2 * a2) - s3 * (kd3 * w3 * w3 + jr3 * a3),
                 0.0 + sj0 * w0 + sj1 * w1 + sj2 * w2 + sj3 * w3)
 
-    def stages(w, u, dt):
+    def lags(dt):
         nonlocal lag_dt, lag
         if dt != lag_dt:
             lag, lag_dt = lag_factors(dt), dt
-        (h0, e0, i0), (h1, e1, i1), (h2, e2, i2), (h3, e3, i3) = lag
+        return lag
+
+    def stages(w, u, dt):
+        (h0, e0, i0), (h1, e1, i1), (h2, e2, i2), (h3, e3, i3) = lags(dt)
         w0, w1, w2, w3 = w
         u0, u1, u2, u3 = u
         d0, d1, d2, d3 = w0 - u0, w1 - u1, w2 - u2, w3 - u3
@@ -300,15 +303,10 @@ def _quad_stages(consts, lag_factors):
 
     def end(w, u, dt):
         """stages' last two alone: the wrench at the step's end and the speeds then."""
-        nonlocal lag_dt, lag
-        if dt != lag_dt:
-            lag, lag_dt = lag_factors(dt), dt
-        (_, e0, i0), (_, e1, i1), (_, e2, i2), (_, e3, i3) = lag
-        w0, w1, w2, w3 = w
-        u0, u1, u2, u3 = u
-        d0, d1, d2, d3 = w0 - u0, w1 - u1, w2 - u2, w3 - u3
-        wc = (u0 + d0 * e0, u1 + d1 * e1, u2 + d2 * e2, u3 + d3 * e3)
-        return wrench(*wc, -d0 * i0 * e0, -d1 * i1 * e1, -d2 * i2 * e2, -d3 * i3 * e3), wc
+        (_, e0, i0), (_, e1, i1), (_, e2, i2), (_, e3, i3) = lags(dt)
+        d = (w[0] - u[0], w[1] - u[1], w[2] - u[2], w[3] - u[3])
+        wc = (u[0] + d[0] * e0, u[1] + d[1] * e1, u[2] + d[2] * e2, u[3] + d[3] * e3)
+        return wrench(*wc, -d[0] * i0 * e0, -d[1] * i1 * e1, -d[2] * i2 * e2, -d[3] * i3 * e3), wc
     return stages, end
 
 

@@ -158,22 +158,23 @@ class Kk2:
     # -- attitude ---------------------------------------------------------------
     def _estimate(self, dt: float, gyro, accel) -> None:
         s = self.s
-        lp = self.acc_lp
         f = s.ACC_LPF
-        for k in range(3):
-            lp[k] += f * (accel[k] - lp[k])
-        u = self.up
+        l0, l1, l2 = self.acc_lp
+        a0, a1, a2 = accel
+        self.acc_lp = [l0 + f * (a0 - l0), l1 + f * (a1 - l1), l2 + f * (a2 - l2)]
+        l0, l1, l2 = self.acc_lp
+        u0, u1, u2 = self.up
         p, q, r = gyro
         # a vector fixed in NED, seen from the rotating body: du/dt = -w x u
-        ux = u[0] - dt * (q * u[2] - r * u[1])
-        uy = u[1] - dt * (r * u[0] - p * u[2])
-        uz = u[2] - dt * (p * u[1] - q * u[0])
-        na = math.sqrt(lp[0] ** 2 + lp[1] ** 2 + lp[2] ** 2)
+        ux = u0 - dt * (q * u2 - r * u1)
+        uy = u1 - dt * (r * u0 - p * u2)
+        uz = u2 - dt * (p * u1 - q * u0)
+        na = math.sqrt(l0 ** 2 + l1 ** 2 + l2 ** 2)
         if 0.5 * G0_M_S2 < na < 1.5 * G0_M_S2:        # skip the correction outside 0.5-1.5 g
             b = s.ACC_BLEND
-            ux += b * (-lp[0] / na - ux)
-            uy += b * (-lp[1] / na - uy)
-            uz += b * (-lp[2] / na - uz)
+            ux += b * (-l0 / na - ux)
+            uy += b * (-l1 / na - uy)
+            uz += b * (-l2 / na - uz)
         n = math.sqrt(ux * ux + uy * uy + uz * uz)
         self.up = [ux / n, uy / n, uz / n]
 
@@ -186,7 +187,11 @@ class Kk2:
     # -- loop ---------------------------------------------------------------------
     def loop(self, t: float, gyro_rad_s, accel_m_s2) -> list[float]:
         """One control loop at time t (s) with body rates (rad/s, FRD) and specific force (m/s^2)."""
-        dt = 1.0 / LOOP_HZ if self.t is None else min(max(t - self.t, 1e-4), 0.02)
+        if self.t is None:
+            dt = 1.0 / LOOP_HZ
+        else:                                           # min(max(t - t_last, 1e-4), 0.02)
+            dt = t - self.t
+            dt = 1e-4 if dt < 1e-4 else 0.02 if dt > 0.02 else dt
         self.t = t
         s = self.s
         ail, ele, thr_us, rud = self._sticks(t)

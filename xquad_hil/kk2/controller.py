@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from operator import itemgetter
 
 from ..config import Table
 from ..control.api import Command, Controller, Inputs
@@ -49,8 +50,9 @@ class Kk2Controller(Controller):
                          Kk2Params(**dataclasses.asdict(board.s)))
         self.board = board
         self.slots = [slot for _, slot in sorted(map_outputs(load_profile("kk2"), airframe, force=True))]
+        by_rotor = sorted(range(len(self.slots)), key=self.slots.__getitem__)   # board output of each rotor
+        self._in_airframe_order = itemgetter(*by_rotor) if len(by_rotor) > 1 else lambda outs: (outs[0],)
         self._rc_t = None
-        self._out = [0.0] * len(airframe.rotors)
         self._loops = 0
 
     @property
@@ -97,9 +99,7 @@ class Kk2Controller(Controller):
                                        _pulse(st.yaw), 0 if st.aux is None else _pulse(st.aux)])
         imu = inp.imu
         outs = b.loop(inp.t_s, imu.gyro_frd_rad_s, imu.accel_frd_m_s2)
-        rotors = self._out
-        for k, slot in enumerate(self.slots):
-            rotors[slot] = outs[k]
+        rotors = self._in_airframe_order(outs)
         msgs = ()
         if b.messages:
             msgs = tuple(b.messages)

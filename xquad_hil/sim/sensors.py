@@ -88,8 +88,8 @@ class ImuSample(NamedTuple):
     pressure_alt_m: float
 
 
-@dataclass(frozen=True)
-class GpsSample:
+class GpsSample(NamedTuple):
+    """One GPS measurement (WGS-84; velocity NED, m/s)."""
     t_s: float                  # time of the measurement (it is released t_s + delay)
     lat_deg: float
     lon_deg: float
@@ -186,8 +186,8 @@ class Sensors:
                 s = c.gps_vel_noise_m_s
                 vn, ve, vd = vn + s * n(), ve + s * n(), vd + s * n()
             lat, lon, alt = self.geo.ned_to_geodetic(pn + e[0], pe + e[1], pd + e[2])
-            self.queue.append((t + c.gps_delay_s, GpsSample(
-                t, lat, lon, alt, (vn, ve, vd), c.gps_eph_m, c.gps_epv_m, 3, c.gps_satellites)))
+            self.queue.append((t + c.gps_delay_s, _new(GpsSample, (
+                t, lat, lon, alt, (vn, ve, vd), c.gps_eph_m, c.gps_epv_m, 3, c.gps_satellites))))
         out = None
         q = self.queue
         while q and q[0][0] <= t + 1e-9:

@@ -111,6 +111,7 @@ class Sensors:
         self.gps_err = [0.0, 0.0, 0.0]
         self.queue: deque[tuple[float, GpsSample]] = deque()
         self.next_gps_t = cfg.gps_start_s
+        self.due_t_s = cfg.gps_start_s  # before this (s), `gps` neither measures nor releases a fix
         self._dt = None
         self._mag_ned_ga = geo.home.mag_ned_ga
         self._sigma = (cfg.accel_noise_m_s2, cfg.gyro_noise_rad_s, cfg.mag_noise_ga, cfg.baro_noise_m)
@@ -192,4 +193,5 @@ class Sensors:
         q = self.queue
         while q and q[0][0] <= t + 1e-9:
             out = q.popleft()[1]
+        self.due_t_s = min(self.next_gps_t, q[0][0]) if q else self.next_gps_t
         return out

@@ -184,7 +184,7 @@ class Simulator:
                     self.contact = False     # lifted off again before coming to rest
         self.t += dt_s
         truth = self._sample(dt_s)
-        self.gps = self._gps(truth)
+        self.gps = self._gps(truth) if self.t + 1e-9 >= self.sensors.due_t_s else None
         return truth
 
     # -- ground ------------------------------------------------------------------

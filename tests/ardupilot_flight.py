@@ -6,6 +6,9 @@ own built-in multicopter physics on the same build and the same script:
     ARDUPILOT_ROOT=/path/to/ardupilot python tests/ardupilot_flight.py xquad builtin \
         [--instance=N] [--speedup=S] [--out=PREFIX]
 
+Simulators: xquad, builtin (arducopter --model quad), builtin-x (its X layout) and
+builtin-no-rotor-drag (its quad without the rotors' momentum drag, which paper-x has not).
+
 The script, from a ground station on ArduPilot's tcp 5760 + 10 N: wait until it is ready to
 arm (prearm checks, EKF, GPS), sit 10 s on the ground, GUIDED, arm, take off to 2.5 m, hover
 10 s, LAND; then an AUTO mission (take-off, three waypoints 15 m apart at 5 m, RTL). Heights
@@ -127,6 +130,28 @@ def cpu_s(pid: int) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
+# SIM_Frame's rotor momentum drag, linear in airspeed (its mdrag_coef 0.2: about 0.24 /s per unit
+# mass on its 3 kg quad in hover); with 0, SIM_Frame puts all the drag of its reference flight
+# (45 deg at 15.08 m/s) into its quadratic body drag: the kind of drag paper-x has
+NO_ROTOR_DRAG_FRAME = '{"mdrag_coef": 0.0}\n'
+
+
+def builtin_model(sim: str, work: Path) -> tuple[str, list[str]]:
+    """arducopter's --model for one of its built-in simulators, and the defaults files it adds.
+    Files go into `work`; a frame file into work/ap, arducopter's working directory, since SITL
+    reads every path (even an absolute one) below that."""
+    if sim == "builtin":
+        return "quad", []
+    if sim == "builtin-x":                        # its X variant, for comparison with the same layout
+        (work / "x.parm").write_text("FRAME_TYPE 1\n")
+        return "x", [str(work / "x.parm")]
+    if sim == "builtin-no-rotor-drag":            # its quad without the rotors' momentum drag
+        (work / "ap").mkdir(parents=True, exist_ok=True)
+        (work / "ap" / "no-rotor-drag.json").write_text(NO_ROTOR_DRAG_FRAME)
+        return "quad:no-rotor-drag.json", []
+    raise ValueError(f"unknown simulator {sim!r}")
+
+
 class Rig(pf.Rig):
     """ArduCopter SITL (+ xquad-hil for sim "xquad"), each in its own session, in `work`.
     Stopped in reverse order (pf.Rig.close): ArduPilot first, while the simulator still
@@ -137,7 +162,7 @@ class Rig(pf.Rig):
                  airframe: str = "paper-x"):
         self.procs: list[subprocess.Popen] = []
         self.work = work
-        work.mkdir(parents=True, exist_ok=True)
+        (work / "ap").mkdir(parents=True, exist_ok=True)      # arducopter's working directory
         parm = root / "Tools/autotest/default_params/copter.parm"
         defaults = [str(parm)]
         binary = root / "build/sitl/bin/arducopter"
@@ -162,15 +187,9 @@ class Rig(pf.Rig):
             self.xquad = self.procs[-1]
             time.sleep(1.5)                   # listening on udp 9002 + 10 N
             model = "JSON:127.0.0.1"
-        elif sim == "builtin":
-            model = "quad"
-        elif sim == "builtin-x":                  # its X variant, for comparison with the same layout
-            model = "x"
-            (work / "x.parm").write_text("FRAME_TYPE 1\n")
-            defaults.append(str(work / "x.parm"))
         else:
-            raise ValueError(f"unknown simulator {sim!r}")
-        (work / "ap").mkdir(exist_ok=True)
+            model, extra = builtin_model(sim, work)
+            defaults += extra
         self.t_start = time.time()
         self._spawn([str(binary), "--model", model, "--speedup", f"{speedup:g}", "-w",
                      "--defaults", ",".join(defaults), "--home", home, f"-I{instance}"],

@@ -39,6 +39,31 @@ def builtin():
     return _fly("builtin")
 
 
+def test_builtin_without_rotor_drag_drops_only_that(tmp_path):
+    # the diagnostic variant (docs/ardupilot.md): arducopter loads the frame file and its model's
+    # momentum drag coefficient (what it suggests for EK3_DRAG_MCOEF) becomes 0; the quadratic
+    # body drag takes the reference flight's drag (its EK3_DRAG_BCOEF falls from 17.2 kg/m^2)
+    import re
+    import subprocess
+    model, extra = af.builtin_model("builtin-no-rotor-drag", tmp_path)
+    assert extra == []
+    p = subprocess.Popen([str(ROOT / "build/sitl/bin/arducopter"), "--model", model, "-w", "-I9"],
+                         cwd=tmp_path / "ap", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        for line in p.stdout:                     # it prints its frame before waiting for a GCS
+            lines.append(line)
+            if "Waiting for connection" in line or len(lines) > 200:
+                break
+    finally:
+        p.terminate()
+        p.wait(10)
+    out = "".join(lines)
+    assert "Loaded model params from no-rotor-drag.json" in out, out
+    b, m = map(float, re.search(r"EK3_DRAG_BCOEF_\* = ([\d.]+), EK3_DRAG_MCOEF = ([\d.]+)", out).groups())
+    assert m == 0.0 and 0 < b < 17.0
+
+
 def test_arm_take_off_hover_land(xq):
     assert xq["armed"] and xq["takeoff_ack"] == 0 and xq["landed_disarmed"]
     assert xq["FRAME_TYPE"] == 1 and xq["MOT_THST_HOVER"] == pytest.approx(0.332, abs=1e-3)

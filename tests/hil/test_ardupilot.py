@@ -115,9 +115,6 @@ def test_ground_drift_is_the_builtins(xq, builtin):
     assert xq["ground_drift_m"] <= builtin["ground_drift_m"] * 1.02
 
 
-WATCH = "short of the built-in model, kept to watch (docs/ardupilot.md): "
-
-
 def test_height_after_landing_within_three_centimetres(xq):
     assert abs(xq["after_landing_height_m"]) <= 0.03
 
@@ -128,9 +125,10 @@ def test_height_after_landing_as_close_as_the_builtins(xq, builtin):
     assert abs(xq["after_landing_height_m"]) <= abs(builtin["after_landing_height_m"])
 
 
-@pytest.mark.xfail(reason=WATCH + "max tilt of ArduPilot's estimate 0.366-0.387 deg against 0.353-0.366: "
-                   "0.27 deg of it is its EKF's attitude error, the same in both, wandering 0.047 deg with "
-                   "ours, 0.048 with its own; the true tilt is as small (0.085 deg against 0.090)", strict=False)
+@pytest.mark.xfail(reason="the built-in's rotors brake it (docs/ardupilot.md): max tilt of ArduPilot's "
+                   "estimate 0.368-0.387 deg against 0.353-0.365, 0.27 deg of it its EKF's error in both; "
+                   "with the built-in's rotor momentum drag off (builtin-no-rotor-drag), which paper-x has "
+                   "not, 0.362-0.383", strict=False)
 def test_hover_tilt_as_small_as_the_builtins(xq, builtin):
     assert xq["hover_max_tilt_deg"] <= builtin["hover_max_tilt_deg"]
 
@@ -143,13 +141,15 @@ def test_both_fly_the_same_plan(xq, builtin):
 
 
 @pytest.mark.xfail(reason="not a shortfall (docs/ardupilot.md): ArduPilot's plan passes each corner 1.01 m "
-                   "off in both; the built-in comes closer (0.85 m) by straying 0.32 m from its plan, ours "
-                   "0.13 m (farthest from the plan; ours beats it)", strict=False)
+                   "off in both; the built-in comes closer (0.84 m) by straying 0.32 m from its plan, as its "
+                   "rotor drag brakes it; without that drag 0.91 m and 0.16 m, ours 0.92 m and 0.13 m",
+                   strict=False)
 def test_waypoint_passes_as_close_as_the_builtins(xq, builtin):
     assert xq["waypoint_pass_error_max_m"] <= builtin["waypoint_pass_error_max_m"]
 
 
-@pytest.mark.xfail(reason=WATCH + "ArduPilot's estimate puts the RTL landing 0.022-0.039 m from home "
-                   "against 0.004-0.029, while the truth is 0.024-0.040 against 0.032-0.045", strict=False)
+@pytest.mark.xfail(reason="ArduPilot's GPS resolution decides (docs/ardupilot.md): the RTL estimate lands "
+                   "0.004-0.014 m or 0.025-0.042 m from home as the first landing rests on one 1.5 cm GPS "
+                   "step or the next, with either simulator (medians 0.027 and 0.026 m)", strict=False)
 def test_rtl_estimate_lands_as_close_as_the_builtins(xq, builtin):
     assert xq["rtl_land_from_home_m"] <= builtin["rtl_land_from_home_m"]

@@ -39,6 +39,31 @@ def builtin():
     return _fly("builtin")
 
 
+def test_builtin_without_rotor_drag_drops_only_that(tmp_path):
+    # the diagnostic variant (docs/ardupilot.md): arducopter loads the frame file and its model's
+    # momentum drag coefficient (what it suggests for EK3_DRAG_MCOEF) becomes 0; the quadratic
+    # body drag takes the reference flight's drag (its EK3_DRAG_BCOEF falls from 17.2 kg/m^2)
+    import re
+    import subprocess
+    model, extra = af.builtin_model("builtin-no-rotor-drag", tmp_path)
+    assert extra == []
+    p = subprocess.Popen([str(ROOT / "build/sitl/bin/arducopter"), "--model", model, "-w", "-I9"],
+                         cwd=tmp_path / "ap", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        for line in p.stdout:                     # it prints its frame before waiting for a GCS
+            lines.append(line)
+            if "Waiting for connection" in line or len(lines) > 200:
+                break
+    finally:
+        p.terminate()
+        p.wait(10)
+    out = "".join(lines)
+    assert "Loaded model params from no-rotor-drag.json" in out, out
+    b, m = map(float, re.search(r"EK3_DRAG_BCOEF_\* = ([\d.]+), EK3_DRAG_MCOEF = ([\d.]+)", out).groups())
+    assert m == 0.0 and 0 < b < 17.0
+
+
 def test_arm_take_off_hover_land(xq):
     assert xq["armed"] and xq["takeoff_ack"] == 0 and xq["landed_disarmed"]
     assert xq["FRAME_TYPE"] == 1 and xq["MOT_THST_HOVER"] == pytest.approx(0.332, abs=1e-3)
@@ -90,9 +115,6 @@ def test_ground_drift_is_the_builtins(xq, builtin):
     assert xq["ground_drift_m"] <= builtin["ground_drift_m"] * 1.02
 
 
-WATCH = "short of the built-in model, kept to watch (docs/ardupilot.md): "
-
-
 def test_height_after_landing_within_three_centimetres(xq):
     assert abs(xq["after_landing_height_m"]) <= 0.03
 
@@ -103,9 +125,10 @@ def test_height_after_landing_as_close_as_the_builtins(xq, builtin):
     assert abs(xq["after_landing_height_m"]) <= abs(builtin["after_landing_height_m"])
 
 
-@pytest.mark.xfail(reason=WATCH + "max tilt of ArduPilot's estimate 0.366-0.387 deg against 0.353-0.366: "
-                   "0.27 deg of it is its EKF's attitude error, the same in both, wandering 0.047 deg with "
-                   "ours, 0.048 with its own; the true tilt is as small (0.085 deg against 0.090)", strict=False)
+@pytest.mark.xfail(reason="the built-in's rotors brake it (docs/ardupilot.md): max tilt of ArduPilot's "
+                   "estimate 0.368-0.387 deg against 0.353-0.365, 0.27 deg of it its EKF's error in both; "
+                   "with the built-in's rotor momentum drag off (builtin-no-rotor-drag), which paper-x has "
+                   "not, 0.362-0.383", strict=False)
 def test_hover_tilt_as_small_as_the_builtins(xq, builtin):
     assert xq["hover_max_tilt_deg"] <= builtin["hover_max_tilt_deg"]
 
@@ -118,13 +141,15 @@ def test_both_fly_the_same_plan(xq, builtin):
 
 
 @pytest.mark.xfail(reason="not a shortfall (docs/ardupilot.md): ArduPilot's plan passes each corner 1.01 m "
-                   "off in both; the built-in comes closer (0.85 m) by straying 0.32 m from its plan, ours "
-                   "0.13 m (farthest from the plan; ours beats it)", strict=False)
+                   "off in both; the built-in comes closer (0.84 m) by straying 0.32 m from its plan, as its "
+                   "rotor drag brakes it; without that drag 0.91 m and 0.16 m, ours 0.92 m and 0.13 m",
+                   strict=False)
 def test_waypoint_passes_as_close_as_the_builtins(xq, builtin):
     assert xq["waypoint_pass_error_max_m"] <= builtin["waypoint_pass_error_max_m"]
 
 
-@pytest.mark.xfail(reason=WATCH + "ArduPilot's estimate puts the RTL landing 0.022-0.039 m from home "
-                   "against 0.004-0.029, while the truth is 0.024-0.040 against 0.032-0.045", strict=False)
+@pytest.mark.xfail(reason="ArduPilot's GPS resolution decides (docs/ardupilot.md): the RTL estimate lands "
+                   "0.004-0.014 m or 0.025-0.042 m from home as the first landing rests on one 1.5 cm GPS "
+                   "step or the next, with either simulator (medians 0.027 and 0.026 m)", strict=False)
 def test_rtl_estimate_lands_as_close_as_the_builtins(xq, builtin):
     assert xq["rtl_land_from_home_m"] <= builtin["rtl_land_from_home_m"]

@@ -39,28 +39,36 @@ def builtin():
     return _fly("builtin")
 
 
-def test_builtin_without_rotor_drag_drops_only_that(tmp_path):
+def test_builtin_without_rotor_drag_loads_a_frame_with_no_momentum_drag(tmp_path):
     # the diagnostic variant (docs/ardupilot.md): arducopter loads the frame file and its model's
     # momentum drag coefficient (what it suggests for EK3_DRAG_MCOEF) becomes 0; the quadratic
     # body drag takes the reference flight's drag (its EK3_DRAG_BCOEF falls from 17.2 kg/m^2)
     import re
+    import selectors
     import subprocess
+    import time
     model, extra = af.builtin_model("builtin-no-rotor-drag", tmp_path)
     assert extra == []
     p = subprocess.Popen([str(ROOT / "build/sitl/bin/arducopter"), "--model", model, "-w", "-I9"],
-                         cwd=tmp_path / "ap", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                         cwd=tmp_path / "ap", stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    out, deadline = b"", time.monotonic() + 30.0    # it prints its frame before waiting for a GCS
     try:
-        lines = []
-        for line in p.stdout:                     # it prints its frame before waiting for a GCS
-            lines.append(line)
-            if "Waiting for connection" in line or len(lines) > 200:
-                break
+        with selectors.DefaultSelector() as sel:
+            sel.register(p.stdout, selectors.EVENT_READ)
+            while b"Waiting for connection" not in out and time.monotonic() < deadline:
+                if sel.select(max(0.0, deadline - time.monotonic())):
+                    chunk = p.stdout.read1(4096)
+                    if not chunk:
+                        break
+                    out += chunk
     finally:
         p.terminate()
         p.wait(10)
-    out = "".join(lines)
-    assert "Loaded model params from no-rotor-drag.json" in out, out
-    b, m = map(float, re.search(r"EK3_DRAG_BCOEF_\* = ([\d.]+), EK3_DRAG_MCOEF = ([\d.]+)", out).groups())
+    text = out.decode(errors="replace")
+    assert "Loaded model params from no-rotor-drag.json" in text, text
+    found = re.search(r"EK3_DRAG_BCOEF_\* = ([\d.]+), EK3_DRAG_MCOEF = ([\d.]+)", text)
+    assert found, text
+    b, m = map(float, found.groups())
     assert m == 0.0 and 0 < b < 17.0
 
 

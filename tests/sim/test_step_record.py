@@ -3,6 +3,7 @@
 the same Truth, IMU and GPS floats, step by step, as the simulator before its step was made
 leaner (the digest below was recorded from that code)."""
 import hashlib
+import math
 import struct
 
 from xquad_hil.sim.airframe import load_airframe
@@ -74,6 +75,28 @@ def test_a_flight_gives_the_recorded_samples_bit_for_bit():
     assert fly() == RECORDED
 
 
+# sha256 of the flight below, recorded from the simulator before the IMU was built when read and
+# a pose at rest converted once (commit 62456b4)
+RECORDED_AT_REST = "c1bea32c7fe21cf021a6749c3dbe59c865086590367d3445aee0e19e5588561b"
+
+
+def fly_at_rest() -> str:
+    """sha256 of every sample of a wreck that may fly again (crash_ends_flight=False) and of an
+    exact (noise-free) vehicle resting, lifting off and settling again."""
+    af = load_airframe("paper-x")
+    h = hashlib.sha256()
+    wreck = Simulator(af, seed=4, crash_ends_flight=False, wind=WindConfig(mean_ned_m_s=(0.5, 0.0, 0.0)))
+    wreck.reset(pos_ned_m=(0.0, 0.0, -1.0), rotor_speed_rad_s=[af.hover_speed_rad_s()] * 4)
+    _steps(wreck, 1400, h)
+    assert "crash" in [e.kind for e in wreck.events], wreck.events
+    exact = Simulator(af, seed=4, noise=False)
+    _steps(exact, 1400, h)
+    return h.hexdigest()
+
+
+def test_a_wreck_and_an_exact_vehicle_at_rest_give_the_recorded_samples():
+    assert fly_at_rest() == RECORDED_AT_REST
+
 
 def test_an_imu_read_late_or_not_at_all_is_the_same_sample():
     """The IMU is built when first read: reading it on some steps only, or after the GPS,
@@ -95,3 +118,19 @@ def test_an_imu_read_late_or_not_at_all_is_the_same_sample():
     every = flight(1)
     some = flight(7)
     assert some == every[::7] and len(some) == 100
+
+
+def test_a_reset_on_the_ground_forgets_the_last_pose_at_rest():
+    """A vehicle resting, reset to rest elsewhere with another heading, samples what a new
+    simulator reset there samples."""
+    af = load_airframe("paper-x")
+    q_east = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))    # yaw 90 deg
+    used = Simulator(af, seed=2)
+    for _ in range(5):
+        used.step(DT_S, [0.0] * 4)
+    used.reset(pos_ned_m=(3.0, -4.0, 0.0), q_ned_frd=q_east)
+    new = Simulator(af, seed=2)
+    new.reset(pos_ned_m=(3.0, -4.0, 0.0), q_ned_frd=q_east)
+    for sim in (used, new):
+        sim.step(DT_S, [0.0] * 4)
+    assert used.truth[1:] == new.truth[1:]          # all but the time (the used one's is 5 steps on)

@@ -161,8 +161,8 @@ class Kk2:
         f = s.ACC_LPF
         l0, l1, l2 = self.acc_lp
         a0, a1, a2 = accel
-        self.acc_lp = [l0 + f * (a0 - l0), l1 + f * (a1 - l1), l2 + f * (a2 - l2)]
-        l0, l1, l2 = self.acc_lp
+        l0, l1, l2 = l0 + f * (a0 - l0), l1 + f * (a1 - l1), l2 + f * (a2 - l2)
+        self.acc_lp = [l0, l1, l2]
         u0, u1, u2 = self.up
         p, q, r = gyro
         # a vector fixed in NED, seen from the rotating body: du/dt = -w x u

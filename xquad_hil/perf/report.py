@@ -35,7 +35,8 @@ def table(r: dict) -> str:
     L.append(f"whole sim.step                {s['sim_step_us']:8.2f} us" +
              (f"   ({ratio:.2f}x the RK4 step alone)" if ratio is not None else ""))
     if "sim_step_imu_read_us" in s:
-        L.append(f"  with its IMU read            {s['sim_step_imu_read_us']:8.2f} us   (as a bridge steps)")
+        L.append(f"  with its IMU read            {s['sim_step_imu_read_us']:8.2f} us   (as a bridge steps: "
+                 f"{s['sim_step_imu_read_us'] / s['dynamics_us']:.2f}x the RK4 step)")
     L.append(f"HIL_SENSOR pack / parse       {c['hil_sensor_pack_us']:8.2f} / {c['hil_sensor_parse_us']:.2f} us"
              + (f" (pymavlink's pack {c['hil_sensor_pack_pymavlink_us']:.2f})"
                 if "hil_sensor_pack_pymavlink_us" in c else ""))

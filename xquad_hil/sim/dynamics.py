@@ -18,6 +18,7 @@ Hot path: plain floats, no numpy (measured faster for 13 states).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from .airframe import Airframe
 
@@ -70,7 +71,7 @@ class RigidBodyModel:
         self._stages, self.end_of_step = _quad_stages(self._rotor_consts, self.lag_factors) if self.n == 4 \
             else (self._stages_any, self._end_any)     # end_of_step(w, u, dt) -> (wrench, speeds) at dt
 
-    def clamp_command(self, u: list[float]) -> list[float]:
+    def clamp_command(self, u: Sequence[float]) -> Sequence[float]:
         """Rotor speed commands (rad/s) limited to [min, max]; 0 (or below) stops a rotor.
         All four of a quadrotor's in range (the usual case): `u` itself, not copied."""
         if self._inside4 and type(u) in (list, tuple) and len(u) == 4:

@@ -18,6 +18,8 @@ import numpy as np
 from .environment import GeoFrame, isa_pressure_pa, isa_temperature_c
 from .frames import dcm_frd_to_ned_rows
 
+GPS_EPS_S = 1e-9                # a fix due at t is taken at t - GPS_EPS_S too (step times are sums)
+
 
 _new = tuple.__new__        # a NamedTuple from its fields without its Python-level __new__ (hot path)
 
@@ -89,11 +91,12 @@ class ImuSample(NamedTuple):
 
 
 class GpsSample(NamedTuple):
-    """One GPS measurement (WGS-84; velocity NED, m/s)."""
+    """One GPS measurement: WGS-84 latitude and longitude, altitude as Truth's (above the
+    ellipsoid, about MSL here), velocity NED (m/s)."""
     t_s: float                  # time of the measurement (it is released t_s + delay)
     lat_deg: float
     lon_deg: float
-    alt_m: float                # MSL
+    alt_m: float                # above the ellipsoid (about MSL here), as Truth.alt_m
     vel_ned_m_s: tuple[float, float, float]
     eph_m: float
     epv_m: float
@@ -111,7 +114,7 @@ class Sensors:
         self.gps_err = [0.0, 0.0, 0.0]
         self.queue: deque[tuple[float, GpsSample]] = deque()
         self.next_gps_t = cfg.gps_start_s
-        self.due_t_s = cfg.gps_start_s  # before this (s), `gps` neither measures nor releases a fix
+        self.due_t_s = cfg.gps_start_s  # while t + GPS_EPS_S < this, `gps` has nothing to do
         self._dt = None
         self._mag_ned_ga = geo.home.mag_ned_ga
         self._sigma = (cfg.accel_noise_m_s2, cfg.gyro_noise_rad_s, cfg.mag_noise_ga, cfg.baro_noise_m)
@@ -171,7 +174,7 @@ class Sensors:
     def gps(self, truth) -> GpsSample | None:
         """Take a GPS measurement when due; return the newest one whose delay has passed."""
         c, t = self.cfg, truth.t_s
-        if t + 1e-9 >= self.next_gps_t:
+        if t + GPS_EPS_S >= self.next_gps_t:
             period = 1.0 / c.gps_rate_hz
             self.next_gps_t += period * max(1, math.floor((t - self.next_gps_t) / period) + 1)
             e = self.gps_err
@@ -191,7 +194,7 @@ class Sensors:
                 t, lat, lon, alt, (vn, ve, vd), c.gps_eph_m, c.gps_epv_m, 3, c.gps_satellites))))
         out = None
         q = self.queue
-        while q and q[0][0] <= t + 1e-9:
+        while q and q[0][0] <= t + GPS_EPS_S:
             out = q.popleft()[1]
         self.due_t_s = min(self.next_gps_t, q[0][0]) if q else self.next_gps_t
         return out

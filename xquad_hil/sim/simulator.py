@@ -25,7 +25,7 @@ from .airframe import Airframe
 from .dynamics import RigidBodyModel, state_vector
 from .environment import G0_M_S2, GeoFrame, Home, Wind, WindConfig
 from .frames import dcm_frd_to_ned_rows
-from .sensors import GpsSample, ImuSample, Noise, SensorConfig, Sensors
+from .sensors import GPS_EPS_S, GpsSample, ImuSample, Noise, SensorConfig, Sensors
 
 # Landing gear: natural frequency of the critically damped contact (1/s). 40 rad/s
 # stops a 0.7 m/s touch-down (PX4's MPC_LAND_SPEED) within about 0.1 s, peak
@@ -132,7 +132,7 @@ class Simulator:
             r = dcm_frd_to_ned_rows(x6, x7, x8, x9)        # the accelerometer's and the magnetometer's
             f = self._specific_force(x3, x4, x5, r, self._wrench[0], wind, at_rest, a)
             lat, lon, alt = self._geodetic(x0, x1, x2)
-            self._rest = (r, f, lat, lon, alt) if at_rest else None
+            self._rest = (r, f, lat, lon, alt) if at_rest else None   # a pose that moves: none kept
         self._r = r
         self.truth = truth = _new(Truth, (t, (x0, x1, x2), (x3, x4, x5), (x6, x7, x8, x9), (x10, x11, x12), f,
                                           lat, lon, alt, self._w, wind, landed, self.crashed))
@@ -171,7 +171,6 @@ class Simulator:
                 self._w, self._wrench = w_end, wr
         self._ground_acc_d = 0.0
         if not self.landed:
-            self._rest = None
             x, w, wr = m.rk4(self._x, self._w, u, dt_s, self._wind)
             self._x, self._w, self._wrench = x, w, wr
             if self.ground:
@@ -184,7 +183,7 @@ class Simulator:
                     self.contact = False     # lifted off again before coming to rest
         self.t += dt_s
         truth = self._sample(dt_s)
-        self.gps = self._gps(truth) if self.t + 1e-9 >= self.sensors.due_t_s else None
+        self.gps = self._gps(truth) if self.t + GPS_EPS_S >= self.sensors.due_t_s else None
         return truth
 
     # -- ground ------------------------------------------------------------------

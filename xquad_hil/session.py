@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .clock import Clock
+from .clock import RT_FIFO, Clock
 from .hil.node import HilNode
 from .hil.outputs import OutputMap
 from .hil.profiles import load_profile, map_outputs
@@ -18,7 +18,6 @@ from .sim.airframe import Airframe, load_airframe
 from .sim.environment import WindConfig
 from .sim.sensors import SensorConfig
 from .sim.simulator import Simulator
-from .clock import RT_FIFO
 
 
 @dataclass(frozen=True)

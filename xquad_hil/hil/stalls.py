@@ -75,10 +75,8 @@ class StallProbe:
             self._os, self._os_at = os_wait_s(), now
 
     def account(self, late_s: float, prev: StepMarks, this: StepMarks, target_s: float) -> str | None:
-        """The account of a tick `late_s` late (None below STALL_S or past MAX_ACCOUNTS);
+        """The account of a tick `late_s` (STALL_S or more) late, None past MAX_ACCOUNTS;
         `prev` the step before, `this` up to its wake-up, `target_s` when the sleep meant to end."""
-        if late_s < STALL_S:
-            return None
         ms = 1e3
         wait, steal = os_wait_s()
         w0, s0 = self._os

@@ -172,7 +172,8 @@ class Sensors:
                                 isa_temperature_c(alt), alt_meas))
 
     def gps(self, truth) -> GpsSample | None:
-        """Take a GPS measurement when due; return the newest one whose delay has passed."""
+        """Take a GPS measurement when due; return the newest one whose delay has passed.
+        Before `due_t_s` (with GPS_EPS_S) it returns None: the simulator's step skips the call."""
         c, t = self.cfg, truth.t_s
         if t + GPS_EPS_S >= self.next_gps_t:
             period = 1.0 / c.gps_rate_hz

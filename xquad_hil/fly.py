@@ -100,6 +100,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     vehicle, its parameters and STATUSTEXT, and its MANUAL_CONTROL takes over the sticks.
     speed: lockstep pacing, simulated seconds per wall second (None: as fast as it goes).
     timeout_s: wall-clock limit; past it the flight stops ("interrupted": "FlightTimeout").
+    wind: a sim.environment.WindConfig (None: the scenario's [wind] table).
     """
     from .ci.expect import expectations
     from .clock import Clock
@@ -135,7 +136,6 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
                            rate_hz, duration_s, wind, sensors, [metrics, *limit, *observers], clock,
                            1.0 if realtime else speed, extra)
     from .session import SessionConfig, build_session
-    from .sim.environment import WindConfig
     node = None
     if link == "mem":
         from .control.node import ControllerNode
@@ -153,7 +153,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra=extra, paced_only=True)
     cfg = SessionConfig(profile.name, airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
-                        wind=wind or WindConfig(), sensors=sensors, gcs_url=gcs,
+                        wind=wind or sc.wind, sensors=sensors, gcs_url=gcs,
                         connect_timeout_s=min(20.0, timeout_s) if timeout_s else 20.0,
                         crash_ends_flight=sc.crash_ends_flight)
     sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
@@ -275,13 +275,12 @@ def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, 
     from .control.slot import Slot
     from .control.tracking import Tracking
     from .runs import reserve_run
-    from .sim.environment import WindConfig
     from .sim.sensors import SensorConfig
     from .sim.simulator import Simulator
     sc = flight.sc
     rate = rate_hz or profile.sensor_rate_hz
     sensors = sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
-    sim = Simulator(af, seed=flight.seed, wind=wind or WindConfig(), sensors=sensors,
+    sim = Simulator(af, seed=flight.seed, wind=wind or sc.wind, sensors=sensors,
                     crash_ends_flight=sc.crash_ends_flight)
     slot = Slot(flight.loaded.new(nominal, rate), len(af.rotors), rate)
     _set_params(slot, params)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 from .config import ConfigError, Table, data_path, load_toml
+from .sim.environment import WindConfig, wind_from_table
 
 GESTURE_S = 1.0     # how long a gesture holds the rudder (the board needs 0.64 s)
 
@@ -68,6 +69,7 @@ class Scenario:
     crash_ends_flight: bool         # after_crash = "stay-down" (default) or "continue"
     expect: tuple                   # ci.expect.Expectation: the [expect] table
     reference: tuple = ()           # control.reference.Piece: [[reference]], or from the hold steps
+    wind: WindConfig = WindConfig()  # the [wind] table: mean, gusts, Dryden turbulence
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
@@ -119,9 +121,10 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     from .sweep.metrics import FIGURES
     expect = from_table(t.sub("expect", {}), FIGURES)
     ref = pieces_from_table(t) if t.has("reference") else pieces_from_steps(steps)
+    wind = wind_from_table(t.sub("wind", {}))
     t.done()
     return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params),
-                    after == "stay-down", expect, ref)
+                    after == "stay-down", expect, ref, wind)
 
 
 class ScenarioPilot:

@@ -78,7 +78,8 @@ class Simulator:
         self.geo = GeoFrame(home)
         self._specific_force, self._geodetic = self.model.specific_force_frd, self.geo.ned_to_geodetic
         self.noise = Noise(seed)
-        self.wind = Wind(wind, Noise(seed + 7919))   # own stream: wind on/off keeps sensor noise equal
+        # own streams: wind on/off keeps sensor noise equal, turbulence on/off keeps the gusts
+        self.wind = Wind(wind, Noise(seed + 7919), Noise(seed + 104729) if wind.turbulence != "none" else None)
         self._wind_on = wind.enabled                 # WindConfig is frozen
         self.sensors = Sensors(sensors, self.geo, self.noise, noise)
         self._imu, self._draw, self._gps = self.sensors.imu_of, self.sensors.draw, self.sensors.gps
@@ -161,7 +162,8 @@ class Simulator:
         m = self.model
         u = m.clamp_command(rotor_speed_cmd_rad_s)
         if self._wind_on:
-            self._wind = self.wind.step(dt_s)
+            x = self._x
+            self._wind = self.wind.step(dt_s, -x[2], (x[3], x[4], x[5]))
         if self.landed and not (self.crashed and self.crash_ends_flight):   # a wreck stays down
             wr, w_end = m.end_of_step(self._w, u, dt_s)
             if wr[0] > m.m * self.g:

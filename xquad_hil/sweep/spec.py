@@ -15,6 +15,7 @@
     "airframe.mass_kg" = [1.0, 1.1]
     "airframe.rotors.k_thrust" = [1.1e-5, 1.2e-5]   # every rotor's field
     "wind.gust_sigma_m_s" = [0.0, 2.0]
+    "wind.turbulence_sigma_m_s" = [0, 1, 2]       # Dryden turbulence's sigma_w (docs/model.md)
     "sensors.gyro_noise_rad_s" = [0.01, 0.02]
     [random]                       # optional: `count` draws instead of the full product;
     count = 20                     #   each draw takes every grid axis from its list and
@@ -100,8 +101,8 @@ def axis_fields() -> dict[str, dict[str, type]]:
     from ..sim.sensors import SensorConfig
 
     def numeric(cls, skip=()):
-        return {f.name: f.type for f in dataclasses.fields(cls)
-                if f.name not in skip and f.type in ("float", "int", float, int)}
+        return {f.name: "float" if f.type == "float | None" else f.type for f in dataclasses.fields(cls)
+                if f.name not in skip and f.type in ("float", "int", "float | None", float, int)}
     return {"airframe": numeric(Airframe), "airframe.rotors": numeric(Rotor, ("index", "spin_dir")),
             "wind": numeric(WindConfig), "sensors": numeric(SensorConfig)}
 

@@ -49,8 +49,8 @@ def flight_inputs(t: dict):
     """(scenario path, Airframe, controller params, WindConfig, SensorConfig or None, controller)
     of a task: bare names are the KK-2's, `ctrl.NAME` any controller's."""
     from ..hil.profiles import load_profile
+    from ..pilot import load_scenario
     from ..sim.airframe import load_airframe
-    from ..sim.environment import WindConfig
     from ..sim.sensors import SensorConfig
     from .spec import axis_fields
     sc_path = _file(*t["scenario"])
@@ -72,11 +72,19 @@ def flight_inputs(t: dict):
                                                   for r in af.rotors))
     if groups["airframe"]:
         af = dataclasses.replace(af, **groups["airframe"])
-    wind = WindConfig(**groups["wind"])
+    wind = grid_wind(load_scenario(sc_path).wind, groups["wind"])
     sensors = None
     if groups["sensors"]:      # the same base `fly` uses without overrides: GPS at the profile's rate
         sensors = SensorConfig(gps_rate_hz=load_profile("kk2").gps_rate_hz, **groups["sensors"])
     return sc_path, af, kk2, wind, sensors, ctrl
+
+
+def grid_wind(base, values: dict):
+    """The scenario's WindConfig with a flight's `wind.<field>` values; a turbulence intensity
+    on the grid flies Dryden turbulence (its 0 is still air)."""
+    if "turbulence_sigma_m_s" in values and base.turbulence == "none":
+        values = {**values, "turbulence": "dryden"}
+    return dataclasses.replace(base, **values)
 
 
 def fly_one(t: dict) -> dict:

@@ -44,6 +44,26 @@ class Rotor:
 
 
 @dataclass(frozen=True)
+class Aero:
+    """The rotors' and the body's aerodynamics beyond K_T w^2 (RotorPy's terms; docs/model.md).
+
+    FRD body frame, SI. v_i is rotor i's hub airspeed, R^T (v - wind) + omega x r_i, and w_i
+    its speed (rad/s). Every term is off at 0 (the default).
+    """
+    h_force_inplane_n_s2_rad_m: float = 0.0   # k_d: H-force -k_d w_i (v_ix, v_iy) at the hub, N/((rad/s)(m/s))
+    h_force_axial_n_s2_rad_m: float = 0.0     # k_z: -k_z w_i v_iz along the rotor's axis, N/((rad/s)(m/s))
+    flapping_n_m_s2_rad_m: float = 0.0        # k_flap: moment k_flap w_i (v_iy, -v_ix, 0), N m/((rad/s)(m/s))
+    translational_lift_n_s2_m2: float = 0.0   # k_h: thrust k_h (v_ix^2 + v_iy^2) added along -z, N/(m/s)^2
+    parasitic_drag_frd_n_s2_m2: tuple[float, float, float] = (0.0, 0.0, 0.0)   # -|v| c_D v_b per body axis
+    rotor_radius_m: float = 0.0               # R of Cheeseman-Bennett's ground effect
+    ground_effect: bool = False               # thrust / (1 - (R / 4 h_i)^2), h_i the hub's height
+
+
+AERO_KEYS = ("h_force_inplane_n_s2_rad_m", "h_force_axial_n_s2_rad_m", "flapping_n_m_s2_rad_m",
+             "translational_lift_n_s2_m2", "parasitic_drag_frd_n_s2_m2", "rotor_radius_m", "ground_effect")
+
+
+@dataclass(frozen=True)
 class Airframe:
     name: str
     description: str
@@ -55,6 +75,7 @@ class Airframe:
     rot_drag_n_m_s: float      # rotational drag: tau = -c omega (FRD, N m)
     crash_speed_m_s: float     # touch-down faster than this is a crash
     throttle_curve: tuple[tuple[float, float], ...]         # (throttle 0..1, rad/s)
+    aero: Aero | None = None   # [aero]: rotor drag, flapping, lift, parasitic drag, ground effect; None: none
 
     def throttle_to_speed(self, u: float) -> float:
         """Steady rotor speed (rad/s) for a normalised throttle 0..1 (linear interpolation)."""
@@ -128,6 +149,7 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
         if math.hypot(pos[0], pos[1]) == 0:
             raise rt.fail("position_frd_m", "a rotor cannot sit on the z axis")
         rt.done()
+    aero = _aero(t.sub("aero")) if t.has("aero") else None
     if len(rotors) < 3:
         raise t.fail("rotor", f"need at least 3 rotors, got {len(rotors)}")
     idx = [r.index for r in rotors]
@@ -137,7 +159,20 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
     return Airframe(name=name, description=desc, source=str(path), mass_kg=mass,
                     inertia_kg_m2=inertia, rotors=tuple(sorted(rotors, key=lambda r: r.index)),
                     drag_n_s2_m2=drag_lin, rot_drag_n_m_s=drag_rot, crash_speed_m_s=crash,
-                    throttle_curve=curve)
+                    throttle_curve=curve, aero=aero)
+
+
+def _aero(t: Table) -> Aero:
+    """The [aero] section (every key optional, 0 or false when absent)."""
+    a = Aero(**{k: t.num(k, 0.0, min=0.0) for k in AERO_KEYS[:4]},
+             parasitic_drag_frd_n_s2_m2=t.vec("parasitic_drag_frd_n_s2_m2", 3, (0.0, 0.0, 0.0)),
+             rotor_radius_m=t.num("rotor_radius_m", 0.0, min=0.0), ground_effect=t.bool("ground_effect", False))
+    if min(a.parasitic_drag_frd_n_s2_m2) < 0.0:
+        raise t.fail("parasitic_drag_frd_n_s2_m2", "must be >= 0")
+    if a.ground_effect and not a.rotor_radius_m > 0.0:
+        raise t.fail("ground_effect", "needs rotor_radius_m > 0")
+    t.done()
+    return a
 
 
 def _inertia(t: Table) -> tuple[tuple[float, float, float], ...]:

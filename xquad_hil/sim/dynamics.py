@@ -21,6 +21,7 @@ import math
 from collections.abc import Sequence
 
 from .airframe import Airframe
+from .frames import dcm_frd_to_ned_rows
 
 # State slices: name, frame and unit once.
 POS_NED_M = slice(0, 3)
@@ -39,8 +40,10 @@ def state_vector(pos_ned_m, vel_ned_m_s, q_ned_frd, omega_frd_rad_s) -> list[flo
 class RigidBodyModel:
     """Precomputed airframe constants and the derivative / RK4 step (plain floats)."""
 
-    def __init__(self, af: Airframe, g_m_s2: float, drag: bool = True):
+    def __init__(self, af: Airframe, g_m_s2: float, drag: bool = True, ground: bool = True):
         self.af = af
+        self.ground = ground          # the ground effect's ground (NED down = 0), with the airframe's
+        self.air = af.aero is not None   # rotor aerodynamics: the wrench carries the rotor speeds
         self.g = g_m_s2
         self.m = af.mass_kg
         i = af.inertia_kg_m2
@@ -66,9 +69,10 @@ class RigidBodyModel:
         self.c_r = af.rot_drag_n_m_s if drag else 0.0
         self._lag_dt = None
         self._lag = None
-        self._d, self.specific_force_frd = self._make_deriv()
+        self._d, self.specific_force_frd, self.forces = self._make_deriv()
         self._rotor_consts = tuple(zip(self.rx, self.ry, self.s, self.kt, self.kd, self.jr))
-        self._stages, self.end_of_step = _quad_stages(self._rotor_consts, self.lag_factors) if self.n == 4 \
+        self._stages, self.end_of_step = _quad_stages(self._rotor_consts, self.lag_factors, self.air) \
+            if self.n == 4 \
             else (self._stages_any, self._end_any)     # end_of_step(w, u, dt) -> (wrench, speeds) at dt
 
     def clamp_command(self, u: Sequence[float]) -> Sequence[float]:
@@ -100,7 +104,8 @@ class RigidBodyModel:
     def wrench(self, w: list[float], wd: list[float]):
         """Rotor forces and moments for speeds w (rad/s) and accelerations wd (rad/s^2).
 
-        Returns (thrust N along -z body, tau_x, tau_y, tau_z N m, h_z N m s rotor momentum).
+        Returns (thrust N along -z body, tau_x, tau_y, tau_z N m, h_z N m s rotor momentum), and
+        with rotor aerodynamics the speeds w (a tuple) after them.
         """
         T = tx = ty = tz = h = 0.0
         for (rx, ry, s, kt, kd, jr), wk, ak in zip(self._rotor_consts, w, wd):
@@ -110,40 +115,53 @@ class RigidBodyModel:
             ty += rx * f
             tz -= s * (kd * wk * wk + jr * ak)
             h += s * jr * wk
-        return T, tx, ty, tz, h
+        return (T, tx, ty, tz, h, tuple(w)) if self.air else (T, tx, ty, tz, h)
 
     def deriv(self, x: list[float], wr, wind_n: float, wind_e: float, wind_d: float) -> list[float]:
         """d(state)/dt for state x and rotor wrench wr = wrench(...) (13 floats)."""
-        d = self._d(x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], wr,
+        d = self._d(x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], wr,
                     wind_n, wind_e, wind_d)
         return [x[3], x[4], x[5], *d]
 
     def _make_deriv(self):
-        """Build the derivative of (vel, q, omega), and the specific force from vel's part
-        (the same expressions, so the same bits), as closures over the constants."""
+        """The terms of force and moment, their sum (`forces`), the derivative of (vel, q, omega)
+        from it, and the specific force from the same sum, as closures over the constants."""
         m, g, c, cr = self.m, self.g, self.c_t, self.c_r
         I, J = self.I, self.Iinv
         ix, iy, iz = I[0][0], I[1][1], I[2][2]
         diag = self.diag
-        sqrt = math.sqrt
+        rotors, body_drag = _rotor_term(m), _body_drag_term(m, c)
+        air = _air_term(self.af, self.ground) if self.af.aero is not None else None
 
-        def d(vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
-            T, tx, ty, tz, h = wr
-            # Thrust along -z body rotated to NED: -T * third column of R(q).
-            tm = T / m
-            ax = -tm * 2.0 * (qx * qz + qw * qy)
-            ay = -tm * 2.0 * (qy * qz - qw * qx)
-            az = -tm * (1.0 - 2.0 * (qx * qx + qy * qy)) + g
+        def forces(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
+            """The sum of the terms at one stage's state: force per unit mass (NED, m/s^2) and
+            moment (FRD, N m). The one place a term is added; each term is a function of the
+            stage's position down pd (m), velocity (NED, m/s), attitude q, body rates (FRD,
+            rad/s), rotor wrench wr (`wrench`) and wind (NED, m/s)."""
+            an, ae, ad, mx, my, mz = rotors(qw, qx, qy, qz, p, q, wr)
+            ad += g                                                   # gravity
+            ux, uy, uz = vx - wn, vy - we, vz - wd                    # airspeed (NED, m/s)
             if c:
-                ux, uy, uz = vx - wn, vy - we, vz - wd
-                sp = sqrt(ux * ux + uy * uy + uz * uz) * c / m
-                ax -= sp * ux
-                ay -= sp * uy
-                az -= sp * uz
-            # Moments: rotors + gyroscopic - rotational drag - w x (I w).
-            mx = tx - q * h - cr * p
-            my = ty + p * h - cr * q
-            mz = tz - cr * r
+                dn, de, dd = body_drag(ux, uy, uz)
+                an += dn
+                ae += de
+                ad += dd
+            mx -= cr * p                                              # rotational body drag
+            my -= cr * q
+            mz -= cr * r
+            if air is not None:
+                fn, fe, fd, tx, ty, tz = air(pd, ux, uy, uz, qw, qx, qy, qz, p, q, r, wr)
+                an += fn
+                ae += fe
+                ad += fd
+                mx += tx
+                my += ty
+                mz += tz
+            return an, ae, ad, mx, my, mz
+
+        def d(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
+            ax, ay, az, mx, my, mz = forces(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd)
+            # Euler's equation: I dw/dt = M - w x (I w).
             if diag:
                 dp = (mx - q * r * (iz - iy)) / ix
                 dq = (my - r * p * (ix - iz)) / iy
@@ -165,37 +183,24 @@ class RigidBodyModel:
                     0.5 * (qw * r + qx * q - qy * p),
                     dp, dq, dr)
 
-        def specific_force_frd(vx, vy, vz, r_frd_to_ned, T, wind, at_rest, ground_acc_d_m_s2):
+        def specific_force_frd(x, wr, wind, r_frd_to_ned, at_rest, ground_acc_d_m_s2):
             """Non-gravitational force per unit mass in FRD (m/s^2): R^T (dv/dt - g_ned).
 
-            The one formula for what an accelerometer reads: velocity (NED, m/s), R of the
-            attitude (`frames.dcm_frd_to_ned_rows`), thrust T (N), wind (NED, m/s); plus the
-            ground's push (NED down, m/s^2) while the landing gear works; at rest on the
+            The one formula for what an accelerometer reads: `forces` at state x and rotor
+            wrench wr, wind (NED, m/s), R of the attitude (`frames.dcm_frd_to_ned_rows`); plus
+            the ground's push (NED down, m/s^2) while the landing gear works; at rest on the
             ground dv/dt = 0 (the ground carries the weight).
             """
-            # dv/dt is d's first lines with R's last column (2.0 * (a * b) is (2.0 * a) * b
-            # exactly: the same bits); a call from d to here would slow every RK4 stage (the
-            # accelerometer's test against d's dv/dt and the recorded flight's digest hold them)
             r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_frd_to_ned
             if at_rest:
                 an = ae = ad = 0.0
             else:
-                tm = T / m
-                an = -tm * r02
-                ae = -tm * r12
-                ad = -tm * r22 + g
-                if c:
-                    wn, we, wd = wind
-                    ux, uy, uz = vx - wn, vy - we, vz - wd
-                    sp = sqrt(ux * ux + uy * uy + uz * uz) * c / m
-                    an -= sp * ux
-                    ae -= sp * uy
-                    ad -= sp * uz
+                an, ae, ad, _, _, _ = forces(*x[2:], wr, *wind)
             ad += ground_acc_d_m_s2 - g
             return (an * r00 + ae * r10 + ad * r20,
                     an * r01 + ae * r11 + ad * r21,
                     an * r02 + ae * r12 + ad * r22)
-        return d, specific_force_frd
+        return d, specific_force_frd, forces
 
     def rotor_profile(self, w0: list[float], u: list[float], dt: float):
         """Rotor speeds and accelerations at t = 0, dt/2, dt of a step (exact lag)."""
@@ -231,21 +236,21 @@ class RigidBodyModel:
         x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
         h = 0.5 * dt
         # k1
-        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d(x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, r0, wn, we, wd)
+        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d(x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, r0, wn, we, wd)
         v3, v4, v5 = x3 + h * a3, x4 + h * a4, x5 + h * a5
         # k2 at x + h k1
         b3, b4, b5, b6, b7, b8, b9, b10, b11, b12 = d(
-            v3, v4, v5, x6 + h * a6, x7 + h * a7, x8 + h * a8, x9 + h * a9,
+            x2 + h * x5, v3, v4, v5, x6 + h * a6, x7 + h * a7, x8 + h * a8, x9 + h * a9,
             x10 + h * a10, x11 + h * a11, x12 + h * a12, rm, wn, we, wd)
         w3, w4, w5 = x3 + h * b3, x4 + h * b4, x5 + h * b5
         # k3 at x + h k2
         c3, c4, c5, c6, c7, c8, c9, c10, c11, c12 = d(
-            w3, w4, w5, x6 + h * b6, x7 + h * b7, x8 + h * b8, x9 + h * b9,
+            x2 + h * v5, w3, w4, w5, x6 + h * b6, x7 + h * b7, x8 + h * b8, x9 + h * b9,
             x10 + h * b10, x11 + h * b11, x12 + h * b12, rm, wn, we, wd)
         y3, y4, y5 = x3 + dt * c3, x4 + dt * c4, x5 + dt * c5
         # k4 at x + dt k3
         e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = d(
-            y3, y4, y5, x6 + dt * c6, x7 + dt * c7, x8 + dt * c8, x9 + dt * c9,
+            x2 + dt * w5, y3, y4, y5, x6 + dt * c6, x7 + dt * c7, x8 + dt * c8, x9 + dt * c9,
             x10 + dt * c10, x11 + dt * c11, x12 + dt * c12, re, wn, we, wd)
         s = dt / 6.0
         qw = x6 + s * (a6 + 2.0 * (b6 + c6) + e6)
@@ -266,10 +271,108 @@ class RigidBodyModel:
         return xn, wc, re
 
 
-def _quad_stages(consts, lag_factors):
+def _rotor_term(m: float):
+    """The rotors' term: their thrust T (N, along -z body) as NED force per unit mass, and their
+    moments (FRD, N m): K_T w^2 at r_i, drag torques and spin-up reactions (in `wrench`), and the
+    gyroscopic J_r Omega [-q, p, 0]. A function of the stage's attitude, rates and wrench."""
+    def rotors(qw, qx, qy, qz, p, q, wr):
+        T, tx, ty, tz, h = wr[:5]
+        # Thrust along -z body rotated to NED: -T * third column of R(q).
+        tm = T / m
+        return (-tm * 2.0 * (qx * qz + qw * qy), -tm * 2.0 * (qy * qz - qw * qx),
+                -tm * (1.0 - 2.0 * (qx * qx + qy * qy)), tx - q * h, ty + p * h, tz)
+    return rotors
+
+
+def _body_drag_term(m: float, c: float):
+    """Quadratic body drag -c |u| u / m (NED, m/s^2) of the airspeed u (NED, m/s); c in N s^2/m^2."""
+    sqrt = math.sqrt
+
+    def body_drag(ux, uy, uz):
+        sp = sqrt(ux * ux + uy * uy + uz * uz) * c / m
+        return -sp * ux, -sp * uy, -sp * uz
+    return body_drag
+
+
+# Ground effect's bound: gym-pybullet-drones clips the hub height where its ground effect adds
+# 4/15 of the rotor's thrust (GND_EFF_H_CLIP); here the same gain, T / (1 - e) <= 19/15 T, so
+# e = (R / 4 h)^2 <= 4/19, reached at h = R sqrt(19) / 8 (0.545 R) and held below it.
+GROUND_EFFECT_MAX_E = 4.0 / 19.0
+
+
+def ground_effect_factor(height_m: float, radius_m: float) -> float:
+    """Cheeseman-Bennett T_in / T_out = 1 / (1 - (R / 4 h)^2) of a rotor of radius R (m) whose
+    hub is h (m) above the ground, bounded near the ground (GROUND_EFFECT_MAX_E)."""
+    e = _ground_e(height_m, (0.25 * radius_m) ** 2)
+    return 1.0 / (1.0 - e)
+
+
+def _ground_e(height_m: float, r4_sq: float) -> float:
+    """(R / 4 h)^2 with r4_sq = (R / 4)^2, at most GROUND_EFFECT_MAX_E (also at and below h = 0)."""
+    return r4_sq / (height_m * height_m) if height_m * height_m * GROUND_EFFECT_MAX_E > r4_sq \
+        else GROUND_EFFECT_MAX_E
+
+
+def _air_term(af: Airframe, ground: bool):
+    """RotorPy's aerodynamics (rotorpy/vehicles/multirotor.py, compute_body_wrench) in FRD,
+    and the ground effect, from the airframe's `Aero` (docs/model.md). Each rotor i sees its
+    hub's airspeed v_i = R^T (v - wind) + omega x r_i (FRD, m/s) at its speed w_i (rad/s):
+      H-force -w_i diag(k_d, k_d, k_z) v_i at the hub;
+      flapping moment k_flap w_i (v_iy, -v_ix, 0) (RotorPy's -k_flap w_i (v_i x e_z) with its z up);
+      translational lift k_h (v_ix^2 + v_iy^2) along -z at the hub;
+      ground effect: the rotor's thrust (K_T w_i^2 + lift) / (1 - e_i), e_i = (R / 4 h_i)^2,
+      h_i the hub's height, while the vehicle is upright (R_22 > 0) and the ground is on;
+    and the parasitic drag -|v_b| diag(c_Dx, c_Dy, c_Dz) v_b at the centre of mass, v_b = R^T (v - wind).
+    Returns a function of the stage's state giving force per unit mass (NED, m/s^2) and moment
+    (FRD, N m); its wrench's last element is the rotor speeds (`wrench`)."""
+    a = af.aero
+    m = af.mass_kg
+    kd, kz, kf, kh = (a.h_force_inplane_n_s2_rad_m, a.h_force_axial_n_s2_rad_m, a.flapping_n_m_s2_rad_m,
+                      a.translational_lift_n_s2_m2)
+    cdx, cdy, cdz = a.parasitic_drag_frd_n_s2_m2
+    hubs = tuple((*r.position_frd_m, r.k_thrust) for r in af.rotors)
+    ge = a.ground_effect and ground
+    r4_sq = (0.25 * a.rotor_radius_m) ** 2
+    sqrt = math.sqrt
+
+    def air(pd, ux, uy, uz, qw, qx, qy, qz, p, q, r, wr):
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = dcm_frd_to_ned_rows(qw, qx, qy, qz)
+        vx = r00 * ux + r10 * uy + r20 * uz         # body airspeed R^T u (FRD, m/s)
+        vy = r01 * ux + r11 * uy + r21 * uz
+        vz = r02 * ux + r12 * uy + r22 * uz
+        upright = ge and r22 > 0.0
+        fx = fy = fz = mx = my = mz = 0.0
+        for (x, y, z, kt), w in zip(hubs, wr[5]):
+            hx = vx + q * z - r * y                 # hub airspeed v_i = v_b + omega x r_i
+            hy = vy + r * x - p * z
+            hz = vz + p * y - q * x
+            lift = kh * (hx * hx + hy * hy)
+            if upright:
+                e = _ground_e(-(pd + r20 * x + r21 * y + r22 * z), r4_sq)
+                lift += (kt * w * w + lift) * e / (1.0 - e)
+            kw = kd * w
+            f_x, f_y, f_z = -kw * hx, -kw * hy, -kz * w * hz - lift
+            fx += f_x
+            fy += f_y
+            fz += f_z
+            fw = kf * w
+            mx += y * f_z - z * f_y + fw * hy
+            my += z * f_x - x * f_z - fw * hx
+            mz += x * f_y - y * f_x
+        sp = sqrt(vx * vx + vy * vy + vz * vz)
+        fx -= sp * cdx * vx
+        fy -= sp * cdy * vy
+        fz -= sp * cdz * vz
+        return ((r00 * fx + r01 * fy + r02 * fz) / m, (r10 * fx + r11 * fy + r12 * fz) / m,
+                (r20 * fx + r21 * fy + r22 * fz) / m, mx, my, mz)
+    return air
+
+
+def _quad_stages(consts, lag_factors, speeds: bool = False):
     """`_stages_any` and `_end_any` for four rotors, unrolled: the same operations in the same order (the
     sums start from 0.0 as `wrench`'s do: 0.0 + a is not a when a is -0.0), without the
-    lists and loops. consts: (x, y, spin, K_T, K_D, J_r) per rotor; lag_factors: the model's."""
+    lists and loops. consts: (x, y, spin, K_T, K_D, J_r) per rotor; lag_factors: the model's;
+    speeds: each wrench ends with its rotor speeds (rotor aerodynamics needs them)."""
     (rx0, ry0, s0, kt0, kd0, jr0), (rx1, ry1, s1, kt1, kd1, jr1), \
         (rx2, ry2, s2, kt2, kd2, jr2), (rx3, ry3, s3, kt3, kd3, jr3) = consts
     sj0, sj1, sj2, sj3 = s0 * jr0, s1 * jr1, s2 * jr2, s3 * jr3
@@ -283,6 +386,12 @@ def _quad_stages(consts, lag_factors):
                 0.0 - s0 * (kd0 * w0 * w0 + jr0 * a0) - s1 * (kd1 * w1 * w1 + jr1 * a1)
                 - s2 * (kd2 * w2 * w2 + jr2 * a2) - s3 * (kd3 * w3 * w3 + jr3 * a3),
                 0.0 + sj0 * w0 + sj1 * w1 + sj2 * w2 + sj3 * w3)
+
+    if speeds:
+        rotor_wrench = wrench
+
+        def wrench(w0, w1, w2, w3, a0, a1, a2, a3):
+            return (*rotor_wrench(w0, w1, w2, w3, a0, a1, a2, a3), (w0, w1, w2, w3))
 
     def lags(dt):
         nonlocal lag_dt, lag

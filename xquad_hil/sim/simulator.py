@@ -73,7 +73,7 @@ class Simulator:
         self.airframe = airframe
         self.crash_ends_flight = crash_ends_flight
         self.g = g_m_s2
-        self.model = RigidBodyModel(airframe, g_m_s2, drag)
+        self.model = RigidBodyModel(airframe, g_m_s2, drag, ground)
         self.ground = ground
         self.geo = GeoFrame(home)
         self._specific_force, self._geodetic = self.model.specific_force_frd, self.geo.ned_to_geodetic
@@ -130,7 +130,7 @@ class Simulator:
             r, f, lat, lon, alt = self._rest
         else:
             r = dcm_frd_to_ned_rows(x6, x7, x8, x9)        # the accelerometer's and the magnetometer's
-            f = self._specific_force(x3, x4, x5, r, self._wrench[0], wind, at_rest, a)
+            f = self._specific_force(self._x, self._wrench, wind, r, at_rest, a)
             lat, lon, alt = self._geodetic(x0, x1, x2)
             self._rest = (r, f, lat, lon, alt) if at_rest else None   # a pose that moves: none kept
         self._r = r

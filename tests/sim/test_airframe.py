@@ -56,7 +56,7 @@ def test_bad_airframe_names_file_and_key(tmp_path, edit, key):
 def test_missing_file_and_unknown_name(tmp_path):
     with pytest.raises(ConfigError, match="file not found"):
         load_airframe(tmp_path / "nope.toml")
-    with pytest.raises(ConfigError, match="shipped: paper-table2, paper-x"):
+    with pytest.raises(ConfigError, match="shipped: ardupilot-quad, crazyflie, .*paper-table2, paper-x, "):
         load_airframe("nope")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_airframe(Path(_write(tmp_path, "x = [")))

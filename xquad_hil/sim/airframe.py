@@ -110,7 +110,7 @@ PROP_KEYS = ("k_thrust_n_s2_rad2", "k_torque_n_m_s2_rad2", "rotor_inertia_kg_m2"
 def _prop(t: Table, k: str, inherit: dict[str, float] | None) -> float:
     if inherit is not None and not t.has(k):
         return inherit[k]
-    lo = 0.0 if k == "min_speed_rad_s" else None
+    lo = 0.0 if k in ("min_speed_rad_s", "rotor_inertia_kg_m2") else None   # 0: none (RotorPy, jMAVSim)
     return t.num(k, min=lo) if lo is not None else t.num(k, positive=True)
 
 

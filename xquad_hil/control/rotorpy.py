@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from ..sim.airframe import Aero
 from .api import Command, Controller, Inputs, NoParams
 
 
@@ -39,7 +40,9 @@ def quat_from_rotorpy(q_xyzw) -> tuple[float, float, float, float]:
 
 def quad_params(airframe) -> dict:
     """RotorPy's quad_params for an airframe: mass, inertia, rotors (in airframe order) in its
-    body frame, coefficients, motor lag, speed limits; drag terms our model lacks are zero."""
+    body frame, coefficients, its [aero] terms (RotorPy's own: k_d, k_z, k_h, k_flap, c_D per
+    body axis, the isotropic [drag] added to each axis), motor lag, speed limits. RotorPy's
+    controller gains (kp_att, ...) are not the airframe's: its controllers use their defaults."""
     inertia = np.array(airframe.inertia_kg_m2)
     C = np.diag([1.0, -1.0, -1.0])
     i = C @ inertia @ C
@@ -47,17 +50,20 @@ def quad_params(airframe) -> dict:
     for r in airframe.rotors[1:]:
         if (r.k_thrust, r.k_torque, r.time_constant_s) != (r0.k_thrust, r0.k_torque, r0.time_constant_s):
             raise ValueError(f"{airframe.name}: RotorPy takes one k_eta, k_m and tau_m for every rotor")
+    a = airframe.aero or Aero()
+    c_d = [airframe.drag_n_s2_m2 + c for c in a.parasitic_drag_frd_n_s2_m2]   # diagonal: the same in FLU
     return {
         "mass": airframe.mass_kg,
         "Ixx": i[0, 0], "Iyy": i[1, 1], "Izz": i[2, 2], "Ixy": i[0, 1], "Ixz": i[0, 2], "Iyz": i[1, 2],
         "num_rotors": len(airframe.rotors),
-        "rotor_radius": 0.0,                  # not in our model (drawing only in RotorPy)
+        "rotor_radius": a.rotor_radius_m,     # RotorPy draws with it (it has no ground effect)
         "rotor_pos": {f"r{k + 1}": ned_to_zup(r.position_frd_m) for k, r in enumerate(airframe.rotors)},
         "rotor_directions": np.array([r.spin_dir for r in airframe.rotors], dtype=float),
         "rI": np.zeros(3),
-        "c_Dx": airframe.drag_n_s2_m2, "c_Dy": airframe.drag_n_s2_m2, "c_Dz": airframe.drag_n_s2_m2,
+        "c_Dx": c_d[0], "c_Dy": c_d[1], "c_Dz": c_d[2],
         "k_eta": r0.k_thrust, "k_m": r0.k_torque,
-        "k_d": 0.0, "k_z": 0.0, "k_h": 0.0, "k_flap": 0.0,      # rotor drag, inflow, lift, flapping: none here
+        "k_d": a.h_force_inplane_n_s2_rad_m, "k_z": a.h_force_axial_n_s2_rad_m,
+        "k_h": a.translational_lift_n_s2_m2, "k_flap": a.flapping_n_m_s2_rad_m,
         "tau_m": r0.time_constant_s,
         "rotor_speed_min": min(r.min_speed_rad_s for r in airframe.rotors),
         "rotor_speed_max": max(r.max_speed_rad_s for r in airframe.rotors),

@@ -192,7 +192,7 @@ def test_se3control_through_the_adapter_flies_rotorpys_own_circle():
         return out[1]["x"][1:steps + 1]
     ours = np.array(ours)
     d = np.linalg.norm(ours - theirs(rp.quad_params(af)), axis=1).max()
-    assert d < 0.01, d                                   # measured: 2e-8 m
+    assert d < 0.01, d                                   # measured: 1.4e-6 m
     ref = np.array([rp.ned_to_zup(traj.at((k + 1) * dt).pos_ned_m) for k in range(steps)])
     assert 0.03 < np.linalg.norm(ours - ref, axis=1).max() < 0.3   # it flew the circle, lagging it as SE3 does
     # RotorPy's own attitude gains (its quad_params' kp_att 544) fly another path: the check sees it

@@ -468,7 +468,7 @@ def test_the_documented_spec_is_a_valid_spec(tmp_path):
     block = text.split("```toml\n", 1)[1].split("```", 1)[0]
     spec = load_spec(_write_spec(tmp_path, block))
     assert len(plan(spec)) == 20 * 3 and spec.wall_s == 60.0
-    assert spec.axes == ["ROLL_P", "airframe.mass_kg", "wind.gust_sigma_m_s", "ROLL_I"]
+    assert spec.axes == ["ROLL_P", "airframe.mass_kg", "wind.gust_sigma_m_s", "wind.turbulence_sigma_m_s", "ROLL_I"]
 
 
 def test_a_sweep_over_controllers_and_their_parameters(cluster, tmp_path, capsys):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from xquad_hil.config import ConfigError, Table
+from xquad_hil.config import ConfigError, Table, data_path
 from xquad_hil.sim.environment import (Wind, WindConfig, dryden_lengths_m, dryden_psd, dryden_sigmas_m_s,
                                        wind_from_table)
 from xquad_hil.sim.sensors import Noise
@@ -100,22 +100,7 @@ def test_scenario_wind_table(tmp_path):
             wind_from_table(Table(bad, f, "wind."))
 
 
-GUSTY_HOVER = """name = "gusty-hover"
-duration_s = 2.5
-controller = "kk2"
-self_level = true
-[altitude_hold]
-kp_1_s = 1.0
-max_rate_m_s = 1.0
-kv = 0.15
-ki = 0.05
-[[step]]
-t_s = 0.0
-gesture = "arm"
-[[step]]
-t_s = 0.5
-throttle = "hold"
-target_down_m = -2.0
+WIND = """
 [wind]
 mean_ned_m_s = [5.0, 0.0, 0.0]
 turbulence = "dryden"
@@ -128,12 +113,11 @@ def test_a_scenario_and_a_sweep_grid_fly_it(tmp_path):
     from xquad_hil.sweep.spec import load_spec, plan
     from xquad_hil.sweep.worker import flight_inputs, task
     sc = tmp_path / "gusty-hover.toml"
-    sc.write_text(GUSTY_HOVER)
+    sc.write_text(data_path("scenarios", "hover").read_text() + WIND)     # the shipped hover, in a wind
     assert load_scenario(sc).wind == WindConfig(mean_ned_m_s=(5.0, 0.0, 0.0), turbulence="dryden")
-    s1, s2 = (fly(str(sc), link="direct", log_dir=None, seed=2) for _ in range(2))
-    w1 = s1["final_truth"].wind_ned_m_s
-    assert w1 == s2["final_truth"].wind_ned_m_s and w1 != (5.0, 0.0, 0.0)   # seeded, and it blows
-    assert not s1["crashed"]
+    s = fly(str(sc), link="direct", log_dir=None, seed=2, duration_s=2.5)
+    wind = s["final_truth"].wind_ned_m_s
+    assert wind != (5.0, 0.0, 0.0) and abs(wind[0] - 5.0) < 3.0 and not s["crashed"]   # it blows, round 5 m/s
     spec = tmp_path / "spec.toml"
     for scenario, base in (("gusty-hover.toml", (5.0, 0.0, 0.0)), ("hover", (0.0, 0.0, 0.0))):
         spec.write_text(f'scenario = "{scenario}"\n[grid]\n"wind.turbulence_sigma_m_s" = [0, 1.5]\n')

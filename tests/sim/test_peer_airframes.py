@@ -72,3 +72,16 @@ def test_ardupilot_quad_drag_is_its_sim_frames():
     mom = math.cos(math.radians(45)) * 0.2 * v_b * math.sqrt(t_ref * rho_ref * 0.385)
     body = ap.aero.parasitic_drag_frd_n_s2_m2[0] * rho_ref / rho * 15.08 ** 2
     assert mom + body == pytest.approx(3.0 * G0_M_S2, rel=2e-3)
+
+
+@pytest.mark.parametrize("name, profile", [("ardupilot-quad", "ardupilot-sitl"), ("gazebo-iris", "px4-sitl"),
+                                           ("jmavsim-quad", "px4-sitl"), ("crazyflie", "kk2"),
+                                           ("rotorpy-hummingbird", "kk2")])
+def test_the_peers_numbering_is_their_firmwares(name, profile):
+    """ArduPilot's and PX4's motor 1..4 are the airframe's rotors 1..4 (their own numbering kept),
+    every spin as the firmware's mixer expects; the X's fit the KK-2's layout too."""
+    from xquad_hil.hil.profiles import load_profile, map_outputs
+    af = load_airframe(name)
+    pairs = map_outputs(load_profile(profile), af)
+    if profile != "kk2":
+        assert [af.rotors[slot].index for _, slot in sorted(pairs)] == [1, 2, 3, 4]

@@ -39,6 +39,7 @@ TURBULENCE = ("none", "dryden")
 FT_M = 0.3048
 DRYDEN_H_MIN_M, DRYDEN_H_MAX_M = 10.0 * FT_M, 1000.0 * FT_M   # the low-altitude model's range
 DRYDEN_V_MIN_M_S = 1.0       # the frozen field moves past the vehicle at least this fast
+DRYDEN_REFRESH = 0.01        # the filters follow height and speed in steps of 1 % (a 1 % shift of the spectrum)
 
 
 @dataclass(frozen=True)
@@ -112,7 +113,8 @@ class Dryden:
     w down; returned in NED. Each component's shaping filter, H_u = 1 / (1 + T s) and
     H_v = H_w = (1 + sqrt(3) T s) / (1 + T s)^2 with T = L / V, is stepped by its exact
     discrete form (any dt), its states kept at unit variance so a change of height or speed
-    changes the spectrum from then on, not the variance. Draws 5 normals a step from `normal`.
+    changes the spectrum from then on, not the variance; the filters are refreshed when the
+    height or speed has moved 1 % since they were made. Draws 5 normals a step from `normal`.
     """
 
     def __init__(self, cfg: WindConfig, normal):
@@ -146,15 +148,15 @@ class Dryden:
         u0, u1, u2 = vel_ned_m_s[0] - m0, vel_ned_m_s[1] - m1, vel_ned_m_s[2] - m2
         v = max(math.sqrt(u0 * u0 + u1 * u1 + u2 * u2), DRYDEN_V_MIN_M_S)
         h = min(max(height_m, DRYDEN_H_MIN_M), DRYDEN_H_MAX_M)
-        key = (dt, h, v)
-        if key != self._key:
+        k = self._key                 # (dt, h, V) of the filters; refreshed past a 1 % change
+        if k is None or dt != k[0] or abs(h - k[1]) > DRYDEN_REFRESH * k[1] or abs(v - k[2]) > DRYDEN_REFRESH * k[2]:
             lu, lw = dryden_lengths_m(h)
             self.sig = dryden_sigmas_m_s(h, self.sigma_w)
             a = math.exp(-dt * v / lu)
             self.fu = (a, math.sqrt(-math.expm1(-2.0 * dt * v / lu)))
             self.fv = self._second_order(dt * v / lu)
             self.fw = self._second_order(dt * v / lw)
-            self._key = key
+            self._key = (dt, h, v)
         x, n = self.x, self.normal
         a, b = self.fu
         u = a * x[0] + b * n()

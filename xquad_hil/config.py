@@ -140,6 +140,8 @@ class Table:
         v = self.raw(k, default)
         if v is default and default is not ...:
             return Table({}, self.file, self.key(k) + ".")
+        if not isinstance(v, dict):
+            raise self.fail(k, f"expected a table ([{self.key(k)}]), got {v!r}")
         return Table(v, self.file, self.key(k) + ".")
 
     def subs(self, k: str) -> list["Table"]:

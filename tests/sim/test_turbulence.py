@@ -95,7 +95,8 @@ def test_scenario_wind_table(tmp_path):
     for bad, why in (({"turbulence": "karman"}, "wind.turbulence: must be one of none, dryden"),
                      ({"turbulence_sigma_m_s": 1.0}, 'wind.turbulence_sigma_m_s: needs turbulence = "dryden"'),
                      ({"turbulence": "dryden", "turbulence_sigma_m_s": -1}, "must be >= 0"),
-                     ({"gusts": 1.0}, "wind.gusts: unknown key")):
+                     ({"gusts": 1.0}, "wind.gusts: unknown key"),
+                     ({"turbulence": "dryden"}, "wind.turbulence: its intensity is 0.1 x the wind at 6 m")):
         with pytest.raises(ConfigError, match=why):
             wind_from_table(Table(bad, f, "wind."))
 

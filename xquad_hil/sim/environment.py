@@ -79,6 +79,9 @@ def wind_from_table(t) -> WindConfig:
                      gust_sigma_m_s=t.num("gust_sigma_m_s", d.gust_sigma_m_s, min=0.0),
                      gust_tau_s=t.num("gust_tau_s", d.gust_tau_s, positive=True),
                      turbulence=turb, turbulence_sigma_m_s=sigma)
+    if turb == "dryden" and sigma is None and not math.hypot(*cfg.mean_ned_m_s[:2]) > 0.0:
+        raise t.fail("turbulence", "its intensity is 0.1 x the wind at 6 m: give a horizontal mean_ned_m_s "
+                     "or turbulence_sigma_m_s")
     t.done()
     return cfg
 

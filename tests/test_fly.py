@@ -7,13 +7,14 @@ import pytest
 from pymavlink import mavutil
 
 from xquad_hil.config import data_path
+from xquad_hil.flightspec import FlightSpec
 from xquad_hil.fly import fly
 from xquad_hil.record.recording import read_events, read_series
 
 
 def _fly(logdir, scenario="hover", link="mem", **kw):
     """A flight; in process over mem:// unless the test is about a link (it flies the same)."""
-    s = fly(scenario, log_dir=logdir, link=link, **kw)
+    s = fly(FlightSpec.of(scenario, log_dir=logdir, link=link, **kw))
     assert s["sim_duration_s"] > 0
     return s
 

@@ -58,42 +58,7 @@ def parser() -> argparse.ArgumentParser:
         "Start with `xquad-hil fly` (no hardware needed)."))
     sub = p.add_subparsers(dest="cmd", required=True)
 
-    f = sub.add_parser("fly", help="fly a scenario with a controller (the emulated KK-2 by default)")
-    f.add_argument("--scenario", default="hover", help="shipped name (hover, open-loop, roll-step, "
-                   "pitch-step, yaw-step, sticks-3d, manual, step, circle) or a TOML path")
-    f.add_argument("--controller", metavar="NAME", help="kk2, none (KK-2 sticks to mixer), pid, lqr, se3, "
-                   "FILE.py:Class, package.module:Class or rotorpy:MODULE_OR_FILE:Class "
-                   "(default: the scenario's); see docs/controllers.md")
-    _controller_options(f)
-    f.add_argument("--link", choices=("udp", "tcp", "serial", "mem", "direct"), default="udp",
-                   help="udp, tcp, serial: the controller in its own process over a real loopback link; "
-                   "mem: both in this process over an in-memory link; direct: the controller called "
-                   "in this process, no MAVLink (no tlog)")
-    f.add_argument("--realtime", action="store_true", help="real time at wall-clock speed "
-                   "(default: lockstep, as fast as it goes)")
-    f.add_argument("--speed", type=_speed, default=None, help="lockstep paced at this much simulated "
-                   "time per wall second: 1 (flying by hand, with --gcs), 2, ... (default: max)")
-    f.add_argument("--airframe", default="paper-x")
-    f.add_argument("--seed", type=SEED, default=0)
-    f.add_argument("--log-dir", type=Path, default=Path("logs"))
-    f.add_argument("--no-rerun", action="store_true", help="do not write the .rrd recording")
-    f.add_argument("--spawn", action="store_true", help="also stream live to a Rerun viewer")
-    f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    f.add_argument("--quiet", action="store_true", help="no live status line")
-    f.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
-                   help="fly with a game controller (needs the joystick extra: pygame); AXES are "
-                   "roll,pitch,throttle,yaw axis numbers, default 0,1,2,3; the scenario sets the duration")
-    f.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear (native FDM), "
-                   "e.g. udpout://127.0.0.1:5502")
-    f.add_argument("--gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
-                   "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
-                   "its MANUAL_CONTROL as the sticks")
-    f.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; exit 1 if one is "
-                   "missed (docs/ci.md)")
-    f.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report (one test case "
-                   "per expectation) for CI")
-    f.add_argument("--timeout", type=SECONDS, metavar="S", help="stop a flight still running after S "
-                   "wall seconds (exit 3)")
+    _fly_options(sub)
 
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
     h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
@@ -247,6 +212,80 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+SPEC = "spec:"          # argparse dests of fly's options that set a FlightSpec key (flightspec.py)
+
+
+def _fly_options(sub) -> None:
+    """`fly`: every option beside --spec sets one key of the flight spec (docs/flight-spec.md);
+    given beside --spec FILE, it overrides the file's value."""
+    f = sub.add_parser("fly", help="fly a scenario with a controller (the emulated KK-2 by default)")
+
+    def key(*flags, dest, **kw):
+        f.add_argument(*flags, dest=SPEC + dest, default=argparse.SUPPRESS, **kw)
+    f.add_argument("--spec", type=Path, metavar="FILE", help="fly the flight a spec file describes "
+                   "(TOML, docs/flight-spec.md; `--print-spec` writes one); options given beside it override it")
+    f.add_argument("--print-spec", action="store_true", help="print the flight as a spec file (TOML) and "
+                   "exit without flying")
+    key("--scenario", dest="scenario.file", metavar="NAME", help="shipped name (hover, open-loop, roll-step, "
+        "pitch-step, yaw-step, sticks-3d, manual, step, circle) or a TOML path (default: hover)")
+    key("--controller", dest="controller.name", metavar="NAME", help="kk2, none (KK-2 sticks to mixer), pid, "
+        "lqr, se3, FILE.py:Class, package.module:Class or rotorpy:MODULE_OR_FILE:Class "
+        "(default: the scenario's); see docs/controllers.md")
+    key("--controller-params", dest="controller.params_file", type=str, metavar="FILE",
+        help="the controller's parameters from a TOML file of NAME = VALUE lines")
+    key("--param", dest="controller.params", action="append", metavar="NAME=VALUE", help="set one of "
+        "the controller's parameters (repeatable), e.g. ROLL_P=60 (kk2) or kp_pos=1.0 (pid)")
+    key("--link", dest="link.kind", choices=("udp", "tcp", "serial", "mem", "direct"),
+        help="udp, tcp, serial: the controller in its own process over a real loopback link; "
+        "mem: both in this process over an in-memory link; direct: the controller called "
+        "in this process, no MAVLink (no tlog) (default: udp)")
+    key("--realtime", dest="pacing.realtime", action="store_const", const=True, help="real time at "
+        "wall-clock speed (default: lockstep, as fast as it goes)")
+    key("--speed", dest="pacing.speed", type=_speed, metavar="SPEED", help="lockstep paced at this much "
+        "simulated time per wall second: 1 (flying by hand, with --gcs), 2, ..., or max (default: max)")
+    key("--airframe", dest="airframe.file", metavar="NAME", help="shipped name (paper-x, paper-table2) "
+        "or a TOML path (default: paper-x)")
+    key("--seed", dest="seed", type=SEED, metavar="N", help="seed of the sensor noise and gusts "
+        "(default: 0): the same seed flies the same flight")
+    key("--log-dir", dest="logging.dir", type=str, metavar="DIR", help="folder for the run's .tlog "
+        "and .rrd (default: logs)")
+    key("--no-rerun", dest="logging.rerun", action="store_const", const=False,
+        help="do not write the .rrd recording")
+    key("--spawn", dest="logging.spawn", action="store_const", const=True,
+        help="also stream live to a Rerun viewer")
+    f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    f.add_argument("--quiet", action="store_true", help="no live status line")
+    key("--joystick", dest="scenario.joystick", nargs="?", const="0,1,2,3", metavar="AXES",
+        help="fly with a game controller (needs the joystick extra: pygame); AXES are "
+        "roll,pitch,throttle,yaw axis numbers, default 0,1,2,3; the scenario sets the duration")
+    key("--flightgear", dest="link.flightgear", metavar="URL", help="also stream the pose to FlightGear "
+        "(native FDM), e.g. udpout://127.0.0.1:5502")
+    key("--gcs", dest="link.gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
+        "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
+        "its MANUAL_CONTROL as the sticks")
+    key("--expect", dest="expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; exit 1 if one "
+        "is missed (docs/ci.md)")
+    f.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report (one test case "
+                   "per expectation) for CI")
+    key("--timeout", dest="pacing.timeout_s", type=SECONDS, metavar="S", help="stop a flight still "
+        "running after S wall seconds (exit 3)")
+
+
+def fly_spec(args):
+    """The FlightSpec of `fly`'s command line: --spec FILE (or the defaults), each option given
+    setting its key; --param and --expect add to the file's."""
+    from .flightspec import FlightSpec, load_spec
+    spec = load_spec(args.spec) if args.spec is not None else FlightSpec()
+    keys = {k[len(SPEC):]: v for k, v in vars(args).items() if k.startswith(SPEC)}
+    if "controller.params" in keys:
+        from .control.params import parse_assignment
+        keys["controller.params"] = {**dict(spec.controller.params),
+                                     **dict(parse_assignment(p) for p in keys["controller.params"])}
+    if "expect" in keys:
+        keys["expect"] = [*spec.expect, *keys["expect"]]
+    return spec.with_keys(keys, "the command line") if keys else spec
+
+
 def _controller_options(p) -> None:
     p.add_argument("--controller-params", type=Path, metavar="FILE", help="the controller's parameters "
                    "from a TOML file of NAME = VALUE lines")
@@ -294,28 +333,29 @@ def cmd_fly(args) -> int:
     from .fly import fly, summary_text
     from .status import HilStatus, Progress
     from .errors import UserTimeout
+    spec = fly_spec(args)
+    if args.print_spec:
+        from .flightspec import to_toml
+        print(to_toml(spec), end="")
+        return 0
     if args.junit is not None:
         from .ci.junit import check_target
         check_target(args.junit)
     progress = Progress(quiet=args.json or args.quiet)
-    status = HilStatus(progress, hints=False) if args.link != "direct" else \
+    status = HilStatus(progress, hints=False) if spec.link.kind != "direct" else \
         (lambda loop: progress.show(f"[fly direct] t={loop.t_s:7.2f} s"))
     try:
-        s = fly(args.scenario, args.controller, args.link, args.realtime, args.airframe, args.seed,
-                args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
-                joystick=args.joystick, gcs=args.gcs, speed=args.speed, expect=args.expect or (),
-                timeout_s=args.timeout, status=status, params=_param_values(args),
-                controller_params=args.controller_params)
+        s = fly(spec, status=status)
     except UserTimeout as e:          # no controller answered: a CI report says so too
         if args.junit is not None:
             from .ci.junit import write_error
-            write_error(args.junit, args.scenario, str(e))
+            write_error(args.junit, spec.scenario.file, str(e))
         raise
     finally:
         progress.clear()
     if args.junit is not None:
         from .ci.junit import write_report
-        write_report(args.junit, s)
+        write_report(args.junit, s, summary_text(s))
     if s["interrupted"]:
         print(f"{s['stop_reason']}; logs closed. The flight so far:", file=sys.stderr)
     if args.json:
@@ -488,7 +528,8 @@ def cmd_ports(args) -> int:
     for d in args.devices:
         if not os.path.exists(d):
             raise UserError(f"{d}: no such device")
-    res = probe_all(args.devices or None, args.baud, args.probe_s)
+    from .hil.codec import heartbeat
+    res = probe_all(args.devices or None, args.baud, args.probe_s, heartbeat)
     if args.json:
         print(json.dumps(res))
     else:
@@ -530,7 +571,7 @@ def cmd_kk2(args) -> int:
 
 
 def cmd_controller(args) -> int:
-    from .control.load import KK2, load
+    from .controllers import KK2, load
     from .control.node import ControllerNode, serve
     from .hil.profiles import load_profile
     from .sim.airframe import load_airframe

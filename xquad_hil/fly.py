@@ -13,8 +13,8 @@ import tty
 from pathlib import Path
 
 from .errors import UserError, UserTimeout
+from .flightspec import FlightSpec, airframe_of
 from .proc import stop_process
-from .sim.airframe import Airframe, load_airframe
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
 from .sim.simulator import with_thrust_mismatch
@@ -65,179 +65,88 @@ def _loopback(kind: str):
 
 def _controller(ctrl: str, sc, params_file, params: dict):
     """The controller named by --controller (or the scenario), its parameters checked."""
-    from .control.load import KK2, load
+    from .controllers import KK2, load
     preset = {"SL_ON": float(sc.self_level)} if ctrl in KK2 else None
     return load(ctrl, params_file, params.items(), preset, sc.source)
 
 
 def _profile_name(ctrl: str) -> str:
     """The bridge's profile for a controller: the KK-2's numbering for it, the slot's otherwise."""
-    from .control.load import KK2
+    from .controllers import KK2
     return "kk2" if ctrl in KK2 else "controller"
 
 
-def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp",
-        realtime: bool = False, airframe="paper-x", seed: int = 0,
-        log_dir: Path | None = Path("logs"), recorder: bool = True, spawn: bool = False,
-        status=None, rate_hz: float | None = None, duration_s: float | None = None,
-        flightgear: str | None = None, joystick: str | None = None, params: dict | None = None,
-        wind=None, sensors=None, observers=(), clock=None, gcs: str | None = None,
-        speed: float | None = None, expect=(), timeout_s: float | None = None,
-        controller_params=None, kk2_params: dict | None = None) -> dict:
-    """Fly a scenario with a controller of the slot (the emulated KK-2 by default); returns
-    the summary: its figures (sweep.metrics.FIGURES, the tracking figures in `tracking`) and
-    the verdicts of the scenario's expectations with `expect` ("max_tilt_deg<15", ...) added
-    or replacing them.
+def fly(spec: FlightSpec, *, status=None, observers=(), clock=None) -> dict:
+    """Fly one flight (flightspec.py: its scenario, controller, link, pacing, ...); returns
+    the summary: its figures (record.metrics.FIGURES, the tracking figures in `tracking`) and
+    the verdicts of the scenario's expectations with the spec's `expect` added or replacing them.
 
-    controller: kk2, none, pid, lqr, se3, FILE.py:Class, package.module:Class or
-    rotorpy:MODULE_OR_FILE:Class (None: the scenario's).
-    link: direct (the controller called in this process, no MAVLink); mem (the controller's
-    MAVLink node in this process over an in-memory link); udp, tcp, serial (the controller
-    in its own process, `xquad-hil controller`, over a real loopback link).
-    params: parameter values (name -> value) set before take-off; controller_params: a
-    TOML file of them (applied first). kk2_params: the same as params (older name).
-    gcs: a ground station's link URL (QGroundControl: udpout://127.0.0.1:14550); it sees the
-    vehicle, its parameters and STATUSTEXT, and its MANUAL_CONTROL takes over the sticks.
-    speed: lockstep pacing, simulated seconds per wall second (None: as fast as it goes).
-    timeout_s: wall-clock limit; past it the flight stops ("interrupted": "FlightTimeout").
+    link.kind: direct (the controller called in this process, no MAVLink); mem (the
+    controller's MAVLink node in this process over an in-memory link); udp, tcp, serial (the
+    controller in its own process, `xquad-hil controller`, over a real loopback link).
+    status: the live status line; observers: more observers of each step (after the
+    summary's own); clock: the wall clock (clock.Clock). A wall-clock limit
+    (pacing.timeout_s) stops the flight ("interrupted": "FlightTimeout").
     """
-    from .ci.expect import expectations
     from .clock import Clock
-    from .control.tracking import Tracking
-    from .hil.profiles import load_profile
-    from .sweep.metrics import FIGURES, FlightMetrics, stick_scaling
-    clock = clock or Clock()
-    sc = load_scenario(scenario)
-    exps = expectations(sc.expect, expect, FIGURES)
-    ctrl = controller or sc.controller
-    params = {**(kk2_params or {}), **(params or {})}
-    loaded = _controller(ctrl, sc, controller_params, params)
-    af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
-    nominal = af                          # what the controller is told (not the disturbance)
-    if sc.thrust_mismatch is not None:
-        af = with_thrust_mismatch(af, sc.thrust_mismatch)
-    hover_thr = af.speed_to_throttle(af.hover_speed_rad_s())
-    if joystick is not None:        # "0,1,2,3": axes for roll, pitch, throttle, yaw
-        from .pilot import JoystickPilot, parse_axes
-        pilot = JoystickPilot(*parse_axes(joystick))
-    else:
-        pilot = ScenarioPilot(sc, hover_thr)
-    profile = load_profile(_profile_name(ctrl))
-    extra = {"controller": ctrl, "observes": loaded.observes}
-    metrics = FlightMetrics(sc, af, stick_scaling(params))
-    limit = [WallLimit(timeout_s)] if timeout_s else []
-    flight = Flight(sc, ctrl, loaded, link, seed, exps, metrics)
-    if link == "direct":
-        if gcs or flightgear:
+    flight = Flight(spec, clock or Clock(), observers)
+    if spec.link.kind == "direct":
+        if spec.link.gcs or spec.link.flightgear:
             raise UserError("--link direct has no MAVLink: --gcs and --flightgear need a link "
                             "(--link mem flies the same flight)")
-        return _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, spawn, status,
-                           rate_hz, duration_s, wind, sensors, [metrics, *limit, *observers], clock,
-                           1.0 if realtime else speed, extra)
-    from .session import SessionConfig, build_session
-    from .sim.environment import WindConfig
-    node = None
-    if link == "mem":
-        from .control.node import ControllerNode
-        from .link import Link, mem_pair
-        port, ctrl_port = mem_pair()
-        closers = []
-        rate = rate_hz or profile.sensor_rate_hz
-        node = ControllerNode(loaded.new(nominal, rate), nominal, profile, rate)
-        _set_params(node.slot, params)
-    else:
-        port, ctrl_url, closers = _loopback(link)
-    rec_factory = None
-    if recorder and log_dir is not None:
-        from .record.process import process_factory
-        rec_factory = process_factory(scenario=sc.name, spawn=spawn, extra=extra, paced_only=True)
-    cfg = SessionConfig(profile.name, airframe=af, lockstep=not realtime, speed=1.0 if realtime else speed,
-                        seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
-                        wind=wind or WindConfig(), sensors=sensors, gcs_url=gcs,
-                        connect_timeout_s=min(20.0, timeout_s) if timeout_s else 20.0,
-                        crash_ends_flight=sc.crash_ends_flight)
-    sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
-                         clock=clock, observers=[metrics, *limit, *observers])
-    track = Tracking(pilot.reference, sc.reference, af, sess.recorder, energy=metrics)
-    sess.scheduler.observers.insert(1, track)
-    if sess.recorder is not None:
-        from .hil.estimate import TelemetryTap
-        sess.router.attach(sess.link, TelemetryTap(sess.node, sess.recorder.series))
-    proc = None
-    if node is not None:
-        ctrl_link = Link(ctrl_port, system_id=1, component_id=1)
-        sess.router.attach(ctrl_link, node)
-        ctrl_link.send(node.heartbeat())
-    else:
-        cmd = [sys.executable, "-m", "xquad_hil", "controller", ctrl, "--quiet", "--exit-after-silence", "5",
-               "--link", ctrl_url, "--profile", profile.name, "--airframe", nominal.source]
-        if rate_hz:
-            cmd += ["--rate", str(rate_hz)]
-        if controller_params is not None:
-            cmd += ["--controller-params", str(controller_params)]
-        for k, v in _assignments(ctrl, sc, params).items():
-            cmd += ["--param", f"{k}={v}"]
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
-    t0 = clock.monotonic()
-    interrupted = None
-    try:
-        sess.scheduler.run(duration_s=duration_s or sc.duration_s)
-    except (KeyboardInterrupt, FlightTimeout) as e:   # Ctrl-C, SIGTERM, --timeout: the flight so far
-        interrupted = e
-    finally:
-        t_end = clock.monotonic()
-        wall = t_end - t0
-        loop_wall = t_end - sess.scheduler.t_wall0 if sess.scheduler.t_wall0 else wall
-        if proc is not None:
-            stop_process(proc)
-        sess.close()
-        for c in closers:
-            c()
-    n, tm = sess.node, sess.scheduler.timing
-    return {
-        **flight.summary(sess.sim.truth, wall, loop_wall, n.c, track, n.armed, n.events,
-                         node.fault if node is not None else None, node.slot if node is not None else None,
-                         interrupted),
-        "mode": "realtime" if realtime else "lockstep",
-        "timing": {"overruns": tm.overruns, "skipped_sensor_steps": n.c.skipped_steps,
-                   "longest_stall_ms": round(tm.longest_stall_s * 1e3, 2),
-                   "closest_sends_ms": round(tm.closest_sends_s * 1e3, 3) if tm.period_err_s else None},
-        "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
-                       "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
-        "run": sess.run,
-        "tlog": str(sess.tlog_path) if sess.tlog_path else None,
-        "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
-        "gcs": {**sess.gcs_face.counts, **sess.gcs_link.stats()} if sess.gcs_face is not None else None,
-    }
-
-
-def _assignments(ctrl: str, sc, params: dict) -> dict:
-    """--param values for the controller's own process: the scenario's switches and the user's."""
-    from .control.load import KK2
-    return {**({"SL_ON": float(sc.self_level)} if ctrl in KK2 else {}), **params}
-
-
-def _set_params(slot, params: dict) -> None:
-    """The user's values once more through the controller's own PARAM_SET path (the KK-2
-    links roll and pitch gains so); they were checked when the controller was loaded."""
-    for k, v in params.items():
-        slot.set_param(k, float(v))
-
-
-STOPPED = {"Terminated": "stopped by SIGTERM", "KeyboardInterrupt": "stopped by Ctrl-C"}
+        return _fly_direct(flight, status)
+    return _fly_linked(flight, status)
 
 
 class Flight:
-    """What both placements' summaries share: the scenario, the controller, the figures."""
+    """One flight's parts, built from its spec: the scenario, the controller, the airframe
+    (and the nominal one the controller is told), the pilot, the figures' observers."""
 
-    def __init__(self, sc, ctrl, loaded, link, seed, exps, metrics):
-        self.sc, self.ctrl, self.loaded, self.link, self.seed = sc, ctrl, loaded, link, seed
-        self.exps, self.metrics = exps, metrics
+    def __init__(self, spec: FlightSpec, clock, observers=()):
+        from .ci.expect import expectations
+        from .control.tracking import Tracking
+        from .hil.profiles import load_profile
+        from .record.metrics import FIGURES, FlightMetrics, stick_scaling
+        self.spec, self.clock, self.link, self.seed = spec, clock, spec.link.kind, spec.seed
+        sc = self.sc = load_scenario(spec.scenario.file)
+        self.exps = expectations(sc.expect, spec.expect, FIGURES)
+        self.ctrl = spec.controller.name or sc.controller
+        self.params = dict(spec.controller.params)
+        self.loaded = _controller(self.ctrl, sc, spec.controller.params_file, self.params)
+        af = self.nominal = airframe_of(spec.airframe)     # what the controller is told (not the disturbance)
+        if sc.thrust_mismatch is not None:
+            af = with_thrust_mismatch(af, sc.thrust_mismatch)
+        self.af = af
+        self.pilot = _pilot(spec.scenario.joystick, sc, af)
+        self.profile = load_profile(_profile_name(self.ctrl))
+        self.extra = {"controller": self.ctrl, "observes": self.loaded.observes}
+        self.metrics = FlightMetrics(sc, af, stick_scaling(self.params))
+        limit = [WallLimit(spec.pacing.timeout_s)] if spec.pacing.timeout_s else []
+        self.observers = [self.metrics, *limit, *observers]
+        self.duration_s = spec.scenario.duration_s or sc.duration_s
+        self.speed = 1.0 if spec.pacing.realtime else spec.pacing.speed
+        self.log_dir = Path(spec.logging.dir) if spec.logging.dir else None
+        self.recording = spec.logging.rerun and self.log_dir is not None
+        self.tracking = lambda recorder: Tracking(self.pilot.reference, sc.reference, af, recorder,
+                                                  energy=self.metrics)
+
+    def fly(self, run, close) -> tuple[float, float, BaseException | None]:
+        """run(duration_s) the flight, then close(), whatever ends it: (wall clock at the start,
+        at the end before closing, the interruption: Ctrl-C, SIGTERM, the timeout, or None)."""
+        t0 = self.clock.monotonic()
+        interrupted = None
+        try:
+            run(self.duration_s)
+        except (KeyboardInterrupt, FlightTimeout) as e:   # Ctrl-C, SIGTERM, --timeout: the flight so far
+            interrupted = e
+        finally:
+            t_end = self.clock.monotonic()
+            close()
+        return t0, t_end, interrupted
 
     def summary(self, s, wall, loop_wall, c, track, armed, events, fault, slot, interrupted) -> dict:
         from .ci.expect import check
-        from .sweep.metrics import TRACKING
+        from .record.metrics import TRACKING
         tracking = {k: _figure(v) for k, v in track.result().items()}
         figures = {k: _figure(v) for k, v in self.metrics.result().items()}
         figures.update({col: tracking[k] for col, k in TRACKING.items()})
@@ -267,49 +176,51 @@ class Flight:
         }
 
 
-def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, spawn, status,
-                rate_hz, duration_s, wind, sensors, observers, clock, speed, extra) -> dict:
+def _assignments(ctrl: str, sc, params: dict) -> dict:
+    """--param values for the controller's own process: the scenario's switches and the user's."""
+    from .controllers import KK2
+    return {**({"SL_ON": float(sc.self_level)} if ctrl in KK2 else {}), **params}
+
+
+def _set_params(slot, params: dict) -> None:
+    """The user's values once more through the controller's own PARAM_SET path (the KK-2
+    links roll and pitch gains so); they were checked when the controller was loaded."""
+    for k, v in params.items():
+        slot.set_param(k, float(v))
+
+
+STOPPED = {"Terminated": "stopped by SIGTERM", "KeyboardInterrupt": "stopped by Ctrl-C"}
+
+
+def _pilot(joystick: str | None, sc, af):
+    """The stick source: a game controller ("0,1,2,3": axes for roll, pitch, throttle, yaw), or
+    the scenario played from the airframe's hover throttle."""
+    if joystick is not None:
+        from .pilot import JoystickPilot, parse_axes
+        return JoystickPilot(*parse_axes(joystick))
+    return ScenarioPilot(sc, af.speed_to_throttle(af.hover_speed_rad_s()))
+
+
+def _fly_direct(flight: Flight, status) -> dict:
     """`fly --link direct`: the controller called in this process (control/direct.py)."""
-    from types import SimpleNamespace
     from .control.direct import DirectLoop
     from .control.slot import Slot
-    from .control.tracking import Tracking
-    from .runs import reserve_run
-    from .sim.environment import WindConfig
     from .sim.sensors import SensorConfig
     from .sim.simulator import Simulator
-    sc = flight.sc
-    rate = rate_hz or profile.sensor_rate_hz
-    sensors = sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
-    sim = Simulator(af, seed=flight.seed, wind=wind or WindConfig(), sensors=sensors,
-                    crash_ends_flight=sc.crash_ends_flight)
-    slot = Slot(flight.loaded.new(nominal, rate), len(af.rotors), rate)
-    _set_params(slot, params)
-    run = rec = tel = None
-    if recorder and log_dir is not None:
-        from .record.recording import recorder_factory
-        run, paths = reserve_run(Path(log_dir), sc.name, (".rrd",), now=clock.unix_s())
-        sess = SimpleNamespace(sim=sim, node=SimpleNamespace(profile=profile), run=run, seed=flight.seed)
-        rec = recorder_factory(sc.name, spawn, {**extra, "link": "direct"})(paths[".rrd"], sess)
-
-        def tel(t_s, values, series=rec.series):
-            for k, v in values.items():
-                series(f"plots/ctrl/{k}", t_s, [float(v)])
-    track = Tracking(pilot.reference, sc.reference, af, rec, energy=flight.metrics)
-    loop = DirectLoop(sim, slot, profile, rate_hz=rate, pilot=pilot,
-                      observers=[observers[0], track, *observers[1:], *([rec] if rec is not None else [])],
-                      clock=clock, speed=speed, status=status, telemetry=tel)
-    t0 = clock.monotonic()
-    interrupted = None
-    try:
-        loop.run(duration_s or sc.duration_s)
-    except (KeyboardInterrupt, FlightTimeout) as e:
-        interrupted = e
-    finally:
-        wall = clock.monotonic() - t0
-        if rec is not None:
-            rec.close()
-    c = loop.c
+    spec, sc, profile, af = flight.spec, flight.sc, flight.profile, flight.af
+    rate = spec.pacing.rate_hz or profile.sensor_rate_hz
+    sensors = spec.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
+    sim = Simulator(af, seed=flight.seed, wind=spec.wind, sensors=sensors, crash_ends_flight=sc.crash_ends_flight)
+    slot = Slot(flight.loaded.new(flight.nominal, rate), len(af.rotors), rate)
+    _set_params(slot, flight.params)
+    run, rec, tel = _direct_recording(flight, sim) if flight.recording else (None, None, None)
+    track = flight.tracking(rec)
+    metrics, *rest = flight.observers
+    loop = DirectLoop(sim, slot, profile, rate_hz=rate, pilot=flight.pilot,
+                      observers=[metrics, track, *rest, *([rec] if rec is not None else [])],
+                      clock=flight.clock, speed=flight.speed, status=status, telemetry=tel)
+    t0, t_end, interrupted = flight.fly(loop.run, rec.close if rec is not None else lambda: None)
+    wall, c = t_end - t0, loop.c
     return {
         **flight.summary(sim.truth, wall, loop.wall_s or wall, c, track, loop.armed, loop.events, loop.fault,
                          slot, interrupted),
@@ -319,6 +230,114 @@ def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, 
                        "nonfinite_controls": 0, "failsafes": c.failsafes},
         "run": run, "tlog": None, "rrd": str(rec.path) if rec is not None else None, "gcs": None,
     }
+
+
+def _direct_recording(flight: Flight, sim):
+    """(run name, the .rrd recorder, the controller's telemetry into it) of a direct flight."""
+    from types import SimpleNamespace
+    from .record.recording import recorder_factory
+    from .runs import reserve_run
+    sc = flight.sc
+    run, paths = reserve_run(flight.log_dir, sc.name, (".rrd",), now=flight.clock.unix_s())
+    sess = SimpleNamespace(sim=sim, node=SimpleNamespace(profile=flight.profile), run=run, seed=flight.seed)
+    rec = recorder_factory(sc.name, flight.spec.logging.spawn, {**flight.extra, "link": "direct"})(paths[".rrd"], sess)
+
+    def tel(t_s, values, series=rec.series):
+        for k, v in values.items():
+            series(f"plots/ctrl/{k}", t_s, [float(v)])
+    return run, rec, tel
+
+
+def _fly_linked(flight: Flight, status) -> dict:
+    """`fly --link mem|udp|tcp|serial`: the bridge's session and the controller over a link."""
+    spec = flight.spec
+    sess, node, proc, closers = _linked_session(flight, status)
+    track = flight.tracking(sess.recorder)
+    sess.scheduler.observers.insert(1, track)
+
+    def close():
+        if proc is not None:
+            stop_process(proc)
+        sess.close()
+        for c in closers:
+            c()
+    t0, t_end, interrupted = flight.fly(lambda d: sess.scheduler.run(duration_s=d), close)
+    wall = t_end - t0
+    loop_wall = t_end - sess.scheduler.t_wall0 if sess.scheduler.t_wall0 else wall
+    n, tm = sess.node, sess.scheduler.timing
+    return {
+        **flight.summary(sess.sim.truth, wall, loop_wall, n.c, track, n.armed, n.events,
+                         node.fault if node is not None else None, node.slot if node is not None else None,
+                         interrupted),
+        "mode": "realtime" if spec.pacing.realtime else "lockstep",
+        "timing": {"overruns": tm.overruns, "skipped_sensor_steps": n.c.skipped_steps,
+                   "longest_stall_ms": round(tm.longest_stall_s * 1e3, 2),
+                   "closest_sends_ms": round(tm.closest_sends_s * 1e3, 3) if tm.period_err_s else None},
+        "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
+                       "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
+        "run": sess.run,
+        "tlog": str(sess.tlog_path) if sess.tlog_path else None,
+        "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
+        "gcs": {**sess.gcs_face.counts, **sess.gcs_link.stats()} if sess.gcs_face is not None else None,
+    }
+
+
+def _linked_session(flight: Flight, status):
+    """(session, the controller's node in this process or None, its process or None, things
+    to close): the bridge's session with the controller attached (mem) or started (udp, ...)."""
+    from .session import SessionConfig, build_session
+    spec, profile = flight.spec, flight.profile
+    node = None
+    if flight.link == "mem":
+        from .control.node import ControllerNode
+        from .link import mem_pair
+        port, ctrl_port = mem_pair()
+        closers = []
+        rate = spec.pacing.rate_hz or profile.sensor_rate_hz
+        node = ControllerNode(flight.loaded.new(flight.nominal, rate), flight.nominal, profile, rate)
+        _set_params(node.slot, flight.params)
+    else:
+        port, ctrl_url, closers = _loopback(flight.link)
+    rec_factory = None
+    if flight.recording:
+        from .record.process import process_factory
+        rec_factory = process_factory(scenario=flight.sc.name, spawn=spec.logging.spawn, extra=flight.extra,
+                                      paced_only=True)
+    timeout_s = spec.pacing.timeout_s
+    cfg = SessionConfig(profile.name, airframe=flight.af, lockstep=not spec.pacing.realtime, speed=flight.speed,
+                        seed=flight.seed, log_dir=flight.log_dir, tag=flight.sc.name, rate_hz=spec.pacing.rate_hz,
+                        flightgear=spec.link.flightgear, wind=spec.wind, sensors=spec.sensors,
+                        gcs_url=spec.link.gcs, connect_timeout_s=min(20.0, timeout_s) if timeout_s else 20.0,
+                        crash_ends_flight=flight.sc.crash_ends_flight)
+    sess = build_session(cfg, pilot=flight.pilot, recorder_factory=rec_factory, port=port, status=status,
+                         clock=flight.clock, observers=flight.observers)
+    if sess.recorder is not None:
+        from .hil.estimate import TelemetryTap
+        sess.router.attach(sess.link, TelemetryTap(sess.node, sess.recorder.series))
+    proc = None
+    if node is not None:
+        from .link import Link
+        ctrl_link = Link(ctrl_port, system_id=1, component_id=1)
+        sess.router.attach(ctrl_link, node)
+        ctrl_link.send(node.heartbeat())
+    else:
+        proc = _start_controller(flight, ctrl_url)
+    return sess, node, proc, closers
+
+
+def _start_controller(flight: Flight, url: str):
+    """`xquad-hil controller` in its own process on the link's other end."""
+    spec = flight.spec
+    cmd = [sys.executable, "-m", "xquad_hil", "controller", flight.ctrl, "--quiet", "--exit-after-silence", "5",
+           "--link", url, "--profile", flight.profile.name, "--airframe", flight.nominal.source]
+    if spec.pacing.rate_hz:
+        cmd += ["--rate", str(spec.pacing.rate_hz)]
+    if spec.controller.params_file is not None:
+        cmd += ["--controller-params", str(spec.controller.params_file)]
+    for k, v in _assignments(flight.ctrl, flight.sc, flight.params).items():
+        cmd += ["--param", f"{k}={v}"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
 
 
 def summary_text(s: dict) -> str:

@@ -13,17 +13,9 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 from .config import ConfigError, Table, data_path, load_toml
+from .hil.sticks import Sticks, pulses
 
 GESTURE_S = 1.0     # how long a gesture holds the rudder (the board needs 0.64 s)
-
-
-@dataclass(frozen=True)
-class Sticks:
-    roll: float
-    pitch: float
-    throttle: float
-    yaw: float
-    aux: float | None = None        # -1..1, None: channel absent
 
 
 @dataclass(frozen=True)
@@ -59,7 +51,7 @@ class Scenario:
     description: str
     source: str
     duration_s: float
-    controller: str                 # kk2, none, pid, lqr, se3 or FILE.py:Class (control/load.py)
+    controller: str                 # kk2, none, pid, lqr, se3 or FILE.py:Class (controllers.py)
     self_level: bool
     thrust_mismatch: tuple[float, ...] | None
     hold: AltitudeHold | None
@@ -78,7 +70,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     dur = t.num("duration_s", positive=True)
     ctrl = t.str("controller")
     if ":" not in ctrl:
-        from .control.load import NAMES
+        from .controllers import NAMES
         if ctrl not in NAMES:
             raise t.fail("controller", f"must be one of {', '.join(NAMES)} or FILE.py:Class, got {ctrl!r}")
     sl = t.bool("self_level")
@@ -116,7 +108,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     after = t.str("after_crash", "stay-down", choices=("stay-down", "continue"))
     from .ci.expect import from_table
     from .control.reference import pieces_from_steps, pieces_from_table
-    from .sweep.metrics import FIGURES
+    from .record.metrics import FIGURES
     expect = from_table(t.sub("expect", {}), FIGURES)
     ref = pieces_from_table(t) if t.has("reference") else pieces_from_steps(steps)
     t.done()
@@ -183,11 +175,7 @@ class ScenarioPilot:
         tilt_cos = max(0.5, 1 - 2 * (qx * qx + qy * qy))    # add throttle when tilted
         return max(0.0, min(1.0, (self.hover + h.kv * err + h.ki * self.integral) / tilt_cos))
 
-    @staticmethod
-    def pulses(s: Sticks) -> list[int]:
-        ch = [1500 + 500 * s.roll, 1500 + 500 * s.pitch, 1000 + 1000 * s.throttle, 1500 + 500 * s.yaw,
-              0 if s.aux is None else 1500 + 500 * s.aux]
-        return [int(round(v)) for v in ch]
+    pulses = staticmethod(pulses)
 
     def messages(self, t: float) -> list:
         out = []

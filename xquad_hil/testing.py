@@ -22,7 +22,7 @@ import pytest
 
 @dataclass(frozen=True)
 class FlightSummary:
-    """`fly`'s summary, typed. Figures (sweep.metrics.FIGURES) are attributes; one without a
+    """`fly`'s summary, typed. Figures (record.metrics.FIGURES) are attributes; one without a
     value (settling_s of a step that never settled) is None. Figures added later are
     attributes too (looked up in `figures`)."""
     scenario: str
@@ -61,7 +61,7 @@ class FlightSummary:
 
     @classmethod
     def from_summary(cls, s: dict) -> "FlightSummary":
-        from .sweep.metrics import FIGURES
+        from .record.metrics import FIGURES
         names = {f for f in cls.__dataclass_fields__}
         plain = {k: s[k] for k in names & s.keys()}
         plain.update(expectations=tuple(s["expectations"]), events=tuple(s["events"]),
@@ -80,25 +80,33 @@ def pytest_addoption(parser) -> None:
 def xquad_fly(request, tmp_path):
     """A function that flies a scenario and returns its FlightSummary:
 
-    xquad_fly(scenario="hover", *, controller=None (the scenario's; kk2 or none), link="mem"
-              (udp, tcp, serial: the KK-2 in its own process), airframe="paper-x" (name, path or
+    xquad_fly(scenario="hover", *, controller=None (the scenario's), link="mem" (direct; udp,
+              tcp, serial: the controller in its own process), airframe="paper-x" (name, path or
               Airframe), seed=0, duration_s=None (the scenario's), expect=() ("max_tilt_deg<15", ...
-              added to the scenario's), record=True (.rrd beside the .tlog), **options of `fly.fly`
-              (kk2_params, wind, sensors, rate_hz, timeout_s))
+              added to the scenario's), record=True (.rrd beside the .tlog), **more keys of
+              FlightSpec.of (kk2_params, params, wind, sensors, rate_hz, timeout_s))
+
+    or xquad_fly(spec), a FlightSpec (flightspec.py) flown as it is, its logs in the test's folder.
     """
     kept = request.config.getoption("xquad_logs")
     log_dir = Path(kept) / re.sub(r"[^\w.-]+", "_", request.node.name) if kept else tmp_path / "xquad-logs"
 
-    def fly_scenario(scenario: str = "hover", *, controller: str | None = None, link: str = "mem",
+    def fly_scenario(scenario="hover", *, controller: str | None = None, link: str = "mem",
                      airframe="paper-x", seed: int = 0, duration_s: float | None = None, expect=(),
                      record: bool = True, **options) -> FlightSummary:
+        from .flightspec import FlightSpec
         from .fly import fly
-        s = fly(scenario, controller, link, realtime=False, airframe=airframe, seed=seed, log_dir=log_dir,
-                recorder=record, duration_s=duration_s, expect=expect, **options)
+        if isinstance(scenario, FlightSpec):
+            spec = scenario.with_keys({"logging.dir": log_dir})
+        else:
+            spec = FlightSpec.of(scenario, controller=controller, link=link, airframe=airframe, seed=seed,
+                                 log_dir=log_dir, recorder=record, duration_s=duration_s, expect=expect,
+                                 **options)
+        s = fly(spec)
         if s["interrupted"] in ("KeyboardInterrupt", "Terminated"):
             raise KeyboardInterrupt
         if s["interrupted"]:
-            pytest.fail(f"flight {scenario}: {s['stop_reason']}", pytrace=False)
+            pytest.fail(f"flight {spec.scenario.file}: {s['stop_reason']}", pytrace=False)
         return FlightSummary.from_summary(s)
 
     return fly_scenario

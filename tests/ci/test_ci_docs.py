@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from xquad_hil.cli import parser
+from xquad_hil.cli import fly_spec, parser
 
 DOC = (Path(__file__).resolve().parents[2] / "docs" / "ci.md").read_text()
 
@@ -24,5 +24,6 @@ def test_the_jobs_are_yaml_and_their_commands_parse():
     assert len(flights) == 4 and any(s.get("uses", "").startswith("actions/upload-artifact") for s in steps)
     for argv in flights:
         a = parser().parse_args(argv[1:])
-        assert a.junit and a.link == "mem" and a.timeout
+        spec = fly_spec(a)
+        assert a.junit and spec.link.kind == "mem" and spec.pacing.timeout_s
     assert gl["flights"]["artifacts"]["reports"]["junit"] == "reports/*.xml"

@@ -18,9 +18,10 @@ from xquad_hil.ci.expect import check, combine, parse
 from xquad_hil.cli import main
 from xquad_hil.config import data_path
 from xquad_hil.errors import UserError
+from xquad_hil.flightspec import FlightSpec
 from xquad_hil.fly import fly
 from xquad_hil.record.recording import read_series
-from xquad_hil.sweep.metrics import FIGURES
+from xquad_hil.record.metrics import FIGURES
 
 ENV = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
 FLY = [sys.executable, "-m", "xquad_hil", "fly", "--link", "mem"]
@@ -80,7 +81,7 @@ def test_a_scenario_may_ask_to_fly_on_after_a_crash(tmp_path):
     text = data_path("scenarios", "open-loop").read_text()
     p = tmp_path / "on.toml"
     p.write_text(text.replace('self_level = false', 'self_level = false\nafter_crash = "continue"'))
-    s = fly(str(p), link="mem", log_dir=None, recorder=False)
+    s = fly(FlightSpec.of(str(p), link="mem", log_dir=None, recorder=False))
     kinds = [e.split()[1] for e in s["events"]]
     assert kinds.index("crash:") < len(kinds) - 1 and kinds[kinds.index("crash:") + 1] == "liftoff:"
     assert s["final_truth"].pos_ned_m[2] < 0                                  # back in the air

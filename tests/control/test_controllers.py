@@ -11,8 +11,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from xquad_hil.cli import main
 from xquad_hil.config import ConfigError
 from xquad_hil.control import params as P
-from xquad_hil.control.load import load
+from xquad_hil.controllers import load
 from xquad_hil.control.node import ControllerNode
+from xquad_hil.flightspec import FlightSpec
 from xquad_hil.fly import fly
 from xquad_hil.hil import codec
 from xquad_hil.hil.profiles import load_profile
@@ -57,8 +58,8 @@ def test_wire_values_are_what_the_bytes_carry():
 def test_direct_and_mem_fly_the_same_flight(logdir):
     """A 10 s step scenario, the same controller direct and behind MAVLink in process."""
     for ctrl, scenario in (("pid", "step"), ("kk2", "roll-step")):
-        a = fly(scenario, ctrl, link="direct", log_dir=None, duration_s=10.0, seed=2)
-        b = fly(scenario, ctrl, link="mem", log_dir=logdir, recorder=False, duration_s=10.0, seed=2)
+        a = fly(FlightSpec.of(scenario, ctrl, link="direct", log_dir=None, duration_s=10.0, seed=2))
+        b = fly(FlightSpec.of(scenario, ctrl, link="mem", log_dir=logdir, recorder=False, duration_s=10.0, seed=2))
         ta, tb = a["final_truth"], b["final_truth"]
         assert ta.t_s == tb.t_s == pytest.approx(10.0)
         assert math.dist(ta.pos_ned_m, tb.pos_ned_m) < 1e-3, (ctrl, ta.pos_ned_m, tb.pos_ned_m)
@@ -70,7 +71,7 @@ def test_direct_and_mem_fly_the_same_flight(logdir):
 
 # -- shipped controllers: figures a broken controller misses -------------------------------
 def test_pid_holds_a_hover_on_its_sensors():
-    s = fly("hover", "pid", link="direct", log_dir=None)
+    s = fly(FlightSpec.of("hover", "pid", link="direct", log_dir=None))
     assert s["observes"] == "sensors" and not s["crashed"] and s["landed"]
     assert s["max_altitude_m"] == pytest.approx(2.0, abs=0.08)
     assert s["tracking"]["rms_pos_err_m"] < 0.05, s["tracking"]
@@ -78,7 +79,7 @@ def test_pid_holds_a_hover_on_its_sensors():
 
 @pytest.mark.parametrize("ctrl", ["pid", "lqr", "se3"])
 def test_a_1_m_step_settles_within_3_s_under_20_percent(ctrl):
-    t = fly("step", ctrl, link="direct", log_dir=None)["tracking"]
+    t = fly(FlightSpec.of("step", ctrl, link="direct", log_dir=None))["tracking"]
     assert t["settling_s"] is not None and t["settling_s"] < 3.0, t
     assert t["overshoot_pct"] < 20.0, t
 
@@ -184,12 +185,12 @@ def _mine(tmp_path, body=MINE) -> str:
 
 def test_a_controller_in_a_file_flies_over_udp(tmp_path, logdir):
     """`fly --link udp` serves it with `xquad-hil controller` in its own process."""
-    s = fly("hover", _mine(tmp_path), link="udp", log_dir=logdir, duration_s=8.0, params={"kp": 4.0})
+    s = fly(FlightSpec.of("hover", _mine(tmp_path), link="udp", log_dir=logdir, duration_s=8.0, params={"kp": 4.0}))
     assert s["observes"] == "truth" and not s["crashed"]
     t, a = read_series(s["rrd"], "plots/ctrl/a")                      # its telemetry, over the link
     assert len(t) > 1000 and abs(a[t > 7.0]).max() < 0.5
     assert s["max_altitude_m"] == pytest.approx(2.0, abs=0.1)
-    d = fly("hover", _mine(tmp_path), link="direct", log_dir=None, duration_s=8.0, params={"kp": 4.0})
+    d = fly(FlightSpec.of("hover", _mine(tmp_path), link="direct", log_dir=None, duration_s=8.0, params={"kp": 4.0}))
     assert math.dist(s["final_truth"].pos_ned_m, d["final_truth"].pos_ned_m) < 1e-3
 
 
@@ -223,7 +224,7 @@ def test_a_bad_controller_ends_in_a_failsafe_with_its_file_and_line(tmp_path, lo
     assert any("failsafe" in e for e in ev)
     if "BROKEN" not in what:
         return
-    s = fly("hover", spec, link="mem", log_dir=logdir, recorder=False, duration_s=5.0)   # over MAVLink too
+    s = fly(FlightSpec.of("hover", spec, link="mem", log_dir=logdir, recorder=False, duration_s=5.0))   # over MAVLink too
     assert s["controller_fault"] and what in s["controller_fault"]
     assert any("disarm" in e for e in s["events"]) and not s["armed_at_end"]   # motors stopped
 
@@ -252,8 +253,7 @@ def test_the_documented_controller_flies(tmp_path):
     code = doc.split("```python\n", 1)[1].split("```", 1)[0]
     assert 25 <= len([ln for ln in code.splitlines() if ln.strip()]) <= 40
     (tmp_path / "my_pd.py").write_text(code)
-    s = fly("circle", f"{tmp_path / 'my_pd.py'}:Pd", link="direct", log_dir=None, duration_s=20.0,
-            params={"kp": 2.0})
+    s = fly(FlightSpec.of("circle", f"{tmp_path / 'my_pd.py'}:Pd", link="direct", log_dir=None, duration_s=20.0, params={"kp": 2.0}))
     assert s["observes"] == "truth" and s["tracking"]["rms_pos_err_m"] < 0.05, s["tracking"]
 
 
@@ -279,8 +279,8 @@ class Slow(Controller):
 def test_late_loops_are_counted_and_in_real_time_dropped(tmp_path):
     f = tmp_path / "slow.py"
     f.write_text(SLOW)
-    lock = fly("hover", f"{f}:Slow", link="direct", log_dir=None, duration_s=1.0)
-    paced = fly("hover", f"{f}:Slow", link="direct", log_dir=None, duration_s=1.0, realtime=True)
+    lock = fly(FlightSpec.of("hover", f"{f}:Slow", link="direct", log_dir=None, duration_s=1.0))
+    paced = fly(FlightSpec.of("hover", f"{f}:Slow", link="direct", log_dir=None, duration_s=1.0, realtime=True))
     # the four slow loops at least (on a loaded machine an ordinary loop may be late too)
     assert lock["controller_late_loops"] >= 4 and paced["controller_late_loops"] >= 4
     # lockstep waits for every answer; real time drops each late one, as a board would

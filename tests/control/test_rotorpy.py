@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from xquad_hil.control import rotorpy as rp
+from xquad_hil.flightspec import FlightSpec
 from xquad_hil.fly import fly
 from xquad_hil.sim.airframe import load_airframe
 from xquad_hil.sim.dynamics import RigidBodyModel
@@ -71,14 +72,14 @@ class Hover:
 def test_a_rotorpy_style_controller_flies_without_rotorpy(tmp_path):
     f = tmp_path / "student.py"
     f.write_text(textwrap.dedent(STUDENT))
-    s = fly("hover", f"rotorpy:{f}:Hover", link="direct", log_dir=None, duration_s=10.0)
+    s = fly(FlightSpec.of("hover", f"rotorpy:{f}:Hover", link="direct", log_dir=None, duration_s=10.0))
     assert s["observes"] == "truth" and not s["crashed"]
     assert 1.9 < s["max_altitude_m"] < 2.2                              # z up read as up (else it falls or flies off)
 
 
 def test_rotorpy_se3control_hovers_the_paper_quad():
     pytest.importorskip("rotorpy")
-    s = fly("hover", "rotorpy:rotorpy.controllers.quadrotor_control:SE3Control", link="direct", log_dir=None)
+    s = fly(FlightSpec.of("hover", "rotorpy:rotorpy.controllers.quadrotor_control:SE3Control", link="direct", log_dir=None))
     assert not s["crashed"] and s["landed"]
     assert s["max_altitude_m"] == pytest.approx(2.0, abs=0.05)
     assert s["tracking"]["rms_pos_err_m"] < 0.05, s["tracking"]

@@ -210,6 +210,7 @@ def test_manual_control_alone_arms_and_flies_a_roll_step_over_the_gcs_link(logdi
     """The scenario only idles; the arming gesture, an altitude-holding throttle and a
     10 deg roll step all come from this test's MANUAL_CONTROL over the GCS link of a
     `fly` run; then MANUAL_CONTROL stops, and the KK-2 must treat that as receiver loss."""
+    from xquad_hil.flightspec import FlightSpec
     from xquad_hil.fly import fly
     from xquad_hil.record.recording import read_series
     from xquad_hil.sim.airframe import load_airframe
@@ -220,8 +221,8 @@ def test_manual_control_alone_arms_and_flies_a_roll_step_over_the_gcs_link(logdi
     hover = af.speed_to_throttle(af.hover_speed_rad_s())
     gcs = PymavlinkGcs()
     res = {}
-    th = threading.Thread(target=lambda: res.update(s=fly(sc, link="mem", log_dir=logdir, speed=2.0,
-                                                          gcs=f"udpout://127.0.0.1:{gcs.port}")))
+    th = threading.Thread(target=lambda: res.update(s=fly(FlightSpec.of(
+        sc, link="mem", log_dir=logdir, speed=2.0, gcs=f"udpout://127.0.0.1:{gcs.port}"))))
     t_wall0 = time.monotonic()
     th.start()
     t_sim, alt_m, climb_m_s, integ, asked = 0.0, 0.0, 0.0, 0.0, False

@@ -20,6 +20,7 @@ from fake_px4 import HANDSHAKE_S, FakePx4, fly, free_port, run_until_timeout, wa
 from xquad_hil.session import SessionConfig, build_session
 from xquad_hil.status import HilStatus, Progress
 from xquad_hil.link import Link, open_port
+from xquad_hil.hil.codec import heartbeat
 from xquad_hil.link.discovery import probe
 from xquad_hil.link.ports import FdPort, parse_url
 
@@ -81,8 +82,8 @@ def test_ports_finds_answering_pty_and_not_silent_one():
     m2, s2 = os.openpty()
     tty.setraw(s2)
     try:
-        ans = probe(os.ttyname(slave), 921600, 1.5)
-        silent = probe(os.ttyname(s2), 921600, 0.5)
+        ans = probe(os.ttyname(slave), 921600, 1.5, heartbeat)
+        silent = probe(os.ttyname(s2), 921600, 0.5, heartbeat)
     finally:
         stop.set()
         th.join(2)
@@ -90,7 +91,7 @@ def test_ports_finds_answering_pty_and_not_silent_one():
             os.close(fd)
     assert "system 7" in ans and "PX4" in ans and "QUADROTOR" in ans
     assert silent == "nothing answers"
-    assert "cannot open" in probe("/dev/does-not-exist", 921600, 0.1)
+    assert "cannot open" in probe("/dev/does-not-exist", 921600, 0.1, heartbeat)
 
 
 def test_gcs_relay_both_ways_while_sensor_rate_holds(logdir):

@@ -13,6 +13,7 @@ from fake_px4 import wait_for_flight
 from xquad_hil import Simulator, load_airframe
 from xquad_hil.hil.node import StepSample
 from xquad_hil.hil.health import Counters
+from xquad_hil.flightspec import FlightSpec
 from xquad_hil.fly import fly
 from xquad_hil.sim.frames import euler_from_quat
 from xquad_hil.record.recording import QUANTUM, Recorder, read_events, read_series
@@ -71,7 +72,7 @@ def test_schema_offsets_are_derived():
 
 
 def test_replay_of_fly_tlog_gives_same_attitude(logdir, capsys):
-    s = fly("roll-step", log_dir=logdir, link="mem")
+    s = fly(FlightSpec.of("roll-step", log_dir=logdir, link="mem"))
     out = replay(s["tlog"], logdir / "replay.rrd")
     t0, a0 = read_series(s["rrd"], "plots/attitude_deg")
     t1, a1 = read_series(out, "plots/attitude_deg")
@@ -118,8 +119,7 @@ def test_flightgear_native_fdm_packets_decode(logdir):
     rx.bind(("127.0.0.1", 0))
     rx.settimeout(0.0)
     port = rx.getsockname()[1]
-    s = fly("hover", log_dir=logdir, recorder=False, flightgear=f"udpout://127.0.0.1:{port}", duration_s=6.0,
-            link="mem")
+    s = fly(FlightSpec.of("hover", log_dir=logdir, recorder=False, flightgear=f"udpout://127.0.0.1:{port}", duration_s=6.0, link="mem"))
     pkts = []
     while True:
         try:
@@ -140,7 +140,7 @@ def test_flightgear_native_fdm_packets_decode(logdir):
 def test_view_web_serves_on_localhost(logdir):
     import socket as so
     import urllib.request
-    s = fly("hover", log_dir=logdir, duration_s=1.0, link="mem")
+    s = fly(FlightSpec.of("hover", log_dir=logdir, duration_s=1.0, link="mem"))
     probe = so.socket()
     probe.bind(("127.0.0.1", 0))
     port = probe.getsockname()[1]

@@ -17,13 +17,15 @@ import pytest
 
 from xquad_hil.cli import main
 from xquad_hil.config import ConfigError
+from xquad_hil.flightspec import FlightSpec, airframe_of, to_toml
+from xquad_hil.flightspec import load_spec as load_flight
 from xquad_hil.fly import fly
 from xquad_hil.pilot import load_scenario
-from xquad_hil.sweep.metrics import TRACKING, FlightMetrics, first_step, set_point
+from xquad_hil.record.metrics import TRACKING, FlightMetrics, first_step, set_point
 from xquad_hil.sweep.run import Progress
 from xquad_hil.sweep.spec import load_spec, plan
-from xquad_hil.sweep.metrics import stick_scaling
-from xquad_hil.sweep.worker import flight_inputs, fly_one, task
+from xquad_hil.record.metrics import stick_scaling
+from xquad_hil.sweep.worker import flight_spec, fly_one, task
 
 distributed = pytest.importorskip("distributed")
 
@@ -190,7 +192,7 @@ def test_direct_figures_from_blocks_are_those_step_by_step():
     sc, af = load_scenario("roll-step"), load_airframe("paper-x")
     m = FlightMetrics(sc, af, stick_scaling({}))
     tr = Tracking(ScenarioPilot(sc, 0.5).reference, sc.reference, af)      # summing its own energy
-    s = fly("roll-step", link="direct", log_dir=None, duration_s=7.1, observers=[_EachStep(m), _EachStep(tr)])
+    s = fly(FlightSpec.of("roll-step", link="direct", log_dir=None, duration_s=7.1), observers=[_EachStep(m), _EachStep(tr)])
     each, track = m.result(), tr.result()
     assert s["exchanges"] % 256 and each["settling_s"] > 0 and track["rms_pos_err_m"] > 0   # a partial block; both
     assert {k: s[k] for k in each} == each                                                  # figures defined
@@ -204,7 +206,7 @@ def test_full_roll_step_metrics_are_those_of_a_settling_step():
     from xquad_hil.sim.airframe import load_airframe
     af = load_airframe("paper-x")
     m = FlightMetrics(sc, af, stick_scaling({}))
-    s = fly("roll-step", link="mem", log_dir=None, recorder=False, observers=[m])
+    s = fly(FlightSpec.of("roll-step", link="mem", log_dir=None, recorder=False), observers=[m])
     r = m.result()
     assert r["crashed"] == 0 and r["max_tilt_deg"] == pytest.approx(s["max_tilt_deg"], abs=0.005)
     assert 0.0 < r["settling_s"] < 3.0 and 0.0 <= r["overshoot_pct"] < 30.0
@@ -234,17 +236,27 @@ def test_a_sweep_flight_is_the_same_flight_as_fly(tmp_path):
                              rotors=tuple(dataclasses.replace(r, k_thrust=1.3e-5) for r in af.rotors))
     sc = tmp_path / "short-roll.toml"
     m = FlightMetrics(load_scenario(sc), af, {"roll": 40.0, "pitch": 30.0, "yaw": 50.0})
-    s = fly(str(sc), link="mem", airframe=af, seed=1, log_dir=None, recorder=False, duration_s=2.0,
-            kk2_params={"ROLL_P": 40, "STK_ROLL": 40}, wind=WindConfig(gust_sigma_m_s=2.0),
-            sensors=SensorConfig(gyro_noise_rad_s=0.02), observers=[m])
+    s = fly(FlightSpec.of(str(sc), link="mem", airframe=af, seed=1, log_dir=None, recorder=False, duration_s=2.0,
+                          kk2_params={"ROLL_P": 40, "STK_ROLL": 40}, wind=WindConfig(gust_sigma_m_s=2.0),
+                          sensors=SensorConfig(gyro_noise_rad_s=0.02)), observers=[m])
     ref = m.result()
     assert {k: row[k] for k in ref} == ref             # exactly, every metric
     assert row["max_tilt_deg"] == s["max_tilt_deg"] and row["crashed"] == s["crashed"]
     assert ref["settling_s"] == ref["settling_s"]       # the step happened and settled (not NaN)
-    # and the inputs the worker built are these
-    _, af2, kk2, wind, sens, _ = flight_inputs(task(spec, f))
-    assert af2 == dataclasses.replace(af, source=af2.source) and wind == WindConfig(gust_sigma_m_s=2.0)
-    assert kk2 == {"ROLL_P": 40, "STK_ROLL": 40} and sens == SensorConfig(gyro_noise_rad_s=0.02)
+    # and the flight the worker built is this one: the sweep's spec with the row's grid values
+    w = flight_spec(task(spec, f))
+    af2 = airframe_of(w.airframe)
+    assert af2 == dataclasses.replace(af, source=af2.source) and w.wind == WindConfig(gust_sigma_m_s=2.0)
+    assert dict(w.controller.params) == {"ROLL_P": 40, "STK_ROLL": 40} and w.seed == 1
+    assert w.sensors == SensorConfig(gyro_noise_rad_s=0.02)
+    assert dict(w.airframe.override) == {"mass_kg": 1.15, "rotors.k_thrust": 1.3e-5}
+    assert load_flight(_saved(tmp_path, w)) == w         # a sweep row is a spec fly --spec flies
+
+
+def _saved(d, spec):
+    p = d / "row.toml"
+    p.write_text(to_toml(spec))
+    return p
 
 
 def test_a_flight_that_raises_or_runs_too_long_is_a_failed_row(tmp_path):
@@ -492,7 +504,7 @@ def test_a_sweep_over_controllers_and_their_parameters(cluster, tmp_path, capsys
     capsys.readouterr()
     rows = _rows(tmp_path / "g" / "results.csv")
     assert [(r["verdict"], r["missed"]) for r in rows] == [("fail", "pos_settling_s"), ("pass", "")]
-    direct = fly("step", "pid", link="direct", log_dir=None, duration_s=8.0, params={"kp_pos": 0.4})
+    direct = fly(FlightSpec.of("step", "pid", link="direct", log_dir=None, duration_s=8.0, params={"kp_pos": 0.4}))
     assert float(rows[0]["rms_pos_err_m"]) == pytest.approx(direct["tracking"]["rms_pos_err_m"], abs=1e-4)
     assert rows[0]["rms_pos_err_m"] != rows[1]["rms_pos_err_m"]
 

@@ -1,6 +1,6 @@
 """Expectations: limits on a flight's figures, and their verdicts.
 
-A figure is any number of the flight's summary named in `sweep.metrics.FIGURES`
+A figure is any number of the flight's summary named in `record.metrics.FIGURES`
 (crashed, max_tilt_deg, settling_s, ...): a figure added there can be expected at once.
 A scenario's `[expect]` table gives limits; `--expect` adds or replaces them:
 

@@ -62,14 +62,12 @@ def _finish(path: Path, root: ET.Element, suite: ET.Element, errors: str = "") -
     write_atomic(path, ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n")
 
 
-def write_report(path: Path, s: dict) -> None:
-    """The report of a flown flight (fly's summary `s`)."""
-    from ..fly import summary_text
+def write_report(path: Path, s: dict, out: str) -> None:
+    """The report of a flown flight: fly's summary `s`, and `out`, its text as fly prints it."""
     root = ET.Element("testsuites", name="xquad-hil")
     sc = s["scenario"]
     suite = _suite(root, sc, s["wall_s"], {k: s[k] for k in ("scenario", "controller", "link", "seed", "mode",
                                                              "run", "tlog", "rrd")})
-    out = summary_text(s)
     stop = s["stop_reason"]
     verdicts = s["expectations"] or [{"limit": "flight completed", "met": True, "line": ""}]
     for v in verdicts:

@@ -13,6 +13,7 @@ import time
 from ..hil import codec
 from ..hil.health import Counters
 from ..hil.node import StepSample
+from . import wire
 from .api import Inputs
 from .slot import ControllerFault
 
@@ -69,7 +70,7 @@ class DirectLoop:
         # sticks): their work in a loop of its own, not between the physics and the controller.
         sim, slot, pilot, p = self.sim, self.slot, self.pilot, self.profile
         dt_s, dt_us = self.dt_s, self.dt_us
-        imu_wire, imu_from_wire, controls_wire = codec.imu_wire, codec.imu_from_wire, codec.controls_wire
+        imu_wire, imu_from_wire, controls_wire = codec.imu_wire, wire.imu_from_wire, codec.controls_wire
         call, step, new = slot.call, sim.step, tuple.__new__
         truth_fed = slot.truth_fed
         ref_at = getattr(pilot, "reference", None) if p.feed_reference else None
@@ -104,8 +105,8 @@ class DirectLoop:
                 ref = None
                 if ref_at is not None:
                     r = ref_at(t)
-                    ref = codec.reference_from_wire(codec.reference_wire(r)) if r is not None else None
-                inp_truth = codec.state_from_wire(codec.state_wire(sim.truth)) if truth_fed else None
+                    ref = wire.reference_from_wire(codec.reference_wire(r)) if r is not None else None
+                inp_truth = wire.state_from_wire(codec.state_wire(sim.truth)) if truth_fed else None
                 inp_gps, inp_frame, inp_frame_t = gps, frame, frame_t
                 if pending_params:               # PARAM_SET sent with the last sensors
                     for name, value in pending_params:
@@ -115,7 +116,7 @@ class DirectLoop:
                 # what goes out with this step's sensors, for the next loop
                 g = sim.gps
                 if g is not None:
-                    gps = codec.gps_from_wire(codec.gps_wire(g), self.geo)
+                    gps = wire.gps_from_wire(codec.gps_wire(g), self.geo)
                     c.gps_msgs += 1
                 else:
                     gps = None
@@ -123,7 +124,7 @@ class DirectLoop:
                     next_sticks_t += sticks_period
                     s = self.sticks = pilot.sticks(t, sim.truth)
                     if s is not None:
-                        frame, frame_t = codec.stick_frame(pilot.pulses(s)), t_ctrl
+                        frame, frame_t = wire.stick_frame(pilot.pulses(s)), t_ctrl
                     for m in pilot.messages(t):
                         pending_params.append((m.param_id, m.param_value))
                 if pending_obs:                  # the last step's sample, with this step's sticks

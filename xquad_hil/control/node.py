@@ -12,6 +12,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..hil import codec
+from . import wire
 from .api import Inputs
 from .slot import ControllerFault, Slot
 
@@ -74,18 +75,18 @@ class ControllerNode:
         if t == "HIL_SENSOR":
             return self._loop(msg)
         if t == "HIL_RC_INPUTS_RAW":
-            self._frame, self._frame_t = codec.stick_frame(codec.rc_channels(msg)), self._t(msg.time_usec)
+            self._frame, self._frame_t = wire.stick_frame(codec.rc_channels(msg)), self._t(msg.time_usec)
             return []
         if t == "HIL_GPS":
-            self._gps = codec.gps_from_wire(codec.hil_gps_wire(msg), self.geo)
+            self._gps = wire.gps_from_wire(codec.hil_gps_wire(msg), self.geo)
             return []
         if t == "SET_POSITION_TARGET_LOCAL_NED":
             w = codec.position_target_wire(msg)
-            self._ref = codec.reference_from_wire(w) if w is not None else None
+            self._ref = wire.reference_from_wire(w) if w is not None else None
             return []
         if t == "ODOMETRY":
             self._t(msg.time_usec)
-            self._truth = codec.state_from_wire(codec.odometry_wire(msg))
+            self._truth = wire.state_from_wire(codec.odometry_wire(msg))
             return []
         if t == "PARAM_REQUEST_LIST":
             plist = self.params()
@@ -111,7 +112,7 @@ class ControllerNode:
         replies = []
         controls = ZEROS_16 if self._n_out == 16 else [0.0] * self._n_out
         if self.fault is None:
-            inp = Inputs(ts, codec.imu_from_wire(ts, codec.hil_sensor_wire(msg)), self._gps, self._frame,
+            inp = Inputs(ts, wire.imu_from_wire(ts, codec.hil_sensor_wire(msg)), self._gps, self._frame,
                          self._frame_t, self._ref, self._truth if self.slot.truth_fed else None)
             self._gps = None
             try:

@@ -8,7 +8,6 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..control.api import GpsFix, ImuReading, Reference, StickFrame, VehicleState
 from ..link import fastpath
 from ..sim.environment import G0_M_S2
 from ..sim.frames import euler_from_quat
@@ -32,7 +31,6 @@ Heartbeat = mavlink.MAVLink_heartbeat_message
 # (the HIL messages below) or go straight to a controller in this process (control/direct.py)
 _F32 = {n: struct.Struct(f"<{n}f") for n in (4, 13, 58)}   # the common lengths; others added once
 _F32_13 = _F32[13]
-_new = tuple.__new__      # a NamedTuple from its fields without its Python-level __new__ (hot path)
 
 
 def f32(values) -> tuple:
@@ -54,10 +52,6 @@ def imu_wire(imu) -> tuple:
 def hil_sensor(time_usec: int, imu, sensor_id: int = 0, fields: int = SENSOR_FIELDS):
     return HilSensor(time_usec, *imu_wire(imu), fields, sensor_id)
 
-
-def imu_from_wire(t_s: float, w) -> ImuReading:
-    """A controller's ImuReading from imu_wire's values (or a HIL_SENSOR's, same order)."""
-    return _new(ImuReading, (t_s, w[0:3], w[3:6], w[6:9], w[9], w[11], w[12]))
 
 
 def hil_sensor_wire(m) -> tuple:
@@ -92,12 +86,6 @@ def hil_gps_wire(m) -> tuple:
             m.satellites_visible)
 
 
-def gps_from_wire(w, geo) -> GpsFix:
-    """A controller's GpsFix from gps_wire's values; NED from `geo` (home) and the rounded fix."""
-    lat, lon, alt = w[1] * 1e-7, w[2] * 1e-7, w[3] * 1e-3
-    return GpsFix(lat, lon, alt, tuple(geo.geodetic_to_ned(lat, lon, alt)),
-                  (w[7] * 0.01, w[8] * 0.01, w[9] * 0.01), w[4] * 0.01, w[5] * 0.01, w[0], w[11])
-
 
 def state_wire(truth) -> tuple:
     """The true state for a truth-fed controller, float32 as ODOMETRY carries it:
@@ -106,10 +94,6 @@ def state_wire(truth) -> tuple:
     return _F32_13.unpack(_F32_13.pack(p[0], p[1], p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2],
                                        w[0], w[1], w[2]))
 
-
-def state_from_wire(w) -> VehicleState:
-    return VehicleState((w[0], w[1], w[2]), (w[7], w[8], w[9]), (w[3], w[4], w[5], w[6]),
-                        (w[10], w[11], w[12]))
 
 
 def odometry(time_usec: int, w):
@@ -137,9 +121,6 @@ def reference_wire(ref) -> tuple:
     return struct.unpack("<11f", struct.pack("<11f", p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1],
                                              a[2], ref.yaw_rad, ref.yaw_rate_rad_s))
 
-
-def reference_from_wire(w) -> Reference:
-    return Reference((w[0], w[1], w[2]), (w[3], w[4], w[5]), (w[6], w[7], w[8]), w[9], w[10])
 
 
 def position_target(time_boot_ms: int, target: int, w):
@@ -292,12 +273,6 @@ def autopilot_version(capabilities: int, uid: int = 0):
     return mavlink.MAVLink_autopilot_version_message(capabilities, 0, 0, 0, 0, [0] * 8, [0] * 8,
                                                      [0] * 8, 0, 0, uid)
 
-
-def stick_frame(ch) -> StickFrame:
-    """A controller's StickFrame from receiver pulses (us): HIL_RC_INPUTS_RAW channels 1-5
-    (aileron, elevator, throttle, rudder, aux; aux 0 = absent)."""
-    return StickFrame((ch[0] - 1500) / 500, (ch[1] - 1500) / 500, (ch[2] - 1000) / 1000,
-                      (ch[3] - 1500) / 500, None if ch[4] == 0 else (ch[4] - 1500) / 500)
 
 
 def rc_channels(m) -> tuple:

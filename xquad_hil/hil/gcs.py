@@ -27,7 +27,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import common as mavlink
 
 from . import codec
-from ..pilot import ScenarioPilot, Sticks
+from .sticks import Sticks, pulses
 
 MANUAL_CONTROL_TIMEOUT_S = 0.5       # wall clock; QGC sends MANUAL_CONTROL at 25 Hz while enabled
 HEARTBEAT_PERIOD_S = 1.0             # wall clock
@@ -192,7 +192,7 @@ class ManualControlPilot:
             return self.face.manual_sticks()
         return self.fallback.sticks(t, truth) if self.fallback is not None else None
 
-    pulses = staticmethod(ScenarioPilot.pulses)
+    pulses = staticmethod(pulses)
 
     def messages(self, t: float) -> list:
         return self.fallback.messages(t) if self.fallback is not None else []

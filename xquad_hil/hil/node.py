@@ -27,7 +27,7 @@ class StepSample(NamedTuple):
     truth: object                    # sim.Truth
     imu: object                      # sim.ImuSample
     rotor_cmd_rad_s: tuple
-    sticks: object                   # pilot.Sticks or None
+    sticks: object                   # hil.sticks.Sticks or None
     controller_debug: object         # emulated KK-2: rate set-points, P, I, angle estimate (or None)
     counters: Counters
     period_err_s: float              # real time: lateness of this step's tick (0 in lockstep)

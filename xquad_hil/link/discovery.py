@@ -5,7 +5,6 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..hil import codec
 from .ports import LinkError, SerialPort, Url
 from .link import Link
 
@@ -15,8 +14,9 @@ TYPES = {v: k[len("MAV_TYPE_"):] for k, v in vars(mavlink).items() if k.startswi
          and isinstance(v, int)}
 
 
-def probe(device: str, baud: int, seconds: float) -> str:
-    """Send heartbeats (a PX4 USB port starts MAVLink only after one) and wait for an answer."""
+def probe(device: str, baud: int, seconds: float, hello) -> str:
+    """Send `hello()`, a HEARTBEAT (a PX4 USB port starts MAVLink only after one; the caller's
+    codec builds it), every 0.5 s and wait for an answer."""
     try:
         port = SerialPort(Url("serial", device=device, baud=baud))
     except LinkError as e:
@@ -28,7 +28,7 @@ def probe(device: str, baud: int, seconds: float) -> str:
         while time.monotonic() < t_end:
             now = time.monotonic()
             if now >= next_hb:
-                link.send(codec.heartbeat())
+                link.send(hello())
                 next_hb = now + 0.5
             for m in link.poll():
                 if m.get_type() == "HEARTBEAT":
@@ -43,10 +43,10 @@ def probe(device: str, baud: int, seconds: float) -> str:
         link.close()
 
 
-def probe_all(devices: list[str] | None, baud: int, seconds: float) -> list[dict]:
+def probe_all(devices: list[str] | None, baud: int, seconds: float, hello) -> list[dict]:
     from serial.tools import list_ports
     if devices is None:
         found = [(p.device, p.description or "") for p in list_ports.comports()]
     else:
         found = [(d, "") for d in devices]
-    return [{"device": d, "description": desc, "answer": probe(d, baud, seconds)} for d, desc in found]
+    return [{"device": d, "description": desc, "answer": probe(d, baud, seconds, hello)} for d, desc in found]

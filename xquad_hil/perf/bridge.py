@@ -152,7 +152,9 @@ def lockstep_max(seconds: float, log_dir: Path, runs: int = 3) -> dict:
 def closed_loop(rate_hz: float, seconds: float, log_dir: Path, runs: int = 3, progress=None) -> dict:
     """`fly` in lockstep: UDP (KK-2 in its own process) with a bare ping-pong floor beside
     each run, and mem (one process) with its bare-work floor beside, `runs` of each, medians."""
+    from ..flightspec import FlightSpec
     from ..fly import fly
+    hover = FlightSpec.of("hover", log_dir=log_dir, recorder=False, rate_hz=rate_hz, duration_s=seconds)
     udp, floor, mem, mem_fl = [], [], [], []
     for k in range(runs):
         if progress:
@@ -160,12 +162,10 @@ def closed_loop(rate_hz: float, seconds: float, log_dir: Path, runs: int = 3, pr
         floor.append(pingpong_floor()["exchanges_per_s"])
         if progress:
             progress(f"closed loop {int(rate_hz)} Hz, run {k + 1}/{runs}: UDP")
-        udp.append(fly("hover", link="udp", log_dir=log_dir, recorder=False, rate_hz=rate_hz,
-                       duration_s=seconds)["exchanges_per_s"])
+        udp.append(fly(hover.with_keys({"link.kind": "udp"}))["exchanges_per_s"])
         if progress:
             progress(f"closed loop {int(rate_hz)} Hz, run {k + 1}/{runs}: mem")
-        mem.append(fly("hover", link="mem", log_dir=log_dir, recorder=False, rate_hz=rate_hz,
-                       duration_s=seconds)["exchanges_per_s"])
+        mem.append(fly(hover.with_keys({"link.kind": "mem"}))["exchanges_per_s"])
         mem_fl.append(mem_floor(rate_hz, seconds)["exchanges_per_s"])
     u, f = statistics.median(udp), statistics.median(floor)
     m, mf = statistics.median(mem), statistics.median(mem_fl)

@@ -17,7 +17,7 @@ import time
 def _record_flight(scenario: str):
     """(every loop's Inputs, every step's rotor commands) of one direct KK-2 flight."""
     from ..control.direct import DirectLoop
-    from ..control.load import load
+    from ..controllers import load
     from ..control.slot import Slot
     from ..hil.profiles import load_profile
     from ..pilot import ScenarioPilot, load_scenario
@@ -51,14 +51,16 @@ def direct_flight(runs: int = 3, scenario: str = "hover") -> dict:
     step), in CPU time of this process (one core: on a shared machine the wall clock also
     counts what others took) and wall time; the slot's overhead is the difference. Each
     round flies once and then measures the floor, so a neighbour's load weighs on both."""
+    from ..flightspec import FlightSpec
     from ..fly import fly
     from ..sim.simulator import Simulator
     inputs, cmds, (loaded, af, prof, sensors) = _record_flight(scenario)
     clock = time.process_time
     dt = prof.sensor_dt_us() * 1e-6
+    spec = FlightSpec.of(scenario, controller="kk2", link="direct", log_dir=None)
     per_step, rtf, wall_rtf, phys, law, both = [], [], [], [], [], []
     for _ in range(runs):
-        s = fly(scenario, "kk2", link="direct", log_dir=None)
+        s = fly(spec)
         per_step.append(s["loop_cpu_s"] / s["exchanges"] * 1e6)
         rtf.append(round(s["sim_duration_s"] / s["loop_cpu_s"], 1))
         wall_rtf.append(s["real_time_factor"])

@@ -34,14 +34,15 @@ def logging_cost(steps: int, log_dir: Path) -> dict:
     close, which waits for the file), the recorder process's CPU per step after its start-up,
     and the size per flight-minute."""
     import resource
+    from ..flightspec import FlightSpec
     from ..fly import fly
     from ..record.process import RecorderProcess
     from ..sim.airframe import load_airframe
     path = log_dir / "perf.rrd"
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     rec = _Timed(RecorderProcess(path, load_airframe(), meta={"perf": True}))
-    s = fly("sticks-3d", link="mem", log_dir=None, recorder=False, rate_hz=400.0,
-            duration_s=steps / 400.0, observers=[rec])
+    s = fly(FlightSpec.of("sticks-3d", link="mem", log_dir=None, recorder=False, rate_hz=400.0,
+                          duration_s=steps / 400.0), observers=[rec])
     t0 = time.perf_counter()
     rec.inner.close()                     # waits for the recorder's process to finish the file
     spent = rec.spent_s + time.perf_counter() - t0

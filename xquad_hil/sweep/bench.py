@@ -49,11 +49,13 @@ def _spec(d: Path, duration_s: float, n: int):
 def rtf(seconds: float = 10.0, repeat: int = 3) -> tuple[float, float]:
     """Best of `repeat` flights: (simulated s per wall s after the handshake, simulated s per
     CPU s of the whole flight: what an unloaded core would give)."""
+    from ..flightspec import FlightSpec
     from ..fly import fly
+    spec = FlightSpec.of("hover", link="direct", log_dir=None, recorder=False, duration_s=seconds, rate_hz=400)
     best_wall = best_cpu = 0.0
     for _ in range(repeat):
         c0 = time.process_time()
-        s = fly("hover", link="direct", log_dir=None, recorder=False, duration_s=seconds, rate_hz=400)
+        s = fly(spec)
         best_cpu = max(best_cpu, s["sim_duration_s"] / (time.process_time() - c0))
         best_wall = max(best_wall, s["real_time_factor"])
     return best_wall, best_cpu

@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 
 from ..runs import write_atomic
-from .metrics import FIGURES, METRICS
+from ..record.metrics import FIGURES, METRICS
 
 HEAD = ("flight", "id")
 TAIL = ("seed", "status", *FIGURES, "verdict", "missed", "wall_s", "error")

@@ -243,7 +243,7 @@ def _controllers(t: Table, raw, sc_text: str, path: Path) -> list[str]:
 def _param_kinds(t: Table, ctrl: str) -> dict[str, type]:
     """A controller's parameter names and types (it is loaded here: a bad one fails before any worker)."""
     from ..control import params as P
-    from ..control.load import load
+    from ..controllers import load
     try:
         return {s.name: s.kind for s in P.specs(type(load(ctrl).params))}
     except ConfigError as e:
@@ -275,7 +275,7 @@ def _check_files(spec: Spec) -> None:
 def expectations(spec: Spec, cli=()) -> tuple:
     """What every flight of the sweep must meet: the scenario's [expect], with `--expect` texts."""
     from ..ci.expect import expectations as combine
-    from .metrics import FIGURES
+    from ..record.metrics import FIGURES
     return combine(_load(spec, "scenario").expect, cli, FIGURES)
 
 

@@ -2,13 +2,13 @@
 
 A task is a plain dict (see `task`): the scenario and airframe file *contents*,
 the flight's grid values and seed. The worker writes the contents to its own
-temporary folder once per process, then flies through `fly.fly` with the controller in
-this process (direct, or over the in-memory link): the same flight `fly` would fly.
+temporary folder once per process, applies the flight's grid values to the sweep's
+FlightSpec and flies it through `fly.fly` with the controller in this process (direct, or
+over the in-memory link): the same flight `fly --spec` would fly.
 A flight that raises, or runs past its wall limit, comes back as a failed row.
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import os
 import tempfile
@@ -20,12 +20,19 @@ _DIR: list[str] = []
 
 
 def task(spec, flight, record: bool = False) -> dict:
-    """Everything a worker needs for one flight (plain, picklable, no paths)."""
+    """Everything a worker needs for one flight (plain, picklable, no paths): the scenario and
+    airframe texts, the sweep's base FlightSpec, this row's grid values and seed."""
     return {"index": flight.index, "id": flight.id, "values": list(flight.values), "seed": flight.seed,
             "scenario": (spec.scenario_name, spec.scenario_text),
             "airframe": (spec.airframe_name, spec.airframe_text),
-            "duration_s": spec.duration_s, "rate_hz": spec.rate_hz, "wall_s": spec.wall_s,
-            "record": record, "controller": spec.controller, "link": spec.link}
+            "record": record, "flight": base_flight(spec)}
+
+
+def base_flight(spec):
+    """The FlightSpec every flight of a sweep shares (its files named by the worker)."""
+    from ..flightspec import FlightSpec
+    return FlightSpec.of(spec.scenario_name, controller=spec.controller, link=spec.link,
+                         duration_s=spec.duration_s, rate_hz=spec.rate_hz, timeout_s=spec.wall_s, log_dir=None)
 
 
 def _file(name: str, text: str) -> Path:
@@ -45,53 +52,56 @@ def _file(name: str, text: str) -> Path:
     return p
 
 
-def flight_inputs(t: dict):
-    """(scenario path, Airframe, controller params, WindConfig, SensorConfig or None, controller)
-    of a task: bare names are the KK-2's, `ctrl.NAME` any controller's."""
+def flight_spec(t: dict, log_dir: str = ""):
+    """A task's flight: the base spec on this process's copies of the files, with its seed,
+    its grid values applied and, with log_dir, recorded there."""
+    spec = t["flight"].with_keys({"scenario.file": str(_file(*t["scenario"])),
+                                  "airframe.file": str(_file(*t["airframe"])), "seed": t["seed"],
+                                  "logging.dir": log_dir, "logging.rerun": bool(log_dir)})
+    return with_values(spec, t["values"])
+
+
+def with_values(spec, values):
+    """`spec` with a row's grid values: bare names are the KK-2's parameters, `ctrl.NAME` any
+    controller's, `controller` the controller, `airframe.X`, `airframe.rotors.X`, `wind.X`
+    and `sensors.X` their fields (sensors on the KK-2 profile's GPS rate)."""
     from ..hil.profiles import load_profile
-    from ..sim.airframe import load_airframe
-    from ..sim.environment import WindConfig
     from ..sim.sensors import SensorConfig
     from .spec import axis_fields
-    sc_path = _file(*t["scenario"])
-    af = load_airframe(_file(*t["airframe"]))
     fields = axis_fields()
-    groups: dict[str, dict] = {"airframe": {}, "airframe.rotors": {}, "wind": {}, "sensors": {}}
-    kk2 = {}
-    ctrl = t.get("controller")
-    for k, v in t["values"]:
+    keys: dict = {}
+    params, override, sensors = dict(spec.controller.params), dict(spec.airframe.override), {}
+    for k, v in values:
         group, _, field = k.rpartition(".")
         if k == "controller":
-            ctrl = v
-        elif group == "ctrl" or not group:
-            kk2[field] = v
+            keys["controller.name"] = v
+            continue
+        if group == "ctrl" or not group:
+            params[field] = v
+            continue
+        v = int(v) if fields[group][field] == "int" else float(v)
+        if group == "sensors":
+            sensors[field] = v
+        elif group == "wind":
+            keys[f"wind.{field}"] = v
         else:
-            groups[group][field] = int(v) if fields[group][field] == "int" else float(v)
-    if groups["airframe.rotors"]:
-        af = dataclasses.replace(af, rotors=tuple(dataclasses.replace(r, **groups["airframe.rotors"])
-                                                  for r in af.rotors))
-    if groups["airframe"]:
-        af = dataclasses.replace(af, **groups["airframe"])
-    wind = WindConfig(**groups["wind"])
-    sensors = None
-    if groups["sensors"]:      # the same base `fly` uses without overrides: GPS at the profile's rate
-        sensors = SensorConfig(gps_rate_hz=load_profile("kk2").gps_rate_hz, **groups["sensors"])
-    return sc_path, af, kk2, wind, sensors, ctrl
+            override[f"rotors.{field}" if group == "airframe.rotors" else field] = v
+    keys.update({"controller.params": params, "airframe.override": override})
+    if sensors:      # the same base `fly` uses without overrides: GPS at the profile's rate
+        keys["sensors"] = SensorConfig(gps_rate_hz=load_profile("kk2").gps_rate_hz, **sensors)
+    return spec.with_keys(keys, "the sweep's grid")
 
 
 def fly_one(t: dict) -> dict:
     """Fly one task; returns its row (metrics, status, error, wall_s) and, with record,
     the .rrd bytes under "rrd" (the client writes them: the worker may be another machine)."""
     from ..fly import fly
-    from .metrics import FIGURES
+    from ..record.metrics import FIGURES
     t0 = time.monotonic()
     row = {"index": t["index"], "id": t["id"], "status": "ok", "error": ""}
     rec_dir = tempfile.mkdtemp(prefix="xquad-sweep-rec-") if t["record"] else None
     try:
-        sc_path, af, params, wind, sensors, ctrl = flight_inputs(t)
-        s = fly(str(sc_path), ctrl, link=t.get("link", "mem"), airframe=af, seed=t["seed"], log_dir=rec_dir,
-                recorder=bool(rec_dir), duration_s=t["duration_s"], rate_hz=t["rate_hz"],
-                params=params, wind=wind, sensors=sensors, timeout_s=t["wall_s"])
+        s = fly(flight_spec(t, rec_dir or ""))
         if s["interrupted"] == "FlightTimeout":
             row.update(status="timeout", error=s["stop_reason"])
         elif s["controller_fault"]:

@@ -1,6 +1,6 @@
-"""`--controller NAME`: a shipped controller (kk2, none, pid, lqr, se3), a class in a
-file (`my.py:Mine`), in an importable module (`package.module:Mine`), or one written
-for RotorPy (`rotorpy:MODULE_OR_FILE:Class`, control/rotorpy.py). Import failures are
+"""`--controller NAME`: every controller a flight can name. A shipped one (kk2, none,
+pid, lqr, se3), a class in a file (`my.py:Mine`), in an importable module
+(`package.module:Mine`), or one written for RotorPy (`rotorpy:MODULE_OR_FILE:Class`, control/rotorpy.py). Import failures are
 one line naming the file and line, with the user's traceback below.
 """
 from __future__ import annotations
@@ -13,9 +13,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError
-from . import params as P
-from .slot import ControllerError, describe, source_of, user_frames
+from .config import ConfigError
+from .control import params as P
+from .control.slot import ControllerError, describe, source_of, user_frames
 
 SHIPPED = {"pid": "xquad_hil.control.examples.pid:Pid",
            "lqr": "xquad_hil.control.examples.lqr:Lqr",
@@ -115,12 +115,11 @@ def load(spec: str, params_file: str | Path | None = None, assignments=(), prese
     (a scenario's switches), the TOML file, then each NAME=VALUE (strict: unknown name,
     wrong type, out of range)."""
     if spec in KK2:
-        from ..kk2.controller import Kk2Controller, Kk2Params
-        from ..kk2.node import make_board
+        from .kk2.controller import Kk2Controller, Kk2Params, make_board
         board = make_board("kk2", feedback=spec == "kk2")
         cls, base = Kk2Controller, Kk2Params(**dataclasses.asdict(board.s))
     elif spec.startswith("rotorpy:"):
-        from .rotorpy import adapter_for
+        from .control.rotorpy import adapter_for
         cls = adapter_for(import_object(spec[len("rotorpy:"):], "RotorPy controller"), spec)
         base = cls.Params()
     else:

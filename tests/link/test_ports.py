@@ -3,6 +3,7 @@ writes) queues the unsent tail and drops only whole frames, each counted."""
 import os
 import select
 import socket
+import time
 import tty
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -29,18 +30,16 @@ def _decode(data: bytes) -> tuple[list, int]:
     return good, bad + len(mav.buf) - mav.buf_index
 
 
-def _drain(port, read_peer) -> bytes:
-    """Read the peer while the port pushes its queued tail, until both are empty: the
-    port's queue, and the kernel's buffers (nothing more for 10 reads in a row: on a
-    loaded machine bytes handed to the kernel can take a few ms to reach the peer)."""
+def _drain(port, read_peer, deadline_s: float = 10.0) -> bytes:
+    """Read the peer while the port pushes its queued tail, until the port's queue is empty
+    and every byte it handed to the kernel (`tx_bytes`) has reached the peer, or the
+    deadline passes (on a loaded machine the kernel's buffers can take a while to empty)."""
     out = bytearray()
-    quiet = 0
-    for _ in range(10000):
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
         port.read()                     # a read flushes the queue
-        chunk = read_peer()
-        out += chunk
-        quiet = 0 if chunk or port.tx_queued else quiet + 1
-        if quiet >= 10:
+        out += read_peer()
+        if not port.tx_queued and len(out) >= port.tx_bytes:
             break
     return bytes(out)
 

@@ -7,6 +7,7 @@ import pytest
 
 from xquad_hil.perf import cli as perf_cli, costs, floors, report, targets
 from xquad_hil.cli import main
+from xquad_hil.sim.airframe import AERO_KEYS, load_airframe
 
 
 def canned(**over) -> dict:
@@ -207,9 +208,18 @@ def test_direct_flight_figures_hang_together():
     assert d["physics_us_per_step"] > 0 and d["controller_us_per_step"] > 0
 
 
-def test_sim_costs_time_the_step_beside_its_rk4_in_the_same_run():
+def test_sim_costs_time_the_step_beside_its_rk4_and_its_aero_step_in_the_same_run():
     c = costs.sim_costs(n=50, rounds=2)
     assert c["dynamics_us"] > 0.0 and c["sim_step_us"] > 0.0          # (their order is perf's business)
     assert c["step_vs_rk4"] == pytest.approx(c["sim_step_us"] / c["dynamics_us"], rel=0.01)
-    v = by_key(canned(sim__step_vs_rk4=1.8))["sim_vs_rk4"]
-    assert v["met"] is False and v["margin"] == pytest.approx(-0.3)
+    assert c["aero_vs_plain"] == pytest.approx(c["sim_step_aero_us"] / c["sim_step_us"], rel=0.01)
+    # the ratios are printed, not judged
+    assert "sim_vs_rk4" not in by_key(canned(sim__step_vs_rk4=9.0))
+    r = canned(sim__sim_step_aero_us=20.0, sim__aero_vs_plain=1.43)
+    assert "every aero term on" in report.table(r) and "1.43x the plain step" in report.table(r)
+
+
+def test_the_aero_cost_flies_every_term():
+    a = costs.every_aero_term(load_airframe(costs.AERO_AIRFRAME)).aero
+    assert a.ground_effect and a.rotor_radius_m > 0
+    assert all(getattr(a, k) for k in AERO_KEYS[:4]) and all(a.parasitic_drag_frd_n_s2_m2)

@@ -8,7 +8,7 @@ import pytest
 
 from xquad_hil.config import ConfigError
 from xquad_hil.sim.airframe import Aero, load_airframe
-from xquad_hil.sim.dynamics import GROUND_EFFECT_MAX_E, RigidBodyModel, ground_effect_factor
+from xquad_hil.sim.dynamics import GROUND_EFFECT_MAX_E, RigidBodyModel, ground_effect_factor, state_vector
 from xquad_hil.sim.environment import G0_M_S2
 from xquad_hil.sim.frames import dcm_frd_to_ned, quat_from_euler
 from xquad_hil.sim.simulator import Simulator
@@ -24,15 +24,16 @@ def aero_af(**kw) -> "Airframe":  # noqa: F821
 
 def air_wrench(af, pos_d=-100.0, vel=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0.0), omega=(0.0, 0.0, 0.0),
                w=(W,) * 4, wind=(0.0, 0.0, 0.0), ground=True):
-    """The aerodynamic part of the force (N, FRD body) and moment (N m, FRD): `forces` with
-    the airframe's [aero] less `forces` without it, at the same state."""
+    """The aerodynamic part of the force (N, FRD body) and moment (N m, FRD) from the model's
+    derivative with the airframe's [aero] less without it, at the same state: m R^T dv and
+    I d(omega) (the rest of each derivative is the same)."""
     out = []
     for a in (af, replace(af, aero=None)):
         m = RigidBodyModel(a, G0_M_S2, drag=True, ground=ground)
-        an, ae, ad, mx, my, mz = m.forces(pos_d, *vel, *q, *omega, m.wrench(list(w), [0.0] * 4), *wind)
-        f_frd = np.array(dcm_frd_to_ned(q)).T @ np.array([an, ae, ad]) * a.mass_kg
-        out.append(np.array([*f_frd, mx, my, mz]))
-    return out[0] - out[1]
+        x = state_vector((0.0, 0.0, pos_d), vel, q, omega)
+        out.append(np.array(m.deriv(x, m.wrench(list(w), [0.0] * 4), *wind)))
+    dv, dw = (out[0] - out[1])[3:6], (out[0] - out[1])[10:13]
+    return np.concatenate([np.array(dcm_frd_to_ned(q)).T @ dv * af.mass_kg, np.array(af.inertia_kg_m2) @ dw])
 
 
 def test_h_force_in_forward_flight_is_minus_kd_w_v_per_rotor():
@@ -177,3 +178,28 @@ def test_every_term_matches_rotorpy_compute_body_wrench():
     theirs = np.concatenate([C @ (f_on - f_off), C @ (m_on - m_off)])
     assert np.allclose(ours, theirs, rtol=1e-9, atol=1e-12), (ours, theirs)
     assert np.linalg.norm(theirs) > 0.1                # every term really acted
+
+
+def test_the_accelerometer_reads_the_aero_forces():
+    """With every term on, near the ground, in wind: the noise-free IMU reads R^T (dv/dt - g),
+    dv/dt the model's derivative at the step's end (the specific force repeats d's terms)."""
+    af = aero_af(h_force_inplane_n_s2_rad_m=KD, h_force_axial_n_s2_rad_m=KZ, flapping_n_m_s2_rad_m=KF,
+                 translational_lift_n_s2_m2=KH, parasitic_drag_frd_n_s2_m2=CD, rotor_radius_m=0.127,
+                 ground_effect=True)
+    from xquad_hil.sim.environment import WindConfig
+    sim = Simulator(af, noise=False, wind=WindConfig(mean_ned_m_s=(4.0, -3.0, 0.5)))
+    sim.reset(pos_ned_m=(0.0, 0.0, -0.3), q_ned_frd=quat_from_euler(0.1, -0.05, 0.3),
+              omega_frd_rad_s=(0.3, -0.2, 0.4), rotor_speed_rad_s=[W] * 4)
+    m, worst, moved = sim.model, 0.0, 0.0
+    for k in range(50):
+        w_prev = list(sim.truth.rotor_speed_rad_s)
+        cmd = [W * (1.0 + 0.05 * math.sin(k + i)) for i in range(4)]
+        tr = sim.step(0.004, cmd)
+        _, _, (w_end, a_end) = m.rotor_profile(w_prev, m.clamp_command(cmd), 0.004)
+        x = state_vector(tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, tr.omega_frd_rad_s)
+        dv = np.array(m.deriv(x, m.wrench(w_end, a_end), *tr.wind_ned_m_s)[3:6])
+        plain = np.array(RigidBodyModel(AF, G0_M_S2).deriv(x, m.wrench(w_end, a_end)[:5], *tr.wind_ned_m_s)[3:6])
+        expect = np.array(dcm_frd_to_ned(tr.q_ned_frd)).T @ (dv - [0.0, 0.0, G0_M_S2])
+        worst = max(worst, float(np.abs(np.array(sim.imu.accel_frd_m_s2) - expect).max()))
+        moved = max(moved, float(np.abs(dv - plain).max()))
+    assert worst < 1e-12 and moved > 0.1                 # the aero terms were a large part of it

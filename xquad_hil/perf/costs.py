@@ -19,18 +19,20 @@ def _us(f, n: int) -> float:
 def sim_costs(n: int = 500, rounds: int = 40) -> dict:
     """Per call (us): the model's RK4 step alone (the reference: the same 13 states,
     plain floats), the sensors' sample, the whole `Simulator.step` (its truth built, the IMU
-    left until read), and a step whose IMU is read, as a bridge reads it; each timed over
-    `n` steps of a fresh flight 5 km up, the rounds interleaved, the best round kept (the
-    least disturbed by the rest of the machine)."""
+    left until read), a step whose IMU is read, as a bridge reads it, and the step of
+    `AERO_AIRFRAME` with every aerodynamic term on (`every_aero_term`); each timed over `n`
+    steps of a fresh flight 5 km up, the rounds interleaved, the best round kept (the least
+    disturbed by the rest of the machine). The ratios are figures to read, not bars."""
     from ..sim.airframe import load_airframe
     from ..sim.simulator import Simulator
     af = load_airframe()
+    aero_af = every_aero_term(load_airframe(AERO_AIRFRAME))
     w = af.hover_speed_rad_s()
     cmd = [w * 1.001, w, w * 0.999, w]
     wind = (0.0, 0.0, 0.0)
 
-    def fresh() -> Simulator:
-        sim = Simulator(af, seed=0)
+    def fresh(a=af) -> Simulator:
+        sim = Simulator(a, seed=0)
         sim.reset(pos_ned_m=(0.0, 0.0, -5000.0), rotor_speed_rad_s=[w] * 4)
         return sim
 
@@ -57,18 +59,40 @@ def sim_costs(n: int = 500, rounds: int = 40) -> dict:
             st(0.004, cmd)
             _ = sim.imu
 
-    best = {f: float("inf") for f in (rk4, sensors, step, step_read)}
+    def step_aero(sim):
+        step(sim)
+
+    best = {f: float("inf") for f in (rk4, sensors, step, step_read, step_aero)}
     clock = time.perf_counter
     for _ in range(rounds):
         for f in best:
-            sim = fresh()
+            sim = fresh(aero_af if f is step_aero else af)
             t0 = clock()
             f(sim)
             best[f] = min(best[f], (clock() - t0) / n * 1e6)
     dyn, sens, whole = best[rk4], best[sensors], best[step]
     return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(whole, 2),
             "sim_step_imu_read_us": round(best[step_read], 2),
-            "dyn_plus_sensors_us": round(dyn + sens, 2), "step_vs_rk4": round(whole / dyn, 3)}
+            "dyn_plus_sensors_us": round(dyn + sens, 2), "step_vs_rk4": round(whole / dyn, 3),
+            "sim_step_aero_us": round(best[step_aero], 2), "aero_vs_plain": round(best[step_aero] / whole, 3)}
+
+
+AERO_AIRFRAME = "paper-x-aero"
+
+
+def every_aero_term(af):
+    """The airframe with every [aero] term on: its own coefficients where it has them, RotorPy's
+    Hummingbird's (k_z, k_h, c_D) and a flapping coefficient of the same order elsewhere; the
+    ground effect on (the figure is a cost: which values only decide nothing)."""
+    from dataclasses import replace
+    a = af.aero
+    return replace(af, aero=replace(
+        a, h_force_inplane_n_s2_rad_m=a.h_force_inplane_n_s2_rad_m or 1.19e-4,
+        h_force_axial_n_s2_rad_m=a.h_force_axial_n_s2_rad_m or 2.32e-4,
+        flapping_n_m_s2_rad_m=a.flapping_n_m_s2_rad_m or 1e-5,
+        translational_lift_n_s2_m2=a.translational_lift_n_s2_m2 or 3.39e-3,
+        parasitic_drag_frd_n_s2_m2=tuple(c or d for c, d in zip(a.parasitic_drag_frd_n_s2_m2, (0.005, 0.005, 0.01))),
+        rotor_radius_m=a.rotor_radius_m or 0.127, ground_effect=True))
 
 
 def codec_costs(n: int = 5000) -> dict:

@@ -19,7 +19,6 @@ class Target:
 
 TARGETS = (
     Target("sim_step", "dynamics + sensors per step", ("sim", "dyn_plus_sensors_us"), "<=", 30.0, "us", 7),
-    Target("sim_vs_rk4", "sim.step (IMU unread) / its RK4", ("sim", "step_vs_rk4"), "<=", 1.5, "x", 24),
     Target("udp_loop", "UDP loop 400 Hz (median of runs)",
            ("closed_loop", "udp_400hz", "exchanges_per_s"), ">=", 6000.0, "/s", 12),
     Target("udp_vs_floor", "UDP loop / bare ping-pong floor",

@@ -69,7 +69,7 @@ class RigidBodyModel:
         self.c_r = af.rot_drag_n_m_s if drag else 0.0
         self._lag_dt = None
         self._lag = None
-        self._d, self.specific_force_frd, self.forces = self._make_deriv()
+        self._d, self.specific_force_frd = self._make_deriv()
         self._rotor_consts = tuple(zip(self.rx, self.ry, self.s, self.kt, self.kd, self.jr))
         self._stages, self.end_of_step = _quad_stages(self._rotor_consts, self.lag_factors, self.air) \
             if self.n == 4 \
@@ -124,20 +124,20 @@ class RigidBodyModel:
         return [x[3], x[4], x[5], *d]
 
     def _make_deriv(self):
-        """The terms of force and moment, their sum (`forces`), the derivative of (vel, q, omega)
-        from it, and the specific force from the same sum, as closures over the constants."""
+        """The derivative of (vel, q, omega), whose first lines sum the terms of force and
+        moment, and the specific force from the same terms, as closures over the constants."""
         m, g, c, cr = self.m, self.g, self.c_t, self.c_r
         I, J = self.I, self.Iinv
         ix, iy, iz = I[0][0], I[1][1], I[2][2]
         diag = self.diag
-        rotors, body_drag = _rotor_term(m), _body_drag_term(m, c)
+        rotors, body_drag = _rotor_term(m, self.air), _body_drag_term(m, c)
         air = _air_term(self.af, self.ground) if self.af.aero is not None else None
 
-        def forces(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
-            """The sum of the terms at one stage's state: force per unit mass (NED, m/s^2) and
-            moment (FRD, N m). The one place a term is added; each term is a function of the
-            stage's position down pd (m), velocity (NED, m/s), attitude q, body rates (FRD,
-            rad/s), rotor wrench wr (`wrench`) and wind (NED, m/s)."""
+        def d(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
+            """d(vel, q, omega)/dt at one stage's state: position down pd (m), velocity (NED,
+            m/s), attitude q, body rates (FRD, rad/s), rotor wrench wr (`wrench`), wind (NED,
+            m/s). Its first lines are the one place a term of force (per unit mass, NED, m/s^2)
+            and moment (FRD, N m) is added, each term a function of that state."""
             an, ae, ad, mx, my, mz = rotors(qw, qx, qy, qz, p, q, wr)
             ad += g                                                   # gravity
             ux, uy, uz = vx - wn, vy - we, vz - wd                    # airspeed (NED, m/s)
@@ -157,10 +157,6 @@ class RigidBodyModel:
                 mx += tx
                 my += ty
                 mz += tz
-            return an, ae, ad, mx, my, mz
-
-        def d(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd):
-            ax, ay, az, mx, my, mz = forces(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wn, we, wd)
             # Euler's equation: I dw/dt = M - w x (I w).
             if diag:
                 dp = (mx - q * r * (iz - iy)) / ix
@@ -176,7 +172,7 @@ class RigidBodyModel:
                 dp = J[0][0] * mx + J[0][1] * my + J[0][2] * mz
                 dq = J[1][0] * mx + J[1][1] * my + J[1][2] * mz
                 dr = J[2][0] * mx + J[2][1] * my + J[2][2] * mz
-            return (ax, ay, az,
+            return (an, ae, ad,
                     0.5 * (-qx * p - qy * q - qz * r),
                     0.5 * (qw * p + qy * r - qz * q),
                     0.5 * (qw * q + qz * p - qx * r),
@@ -186,21 +182,38 @@ class RigidBodyModel:
         def specific_force_frd(x, wr, wind, r_frd_to_ned, at_rest, ground_acc_d_m_s2):
             """Non-gravitational force per unit mass in FRD (m/s^2): R^T (dv/dt - g_ned).
 
-            The one formula for what an accelerometer reads: `forces` at state x and rotor
-            wrench wr, wind (NED, m/s), R of the attitude (`frames.dcm_frd_to_ned_rows`); plus
-            the ground's push (NED down, m/s^2) while the landing gear works; at rest on the
-            ground dv/dt = 0 (the ground carries the weight).
+            The one formula for what an accelerometer reads: the force terms of `d` at state x
+            (13 floats) and rotor wrench wr, wind (NED, m/s), R of the attitude
+            (`frames.dcm_frd_to_ned_rows`); plus the ground's push (NED down, m/s^2) while the
+            landing gear works; at rest on the ground dv/dt = 0 (the ground carries the weight).
+            The terms are d's functions; their sum is repeated here, not d called, since d's
+            moments and Euler's equation would cost a tenth of a step (tests/sim/test_dynamics.py
+            and test_aero.py hold the two together).
             """
             r00, r01, r02, r10, r11, r12, r20, r21, r22 = r_frd_to_ned
             if at_rest:
                 an = ae = ad = 0.0
-            else:
-                an, ae, ad, _, _, _ = forces(*x[2:], wr, *wind)
+            else:                       # d's force terms at x, in d's order (the same bits)
+                _, pd, vx, vy, vz, qw, qx, qy, qz, p, q, r = x[1:]
+                wn, we, wd = wind
+                an, ae, ad, _, _, _ = rotors(qw, qx, qy, qz, p, q, wr)
+                ad += g
+                ux, uy, uz = vx - wn, vy - we, vz - wd
+                if c:
+                    dn, de, dd = body_drag(ux, uy, uz)
+                    an += dn
+                    ae += de
+                    ad += dd
+                if air is not None:
+                    fn, fe, fd, _, _, _ = air(pd, ux, uy, uz, qw, qx, qy, qz, p, q, r, wr)
+                    an += fn
+                    ae += fe
+                    ad += fd
             ad += ground_acc_d_m_s2 - g
             return (an * r00 + ae * r10 + ad * r20,
                     an * r01 + ae * r11 + ad * r21,
                     an * r02 + ae * r12 + ad * r22)
-        return d, specific_force_frd, forces
+        return d, specific_force_frd
 
     def rotor_profile(self, w0: list[float], u: list[float], dt: float):
         """Rotor speeds and accelerations at t = 0, dt/2, dt of a step (exact lag)."""
@@ -271,17 +284,21 @@ class RigidBodyModel:
         return xn, wc, re
 
 
-def _rotor_term(m: float):
+def _rotor_term(m: float, speeds: bool):
     """The rotors' term: their thrust T (N, along -z body) as NED force per unit mass, and their
     moments (FRD, N m): K_T w^2 at r_i, drag torques and spin-up reactions (in `wrench`), and the
-    gyroscopic J_r Omega [-q, p, 0]. A function of the stage's attitude, rates and wrench."""
+    gyroscopic J_r Omega [-q, p, 0]. A function of the stage's attitude, rates and wrench (whose
+    rotor speeds, with `speeds`, are the air term's)."""
     def rotors(qw, qx, qy, qz, p, q, wr):
-        T, tx, ty, tz, h = wr[:5]
+        T, tx, ty, tz, h = wr
         # Thrust along -z body rotated to NED: -T * third column of R(q).
         tm = T / m
         return (-tm * 2.0 * (qx * qz + qw * qy), -tm * 2.0 * (qy * qz - qw * qx),
                 -tm * (1.0 - 2.0 * (qx * qx + qy * qy)), tx - q * h, ty + p * h, tz)
-    return rotors
+
+    def rotors_of(qw, qx, qy, qz, p, q, wr):
+        return rotors(qw, qx, qy, qz, p, q, wr[:5])
+    return rotors_of if speeds else rotors
 
 
 def _body_drag_term(m: float, c: float):

@@ -135,13 +135,7 @@ class Sensors:
                 self.wa = self.cfg.accel_bias_walk_m_s2_sqrt_s * r
                 self.wg = self.cfg.gyro_bias_walk_rad_s_sqrt_s * r
                 self._dt = dt
-            noise = self.noise                 # Noise.take(16), its usual case inlined
-            i = noise.i
-            if i + 16 <= len(noise.buf):
-                noise.i = i + 16
-                self._n = n = noise.buf[i:i + 16]
-            else:
-                self._n = n = noise.take(16)
+            self._n = n = self.noise.take(16)
             (a0, a1, a2), (g0, g1, g2), wa, wg = self.ba, self.bg, self.wa, self.wg
             self.ba = (a0 + wa * n[0], a1 + wa * n[1], a2 + wa * n[2])
             self.bg = (g0 + wg * n[3], g1 + wg * n[4], g2 + wg * n[5])

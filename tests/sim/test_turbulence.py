@@ -109,20 +109,21 @@ turbulence = "dryden"
 
 
 def test_a_scenario_and_a_sweep_grid_fly_it(tmp_path):
+    from xquad_hil.flightspec import FlightSpec
     from xquad_hil.fly import fly
     from xquad_hil.pilot import load_scenario
     from xquad_hil.sweep.spec import load_spec, plan
-    from xquad_hil.sweep.worker import flight_inputs, task
+    from xquad_hil.sweep.worker import flight_spec, task
     sc = tmp_path / "gusty-hover.toml"
     sc.write_text(data_path("scenarios", "hover").read_text() + WIND)     # the shipped hover, in a wind
     assert load_scenario(sc).wind == WindConfig(mean_ned_m_s=(5.0, 0.0, 0.0), turbulence="dryden")
-    s = fly(str(sc), link="direct", log_dir=None, seed=2, duration_s=2.5)
+    s = fly(FlightSpec.of(str(sc), link="direct", log_dir=None, seed=2, duration_s=2.5))
     wind = s["final_truth"].wind_ned_m_s
     assert wind != (5.0, 0.0, 0.0) and abs(wind[0] - 5.0) < 3.0 and not s["crashed"]   # it blows, round 5 m/s
     spec = tmp_path / "spec.toml"
     for scenario, base in (("gusty-hover.toml", (5.0, 0.0, 0.0)), ("hover", (0.0, 0.0, 0.0))):
         spec.write_text(f'scenario = "{scenario}"\n[grid]\n"wind.turbulence_sigma_m_s" = [0, 1.5]\n')
         sp = load_spec(spec)
-        winds = [flight_inputs(task(sp, f))[3] for f in plan(sp)]
+        winds = [flight_spec(task(sp, f)).wind for f in plan(sp)]
         assert winds == [WindConfig(mean_ned_m_s=base, turbulence="dryden", turbulence_sigma_m_s=v)
                          for v in (0.0, 1.5)]

@@ -53,45 +53,69 @@ EXPECT_HELP = ("a limit on a figure of the flight, added to the scenario's [expe
 
 
 def parser() -> argparse.ArgumentParser:
+    """The command line: each subcommand's options are declared by its own function below."""
+    from . import __version__
+    from .bench.cli import add_parser as bench_options
     p = _Parser(prog="xquad-hil", description=(
         "MAVLink hardware-in-the-loop bridge and simulator for X quadrotors. "
         "Start with `xquad-hil fly` (no hardware needed)."))
-    sub = p.add_subparsers(dest="cmd", required=True)
+    p.add_argument("--version", action="version", version=f"xquad-hil {__version__}",
+                   help="print the version and exit")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+    for options in (_fly_options, _hil_options, _params_options, _ports_options, _controller_cmd_options,
+                    _kk2_options, _view_options, _figures_options, _replay_options, _perf_options,
+                    _sweep_options, bench_options):
+        options(sub)
+    return p
 
-    _fly_options(sub)
 
+# Help words used alike by every subcommand: one word for one idea.
+QUIET_HELP = "no live status line, start-up or stage lines or hints (results still print)"
+NO_RERUN_HELP = "do not write the .rrd recording (the .tlog still is)"
+SPAWN_HELP = "also stream live to a Rerun viewer"
+LOG_DIR_HELP = "folder for the run's .tlog and .rrd (default: logs)"
+SEED_HELP = "seed of the sensor noise and gusts (default: 0): the same seed flies the same flight"
+AIRFRAME_HELP = "shipped name (paper-x, paper-table2) or a TOML path (default: paper-x)"
+JSON_HELP = "print the result as one JSON object"
+SILENCE_HELP = "leave when the bridge that talked to it has been silent S seconds (default: serve until stopped)"
+CONNECT_HELP = "give up (exit 3) when no bridge talks within S seconds (default: wait forever)"
+FLIGHTGEAR_HELP = "also stream the pose to FlightGear (native FDM), e.g. udpout://127.0.0.1:5502"
+
+
+def _hil_options(sub) -> None:
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
-    h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
-                   "(default: the profile's)")
-    h.add_argument("--profile", required=True, help="px4, px4-sitl, ardupilot-sitl, kk2, paper, or a TOML path")
-    h.add_argument("--airframe", default="paper-x")
-    h.add_argument("--rate", type=number(float, 0, 2000, lo_open=True),
+    h.add_argument("--link", metavar="URL", help="the controller's link, e.g. serial:///dev/ttyACM0:921600, "
+                   "tcpin://127.0.0.1:4560 (default: the profile's)")
+    h.add_argument("--profile", required=True, metavar="NAME", help="px4, px4-sitl, ardupilot-sitl, kk2, "
+                   "controller (any controller of the slot: `xquad-hil controller`), paper, or a TOML path")
+    h.add_argument("--airframe", default="paper-x", metavar="NAME", help=AIRFRAME_HELP)
+    h.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), metavar="HZ",
                    help="sensor rate in Hz, up to 2000 (default: the profile's)")
     h.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
                    help="lockstep on/off (default: the profile's)")
-    h.add_argument("--speed", type=_speed, default=PROFILE_PACE, help="sim time per wall time: 1, 2, ... "
-                   "or max (default 1; ardupilot-sitl: max, ArduPilot's own --speedup paces it)")
-    h.add_argument("--seed", type=SEED, default=0)
-    h.add_argument("--log-dir", type=Path, default=Path("logs"))
-    h.add_argument("--no-rerun", action="store_true")
+    h.add_argument("--speed", type=_speed, default=PROFILE_PACE, metavar="SPEED", help="lockstep paced at "
+                   "this much simulated time per wall second: 1, 2, ..., or max (default: 1, a controller "
+                   "flown by hand; ardupilot-sitl: max, ArduPilot's own --speedup paces it)")
+    h.add_argument("--seed", type=SEED, default=0, metavar="N", help=SEED_HELP)
+    h.add_argument("--log-dir", type=Path, default=Path("logs"), metavar="DIR", help=LOG_DIR_HELP)
+    h.add_argument("--no-rerun", action="store_true", help=NO_RERUN_HELP)
     h.add_argument("--rt-priority", type=number(int, 0, 99), default=RT_FIFO, metavar="N",
-                   help=f"real time: the SCHED_FIFO priority to ask for, 1-99 (default {RT_FIFO}; "
+                   help=f"real time: the SCHED_FIFO priority to ask for, 1-99 (default: {RT_FIFO}; "
                    "0: none, the best niceness only); without permission, the best niceness")
-    h.add_argument("--quiet", action="store_true", help="no live status line, hints or summary")
-    h.add_argument("--spawn", action="store_true")
+    h.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    h.add_argument("--spawn", action="store_true", help=SPAWN_HELP)
     h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
                    "do not match the profile's mixer")
-    h.add_argument("--duration", type=SECONDS, help="stop after this much simulated time (s), counted "
-                   "from the controller's first answer")
+    h.add_argument("--duration", type=SECONDS, metavar="S", help="stop after this much simulated time (s), "
+                   "counted from the controller's first answer (default: until Ctrl-C, or the scenario's end)")
     h.add_argument("--connect-timeout", type=SECONDS, default=60.0, metavar="S",
-                   help="give up (exit 3) when no controller answers within S seconds (default 60)")
-    h.add_argument("--flightgear", metavar="URL", help="also stream the pose to FlightGear, "
-                   "e.g. udpout://127.0.0.1:5502")
-    h.add_argument("--gcs", help="a ground station's link, e.g. udpout://127.0.0.1:14550 (QGroundControl): "
-                   "PX4's own traffic relayed; with kk2, the vehicle's telemetry, parameters and "
-                   "MANUAL_CONTROL as sticks")
-    h.add_argument("--scenario", help="pilot sticks from a scenario (kk2, paper); stops at its end "
-                   "unless --duration")
+                   help="give up (exit 3) when no controller answers within S seconds (default: 60)")
+    h.add_argument("--flightgear", metavar="URL", help=FLIGHTGEAR_HELP)
+    h.add_argument("--gcs", metavar="URL", help="a ground station's link, e.g. udpout://127.0.0.1:14550 "
+                   "(QGroundControl): PX4's own traffic relayed; with kk2, the vehicle's telemetry, "
+                   "parameters and MANUAL_CONTROL as sticks")
+    h.add_argument("--scenario", metavar="NAME", help="pilot sticks from a scenario (kk2, paper, controller); "
+                   "stops at its end unless --duration")
     h.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
                    help="pilot sticks from a game controller, like fly --joystick")
     h.add_argument("--px4-params", nargs="?", const="derive", metavar="FILE",
@@ -109,107 +133,127 @@ def parser() -> argparse.ArgumentParser:
     h.add_argument("--ardupilot-mavlink", metavar="URL", help="ardupilot-sitl: ArduPilot's MAVLink, for "
                    "its estimate, PreArm messages, parameters and the tlog (default: SITL's SERIAL1 of "
                    "the instance the --link port names, tcpout://127.0.0.1:5762 + 10 x instance)")
-    h.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: file with 64 hex digits "
-                   "or a passphrase; unsigned or wrongly signed frames are rejected")
+    h.add_argument("--signing-key", type=Path, metavar="FILE", help="MAVLink 2 signing: file with 64 hex "
+                   "digits or a passphrase; unsigned or wrongly signed frames are rejected")
 
-    ap = sub.add_parser("ardupilot-params", help="ArduCopter parameters that fit an airframe, as a "
-                        ".parm file (arducopter --defaults, MAVProxy, Mission Planner)")
-    ap.add_argument("airframe", help="shipped name (paper-x, paper-table2) or a TOML path")
-    ap.add_argument("--out", type=Path, help="write here (default: print)")
-    ap.add_argument("--profile", default="ardupilot-sitl", help="ArduPilot profile giving the output "
-                    "order and PWM range")
 
-    pp = sub.add_parser("px4-params", help="PX4 parameters that fit an airframe, as a "
-                        "QGroundControl .params file")
-    pp.add_argument("airframe", help="shipped name (paper-x, paper-table2) or a TOML path")
-    pp.add_argument("--out", type=Path, help="write here (default: print)")
-    pp.add_argument("--profile", default="px4-sitl", help="PX4 profile giving the output order")
+def _params_options(sub) -> None:
+    for name, what, fmt, default in (
+            ("ardupilot-params", "ArduCopter", ".parm file (arducopter --defaults, MAVProxy, Mission Planner)",
+             "ardupilot-sitl"),
+            ("px4-params", "PX4", "QGroundControl .params file", "px4-sitl")):
+        c = sub.add_parser(name, help=f"{what} parameters that fit an airframe, as a {fmt}")
+        c.add_argument("airframe", metavar="AIRFRAME", help="shipped name (paper-x, paper-table2) or a TOML path")
+        c.add_argument("--out", type=Path, metavar="FILE", help="write here (default: print)")
+        c.add_argument("--profile", default=default, metavar="NAME", help=f"{what} profile giving the output "
+                       f"order{' and PWM range' if what == 'ArduCopter' else ''} (default: {default})")
 
+
+def _ports_options(sub) -> None:
     po = sub.add_parser("ports", help="list serial ports and probe each for a MAVLink heartbeat")
-    po.add_argument("devices", nargs="*", help="devices to probe (default: every serial port found)")
-    po.add_argument("--baud", type=BAUD, default=921600)
-    po.add_argument("--probe-s", type=number(float, 0, 600, lo_open=True), default=1.5, help="how long to listen on each")
-    po.add_argument("--json", action="store_true")
+    po.add_argument("devices", nargs="*", metavar="DEVICE", help="devices to probe (default: every serial "
+                    "port found)")
+    po.add_argument("--baud", type=BAUD, default=921600, metavar="BAUD", help="baud rate (default: 921600)")
+    po.add_argument("--probe-s", type=number(float, 0, 600, lo_open=True), default=1.5, metavar="S",
+                    help="how long to listen on each, s (default: 1.5)")
+    po.add_argument("--json", action="store_true", help=JSON_HELP)
 
+
+def _controller_cmd_options(sub) -> None:
     c = sub.add_parser("controller", help="serve any controller as a MAVLink HIL peer on a link")
     c.add_argument("spec", metavar="CONTROLLER", help="kk2, none, pid, lqr, se3, FILE.py:Class, "
                    "package.module:Class or rotorpy:MODULE_OR_FILE:Class")
-    c.add_argument("--link", required=True, help="e.g. udpout://127.0.0.1:14600 (the bridge: "
-                   "xquad-hil hil --profile controller, or kk2 for kk2)")
-    c.add_argument("--profile", help="the bridge's profile, for the output numbering and rate "
-                   "(default: kk2 for kk2 and none, controller otherwise)")
-    c.add_argument("--airframe", default="paper-x", help="the airframe the controller is told")
-    c.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), help="loop rate in Hz "
+    c.add_argument("--link", required=True, metavar="URL", help="e.g. udpout://127.0.0.1:14600 (the "
+                   "bridge: xquad-hil hil --profile controller, or kk2 for kk2)")
+    c.add_argument("--profile", metavar="NAME", help="the bridge's profile, for the output numbering and "
+                   "rate (default: kk2 for kk2 and none, controller otherwise)")
+    c.add_argument("--airframe", default="paper-x", metavar="NAME", help="the airframe the controller is "
+                   "told: " + AIRFRAME_HELP)
+    c.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), metavar="HZ", help="loop rate in Hz "
                    "(default: the profile's sensor rate)")
     _controller_options(c)
-    c.add_argument("--quiet", action="store_true", help="no start-up line or live status line")
-    c.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S",
-                   help="leave when the bridge that talked to it has been silent S seconds")
-    c.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S",
-                   help="give up (exit 3) when no bridge talks within S seconds (default: wait forever)")
+    c.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    c.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S", help=SILENCE_HELP)
+    c.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S", help=CONNECT_HELP)
 
+
+def _kk2_options(sub) -> None:
     k = sub.add_parser("kk2", help="run the emulated KK-2 controller on a link")
-    k.add_argument("--link", required=True, help="e.g. udpout://127.0.0.1:14600")
-    k.add_argument("--profile", default="kk2")
-    k.add_argument("--feedback", type=_onoff, default=None, help="off: sticks through the mixer only")
-    k.add_argument("--self-level", type=_onoff, default=None)
-    k.add_argument("--quiet", action="store_true", help="no start-up line or live status line")
-    k.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S",
-                   help="leave when the bridge that talked to it has been silent S seconds "
-                   "(`fly` starts its KK-2 so; default: serve until stopped)")
+    k.add_argument("--link", required=True, metavar="URL", help="e.g. udpout://127.0.0.1:14600 (the "
+                   "bridge: xquad-hil hil --profile kk2)")
+    k.add_argument("--profile", default="kk2", metavar="NAME", help="the profile whose [controller] table "
+                   "sets the board (default: kk2)")
+    k.add_argument("--feedback", type=_onoff, default=None, metavar="on|off", help="off: sticks through the "
+                   "mixer only, no gyro feedback (default: the profile's; kk2: on)")
+    k.add_argument("--self-level", type=_onoff, default=None, metavar="on|off", help="the board's "
+                   "self-level mode (default: the profile's; kk2: on)")
+    k.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    k.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S", help=SILENCE_HELP)
     k.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a KK-2 parameter at start "
                    "(repeatable), e.g. ROLL_P=60")
-    k.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S",
-                   help="give up (exit 3) when no bridge talks within S seconds (default: wait forever)")
+    k.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S", help=CONNECT_HELP)
+
+
+def _view_options(sub) -> None:
     v = sub.add_parser("view", help="open a recording in the Rerun viewer")
-    v.add_argument("file", type=Path)
+    v.add_argument("file", type=Path, metavar="RUN.rrd", help="the recording")
     v.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print the "
                    "URL that opens the recording (for machines without a display)")
     v.add_argument("--open", action="store_true", help="with --web: also open that URL in a browser")
-    v.add_argument("--port", type=number(int, 1, 65535), help="with --web: HTTP port of the viewer page "
-                   "(default 9090, or any free port when it is taken)")
-    v.add_argument("--grpc-port", type=number(int, 1, 65535), help="with --web: port of the gRPC proxy that streams "
-                   "the recording (default 9876, or any free port when it is taken)")
+    v.add_argument("--port", type=number(int, 1, 65535), metavar="PORT", help="with --web: HTTP port of the "
+                   "viewer page (default: 9090, or any free port when it is taken)")
+    v.add_argument("--grpc-port", type=number(int, 1, 65535), metavar="PORT", help="with --web: port of the "
+                   "gRPC proxy that streams the recording (default: 9876, or any free port when it is taken)")
 
+
+def _figures_options(sub) -> None:
     fg = sub.add_parser("figures", help="the paper's figures (Figs 8-18) as PNG files and CSV series")
-    fg.add_argument("file", type=Path, metavar="RUN.rrd|RUN.tlog")
-    fg.add_argument("--out", type=Path, required=True, help="folder for the PNGs and CSVs")
+    fg.add_argument("file", type=Path, metavar="RUN.rrd|RUN.tlog", help="a recording or a tlog")
+    fg.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the PNGs and CSVs")
 
+
+def _replay_options(sub) -> None:
     r = sub.add_parser("replay", help="turn a MAVLink tlog into a Rerun recording (same layout)")
-    r.add_argument("file", type=Path)
-    r.add_argument("--out", type=Path, help="default: FILE with .replay.rrd")
+    r.add_argument("file", type=Path, metavar="FLIGHT.tlog", help="ours, PX4's or QGroundControl's")
+    r.add_argument("--out", type=Path, metavar="FILE", help="the recording (default: FILE with .replay.rrd)")
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
-    r.add_argument("--quiet", action="store_true", help="no live progress line")
-    r.add_argument("--airframe", default="paper-x", help="airframe drawn in the 3D view")
+    r.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    r.add_argument("--airframe", default="paper-x", metavar="NAME", help="airframe drawn in the 3D view: "
+                   + AIRFRAME_HELP)
 
+
+def _perf_options(sub) -> None:
     pf = sub.add_parser("perf", help="speed self-check: can this machine and link hold the rate?")
     pf.add_argument("--json", action="store_true", help="one JSON object: figures, targets and verdicts")
     pf.add_argument("--strict", action="store_true", help="exit 1 if any target is missed (for CI)")
-    pf.add_argument("--baud", type=BAUD, default=921600)
-    pf.add_argument("--round-trips", type=COUNT, default=2000)
-    pf.add_argument("--loop-seconds", type=SECONDS, default=20.0, help="simulated seconds per closed-loop run")
-    pf.add_argument("--loop-runs", type=COUNT, default=3, help="closed-loop runs (the median is judged)")
-    pf.add_argument("--rt-seconds", type=SECONDS, default=10.0, help="wall seconds per paced 250 Hz run")
-    pf.add_argument("--rt-long-seconds", type=SECONDS, default=60.0, help="wall seconds of the 1 kHz run")
-    pf.add_argument("--idle-seconds", type=SECONDS, default=3.0, help="wall seconds per idle-CPU figure")
-    pf.add_argument("--log-steps", type=COUNT, default=24000, help="steps for the logging figure")
-    pf.add_argument("--memory-minutes", type=SECONDS, default=10.0, help="simulated minutes for peak memory")
+    for flag, kind, default, metavar, what in (
+            ("--baud", BAUD, 921600, "BAUD", "baud rate of the serial figure"),
+            ("--round-trips", COUNT, 2000, "N", "round trips per link"),
+            ("--loop-seconds", SECONDS, 20.0, "S", "simulated seconds per closed-loop run"),
+            ("--loop-runs", COUNT, 3, "N", "closed-loop runs (the median is judged)"),
+            ("--rt-seconds", SECONDS, 10.0, "S", "wall seconds per paced 250 Hz run"),
+            ("--rt-long-seconds", SECONDS, 60.0, "S", "wall seconds of the 1 kHz run"),
+            ("--idle-seconds", SECONDS, 3.0, "S", "wall seconds per idle-CPU figure"),
+            ("--log-steps", COUNT, 24000, "N", "steps for the logging figure"),
+            ("--memory-minutes", SECONDS, 10.0, "MIN", "simulated minutes for peak memory")):
+        pf.add_argument(flag, type=kind, default=default, metavar=metavar, help=f"{what} (default: {default:g})")
 
+
+def _sweep_options(sub) -> None:
     sw = sub.add_parser("sweep", help="fly a campaign (grid x seeds) from a SPEC.toml on a Dask cluster")
-    sw.add_argument("spec", nargs="?", type=Path, help="the SPEC (see docs/sweep.md)")
-    sw.add_argument("--out", type=Path, help="results folder (default logs/sweep-<name>); a rerun resumes")
-    sw.add_argument("--workers", type=COUNT, help="local cluster size (default: one per core)")
-    sw.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")
+    sw.add_argument("spec", nargs="?", type=Path, metavar="SPEC", help="the SPEC (see docs/sweep.md)")
+    sw.add_argument("--out", type=Path, metavar="DIR", help="results folder (default: logs/sweep-<name>); "
+                    "a rerun resumes")
+    sw.add_argument("--workers", type=COUNT, metavar="N", help="local cluster size (default: one per core)")
+    sw.add_argument("--scheduler", metavar="URL", help="an existing Dask cluster, tcp://HOST:PORT "
+                    "(default: a local cluster)")
     sw.add_argument("--record", action="store_true", help="also one .rrd per flight in DIR/flights")
-    sw.add_argument("--rank", default="rms_att_err_deg", metavar="METRIC", help="best/worst by this")
+    sw.add_argument("--rank", default="rms_att_err_deg", metavar="METRIC", help="best/worst by this figure "
+                    "(default: rms_att_err_deg)")
     sw.add_argument("--json", action="store_true", help="the summary as JSON on the last line")
     sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
     sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; judged on every "
                     "flight, exit 1 if one does not pass")
-
-    from .bench.cli import add_parser as add_bench
-    add_bench(sub)
-    return p
 
 
 SPEC = "spec:"          # argparse dests of fly's options that set a FlightSpec key (flightspec.py)
@@ -243,23 +287,17 @@ def _fly_options(sub) -> None:
         "wall-clock speed (default: lockstep, as fast as it goes)")
     key("--speed", dest="pacing.speed", type=_speed, metavar="SPEED", help="lockstep paced at this much "
         "simulated time per wall second: 1 (flying by hand, with --gcs), 2, ..., or max (default: max)")
-    key("--airframe", dest="airframe.file", metavar="NAME", help="shipped name (paper-x, paper-table2) "
-        "or a TOML path (default: paper-x)")
-    key("--seed", dest="seed", type=SEED, metavar="N", help="seed of the sensor noise and gusts "
-        "(default: 0): the same seed flies the same flight")
-    key("--log-dir", dest="logging.dir", type=str, metavar="DIR", help="folder for the run's .tlog "
-        "and .rrd (default: logs)")
-    key("--no-rerun", dest="logging.rerun", action="store_const", const=False,
-        help="do not write the .rrd recording")
-    key("--spawn", dest="logging.spawn", action="store_const", const=True,
-        help="also stream live to a Rerun viewer")
+    key("--airframe", dest="airframe.file", metavar="NAME", help=AIRFRAME_HELP)
+    key("--seed", dest="seed", type=SEED, metavar="N", help=SEED_HELP)
+    key("--log-dir", dest="logging.dir", type=str, metavar="DIR", help=LOG_DIR_HELP)
+    key("--no-rerun", dest="logging.rerun", action="store_const", const=False, help=NO_RERUN_HELP)
+    key("--spawn", dest="logging.spawn", action="store_const", const=True, help=SPAWN_HELP)
     f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    f.add_argument("--quiet", action="store_true", help="no live status line")
+    f.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     key("--joystick", dest="scenario.joystick", nargs="?", const="0,1,2,3", metavar="AXES",
         help="fly with a game controller (needs the joystick extra: pygame); AXES are "
         "roll,pitch,throttle,yaw axis numbers, default 0,1,2,3; the scenario sets the duration")
-    key("--flightgear", dest="link.flightgear", metavar="URL", help="also stream the pose to FlightGear "
-        "(native FDM), e.g. udpout://127.0.0.1:5502")
+    key("--flightgear", dest="link.flightgear", metavar="URL", help=FLIGHTGEAR_HELP)
     key("--gcs", dest="link.gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
         "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
         "its MANUAL_CONTROL as the sticks")
@@ -438,8 +476,8 @@ def cmd_hil(args) -> int:
     finally:
         sess.close()
         progress.clear()
-        if not args.quiet and (sess.node.c.exchanges or stopped):     # an error that ends a run
-            print(hil_summary(sess, stopped), flush=True)             # before any step says it all
+        if sess.node.c.exchanges or stopped:     # an error that ends a run before any step says it all
+            print(hil_summary(sess, stopped), flush=True)             # the result: --quiet too
     return 0
 
 
@@ -545,7 +583,8 @@ def cmd_ports(args) -> int:
 
 def cmd_kk2(args) -> int:
     from .errors import UserError
-    from .kk2.node import run
+    from .control.node import serve
+    from .kk2.node import board_node
     board_params = {}
     for p in args.param or []:
         name, _, value = p.partition("=")
@@ -557,13 +596,12 @@ def cmd_kk2(args) -> int:
     progress = Progress(quiet=args.quiet)
     status = Kk2Status(progress)
     try:
-        run(args.link, args.profile, args.feedback, args.self_level, connect_timeout_s=args.connect_timeout,
-            params=board_params, status=status, exit_after_silence_s=args.exit_after_silence,
-            ready=status.started)
+        serve(args.link, board_node(args.profile, args.feedback, args.self_level, board_params),
+              connect_timeout_s=args.connect_timeout, exit_after_silence_s=args.exit_after_silence,
+              status=status, ready=status.started, what="KK-2")
     except KeyboardInterrupt:
         progress.clear()
-        if not args.quiet:
-            print(status.summary(), flush=True)
+        print(status.summary(), flush=True)          # the result: --quiet too
         raise
     finally:
         progress.clear()

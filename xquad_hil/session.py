@@ -10,7 +10,7 @@ from .clock import RT_FIFO, Clock
 from .hil.node import HilNode
 from .hil.outputs import OutputMap
 from .hil.profiles import load_profile, map_outputs
-from .hil.scheduler import Scheduler
+from .hil.scheduler import Pacing, Scheduler
 from .link import Link, Router, open_port
 from .link.tlog import TlogWriter
 from .runs import reserve_run
@@ -117,69 +117,21 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors,
                     crash_ends_flight=cfg.crash_ends_flight)
     url = cfg.link_url or profile.default_link
-    face = None
-    if cfg.gcs_url and profile.gcs == "telemetry":
-        from .hil.gcs import GcsFace
-        face = GcsFace()
-        pilot = face.pilot(fallback=pilot)     # the ground station's MANUAL_CONTROL takes over
-    json_wire = profile.wire == "ardupilot-json"
-    if json_wire:
-        _check_json_wire(cfg, url, lockstep)
-        from .hil.json_face import JsonFace
-        node = JsonFace(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz)
-    else:
-        node = HilNode(sim, profile, omap, rate_hz=cfg.rate_hz or profile.sensor_rate_hz, pilot=pilot,
-                       lockstep=lockstep, hint=_hint(profile, url))
+    node, face = _node(cfg, profile, sim, omap, pilot, url, lockstep)
     port = port if port is not None else open_port(url)    # first: a bad URL leaves no empty logs
     try:
         gcs_port = open_port(cfg.gcs_url) if cfg.gcs_url else None
     except BaseException:
         port.close()
         raise
-    run = tlog_path = tlog = None
-    closers: list = []
-    router = Router()
-    gcs = None
-    try:
-        if cfg.log_dir is not None:
-            run, paths = reserve_run(Path(cfg.log_dir), cfg.tag or profile.name,
-                                     (".tlog", ".rrd") if recorder_factory else (".tlog",), now=clock.unix_s())
-            tlog_path = paths[".tlog"]
-            tlog = TlogWriter(tlog_path, lambda: node.time_usec, exclusive=False)
-            closers.append(tlog.close)
-        if json_wire:
-            from .hil.json_face import JsonLink
-            link = JsonLink(port)
-        else:
-            link = Link(port, system_id=1, component_id=51, signing_key=cfg.signing_key,
-                        signing_unix_s=clock.unix_s())
-        link.tap = tlog
-        router.attach(link, node)
-        if face is not None:
-            gcs = Link(gcs_port, system_id=face.sysid, component_id=1)
-            face.connect(link, gcs)
-            router.attach(link, face)
-            router.attach(gcs, face)
-            observers = [*observers, face]
-        elif cfg.gcs_url:
-            from .hil.relay import GcsRelay
-            gcs = Link(gcs_port, system_id=1, component_id=51)
-            relay = GcsRelay(link, gcs)
-            router.attach(link, relay)
-            router.attach(gcs, relay)
-    except BaseException:
-        port.close()
-        if gcs_port is not None:
-            gcs_port.close()
-        router.close()
-        for c in closers:
-            c()
-        raise
-    sched = Scheduler(router, clock, node, link, lockstep=lockstep, speed=cfg.speed, status=status,
-                      observers=observers, rt_priority=cfg.rt_priority, connect_timeout_s=cfg.connect_timeout_s,
-                      flushers=[tlog] if tlog is not None else [])
-    sess = Session(sim, node, link, router, sched, run, tlog_path, closers=closers, seed=cfg.seed,
-                   gcs_link=gcs, gcs_face=face)
+    w = _wire(cfg, profile, node, face, port, gcs_port, clock, recorder_factory is not None)
+    if face is not None:
+        observers = [*observers, face]
+    pacing = Pacing(lockstep, cfg.speed, cfg.connect_timeout_s, cfg.rt_priority)
+    sched = Scheduler(w.router, clock, node, w.link, pacing=pacing, status=status, observers=observers,
+                      flushers=[w.tlog] if w.tlog is not None else [])
+    sess = Session(sim, node, w.link, w.router, sched, w.run, w.tlog_path, closers=w.closers, seed=cfg.seed,
+                   gcs_link=w.gcs, gcs_face=face)
     if cfg.flightgear:
         from .record.flightgear import FlightGearOut
         fg = FlightGearOut(cfg.flightgear)
@@ -187,7 +139,7 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
         sess.closers.insert(0, fg.close)
     if recorder_factory is not None and cfg.log_dir is not None:
         try:
-            rec = recorder_factory(Path(cfg.log_dir) / f"{run}.rrd", sess)
+            rec = recorder_factory(Path(cfg.log_dir) / f"{w.run}.rrd", sess)
         except BaseException:
             sess.close()                   # the port and the tlog opened above
             raise
@@ -195,3 +147,74 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
         sess.recorder = rec
         sess.closers.insert(0, rec.close)
     return sess
+
+
+def _node(cfg: SessionConfig, profile, sim, omap, pilot, url: str, lockstep: bool):
+    """(the bridge's node for the profile's wire, the ground station's face or None). With a
+    telemetry ground station, its MANUAL_CONTROL takes over the pilot's sticks."""
+    face = None
+    if cfg.gcs_url and profile.gcs == "telemetry":
+        from .hil.gcs import GcsFace
+        face = GcsFace()
+        pilot = face.pilot(fallback=pilot)
+    rate = cfg.rate_hz or profile.sensor_rate_hz
+    if profile.wire == "ardupilot-json":
+        _check_json_wire(cfg, url, lockstep)
+        from .hil.json_face import JsonFace
+        return JsonFace(sim, profile, omap, rate_hz=rate), face
+    return HilNode(sim, profile, omap, rate_hz=rate, pilot=pilot, lockstep=lockstep,
+                   hint=_hint(profile, url)), face
+
+
+@dataclass
+class _Wiring:
+    router: Router
+    link: object
+    run: str | None = None
+    tlog_path: Path | None = None
+    tlog: TlogWriter | None = None
+    gcs: Link | None = None
+    closers: list = field(default_factory=list)
+
+
+def _wire(cfg: SessionConfig, profile, node, face, port, gcs_port, clock, with_rrd: bool) -> _Wiring:
+    """The run's names and tlog, the controller's link and the ground station's, attached to
+    the router. On any error everything opened here (and both ports) is closed."""
+    router = Router()
+    w = _Wiring(router, None)
+    try:
+        if cfg.log_dir is not None:
+            w.run, paths = reserve_run(Path(cfg.log_dir), cfg.tag or profile.name,
+                                       (".tlog", ".rrd") if with_rrd else (".tlog",), now=clock.unix_s())
+            w.tlog_path = paths[".tlog"]
+            w.tlog = TlogWriter(w.tlog_path, lambda: node.time_usec, exclusive=False)
+            w.closers.append(w.tlog.close)
+        if profile.wire == "ardupilot-json":
+            from .hil.json_face import JsonLink
+            link = JsonLink(port)
+        else:
+            link = Link(port, system_id=1, component_id=51, signing_key=cfg.signing_key,
+                        signing_unix_s=clock.unix_s())
+        w.link = link
+        link.tap = w.tlog
+        router.attach(link, node)
+        if face is not None:
+            w.gcs = Link(gcs_port, system_id=face.sysid, component_id=1)
+            face.connect(link, w.gcs)
+            router.attach(link, face)
+            router.attach(w.gcs, face)
+        elif cfg.gcs_url:
+            from .hil.relay import GcsRelay
+            w.gcs = Link(gcs_port, system_id=1, component_id=51)
+            relay = GcsRelay(link, w.gcs)
+            router.attach(link, relay)
+            router.attach(w.gcs, relay)
+    except BaseException:
+        port.close()
+        if gcs_port is not None:
+            gcs_port.close()
+        router.close()
+        for c in w.closers:
+            c()
+        raise
+    return w

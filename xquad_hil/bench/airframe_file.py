@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import UserError
@@ -15,14 +16,30 @@ def _fmt(v: float) -> str:
     return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
-def build_text(name: str, base: Airframe, *, mass=None, inertia=None, kt=None, kd=None, tau=None,
-               curve=None, max_speed=None, arm_length_m=None, sources: dict[str, str]) -> str:
-    src = lambda k: sources.get(k, f"from base airframe {base.name}")
+@dataclass(frozen=True)
+class Measured:
+    """What the bench measured (None: the base airframe's), and where each value came from."""
+    sources: dict = field(default_factory=dict)   # key (mass_kg, k_thrust, tau, ...) -> its source
+    mass: float | None = None                # kg
+    inertia: list | None = None              # 3x3 kg m^2, body FRD
+    kt: float | None = None                  # N / (rad/s)^2
+    kd: float | None = None                  # N m / (rad/s)^2
+    tau: float | None = None                 # motor time constant, s
+    curve: list | None = None                # [[throttle 0..1, rad/s], ...]
+    max_speed: float | None = None           # rad/s
+    arm_length_m: float | None = None        # the rotors' distance from the centre
+
+
+def build_text(name: str, base: Airframe, measured: Measured) -> str:
+    """The airframe TOML: the measured values over the base airframe's, each with its source."""
+    ms = measured
+    src = lambda k: ms.sources.get(k, f"from base airframe {base.name}")
     r0 = base.rotors[0]
-    m = mass if mass is not None else base.mass_kg
-    I = inertia if inertia is not None else [list(r) for r in base.inertia_kg_m2]
-    curve = curve if curve is not None else [list(p) for p in base.throttle_curve]
-    wmax = max_speed if max_speed is not None else r0.max_speed_rad_s
+    m = ms.mass if ms.mass is not None else base.mass_kg
+    I = ms.inertia if ms.inertia is not None else [list(r) for r in base.inertia_kg_m2]
+    curve = ms.curve if ms.curve is not None else [list(p) for p in base.throttle_curve]
+    wmax = ms.max_speed if ms.max_speed is not None else r0.max_speed_rad_s
+    kt, kd, tau, arm_length_m = ms.kt, ms.kd, ms.tau, ms.arm_length_m
     lines = ["# Airframe written by `xquad-hil bench airframe` from bench measurements.",
              f'name = "{name}"', f'description = "bench-measured airframe (base {base.name})"', "",
              f"mass_kg = {_fmt(m)}   # {src('mass_kg')}",
@@ -122,7 +139,7 @@ def airframe_from(name: str, out: Path, base_name: str = "paper-x", *, inertia: 
         if not arm_length_m > 0:
             raise UserError("--arm-length-m must be > 0")
         kw["arm_length_m"] = arm_length_m
-    text = build_text(name, base, sources=sources, **kw)
+    text = build_text(name, base, Measured(sources, **kw))
     af = write_checked(out, text)
     return {"written": str(out), "mass_kg": af.mass_kg, "hover_speed_rad_s": af.hover_speed_rad_s(),
             "inertia_diag_kg_m2": [af.inertia_kg_m2[i][i] for i in range(3)], "sources": sources}

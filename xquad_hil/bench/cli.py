@@ -20,26 +20,31 @@ def add_parser(sub) -> None:
                              ("pendulum", "bifilar/trifilar periods -> inertia about one axis", "SWINGS.toml"),
                              ("motor-step", "throttle step -> motor time constant", "STEP.csv")):
         p = bs.add_parser(name, help=help_)
-        p.add_argument("file", type=Path, metavar=arg)
-        p.add_argument("--json", action="store_true")
+        p.add_argument("file", type=Path, metavar=arg, help="the measurements (docs/bench.md)")
+        p.add_argument("--json", action="store_true", help="print the result as one JSON object")
         if name in ("thrust", "motor-step"):
             p.add_argument("--motor-poles", type=number(int, 2, 100), metavar="N", help=POLES_HELP)
     a = bs.add_parser("airframe", help="merge bench results into an airframe TOML")
-    a.add_argument("--name", required=True)
-    a.add_argument("--out", type=Path, required=True)
-    a.add_argument("--base", default="paper-x", help="airframe for values not measured")
-    a.add_argument("--inertia", type=Path)
-    a.add_argument("--pendulum", type=Path, nargs="*", default=[], help="override diagonal terms")
-    a.add_argument("--thrust", type=Path)
-    a.add_argument("--motor-step", type=Path)
+    a.add_argument("--name", required=True, help="the airframe's name in the file")
+    a.add_argument("--out", type=Path, required=True, metavar="FILE", help="the airframe TOML to write")
+    a.add_argument("--base", default="paper-x", metavar="NAME", help="airframe for values not measured "
+                   "(default: paper-x)")
+    a.add_argument("--inertia", type=Path, metavar="COMPONENTS.toml", help="mass and inertia from components")
+    a.add_argument("--pendulum", type=Path, nargs="*", default=[], metavar="SWINGS.toml",
+                   help="pendulum swings: override diagonal terms of the inertia")
+    a.add_argument("--thrust", type=Path, metavar="STAND.csv", help="K_T, K_D, throttle curve and top speed "
+                   "from a thrust-stand log")
+    a.add_argument("--motor-step", type=Path, metavar="STEP.csv", help="the motor time constant from a "
+                   "throttle step")
     a.add_argument("--motor-poles", type=number(int, 2, 100), metavar="N", help=POLES_HELP)
-    a.add_argument("--arm-length-m", type=number(float, 0, 10, lo_open=True))
-    a.add_argument("--json", action="store_true")
+    a.add_argument("--arm-length-m", type=number(float, 0, 10, lo_open=True), metavar="M",
+                   help="the rotors' distance from the centre, m (default: the base airframe's)")
+    a.add_argument("--json", action="store_true", help="print the result as one JSON object")
     sub_guide = bs.add_parser("guide", help="walk through the procedure step by step: what to measure, "
                               "with what, how many samples, where each file goes")
     sub_guide.add_argument("--out", type=Path, required=True, help="airframe TOML to write at the end")
     sub_guide.add_argument("--dir", type=Path, default=Path("bench"),
-                           help="folder for the measurement files (default ./bench)")
+                           help="folder for the measurement files (default: ./bench)")
     sub_guide.add_argument("--motor-poles", type=number(int, 2, 100), metavar="N", help=POLES_HELP)
 
 

@@ -62,15 +62,15 @@ class DirectLoop:
     def event(self, kind: str, text: str) -> None:
         self.events.append((self.t_s, kind, text))
 
+    # The hot loop: everything a step needs bound to locals, samples built with
+    # tuple.__new__ (their NamedTuple constructors are Python calls); what comes at 50 Hz
+    # or 10 Hz, or every BLOCK_STEPS steps, is a method behind its test. Observers with
+    # `step_block` get BLOCK_STEPS steps at once (each step's Truth and sticks): their
+    # work in a loop of its own, not between the physics and the controller.
     def run(self, duration_s: float) -> None:
-        # The hot loop: everything a step needs bound to locals, samples built with
-        # tuple.__new__ (their NamedTuple constructors are Python calls), the answer's
-        # rotor mapping inlined; what comes at 50 Hz or 10 Hz stays behind its test.
-        # Observers with `step_block` get BLOCK_STEPS steps at once (each step's Truth and
-        # sticks): their work in a loop of its own, not between the physics and the controller.
         sim, slot, pilot, p = self.sim, self.slot, self.pilot, self.profile
         dt_s, dt_us = self.dt_s, self.dt_us
-        imu_wire, imu_from_wire, controls_wire = codec.imu_wire, wire.imu_from_wire, codec.controls_wire
+        imu_wire, imu_from_wire = codec.imu_wire, wire.imu_from_wire
         call, step, new = slot.call, sim.step, tuple.__new__
         truth_fed = slot.truth_fed
         ref_at = getattr(pilot, "reference", None) if p.feed_reference else None
@@ -79,23 +79,18 @@ class DirectLoop:
         next_sticks_t = 0.0
         gps = frame = frame_t = None
         pending_params: list = []
-        c, events, sim_events = self.c, self.events, sim.events
+        c, sim_events = self.c, sim.events
         observers, blocks = self._steppers, self._blocks    # per step; BLOCK_STEPS at a time
         truths, sticks = self._block = ([], [])   # the steps not yet handed to `blocks`
         add_truth, add_sticks = truths.append, sticks.append
-        clock = self.clock
-        mono = clock.monotonic if clock is not None else None
-        unix = clock.unix_s if clock is not None else None
-        t_wall0 = mono() if mono else 0.0
+        mono = self.clock.monotonic if self.clock is not None else None
+        t_wall0 = self._next_status = mono() if mono else 0.0
         cpu0 = time.process_time()
-        next_status = t_wall0
         pending_obs = False
         n_ev = 0
         paced = bool(self.speed) and mono is not None
         wall_period = dt_s / self.speed if self.speed else 0.0
-        lin, speed = self._linear, self._speed
-        w0, span, w1 = lin if lin is not None else (0.0, 0.0, 0.0)
-        stopped = [0.0] * len(self.cmd)
+        self._stopped = [0.0] * len(self.cmd)
         end_s = duration_s - EPS_S
         k = self.k
         try:
@@ -109,74 +104,40 @@ class DirectLoop:
                 inp_truth = wire.state_from_wire(codec.state_wire(sim.truth)) if truth_fed else None
                 inp_gps, inp_frame, inp_frame_t = gps, frame, frame_t
                 if pending_params:               # PARAM_SET sent with the last sensors
-                    for name, value in pending_params:
-                        if not slot.set_param(name, value):
-                            self._say(f"PARAM_SET {name}: rejected")
-                    pending_params = []
+                    pending_params = self._set_params(pending_params)
                 # what goes out with this step's sensors, for the next loop
                 g = sim.gps
-                if g is not None:
-                    gps = wire.gps_from_wire(codec.gps_wire(g), self.geo)
-                    c.gps_msgs += 1
-                else:
-                    gps = None
+                gps = self._gps(g) if g is not None else None
                 if sticks_on and t + EPS_S >= next_sticks_t:
                     next_sticks_t += sticks_period
-                    s = self.sticks = pilot.sticks(t, sim.truth)
-                    if s is not None:
-                        frame, frame_t = wire.stick_frame(pilot.pulses(s)), t_ctrl
-                    for m in pilot.messages(t):
-                        pending_params.append((m.param_id, m.param_value))
+                    frame, frame_t = self._read_sticks(t, t_ctrl, frame, frame_t, pending_params)
                 if pending_obs:                  # the last step's sample, with this step's sticks
                     if observers:
-                        sample = new(StepSample, (sim.truth, sim.imu, tuple(self.cmd), self.sticks,
-                                                  self.controller_debug, c, 0.0, 0, unix() if unix else 0.0,
-                                                  events))
-                        for o in observers:
-                            o(sample)
+                        self._sample(observers)
                     if blocks:
                         add_truth(sim.truth)
                         add_sticks(self.sticks)
                 if not k % BLOCK_STEPS:
-                    if blocks and truths:
-                        self._hand_block(blocks)
-                    if mono is not None and self.status is not None and mono() >= next_status:
-                        next_status = mono() + 1.0
-                        self.status(self)
+                    self._every_block(blocks, truths, mono)
                 if paced:
                     wait = t_wall0 + (k + 1) * dt_s / self.speed - mono()
                     if wait > 0:
-                        clock.sleep(wait)
+                        self.clock.sleep(wait)
                 if self.fault is None:
                     try:
                         cmd = call(new(Inputs, (t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
                                                 inp_frame, inp_frame_t, ref, inp_truth)))
                         if wall_period and slot.last_s > wall_period:
                             self.dropped += 1        # in real time a late answer misses its step
-                        else:                        # as the HIL node takes HIL_ACTUATOR_CONTROLS
-                            c.actuator_msgs += 1
-                            armed = cmd.armed
-                            if cmd.messages or cmd.telemetry is not None or armed != self.armed:
-                                self._news(cmd)
-                            if not armed:
-                                self.cmd = stopped
-                            elif lin is not None:    # the airframe's curve is a line: inlined
-                                self.cmd = [0.0 if not u > 0.0 else w0 + span * u if u < 1.0 else w1
-                                            for u in controls_wire(cmd.rotors)]
-                            else:                    # as Airframe.throttle_to_speed, bit for bit
-                                self.cmd = [speed(u) if u > 0.0 else 0.0 for u in controls_wire(cmd.rotors)]
+                        else:
+                            self._take(cmd)
                     except ControllerFault as e:
-                        self.fault = e
-                        c.failsafes += 1
-                        self.event("failsafe", f"{e}: motors stopped")
-                        self.cmd = stopped
+                        self._failsafe(e)
                 step(dt_s, self.cmd)
                 k = self.k = k + 1
                 c.sensor_msgs = c.exchanges = k
                 if len(sim_events) > n_ev:
-                    for e in sim_events[n_ev:]:
-                        events.append((e.t_s, e.kind, e.text))
-                    n_ev = len(sim_events)
+                    n_ev = self._sim_events(n_ev)
                 pending_obs = True
         finally:
             if pending_obs:
@@ -184,6 +145,77 @@ class DirectLoop:
             self.cpu_s = time.process_time() - cpu0
             if mono is not None:
                 self.wall_s = mono() - t_wall0
+
+    def _take(self, cmd) -> None:
+        """A loop's answer, as the HIL node takes HIL_ACTUATOR_CONTROLS: its news, and its
+        rotors through the wire's rounding to speed commands (stopped when disarmed)."""
+        self.c.actuator_msgs += 1
+        armed = cmd.armed
+        if cmd.messages or cmd.telemetry is not None or armed != self.armed:
+            self._news(cmd)
+        lin = self._linear
+        if not armed:
+            self.cmd = self._stopped
+        elif lin is not None:                    # the airframe's curve is a line
+            w0, span, w1 = lin
+            self.cmd = [0.0 if not u > 0.0 else w0 + span * u if u < 1.0 else w1
+                        for u in codec.controls_wire(cmd.rotors)]
+        else:                                    # as Airframe.throttle_to_speed, bit for bit
+            speed = self._speed
+            self.cmd = [speed(u) if u > 0.0 else 0.0 for u in codec.controls_wire(cmd.rotors)]
+
+    def _gps(self, g):
+        """A fix as HIL_GPS carries it, to the controller's next loop."""
+        self.c.gps_msgs += 1
+        return wire.gps_from_wire(codec.gps_wire(g), self.geo)
+
+    def _failsafe(self, e: ControllerFault) -> None:
+        self.fault = e
+        self.c.failsafes += 1
+        self.event("failsafe", f"{e}: motors stopped")
+        self.cmd = self._stopped
+
+    def _set_params(self, pending: list) -> list:
+        """The PARAM_SETs sent with the last sensors, each through the slot; none left."""
+        for name, value in pending:
+            if not self.slot.set_param(name, value):
+                self._say(f"PARAM_SET {name}: rejected")
+        return []
+
+    def _read_sticks(self, t: float, t_ctrl: float, frame, frame_t, pending_params: list):
+        """The pilot at its rate: (the receiver frame and its time, the last ones when it has
+        no sticks); its PARAM_SETs join `pending_params`."""
+        pilot = self.pilot
+        s = self.sticks = pilot.sticks(t, self.sim.truth)
+        if s is not None:
+            frame, frame_t = wire.stick_frame(pilot.pulses(s)), t_ctrl
+        for m in pilot.messages(t):
+            pending_params.append((m.param_id, m.param_value))
+        return frame, frame_t
+
+    def _sample(self, observers) -> None:
+        """The last step's StepSample to each step observer."""
+        sim, clock = self.sim, self.clock
+        sample = tuple.__new__(StepSample, (sim.truth, sim.imu, tuple(self.cmd), self.sticks,
+                                            self.controller_debug, self.c, 0.0, 0,
+                                            clock.unix_s() if clock is not None else 0.0, self.events))
+        for o in observers:
+            o(sample)
+
+    def _every_block(self, blocks, truths, mono) -> None:
+        """Every BLOCK_STEPS steps: the block observers get their steps; the status line."""
+        if blocks and truths:
+            self._hand_block(blocks)
+        if mono is not None and self.status is not None and mono() >= self._next_status:
+            self._next_status = mono() + 1.0
+            self.status(self)
+
+    def _sim_events(self, n_ev: int) -> int:
+        """The simulator's new events (lift-off, touch-down, crash) into the flight's."""
+        evs = self.sim.events
+        for e in evs[n_ev:]:
+            self.events.append((e.t_s, e.kind, e.text))
+        return len(evs)
 
     def _say(self, text: str) -> None:
         self.event("controller", text.encode()[:STATUS_TEXT].decode(errors="replace"))

@@ -73,24 +73,33 @@ def _ticks_to_skip(tick_s: float, now_s: float, last_send_s: float, period_s: fl
     return missed
 
 
+@dataclass(frozen=True)
+class Pacing:
+    """How a scheduler keeps time: lockstep or real time, and its waits."""
+    lockstep: bool = True
+    speed: float | None = 1.0                # simulated s per wall s; None: as fast as it goes
+    connect_timeout_s: float | None = None   # no controller within this: ConnectTimeout
+    rt_priority: int = RT_FIFO               # real time: SCHED_FIFO priority to ask for (0: niceness only)
+    spin_s: float | None = None              # the longest spin before a real-time deadline (None: a
+                                             # fifth of the step period, at most 200 us; calibrated below)
+    boot_wait_s: float = 0.02                # lockstep, before the controller's first answer
+
+
 class Scheduler:
-    def __init__(self, router, clock, node=None, link=None, *, lockstep: bool = True,
-                 speed: float | None = 1.0, status=None, observers=(), spin_s: float | None = None,
-                 boot_wait_s: float = 0.02, connect_timeout_s: float | None = None, flushers=(),
-                 rt_priority: int = RT_FIFO):
-        """spin_s: the longest spin before a real-time deadline (default: a fifth of the
-        step period, at most 200 us); the spin actually used is calibrated below that."""
+    def __init__(self, router, clock, node=None, link=None, *, pacing: Pacing = Pacing(), status=None,
+                 observers=(), flushers=()):
         self.router, self.clock, self.node, self.link = router, clock, node, link
+        lockstep, speed, spin_s = pacing.lockstep, pacing.speed, pacing.spin_s
         self.lockstep, self.speed = lockstep, speed
-        self.rt_priority = rt_priority       # real time: SCHED_FIFO priority to ask for (0: niceness only)
+        self.rt_priority = pacing.rt_priority
         self.status = status                 # callable(node, scheduler) once a second
         self.observers = list(observers)     # .step(StepSample) after each step
         self.flushers = list(flushers)       # .flush() once a second (tlogs)
         step_wall = node.dt_s / speed if node is not None and speed else 0.0
         hi = spin_s if spin_s is not None else min(200e-6, 0.2 * step_wall) if step_wall else 200e-6
         self.spin = SpinMargin(min(20e-6, hi), hi)
-        self.boot_wait_s = boot_wait_s
-        self.connect_timeout_s = connect_timeout_s
+        self.boot_wait_s = pacing.boot_wait_s
+        self.connect_timeout_s = pacing.connect_timeout_s
         self.timing = Timing()
         self.stop = False
         self.t_wall0 = None

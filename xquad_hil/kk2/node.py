@@ -1,6 +1,7 @@
 """The emulated KK-2's MAVLink face: the generic controller node (control/node.py)
 serving the board's law (kk2/controller.py), and the board built from the kk2
-profile's [controller] table. `run(url)` is `xquad-hil kk2 --link URL`.
+profile's [controller] table. `xquad-hil kk2 --link URL` serves `board_node(...)`
+(control/node.py's `serve`).
 """
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from ..control.node import ControllerNode
 from .control import Kk2
 from .controller import Kk2Controller, make_board, settings_from_profile
 
-__all__ = ["Kk2Node", "make_board", "settings_from_profile", "run"]
+__all__ = ["Kk2Node", "board_node", "make_board", "settings_from_profile"]
 
 
 class Kk2Node(ControllerNode):
@@ -28,15 +29,12 @@ class Kk2Node(ControllerNode):
         return self.controller.board
 
 
-def run(url: str, profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
-        stop=lambda: False, connect_timeout_s: float | None = None, clock=None,
-        exit_after_silence_s: float | None = None,
-        params: dict | None = None, status=None, ready=None) -> None:
-    """`xquad-hil kk2 --link URL`: serve one KK-2 on a link until stopped; `ready(link)` once
-    the link is open, `status(node, link, now)` once a second."""
-    from ..control.node import serve
+def board_node(profile: str = "kk2", feedback: bool | None = None, self_level: bool | None = None,
+               params: dict | None = None) -> Kk2Node:
+    """The KK-2 that `xquad-hil kk2` serves: the profile's board, its switches (None: the
+    profile's) and parameters (name -> value) set."""
     node = Kk2Node(make_board(profile, feedback, self_level))
     for k, v in (params or {}).items():
         if not node.set_param(k, v):
             raise ConfigError(f"--param {k}: no such KK-2 parameter")
-    serve(url, node, stop, connect_timeout_s, clock, exit_after_silence_s, status, ready, what="KK-2")
+    return node

@@ -57,15 +57,15 @@ class HilSensor(_Light, mavlink.MAVLink_hil_sensor_message):
     _wire = mavlink.MAVLink_hil_sensor_message.unpacker.pack
     _extra = bytes((mavlink.MAVLink_hil_sensor_message.crc_extra,))
 
-    def __init__(self, time_usec: int, xacc: float, yacc: float, zacc: float, xgyro: float, ygyro: float,
-                 zgyro: float, xmag: float, ymag: float, zmag: float, abs_pressure: float,
-                 diff_pressure: float, pressure_alt: float, temperature: float, fields_updated: int,
-                 id: int = 0):
-        self.__dict__ = {"time_usec": time_usec, "xacc": xacc, "yacc": yacc, "zacc": zacc, "xgyro": xgyro,
-                         "ygyro": ygyro, "zgyro": zgyro, "xmag": xmag, "ymag": ymag, "zmag": zmag,
-                         "abs_pressure": abs_pressure, "diff_pressure": diff_pressure,
-                         "pressure_alt": pressure_alt, "temperature": temperature,
-                         "fields_updated": fields_updated, "id": id}
+    def __init__(self, *values):
+        """pymavlink's fields in its constructor's order (`fieldnames`): time_usec (us), xacc, yacc,
+        zacc (m/s^2), xgyro.. (rad/s), xmag.. (gauss), abs_pressure, diff_pressure (hPa),
+        pressure_alt (m), temperature (degC), fields_updated, and id (the sensor's, default 0)."""
+        if len(values) == 15:
+            values = (*values, 0)
+        elif len(values) != 16:
+            raise TypeError(f"HIL_SENSOR takes 15 or 16 fields, got {len(values)}")
+        self.__dict__ = dict(zip(self.fieldnames, values))
 
     def pack(self, mav, force_mavlink1: bool = False) -> bytes:
         if force_mavlink1 or mav.signing.sign_outgoing:
@@ -82,14 +82,13 @@ class HilStateQuaternion(_Light, mavlink.MAVLink_hil_state_quaternion_message):
     _wire = mavlink.MAVLink_hil_state_quaternion_message.unpacker.pack
     _extra = bytes((mavlink.MAVLink_hil_state_quaternion_message.crc_extra,))
 
-    def __init__(self, time_usec: int, attitude_quaternion, rollspeed: float, pitchspeed: float,
-                 yawspeed: float, lat: int, lon: int, alt: int, vx: int, vy: int, vz: int,
-                 ind_airspeed: int, true_airspeed: int, xacc: int, yacc: int, zacc: int):
-        self.__dict__ = {"time_usec": time_usec, "attitude_quaternion": attitude_quaternion,
-                         "rollspeed": rollspeed, "pitchspeed": pitchspeed, "yawspeed": yawspeed,
-                         "lat": lat, "lon": lon, "alt": alt, "vx": vx, "vy": vy, "vz": vz,
-                         "ind_airspeed": ind_airspeed, "true_airspeed": true_airspeed,
-                         "xacc": xacc, "yacc": yacc, "zacc": zacc}
+    def __init__(self, *values):
+        """pymavlink's fields in its constructor's order (`fieldnames`): time_usec (us),
+        attitude_quaternion [w, x, y, z], rollspeed.. (rad/s), lat, lon (degE7), alt (mm), vx, vy,
+        vz (cm/s), ind_airspeed, true_airspeed (cm/s), xacc, yacc, zacc (mG)."""
+        if len(values) != 16:
+            raise TypeError(f"HIL_STATE_QUATERNION takes 16 fields, got {len(values)}")
+        self.__dict__ = dict(zip(self.fieldnames, values))
 
     def pack(self, mav, force_mavlink1: bool = False) -> bytes:
         if force_mavlink1 or mav.signing.sign_outgoing:

@@ -29,6 +29,18 @@ def verdict_line(v: dict) -> str:
 
 
 def table(r: dict) -> str:
+    """perf's figures as lines of text, then its targets' verdicts."""
+    L = [*_compute_lines(r), *_loop_lines(r), *_paced_lines(r), *_other_lines(r)]
+    vs = r.get("verdicts") or verdicts(r)
+    n_missed = sum(1 for v in vs if v["met"] is False)
+    L.append("")
+    L.append(f"targets: {len(vs) - n_missed} of {len(vs)} met" + (f", {n_missed} missed" if n_missed else ""))
+    L += [verdict_line(v) for v in vs]
+    return "\n".join(L)
+
+
+def _compute_lines(r: dict) -> list[str]:
+    """The physics step and the codec's messages, alone."""
     s, c, L = r["sim"], r["codec"], []
     L.append(f"dynamics step (RK4 alone)     {s['dynamics_us']:8.2f} us   (sensors {s['sensors_us']:.2f} us)")
     ratio = s.get("step_vs_rk4")
@@ -43,6 +55,12 @@ def table(r: dict) -> str:
     L.append(f"HIL_ACTUATOR pack / parse     {c['hil_actuator_pack_us']:8.2f} / {c['hil_actuator_parse_us']:.2f} us"
              + (f" (pymavlink's parse {c['hil_actuator_parse_pymavlink_us']:.2f})"
                 if "hil_actuator_parse_pymavlink_us" in c else ""))
+    return L
+
+
+def _loop_lines(r: dict) -> list[str]:
+    """Round trips, closed loops and the lockstep loop's own work."""
+    L = []
     for k, v in r["round_trip"].items():
         L.append(f"round trip {k:4s}               {v['median_us']:8.1f} us median, {v['p99_us']:.1f} us p99")
     for k, v in r["closed_loop"].items():
@@ -58,6 +76,12 @@ def table(r: dict) -> str:
     if "floor" in ls:
         L.append(f"  floor: bare pymavlink + physics {ls['floor']['own_work_us_per_step']:5.1f} us/step own work "
                  f"(HIL_SENSOR and ground truth packed and sent, one physics step)")
+    return L
+
+
+def _paced_lines(r: dict) -> list[str]:
+    """Paced and real-time runs against their floors."""
+    L = []
     for k, v in r["paced"].items():
         if k.startswith("floor"):
             L.append(f"  floor: bare pymavlink + physics {_fmt(v['cpu_us_per_step']):>5s} us CPU/step "
@@ -81,6 +105,12 @@ def table(r: dict) -> str:
                      f"(never sent stale), closest sends {v.get('closest_sends_ms')} ms apart")
             if v.get("worst_stall"):
                 L.append(f"  worst stall: {v['worst_stall']}")
+    return L
+
+
+def _other_lines(r: dict) -> list[str]:
+    """Logging, start-up, idle, memory, beside PX4, direct, serial and the machine."""
+    L = []
     g = r["logging"]
     L.append(f"logging                       {g['us_per_step']:8.2f} us/step in the loop (close included), recorder process "
              f"{_fmt(g.get('recorder_process_cpu_us_per_step'))} us/step, {g['mb_per_flight_minute']} MB "
@@ -112,9 +142,4 @@ def table(r: dict) -> str:
     if mb:
         L.append(f"machine                       {mb.get('cpus')} CPUs, load average {mb.get('load_avg_1_5_15')} "
                  f"before, {ma.get('load_avg_1_5_15')} after")
-    vs = r.get("verdicts") or verdicts(r)
-    n_missed = sum(1 for v in vs if v["met"] is False)
-    L.append("")
-    L.append(f"targets: {len(vs) - n_missed} of {len(vs)} met" + (f", {n_missed} missed" if n_missed else ""))
-    L += [verdict_line(v) for v in vs]
-    return "\n".join(L)
+    return L

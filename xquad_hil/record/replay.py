@@ -34,6 +34,58 @@ def check_input(path: Path) -> Path:
     return path
 
 
+class _Series:
+    """Entity -> (times s, rows), filled message by message; the first position is home."""
+
+    def __init__(self):
+        self.out: dict[str, tuple[list, list]] = {}
+        self.events: list[tuple[float, str]] = []
+        self.geo = None
+
+    def add(self, ent: str, t: float, row: list) -> None:
+        ts, rows = self.out.setdefault(ent, ([], []))
+        ts.append(t)
+        rows.append(row)
+
+    def _ned(self, m) -> tuple[float, float, float]:
+        lla = codec.geodetic(m)
+        if self.geo is None:
+            self.geo = GeoFrame(Home(*lla))
+        return self.geo.geodetic_to_ned(*lla)
+
+    def message(self, typ: str, m, t: float) -> None:
+        add = self.add
+        if typ == "HIL_STATE_QUATERNION":
+            q = m.attitude_quaternion
+            add("plots/attitude_deg", t, [math.degrees(a) for a in euler_from_quat(q)])
+            add("plots/rates_frd_rad_s", t, [m.rollspeed, m.pitchspeed, m.yawspeed])
+            n, e, d = self._ned(m)
+            add("plots/pos_ned_m", t, [n, e, d])
+            add("plots/altitude_m", t, [-d])
+            add("plots/vel_ned_m_s", t, list(codec.velocity_ned_m_s(m)))
+            add("world/vehicle", t, [n, e, d, q[1], q[2], q[3], q[0]])
+        elif typ == "ATTITUDE":
+            add("plots/attitude_deg", t, [math.degrees(m.roll), math.degrees(m.pitch), math.degrees(m.yaw)])
+            add("plots/rates_frd_rad_s", t, [m.rollspeed, m.pitchspeed, m.yawspeed])
+        elif typ == "LOCAL_POSITION_NED":
+            add("plots/pos_ned_m", t, [m.x, m.y, m.z])
+            add("plots/altitude_m", t, [-m.z])
+            add("plots/vel_ned_m_s", t, [m.vx, m.vy, m.vz])
+        elif typ == "GLOBAL_POSITION_INT" and "plots/pos_ned_m" not in self.out:
+            add("plots/gps_pos_ned_m", t, list(self._ned(m)))
+        elif typ == "HIL_SENSOR":
+            add("plots/accel_frd_m_s2", t, [m.xacc, m.yacc, m.zacc])
+            add("plots/gyro_frd_rad_s", t, [m.xgyro, m.ygyro, m.zgyro])
+            add("plots/mag_frd_ga", t, [m.xmag, m.ymag, m.zmag])
+            add("plots/baro_alt_m", t, [m.pressure_alt])
+        elif typ == "HIL_ACTUATOR_CONTROLS":
+            add("plots/controls", t, list(m.controls[:4]))
+        elif typ == "HIL_RC_INPUTS_RAW":
+            add("plots/sticks", t, list(codec.sticks_from_rc(m)))
+        elif typ == "STATUSTEXT":
+            self.events.append((t, m.text))
+
+
 def read_tlog(path: Path, progress=None) -> dict[str, tuple[list[float], list[list[float]]]]:
     """Entity -> (times s, rows) from a tlog; `progress(fraction)` now and then."""
     path = check_input(path)
@@ -41,18 +93,10 @@ def read_tlog(path: Path, progress=None) -> dict[str, tuple[list[float], list[li
     # a UDP address, one under /bin/ is executed): open the tlog reader itself.
     mavutil.set_dialect("common")
     mlog = mavutil.mavlogfile(str(path), robust_parsing=True)
-    out: dict[str, tuple[list, list]] = {}
-    events: list[tuple[float, str]] = []
+    series = _Series()
     base_us = None
     t0 = None
-    geo = None
     n_msgs = 0
-
-    def add(ent, t, row):
-        ts, rows = out.setdefault(ent, ([], []))
-        ts.append(t)
-        rows.append(row)
-
     size = max(1, path.stat().st_size) if progress else 1
     while True:
         m = mlog.recv_match()
@@ -75,44 +119,10 @@ def read_tlog(path: Path, progress=None) -> dict[str, tuple[list[float], list[li
             t = m.time_boot_ms * 1e-3
         else:
             t = stamp - t0
-        if typ == "HIL_STATE_QUATERNION":
-            q = m.attitude_quaternion
-            add("plots/attitude_deg", t, [math.degrees(a) for a in euler_from_quat(q)])
-            add("plots/rates_frd_rad_s", t, [m.rollspeed, m.pitchspeed, m.yawspeed])
-            lla = codec.geodetic(m)
-            if geo is None:
-                geo = GeoFrame(Home(*lla))
-            n, e, d = geo.geodetic_to_ned(*lla)
-            add("plots/pos_ned_m", t, [n, e, d])
-            add("plots/altitude_m", t, [-d])
-            add("plots/vel_ned_m_s", t, list(codec.velocity_ned_m_s(m)))
-            add("world/vehicle", t, [n, e, d, q[1], q[2], q[3], q[0]])
-        elif typ == "ATTITUDE":
-            add("plots/attitude_deg", t, [math.degrees(m.roll), math.degrees(m.pitch), math.degrees(m.yaw)])
-            add("plots/rates_frd_rad_s", t, [m.rollspeed, m.pitchspeed, m.yawspeed])
-        elif typ == "LOCAL_POSITION_NED":
-            add("plots/pos_ned_m", t, [m.x, m.y, m.z])
-            add("plots/altitude_m", t, [-m.z])
-            add("plots/vel_ned_m_s", t, [m.vx, m.vy, m.vz])
-        elif typ == "GLOBAL_POSITION_INT" and "plots/pos_ned_m" not in out:
-            lla = codec.geodetic(m)
-            if geo is None:
-                geo = GeoFrame(Home(*lla))
-            n, e, d = geo.geodetic_to_ned(*lla)
-            add("plots/gps_pos_ned_m", t, [n, e, d])
-        elif typ == "HIL_SENSOR":
-            add("plots/accel_frd_m_s2", t, [m.xacc, m.yacc, m.zacc])
-            add("plots/gyro_frd_rad_s", t, [m.xgyro, m.ygyro, m.zgyro])
-            add("plots/mag_frd_ga", t, [m.xmag, m.ymag, m.zmag])
-            add("plots/baro_alt_m", t, [m.pressure_alt])
-        elif typ == "HIL_ACTUATOR_CONTROLS":
-            add("plots/controls", t, list(m.controls[:4]))
-        elif typ == "HIL_RC_INPUTS_RAW":
-            add("plots/sticks", t, list(codec.sticks_from_rc(m)))
-        elif typ == "STATUSTEXT":
-            events.append((t, m.text))
+        series.message(typ, m, t)
     if n_msgs == 0:
         raise UserError(f"{path}: not a MAVLink tlog (no MAVLink frame found)")
+    out, events = series.out, series.events
     out["_events"] = ([t for t, _ in events], [[s] for _, s in events])
     return out
 

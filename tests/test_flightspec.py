@@ -103,3 +103,12 @@ def test_the_docs_example_is_a_spec_that_round_trips(tmp_path):
     assert spec.airframe.override == (("mass_kg", 1.15), ("rotors.k_thrust", 1.3e-5))
     assert spec.controller.name == "pid" and spec.pacing.speed == 2.0 and spec.sensors.gyro_noise_rad_s == 0.01
     assert _round_trip(spec, tmp_path) == spec
+
+
+def test_a_list_of_tables_is_written_as_toml_arrays_of_tables():
+    """Where the faults' section ([[faults]]) will go: a list of dicts written as [[name]]."""
+    from xquad_hil.flightspec import _write_table
+    lines = []
+    doc = {"seed": 1, "faults": [{"kind": "motor", "t_s": 2.0}, {"kind": "gps", "t_s": 3.5}], "link": {"kind": "mem"}}
+    _write_table(lines, "", doc)
+    assert tomllib.loads("\n".join(lines)) == doc

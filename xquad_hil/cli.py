@@ -1,5 +1,6 @@
-"""`xquad-hil`: one entry point, subcommands. Heavy modules are imported lazily
-so `xquad-hil --help` stays fast."""
+"""`xquad-hil`: one entry point, subcommands. Each subcommand's options are declared by
+its own function (`_fly_options`, ...) just above the `cmd_...` that runs it. Heavy
+modules are imported lazily so `xquad-hil --help` stays fast."""
 from __future__ import annotations
 
 import argparse
@@ -53,7 +54,8 @@ EXPECT_HELP = ("a limit on a figure of the flight, added to the scenario's [expe
 
 
 def parser() -> argparse.ArgumentParser:
-    """The command line: each subcommand's options are declared by its own function below."""
+    """The command line: each subcommand's options are declared by its own function, beside
+    the command (bench's in bench/cli.py)."""
     from . import __version__
     from .bench.cli import add_parser as bench_options
     p = _Parser(prog="xquad-hil", description=(
@@ -82,231 +84,7 @@ CONNECT_HELP = "give up (exit 3) when no bridge talks within S seconds (default:
 FLIGHTGEAR_HELP = "also stream the pose to FlightGear (native FDM), e.g. udpout://127.0.0.1:5502"
 
 
-def _hil_options(sub) -> None:
-    h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
-    h.add_argument("--link", metavar="URL", help="the controller's link, e.g. serial:///dev/ttyACM0:921600, "
-                   "tcpin://127.0.0.1:4560 (default: the profile's)")
-    h.add_argument("--profile", required=True, metavar="NAME", help="px4, px4-sitl, ardupilot-sitl, kk2, "
-                   "controller (any controller of the slot: `xquad-hil controller`), paper, or a TOML path")
-    h.add_argument("--airframe", default="paper-x", metavar="NAME", help=AIRFRAME_HELP)
-    h.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), metavar="HZ",
-                   help="sensor rate in Hz, up to 2000 (default: the profile's)")
-    h.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
-                   help="lockstep on/off (default: the profile's)")
-    h.add_argument("--speed", type=_speed, default=PROFILE_PACE, metavar="SPEED", help="lockstep paced at "
-                   "this much simulated time per wall second: 1, 2, ..., or max (default: 1, a controller "
-                   "flown by hand; ardupilot-sitl: max, ArduPilot's own --speedup paces it)")
-    h.add_argument("--seed", type=SEED, default=0, metavar="N", help=SEED_HELP)
-    h.add_argument("--log-dir", type=Path, default=Path("logs"), metavar="DIR", help=LOG_DIR_HELP)
-    h.add_argument("--no-rerun", action="store_true", help=NO_RERUN_HELP)
-    h.add_argument("--rt-priority", type=number(int, 0, 99), default=RT_FIFO, metavar="N",
-                   help=f"real time: the SCHED_FIFO priority to ask for, 1-99 (default: {RT_FIFO}; "
-                   "0: none, the best niceness only); without permission, the best niceness")
-    h.add_argument("--quiet", action="store_true", help=QUIET_HELP)
-    h.add_argument("--spawn", action="store_true", help=SPAWN_HELP)
-    h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
-                   "do not match the profile's mixer")
-    h.add_argument("--duration", type=SECONDS, metavar="S", help="stop after this much simulated time (s), "
-                   "counted from the controller's first answer (default: until Ctrl-C, or the scenario's end)")
-    h.add_argument("--connect-timeout", type=SECONDS, default=60.0, metavar="S",
-                   help="give up (exit 3) when no controller answers within S seconds (default: 60)")
-    h.add_argument("--flightgear", metavar="URL", help=FLIGHTGEAR_HELP)
-    h.add_argument("--gcs", metavar="URL", help="a ground station's link, e.g. udpout://127.0.0.1:14550 "
-                   "(QGroundControl): PX4's own traffic relayed; with kk2, the vehicle's telemetry, "
-                   "parameters and MANUAL_CONTROL as sticks")
-    h.add_argument("--scenario", metavar="NAME", help="pilot sticks from a scenario (kk2, paper, controller); "
-                   "stops at its end unless --duration")
-    h.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
-                   help="pilot sticks from a game controller, like fly --joystick")
-    h.add_argument("--px4-params", nargs="?", const="derive", metavar="FILE",
-                   help="set PX4 parameters before flight: derived from --airframe, or from a "
-                   "QGroundControl .params FILE (see `xquad-hil px4-params`)")
-    h.add_argument("--px4-estimate", nargs="?", const="auto", metavar="URL",
-                   help="record PX4's own estimate beside the truth (plots/px4/*): from PX4's onboard "
-                   "link, SITL default udpin://127.0.0.1:14540; HITL: the board's own link")
-    h.add_argument("--px4-params-link", metavar="URL", help="where to set them (default: SITL "
-                   "udpin://127.0.0.1:14540, PX4's API link; HITL: the board's own link)")
-    h.add_argument("--ardupilot-params", nargs="?", const="derive", metavar="FILE",
-                   help="ardupilot-sitl: set ArduCopter parameters before flight, derived from --airframe "
-                   "or from a .parm FILE (see `xquad-hil ardupilot-params`; FRAME_CLASS/TYPE need "
-                   "them at boot: pass the file to arducopter --defaults)")
-    h.add_argument("--ardupilot-mavlink", metavar="URL", help="ardupilot-sitl: ArduPilot's MAVLink, for "
-                   "its estimate, PreArm messages, parameters and the tlog (default: SITL's SERIAL1 of "
-                   "the instance the --link port names, tcpout://127.0.0.1:5762 + 10 x instance)")
-    h.add_argument("--signing-key", type=Path, metavar="FILE", help="MAVLink 2 signing: file with 64 hex "
-                   "digits or a passphrase; unsigned or wrongly signed frames are rejected")
-
-
-def _params_options(sub) -> None:
-    for name, what, fmt, default in (
-            ("ardupilot-params", "ArduCopter", ".parm file (arducopter --defaults, MAVProxy, Mission Planner)",
-             "ardupilot-sitl"),
-            ("px4-params", "PX4", "QGroundControl .params file", "px4-sitl")):
-        c = sub.add_parser(name, help=f"{what} parameters that fit an airframe, as a {fmt}")
-        c.add_argument("airframe", metavar="AIRFRAME", help="shipped name (paper-x, paper-table2) or a TOML path")
-        c.add_argument("--out", type=Path, metavar="FILE", help="write here (default: print)")
-        c.add_argument("--profile", default=default, metavar="NAME", help=f"{what} profile giving the output "
-                       f"order{' and PWM range' if what == 'ArduCopter' else ''} (default: {default})")
-
-
-def _ports_options(sub) -> None:
-    po = sub.add_parser("ports", help="list serial ports and probe each for a MAVLink heartbeat")
-    po.add_argument("devices", nargs="*", metavar="DEVICE", help="devices to probe (default: every serial "
-                    "port found)")
-    po.add_argument("--baud", type=BAUD, default=921600, metavar="BAUD", help="baud rate (default: 921600)")
-    po.add_argument("--probe-s", type=number(float, 0, 600, lo_open=True), default=1.5, metavar="S",
-                    help="how long to listen on each, s (default: 1.5)")
-    po.add_argument("--json", action="store_true", help=JSON_HELP)
-
-
-def _controller_cmd_options(sub) -> None:
-    c = sub.add_parser("controller", help="serve any controller as a MAVLink HIL peer on a link")
-    c.add_argument("spec", metavar="CONTROLLER", help="kk2, none, pid, lqr, se3, FILE.py:Class, "
-                   "package.module:Class or rotorpy:MODULE_OR_FILE:Class")
-    c.add_argument("--link", required=True, metavar="URL", help="e.g. udpout://127.0.0.1:14600 (the "
-                   "bridge: xquad-hil hil --profile controller, or kk2 for kk2)")
-    c.add_argument("--profile", metavar="NAME", help="the bridge's profile, for the output numbering and "
-                   "rate (default: kk2 for kk2 and none, controller otherwise)")
-    c.add_argument("--airframe", default="paper-x", metavar="NAME", help="the airframe the controller is "
-                   "told: " + AIRFRAME_HELP)
-    c.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), metavar="HZ", help="loop rate in Hz "
-                   "(default: the profile's sensor rate)")
-    _controller_options(c)
-    c.add_argument("--quiet", action="store_true", help=QUIET_HELP)
-    c.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S", help=SILENCE_HELP)
-    c.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S", help=CONNECT_HELP)
-
-
-def _kk2_options(sub) -> None:
-    k = sub.add_parser("kk2", help="run the emulated KK-2 controller on a link")
-    k.add_argument("--link", required=True, metavar="URL", help="e.g. udpout://127.0.0.1:14600 (the "
-                   "bridge: xquad-hil hil --profile kk2)")
-    k.add_argument("--profile", default="kk2", metavar="NAME", help="the profile whose [controller] table "
-                   "sets the board (default: kk2)")
-    k.add_argument("--feedback", type=_onoff, default=None, metavar="on|off", help="off: sticks through the "
-                   "mixer only, no gyro feedback (default: the profile's; kk2: on)")
-    k.add_argument("--self-level", type=_onoff, default=None, metavar="on|off", help="the board's "
-                   "self-level mode (default: the profile's; kk2: on)")
-    k.add_argument("--quiet", action="store_true", help=QUIET_HELP)
-    k.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S", help=SILENCE_HELP)
-    k.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a KK-2 parameter at start "
-                   "(repeatable), e.g. ROLL_P=60")
-    k.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S", help=CONNECT_HELP)
-
-
-def _view_options(sub) -> None:
-    v = sub.add_parser("view", help="open a recording in the Rerun viewer")
-    v.add_argument("file", type=Path, metavar="RUN.rrd", help="the recording")
-    v.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print the "
-                   "URL that opens the recording (for machines without a display)")
-    v.add_argument("--open", action="store_true", help="with --web: also open that URL in a browser")
-    v.add_argument("--port", type=number(int, 1, 65535), metavar="PORT", help="with --web: HTTP port of the "
-                   "viewer page (default: 9090, or any free port when it is taken)")
-    v.add_argument("--grpc-port", type=number(int, 1, 65535), metavar="PORT", help="with --web: port of the "
-                   "gRPC proxy that streams the recording (default: 9876, or any free port when it is taken)")
-
-
-def _figures_options(sub) -> None:
-    fg = sub.add_parser("figures", help="the paper's figures (Figs 8-18) as PNG files and CSV series")
-    fg.add_argument("file", type=Path, metavar="RUN.rrd|RUN.tlog", help="a recording or a tlog")
-    fg.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the PNGs and CSVs")
-
-
-def _replay_options(sub) -> None:
-    r = sub.add_parser("replay", help="turn a MAVLink tlog into a Rerun recording (same layout)")
-    r.add_argument("file", type=Path, metavar="FLIGHT.tlog", help="ours, PX4's or QGroundControl's")
-    r.add_argument("--out", type=Path, metavar="FILE", help="the recording (default: FILE with .replay.rrd)")
-    r.add_argument("--force", action="store_true", help="overwrite an existing output file")
-    r.add_argument("--quiet", action="store_true", help=QUIET_HELP)
-    r.add_argument("--airframe", default="paper-x", metavar="NAME", help="airframe drawn in the 3D view: "
-                   + AIRFRAME_HELP)
-
-
-def _perf_options(sub) -> None:
-    pf = sub.add_parser("perf", help="speed self-check: can this machine and link hold the rate?")
-    pf.add_argument("--json", action="store_true", help="one JSON object: figures, targets and verdicts")
-    pf.add_argument("--strict", action="store_true", help="exit 1 if any target is missed (for CI)")
-    for flag, kind, default, metavar, what in (
-            ("--baud", BAUD, 921600, "BAUD", "baud rate of the serial figure"),
-            ("--round-trips", COUNT, 2000, "N", "round trips per link"),
-            ("--loop-seconds", SECONDS, 20.0, "S", "simulated seconds per closed-loop run"),
-            ("--loop-runs", COUNT, 3, "N", "closed-loop runs (the median is judged)"),
-            ("--rt-seconds", SECONDS, 10.0, "S", "wall seconds per paced 250 Hz run"),
-            ("--rt-long-seconds", SECONDS, 60.0, "S", "wall seconds of the 1 kHz run"),
-            ("--idle-seconds", SECONDS, 3.0, "S", "wall seconds per idle-CPU figure"),
-            ("--log-steps", COUNT, 24000, "N", "steps for the logging figure"),
-            ("--memory-minutes", SECONDS, 10.0, "MIN", "simulated minutes for peak memory")):
-        pf.add_argument(flag, type=kind, default=default, metavar=metavar, help=f"{what} (default: {default:g})")
-
-
-def _sweep_options(sub) -> None:
-    sw = sub.add_parser("sweep", help="fly a campaign (grid x seeds) from a SPEC.toml on a Dask cluster")
-    sw.add_argument("spec", nargs="?", type=Path, metavar="SPEC", help="the SPEC (see docs/sweep.md)")
-    sw.add_argument("--out", type=Path, metavar="DIR", help="results folder (default: logs/sweep-<name>); "
-                    "a rerun resumes")
-    sw.add_argument("--workers", type=COUNT, metavar="N", help="local cluster size (default: one per core)")
-    sw.add_argument("--scheduler", metavar="URL", help="an existing Dask cluster, tcp://HOST:PORT "
-                    "(default: a local cluster)")
-    sw.add_argument("--record", action="store_true", help="also one .rrd per flight in DIR/flights")
-    sw.add_argument("--rank", default="rms_att_err_deg", metavar="METRIC", help="best/worst by this figure "
-                    "(default: rms_att_err_deg)")
-    sw.add_argument("--json", action="store_true", help="the summary as JSON on the last line")
-    sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
-    sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; judged on every "
-                    "flight, exit 1 if one does not pass")
-
-
 SPEC = "spec:"          # argparse dests of fly's options that set a FlightSpec key (flightspec.py)
-
-
-def _fly_options(sub) -> None:
-    """`fly`: every option beside --spec sets one key of the flight spec (docs/flight-spec.md);
-    given beside --spec FILE, it overrides the file's value."""
-    f = sub.add_parser("fly", help="fly a scenario with a controller (the emulated KK-2 by default)")
-
-    def key(*flags, dest, **kw):
-        f.add_argument(*flags, dest=SPEC + dest, default=argparse.SUPPRESS, **kw)
-    f.add_argument("--spec", type=Path, metavar="FILE", help="fly the flight a spec file describes "
-                   "(TOML, docs/flight-spec.md; `--print-spec` writes one); options given beside it override it")
-    f.add_argument("--print-spec", action="store_true", help="print the flight as a spec file (TOML) and "
-                   "exit without flying")
-    key("--scenario", dest="scenario.file", metavar="NAME", help="shipped name (hover, open-loop, roll-step, "
-        "pitch-step, yaw-step, sticks-3d, manual, step, circle) or a TOML path (default: hover)")
-    key("--controller", dest="controller.name", metavar="NAME", help="kk2, none (KK-2 sticks to mixer), pid, "
-        "lqr, se3, FILE.py:Class, package.module:Class or rotorpy:MODULE_OR_FILE:Class "
-        "(default: the scenario's); see docs/controllers.md")
-    key("--controller-params", dest="controller.params_file", type=str, metavar="FILE",
-        help="the controller's parameters from a TOML file of NAME = VALUE lines")
-    key("--param", dest="controller.params", action="append", metavar="NAME=VALUE", help="set one of "
-        "the controller's parameters (repeatable), e.g. ROLL_P=60 (kk2) or kp_pos=1.0 (pid)")
-    key("--link", dest="link.kind", choices=("udp", "tcp", "serial", "mem", "direct"),
-        help="udp, tcp, serial: the controller in its own process over a real loopback link; "
-        "mem: both in this process over an in-memory link; direct: the controller called "
-        "in this process, no MAVLink (no tlog) (default: udp)")
-    key("--realtime", dest="pacing.realtime", action="store_const", const=True, help="real time at "
-        "wall-clock speed (default: lockstep, as fast as it goes)")
-    key("--speed", dest="pacing.speed", type=_speed, metavar="SPEED", help="lockstep paced at this much "
-        "simulated time per wall second: 1 (flying by hand, with --gcs), 2, ..., or max (default: max)")
-    key("--airframe", dest="airframe.file", metavar="NAME", help=AIRFRAME_HELP)
-    key("--seed", dest="seed", type=SEED, metavar="N", help=SEED_HELP)
-    key("--log-dir", dest="logging.dir", type=str, metavar="DIR", help=LOG_DIR_HELP)
-    key("--no-rerun", dest="logging.rerun", action="store_const", const=False, help=NO_RERUN_HELP)
-    key("--spawn", dest="logging.spawn", action="store_const", const=True, help=SPAWN_HELP)
-    f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    f.add_argument("--quiet", action="store_true", help=QUIET_HELP)
-    key("--joystick", dest="scenario.joystick", nargs="?", const="0,1,2,3", metavar="AXES",
-        help="fly with a game controller (needs the joystick extra: pygame); AXES are "
-        "roll,pitch,throttle,yaw axis numbers, default 0,1,2,3; the scenario sets the duration")
-    key("--flightgear", dest="link.flightgear", metavar="URL", help=FLIGHTGEAR_HELP)
-    key("--gcs", dest="link.gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
-        "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
-        "its MANUAL_CONTROL as the sticks")
-    key("--expect", dest="expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; exit 1 if one "
-        "is missed (docs/ci.md)")
-    f.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report (one test case "
-                   "per expectation) for CI")
-    key("--timeout", dest="pacing.timeout_s", type=SECONDS, metavar="S", help="stop a flight still "
-        "running after S wall seconds (exit 3)")
 
 
 def fly_spec(args):
@@ -367,6 +145,56 @@ def main(argv: list[str] | None = None) -> int:
         return e.exit_code
 
 
+def _fly_options(sub) -> None:
+    """`fly`: every option beside --spec sets one key of the flight spec (docs/flight-spec.md);
+    given beside --spec FILE, it overrides the file's value."""
+    f = sub.add_parser("fly", help="fly a scenario with a controller (the emulated KK-2 by default)")
+
+    def key(*flags, dest, **kw):
+        f.add_argument(*flags, dest=SPEC + dest, default=argparse.SUPPRESS, **kw)
+    f.add_argument("--spec", type=Path, metavar="FILE", help="fly the flight a spec file describes "
+                   "(TOML, docs/flight-spec.md; `--print-spec` writes one); options given beside it override it")
+    f.add_argument("--print-spec", action="store_true", help="print the flight as a spec file (TOML) and "
+                   "exit without flying")
+    key("--scenario", dest="scenario.file", metavar="NAME", help="shipped name (hover, open-loop, roll-step, "
+        "pitch-step, yaw-step, sticks-3d, manual, step, circle) or a TOML path (default: hover)")
+    key("--controller", dest="controller.name", metavar="NAME", help="kk2, none (KK-2 sticks to mixer), pid, "
+        "lqr, se3, FILE.py:Class, package.module:Class or rotorpy:MODULE_OR_FILE:Class "
+        "(default: the scenario's); see docs/controllers.md")
+    key("--controller-params", dest="controller.params_file", type=str, metavar="FILE",
+        help="the controller's parameters from a TOML file of NAME = VALUE lines")
+    key("--param", dest="controller.params", action="append", metavar="NAME=VALUE", help="set one of "
+        "the controller's parameters (repeatable), e.g. ROLL_P=60 (kk2) or kp_pos=1.0 (pid)")
+    key("--link", dest="link.kind", choices=("udp", "tcp", "serial", "mem", "direct"),
+        help="udp, tcp, serial: the controller in its own process over a real loopback link; "
+        "mem: both in this process over an in-memory link; direct: the controller called "
+        "in this process, no MAVLink (no tlog) (default: udp)")
+    key("--realtime", dest="pacing.realtime", action="store_const", const=True, help="real time at "
+        "wall-clock speed (default: lockstep, as fast as it goes)")
+    key("--speed", dest="pacing.speed", type=_speed, metavar="SPEED", help="lockstep paced at this much "
+        "simulated time per wall second: 1 (flying by hand, with --gcs), 2, ..., or max (default: max)")
+    key("--airframe", dest="airframe.file", metavar="NAME", help=AIRFRAME_HELP)
+    key("--seed", dest="seed", type=SEED, metavar="N", help=SEED_HELP)
+    key("--log-dir", dest="logging.dir", type=str, metavar="DIR", help=LOG_DIR_HELP)
+    key("--no-rerun", dest="logging.rerun", action="store_const", const=False, help=NO_RERUN_HELP)
+    key("--spawn", dest="logging.spawn", action="store_const", const=True, help=SPAWN_HELP)
+    f.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    f.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    key("--joystick", dest="scenario.joystick", nargs="?", const="0,1,2,3", metavar="AXES",
+        help="fly with a game controller (needs the joystick extra: pygame); AXES are "
+        "roll,pitch,throttle,yaw axis numbers, default 0,1,2,3; the scenario sets the duration")
+    key("--flightgear", dest="link.flightgear", metavar="URL", help=FLIGHTGEAR_HELP)
+    key("--gcs", dest="link.gcs", metavar="URL", help="show the vehicle to a ground station, e.g. "
+        "udpout://127.0.0.1:14550 (QGroundControl): telemetry, KK-2 parameters, and "
+        "its MANUAL_CONTROL as the sticks")
+    key("--expect", dest="expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; exit 1 if one "
+        "is missed (docs/ci.md)")
+    f.add_argument("--junit", type=Path, metavar="FILE", help="write a JUnit XML report (one test case "
+                   "per expectation) for CI")
+    key("--timeout", dest="pacing.timeout_s", type=SECONDS, metavar="S", help="stop a flight still "
+        "running after S wall seconds (exit 3)")
+
+
 def cmd_fly(args) -> int:
     from .fly import fly, summary_text
     from .status import HilStatus, Progress
@@ -410,6 +238,61 @@ def cmd_fly(args) -> int:
         if not v["met"]:
             print(f"xquad-hil: missed: {v['line']}", file=sys.stderr)
     return 0 if s["met"] and s["sim_duration_s"] > 0 else 1
+
+
+def _hil_options(sub) -> None:
+    h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
+    h.add_argument("--link", metavar="URL", help="the controller's link, e.g. serial:///dev/ttyACM0:921600, "
+                   "tcpin://127.0.0.1:4560 (default: the profile's)")
+    h.add_argument("--profile", required=True, metavar="NAME", help="px4, px4-sitl, ardupilot-sitl, kk2, "
+                   "controller (any controller of the slot: `xquad-hil controller`), paper, or a TOML path")
+    h.add_argument("--airframe", default="paper-x", metavar="NAME", help=AIRFRAME_HELP)
+    h.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), metavar="HZ",
+                   help="sensor rate in Hz, up to 2000 (default: the profile's)")
+    h.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
+                   help="lockstep on/off (default: the profile's)")
+    h.add_argument("--speed", type=_speed, default=PROFILE_PACE, metavar="SPEED", help="lockstep paced at "
+                   "this much simulated time per wall second: 1, 2, ..., or max (default: 1, a controller "
+                   "flown by hand; ardupilot-sitl: max, ArduPilot's own --speedup paces it)")
+    h.add_argument("--seed", type=SEED, default=0, metavar="N", help=SEED_HELP)
+    h.add_argument("--log-dir", type=Path, default=Path("logs"), metavar="DIR", help=LOG_DIR_HELP)
+    h.add_argument("--no-rerun", action="store_true", help=NO_RERUN_HELP)
+    h.add_argument("--rt-priority", type=number(int, 0, 99), default=RT_FIFO, metavar="N",
+                   help=f"real time: the SCHED_FIFO priority to ask for, 1-99 (default: {RT_FIFO}; "
+                   "0: none, the best niceness only); without permission, the best niceness")
+    h.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    h.add_argument("--spawn", action="store_true", help=SPAWN_HELP)
+    h.add_argument("--force-layout", action="store_true", help="fly an airframe whose rotor spins "
+                   "do not match the profile's mixer")
+    h.add_argument("--duration", type=SECONDS, metavar="S", help="stop after this much simulated time (s), "
+                   "counted from the controller's first answer (default: until Ctrl-C, or the scenario's end)")
+    h.add_argument("--connect-timeout", type=SECONDS, default=60.0, metavar="S",
+                   help="give up (exit 3) when no controller answers within S seconds (default: 60)")
+    h.add_argument("--flightgear", metavar="URL", help=FLIGHTGEAR_HELP)
+    h.add_argument("--gcs", metavar="URL", help="a ground station's link, e.g. udpout://127.0.0.1:14550 "
+                   "(QGroundControl): PX4's own traffic relayed; with kk2, the vehicle's telemetry, "
+                   "parameters and MANUAL_CONTROL as sticks")
+    h.add_argument("--scenario", metavar="NAME", help="pilot sticks from a scenario (kk2, paper, controller); "
+                   "stops at its end unless --duration")
+    h.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
+                   help="pilot sticks from a game controller, like fly --joystick")
+    h.add_argument("--px4-params", nargs="?", const="derive", metavar="FILE",
+                   help="set PX4 parameters before flight: derived from --airframe, or from a "
+                   "QGroundControl .params FILE (see `xquad-hil px4-params`)")
+    h.add_argument("--px4-estimate", nargs="?", const="auto", metavar="URL",
+                   help="record PX4's own estimate beside the truth (plots/px4/*): from PX4's onboard "
+                   "link, SITL default udpin://127.0.0.1:14540; HITL: the board's own link")
+    h.add_argument("--px4-params-link", metavar="URL", help="where to set them (default: SITL "
+                   "udpin://127.0.0.1:14540, PX4's API link; HITL: the board's own link)")
+    h.add_argument("--ardupilot-params", nargs="?", const="derive", metavar="FILE",
+                   help="ardupilot-sitl: set ArduCopter parameters before flight, derived from --airframe "
+                   "or from a .parm FILE (see `xquad-hil ardupilot-params`; FRAME_CLASS/TYPE need "
+                   "them at boot: pass the file to arducopter --defaults)")
+    h.add_argument("--ardupilot-mavlink", metavar="URL", help="ardupilot-sitl: ArduPilot's MAVLink, for "
+                   "its estimate, PreArm messages, parameters and the tlog (default: SITL's SERIAL1 of "
+                   "the instance the --link port names, tcpout://127.0.0.1:5762 + 10 x instance)")
+    h.add_argument("--signing-key", type=Path, metavar="FILE", help="MAVLink 2 signing: file with 64 hex "
+                   "digits or a passphrase; unsigned or wrongly signed frames are rejected")
 
 
 def cmd_hil(args) -> int:
@@ -549,6 +432,18 @@ def _params_out(args, derive, fmt) -> int:
     return 0
 
 
+def _params_options(sub) -> None:
+    for name, what, fmt, default in (
+            ("ardupilot-params", "ArduCopter", ".parm file (arducopter --defaults, MAVProxy, Mission Planner)",
+             "ardupilot-sitl"),
+            ("px4-params", "PX4", "QGroundControl .params file", "px4-sitl")):
+        c = sub.add_parser(name, help=f"{what} parameters that fit an airframe, as a {fmt}")
+        c.add_argument("airframe", metavar="AIRFRAME", help="shipped name (paper-x, paper-table2) or a TOML path")
+        c.add_argument("--out", type=Path, metavar="FILE", help="write here (default: print)")
+        c.add_argument("--profile", default=default, metavar="NAME", help=f"{what} profile giving the output "
+                       f"order{' and PWM range' if what == 'ArduCopter' else ''} (default: {default})")
+
+
 def cmd_ardupilot_params(args) -> int:
     from .hil.ardupilot_params import for_airframe, format_parm
     return _params_out(args, for_airframe, format_parm)
@@ -557,6 +452,16 @@ def cmd_ardupilot_params(args) -> int:
 def cmd_px4_params(args) -> int:
     from .hil.px4_params import for_airframe, format_qgc
     return _params_out(args, for_airframe, format_qgc)
+
+
+def _ports_options(sub) -> None:
+    po = sub.add_parser("ports", help="list serial ports and probe each for a MAVLink heartbeat")
+    po.add_argument("devices", nargs="*", metavar="DEVICE", help="devices to probe (default: every serial "
+                    "port found)")
+    po.add_argument("--baud", type=BAUD, default=921600, metavar="BAUD", help="baud rate (default: 921600)")
+    po.add_argument("--probe-s", type=number(float, 0, 600, lo_open=True), default=1.5, metavar="S",
+                    help="how long to listen on each, s (default: 1.5)")
+    po.add_argument("--json", action="store_true", help=JSON_HELP)
 
 
 def cmd_ports(args) -> int:
@@ -579,6 +484,23 @@ def cmd_ports(args) -> int:
     for r in failed:               # a device the user named that cannot be opened is an error
         print(f"xquad-hil: error: {r['device']}: {r['answer']}", file=sys.stderr)
     return 2 if failed else 0
+
+
+def _kk2_options(sub) -> None:
+    k = sub.add_parser("kk2", help="run the emulated KK-2 controller on a link")
+    k.add_argument("--link", required=True, metavar="URL", help="e.g. udpout://127.0.0.1:14600 (the "
+                   "bridge: xquad-hil hil --profile kk2)")
+    k.add_argument("--profile", default="kk2", metavar="NAME", help="the profile whose [controller] table "
+                   "sets the board (default: kk2)")
+    k.add_argument("--feedback", type=_onoff, default=None, metavar="on|off", help="off: sticks through the "
+                   "mixer only, no gyro feedback (default: the profile's; kk2: on)")
+    k.add_argument("--self-level", type=_onoff, default=None, metavar="on|off", help="the board's "
+                   "self-level mode (default: the profile's; kk2: on)")
+    k.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    k.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S", help=SILENCE_HELP)
+    k.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a KK-2 parameter at start "
+                   "(repeatable), e.g. ROLL_P=60")
+    k.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S", help=CONNECT_HELP)
 
 
 def cmd_kk2(args) -> int:
@@ -606,6 +528,24 @@ def cmd_kk2(args) -> int:
     finally:
         progress.clear()
     return 0
+
+
+def _controller_cmd_options(sub) -> None:
+    c = sub.add_parser("controller", help="serve any controller as a MAVLink HIL peer on a link")
+    c.add_argument("spec", metavar="CONTROLLER", help="kk2, none, pid, lqr, se3, FILE.py:Class, "
+                   "package.module:Class or rotorpy:MODULE_OR_FILE:Class")
+    c.add_argument("--link", required=True, metavar="URL", help="e.g. udpout://127.0.0.1:14600 (the "
+                   "bridge: xquad-hil hil --profile controller, or kk2 for kk2)")
+    c.add_argument("--profile", metavar="NAME", help="the bridge's profile, for the output numbering and "
+                   "rate (default: kk2 for kk2 and none, controller otherwise)")
+    c.add_argument("--airframe", default="paper-x", metavar="NAME", help="the airframe the controller is "
+                   "told: " + AIRFRAME_HELP)
+    c.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), metavar="HZ", help="loop rate in Hz "
+                   "(default: the profile's sensor rate)")
+    _controller_options(c)
+    c.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    c.add_argument("--exit-after-silence", type=SECONDS, default=None, metavar="S", help=SILENCE_HELP)
+    c.add_argument("--connect-timeout", type=SECONDS, default=None, metavar="S", help=CONNECT_HELP)
 
 
 def cmd_controller(args) -> int:
@@ -640,6 +580,18 @@ def cmd_controller(args) -> int:
     return 1 if node.fault is not None else 0
 
 
+def _view_options(sub) -> None:
+    v = sub.add_parser("view", help="open a recording in the Rerun viewer")
+    v.add_argument("file", type=Path, metavar="RUN.rrd", help="the recording")
+    v.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print the "
+                   "URL that opens the recording (for machines without a display)")
+    v.add_argument("--open", action="store_true", help="with --web: also open that URL in a browser")
+    v.add_argument("--port", type=number(int, 1, 65535), metavar="PORT", help="with --web: HTTP port of the "
+                   "viewer page (default: 9090, or any free port when it is taken)")
+    v.add_argument("--grpc-port", type=number(int, 1, 65535), metavar="PORT", help="with --web: port of the "
+                   "gRPC proxy that streams the recording (default: 9876, or any free port when it is taken)")
+
+
 def cmd_view(args) -> int:
     from .errors import UserError
     from .record.view import view
@@ -649,12 +601,28 @@ def cmd_view(args) -> int:
                 out=lambda s: print(s, flush=True), err=lambda s: print(s, file=sys.stderr, flush=True))
 
 
+def _figures_options(sub) -> None:
+    fg = sub.add_parser("figures", help="the paper's figures (Figs 8-18) as PNG files and CSV series")
+    fg.add_argument("file", type=Path, metavar="RUN.rrd|RUN.tlog", help="a recording or a tlog")
+    fg.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the PNGs and CSVs")
+
+
 def cmd_figures(args) -> int:
     from .record.figures import figures
     written = figures(args.file, args.out)
     for p in written:
         print(f"wrote {p}")
     return 0
+
+
+def _replay_options(sub) -> None:
+    r = sub.add_parser("replay", help="turn a MAVLink tlog into a Rerun recording (same layout)")
+    r.add_argument("file", type=Path, metavar="FLIGHT.tlog", help="ours, PX4's or QGroundControl's")
+    r.add_argument("--out", type=Path, metavar="FILE", help="the recording (default: FILE with .replay.rrd)")
+    r.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    r.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    r.add_argument("--airframe", default="paper-x", metavar="NAME", help="airframe drawn in the 3D view: "
+                   + AIRFRAME_HELP)
 
 
 def cmd_replay(args) -> int:
@@ -670,9 +638,43 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def _perf_options(sub) -> None:
+    pf = sub.add_parser("perf", help="speed self-check: can this machine and link hold the rate?")
+    pf.add_argument("--json", action="store_true", help="one JSON object: figures, targets and verdicts")
+    pf.add_argument("--strict", action="store_true", help="exit 1 if any target is missed (for CI)")
+    for flag, kind, default, metavar, what in (
+            ("--baud", BAUD, 921600, "BAUD", "baud rate of the serial figure"),
+            ("--round-trips", COUNT, 2000, "N", "round trips per link"),
+            ("--loop-seconds", SECONDS, 20.0, "S", "simulated seconds per closed-loop run"),
+            ("--loop-runs", COUNT, 3, "N", "closed-loop runs (the median is judged)"),
+            ("--rt-seconds", SECONDS, 10.0, "S", "wall seconds per paced 250 Hz run"),
+            ("--rt-long-seconds", SECONDS, 60.0, "S", "wall seconds of the 1 kHz run"),
+            ("--idle-seconds", SECONDS, 3.0, "S", "wall seconds per idle-CPU figure"),
+            ("--log-steps", COUNT, 24000, "N", "steps for the logging figure"),
+            ("--memory-minutes", SECONDS, 10.0, "MIN", "simulated minutes for peak memory")):
+        pf.add_argument(flag, type=kind, default=default, metavar=metavar, help=f"{what} (default: {default:g})")
+
+
 def cmd_perf(args) -> int:
     from .perf.cli import main as perf
     return perf(args)
+
+
+def _sweep_options(sub) -> None:
+    sw = sub.add_parser("sweep", help="fly a campaign (grid x seeds) from a SPEC.toml on a Dask cluster")
+    sw.add_argument("spec", nargs="?", type=Path, metavar="SPEC", help="the SPEC (see docs/sweep.md)")
+    sw.add_argument("--out", type=Path, metavar="DIR", help="results folder (default: logs/sweep-<name>); "
+                    "a rerun resumes")
+    sw.add_argument("--workers", type=COUNT, metavar="N", help="local cluster size (default: one per core)")
+    sw.add_argument("--scheduler", metavar="URL", help="an existing Dask cluster, tcp://HOST:PORT "
+                    "(default: a local cluster)")
+    sw.add_argument("--record", action="store_true", help="also one .rrd per flight in DIR/flights")
+    sw.add_argument("--rank", default="rms_att_err_deg", metavar="METRIC", help="best/worst by this figure "
+                    "(default: rms_att_err_deg)")
+    sw.add_argument("--json", action="store_true", help="the summary as JSON on the last line")
+    sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
+    sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; judged on every "
+                    "flight, exit 1 if one does not pass")
 
 
 def cmd_sweep(args) -> int:

@@ -16,9 +16,11 @@ to `fly.fly`. The format, key by key: docs/flight-spec.md.
 
 Adding a section: a frozen dataclass of plain fields (str, float, int, bool, a tuple of
 numbers, or one of those or None: absent in TOML), a field of FlightSpec holding it, and a
-row of SECTIONS. A section that is not a plain table (a list of tables such as the `faults`
-section, `[[faults]]`) gives its own `read(table_or_list, where)` and `write(value)` in
-SECTIONS instead. Paths are as given: relative ones are read from the working folder.
+row of SECTIONS: `plain(TheClass)`. A section that is not a plain table, such as the faults'
+list of tables (`[[faults]]`, a tuple of frozen dataclasses), gives its own
+`read(document_table, name)` (`document_table.subs(name)` hands it one Table per fault) and
+`write(value)` (a list of dicts: written as `[[name]]` tables) in its row instead. Paths are
+as given: relative ones are read from the working folder.
 """
 from __future__ import annotations
 
@@ -250,17 +252,24 @@ SENSOR_LIMITS = {f.name: _NONNEG for f in dataclasses.fields(SensorConfig)} | \
     {"gps_rate_hz": {"positive": True}, "gps_pos_tau_s": {"positive": True}}
 WIND_LIMITS = {"gust_sigma_m_s": _NONNEG, "gust_tau_s": {"positive": True}}
 
-# name -> (read(table) -> value, write(value) -> dict). Plain sections read and write
-# through their dataclass; the faults section (branch `faults`) adds its row here.
+def plain(cls, limits: dict | None = None, read=None) -> tuple:
+    """A SECTIONS row for a table: read(document, name) by `read(table)` (default: its
+    dataclass's plain fields), written from its fields (write None)."""
+    read = read or (lambda t: read_plain(cls, t, limits))
+    return (lambda doc, name: read(doc.sub(name)), None)
+
+
+# name -> (read(document table, name) -> value, write(value) -> dict or list of dicts, or None:
+# from the dataclass's fields). The faults' list of tables adds its row here (branch `faults`).
 SECTIONS = {
-    "scenario": (lambda t: read_plain(ScenarioSpec, t), None),
-    "airframe": (_read_airframe, None),
-    "controller": (_read_controller, None),
-    "link": (lambda t: read_plain(LinkSpec, t), None),
-    "pacing": (lambda t: read_plain(PacingSpec, t), None),
-    "wind": (lambda t: read_plain(WindConfig, t, WIND_LIMITS), None),
-    "sensors": (lambda t: read_plain(SensorConfig, t, SENSOR_LIMITS), None),
-    "logging": (lambda t: read_plain(LoggingSpec, t), None),
+    "scenario": plain(ScenarioSpec),
+    "airframe": plain(AirframeSpec, read=_read_airframe),
+    "controller": plain(ControllerSpec, read=_read_controller),
+    "link": plain(LinkSpec),
+    "pacing": plain(PacingSpec),
+    "wind": plain(WindConfig, WIND_LIMITS),
+    "sensors": plain(SensorConfig, SENSOR_LIMITS),
+    "logging": plain(LoggingSpec),
 }
 
 
@@ -274,7 +283,7 @@ def from_dict(d: dict, source: str) -> FlightSpec:
         kw["expect"] = _read_value(t, "expect", tuple[str, ...], {})
     for name, (read, _) in SECTIONS.items():
         if t.has(name):
-            kw[name] = read(t.sub(name))
+            kw[name] = read(t, name)
     t.done()
     return FlightSpec(**kw)
 
@@ -292,9 +301,12 @@ def to_dict(obj) -> dict:
     out = {}
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
+        write = SECTIONS.get(f.name, (None, None))[1] if isinstance(obj, FlightSpec) else None
         if v is None:
             continue
-        if dataclasses.is_dataclass(v) and not isinstance(v, type) and f.name != "file":
+        if write is not None:
+            out[f.name] = write(v)
+        elif dataclasses.is_dataclass(v) and not isinstance(v, type) and f.name != "file":
             out[f.name] = to_dict(v)
         elif f.name in ("params", "override"):
             out[f.name] = _nest(v)
@@ -335,14 +347,22 @@ def _key(k: str) -> str:
     return k if k and all(c.isalnum() or c in "_-" for c in k) else json.dumps(k)
 
 
-def _write_table(lines: list, name: str, d: dict) -> None:
-    plain = {k: v for k, v in d.items() if not isinstance(v, dict)}
+def _tables(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def _write_table(lines: list, name: str, d: dict, header: str = "[{}]") -> None:
+    """A table's keys, then its sub-tables, then its lists of tables ([[name]])."""
     if name:
-        lines.append(f"\n[{name}]")
-    lines += [f"{_key(k)} = {_toml_value(v)}" for k, v in plain.items()]
+        lines.append("\n" + header.format(name))
+    lines += [f"{_key(k)} = {_toml_value(v)}" for k, v in d.items() if not isinstance(v, dict) and not _tables(v)]
     for k, v in d.items():
         if isinstance(v, dict):
             _write_table(lines, f"{name}.{_key(k)}" if name else _key(k), v)
+    for k, v in d.items():
+        if _tables(v):
+            for x in v:
+                _write_table(lines, f"{name}.{_key(k)}" if name else _key(k), x, "[[{}]]")
 
 
 def to_toml(spec: FlightSpec) -> str:

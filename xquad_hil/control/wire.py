@@ -1,10 +1,11 @@
 """The controller's side of the wire: the values a MAVLink message (or, in process,
 hil/codec.py's wire functions) carries -> the typed inputs of control/api.py. Both
 placements decode here, so a controller sees the same rounded numbers over a link and
-called directly.
+called directly; the wire's units stay in the codec.
 """
 from __future__ import annotations
 
+from ..hil.codec import gps_si, sticks_from_pulses
 from .api import GpsFix, ImuReading, Reference, StickFrame, VehicleState
 
 _new = tuple.__new__      # a NamedTuple from its fields without its Python-level __new__ (hot path)
@@ -17,9 +18,8 @@ def imu_from_wire(t_s: float, w) -> ImuReading:
 
 def gps_from_wire(w, geo) -> GpsFix:
     """A controller's GpsFix from gps_wire's values; NED from `geo` (home) and the rounded fix."""
-    lat, lon, alt = w[1] * 1e-7, w[2] * 1e-7, w[3] * 1e-3
-    return GpsFix(lat, lon, alt, tuple(geo.geodetic_to_ned(lat, lon, alt)),
-                  (w[7] * 0.01, w[8] * 0.01, w[9] * 0.01), w[4] * 0.01, w[5] * 0.01, w[0], w[11])
+    lat, lon, alt, vel, eph, epv, fix, sats = gps_si(w)
+    return GpsFix(lat, lon, alt, tuple(geo.geodetic_to_ned(lat, lon, alt)), vel, eph, epv, fix, sats)
 
 
 def state_from_wire(w) -> VehicleState:
@@ -34,5 +34,4 @@ def reference_from_wire(w) -> Reference:
 def stick_frame(ch) -> StickFrame:
     """A controller's StickFrame from receiver pulses (us): HIL_RC_INPUTS_RAW channels 1-5
     (aileron, elevator, throttle, rudder, aux; aux 0 = absent)."""
-    return StickFrame((ch[0] - 1500) / 500, (ch[1] - 1500) / 500, (ch[2] - 1000) / 1000,
-                      (ch[3] - 1500) / 500, None if ch[4] == 0 else (ch[4] - 1500) / 500)
+    return StickFrame(*sticks_from_pulses(ch))

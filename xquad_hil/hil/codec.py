@@ -87,6 +87,13 @@ def hil_gps_wire(m) -> tuple:
 
 
 
+def gps_si(w) -> tuple:
+    """gps_wire's values in SI: lat, lon (deg), alt (m), (vn, ve, vd) (m/s), eph, epv (m),
+    fix type, satellites."""
+    return (w[1] * 1e-7, w[2] * 1e-7, w[3] * 1e-3, (w[7] * 0.01, w[8] * 0.01, w[9] * 0.01), w[4] * 0.01,
+            w[5] * 0.01, w[0], w[11])
+
+
 def state_wire(truth) -> tuple:
     """The true state for a truth-fed controller, float32 as ODOMETRY carries it:
     x, y, z (NED m), q (w, x, y, z), vx, vy, vz (NED m/s), rollspeed..yawspeed (FRD rad/s)."""
@@ -169,6 +176,14 @@ def velocity_ned_m_s(m) -> tuple[float, float, float]:
 def specific_force_frd_m_s2(m) -> tuple[float, float, float]:
     """HIL_STATE_QUATERNION's xacc/yacc/zacc (mG) in m/s^2."""
     return m.xacc / G_MG, m.yacc / G_MG, m.zacc / G_MG
+
+
+def sticks_from_pulses(ch) -> tuple:
+    """Receiver pulses (us) of channels 1-5 (aileron, elevator, throttle, rudder, aux; aux 0 =
+    absent) as (roll, pitch, throttle, yaw, aux): roll, pitch, yaw -1..1, throttle 0..1,
+    aux -1..1 or None."""
+    return ((ch[0] - 1500) / 500, (ch[1] - 1500) / 500, (ch[2] - 1000) / 1000,
+            (ch[3] - 1500) / 500, None if ch[4] == 0 else (ch[4] - 1500) / 500)
 
 
 def sticks_from_rc(m) -> tuple[float, float, float, float]:

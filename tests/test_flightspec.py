@@ -66,22 +66,26 @@ def _cli(capsys, *argv, code: int = 0) -> str:
 
 
 def test_print_spec_then_spec_flies_the_same_flight_and_options_beside_it_override(tmp_path, capsys):
-    argv = ["--scenario", "step", "--controller", "pid", "--link", "direct", "--param", "kp_pos=0.4",
+    from xquad_hil.config import data_path
+    short = tmp_path / "step.toml"                    # the shipped step, 3 s of it
+    short.write_text(data_path("scenarios", "step").read_text().replace("duration_s = 10.0", "duration_s = 3.0"))
+    argv = ["--scenario", str(short), "--controller", "pid", "--link", "direct", "--param", "kp_pos=0.4",
             "--seed", "3", "--no-rerun", "--log-dir", str(tmp_path / "logs")]
     text = _cli(capsys, "fly", *argv, "--print-spec")
-    f = tmp_path / "step.toml"
+    f = tmp_path / "step-pid.toml"
     f.write_text(text)
     assert _cli(capsys, "fly", "--spec", str(f), "--print-spec") == text
     spec = load_spec(f)
     assert (spec.scenario.file, spec.controller.name, spec.seed, dict(spec.controller.params)) == \
-        ("step", "pid", 3, {"kp_pos": 0.4})
+        (str(short), "pid", 3, {"kp_pos": 0.4})
     over = tomllib.loads(_cli(capsys, "fly", "--spec", str(f), "--seed", "4", "--param", "kd_pos=0.2",
                               "--expect", "crashed=false", "--print-spec"))
     assert over["seed"] == 4 and over["controller"]["params"] == {"kp_pos": 0.4, "kd_pos": 0.2}
-    assert over["expect"] == ["crashed=false"] and over["scenario"] == {"file": "step"}
-    short = ["--expect", "max_tilt_deg<90", "--json", "--quiet"]       # pos_settling_s misses: exit 1
-    a = json.loads(_cli(capsys, "fly", *argv, *short, code=1))
-    b = json.loads(_cli(capsys, "fly", "--spec", str(f), *short, code=1))
+    assert over["expect"] == ["crashed=false"] and over["scenario"] == {"file": str(short)}
+    out = ["--expect", "max_tilt_deg<90", "--json", "--quiet"]       # pos_settling_s misses: exit 1
+    a = json.loads(_cli(capsys, "fly", *argv, *out, code=1))
+    b = json.loads(_cli(capsys, "fly", "--spec", str(f), *out, code=1))
+    assert a["sim_duration_s"] == 3.0
     for k in ("sim_duration_s", "max_tilt_deg", "rms_pos_err_m", "energy_j", "events", "final_pos_ned_m",
               "expectations"):
         assert a[k] == b[k], k

@@ -155,10 +155,6 @@ KEYWORDS = {"controller": "controller.name", "link": "link.kind", "realtime": "p
 
 # -- reading ---------------------------------------------------------------------------
 
-def _hints(cls) -> dict:
-    return typing.get_type_hints(cls)
-
-
 def _read_value(t: Table, k: str, kind, checks: dict):
     """One plain field of a section, by its annotated type."""
     args = typing.get_args(kind)
@@ -186,7 +182,7 @@ def _read_value(t: Table, k: str, kind, checks: dict):
 def read_plain(cls, t: Table, limits: dict | None = None):
     """A section whose fields are all plain (see the module's docstring); absent keys take
     the dataclass's defaults. `limits`: checks for fields that carry none (sim's configs)."""
-    hints, kw = _hints(cls), {}
+    hints, kw = typing.get_type_hints(cls), {}
     for f in dataclasses.fields(cls):
         if t.has(f.name):
             checks = {**(limits or {}).get(f.name, {}), **f.metadata}
@@ -309,7 +305,8 @@ def to_dict(obj) -> dict:
         elif dataclasses.is_dataclass(v) and not isinstance(v, type) and f.name != "file":
             out[f.name] = to_dict(v)
         elif f.name in ("params", "override"):
-            out[f.name] = _nest(v)
+            if v:                                # none: no table (absent is the same)
+                out[f.name] = _nest(v)
         elif isinstance(v, tuple):
             out[f.name] = [list(x) if isinstance(x, tuple) else x for x in v]
         else:

@@ -211,7 +211,18 @@ class Scheduler:
             gc.unfreeze()
             if nice0 is not None:
                 self.clock.restore_priority(nice0)
+            self._link_errors()
             self._observe()
+
+    def _link_errors(self) -> None:
+        """At the end of a run, the frames the controller's link rejected (a noisy serial line
+        or a wrong baud rate), as an event of the summary and the recording."""
+        link = self.link
+        bad = getattr(link, "bad_frames", 0)
+        if bad:
+            self.node.event("link", f"{bad} bad frames (failed CRC or framing; one damaged frame may "
+                            f"count twice as the parser finds its way back), {link.rx_msgs} good "
+                            f"messages received")
 
     def _loop(self, duration_s: float | None) -> None:
         node, clock, link = self.node, self.clock, self.link

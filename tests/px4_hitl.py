@@ -46,12 +46,19 @@ class HitlRig(pf.Rig):
     """The cable, the bridge on one end, PX4 (HITL start-up) on the other; in a work dir."""
 
     def __init__(self, root: Path, work: Path, *, fault: float = 0.0, seed: int = 0,
-                 extra: tuple[str, ...] = ()):
+                 extra: tuple[str, ...] = (), wire_baud: int = BAUD, mav_mode: str = "normal"):
         self.root, self.work, self.sim_name = root, work, "xquad"
         self.procs: list[subprocess.Popen] = []
         work.mkdir(parents=True, exist_ok=True)
         self.stats = work / "wire.jsonl"
-        wire = subprocess.Popen([sys.executable, str(HERE / "pty_wire.py"), "--baud", str(BAUD),
+        try:
+            self._start(root, work, fault, seed, extra, wire_baud, mav_mode)
+        except BaseException:
+            self.close()                 # no process outlives a start that failed
+            raise
+
+    def _start(self, root, work, fault, seed, extra, wire_baud, mav_mode) -> None:
+        wire = subprocess.Popen([sys.executable, str(HERE / "pty_wire.py"), "--baud", str(wire_baud),
                                  "--fault", str(fault), "--seed", str(seed), "--stats", str(self.stats)],
                                 stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, start_new_session=True)
         self.procs.append(wire)
@@ -63,16 +70,21 @@ class HitlRig(pf.Rig):
         self._spawn([sys.executable, "-m", "xquad_hil", "hil", "--profile", "px4",
                      "--link", f"serial://{self.bridge_dev}:{BAUD}", "--px4-params",
                      "--log-dir", str(work / "logs"), "--seed", str(seed), *extra],
-                    env, work / "xquad.out", cwd=work)
+                    env, work / "xquad.out", cwd=self._dir("bridge"))
         build = root / "build" / pf.NOLOCKSTEP_BUILD
-        (work / "px4").mkdir(exist_ok=True)
         env = {k: v for k, v in os.environ.items() if not k.startswith(("PX4_SIM", "PX4_SYS"))}
-        env.update(HITL_DEVICE=self.px4_dev, HITL_BAUD=str(BAUD))
+        env.update(HITL_DEVICE=self.px4_dev, HITL_BAUD=str(BAUD), HITL_MAV_MODE=mav_mode)
         self._spawn([str(build / "bin/px4"), "-d", "-s", str(RCS), "-w", str(work / "px4"),
-                     str(build / "etc")], env, work / "px4.out", cwd=work / "px4")
+                     str(build / "etc")], env, work / "px4.out", cwd=self._dir("px4"))
         # No simulator module says "Simulator connected": the bridge's stage says the
         # sensors flow (PX4 sends actuators only once its controllers run on them).
         pf.restart_ekf2(build, work / "px4", None, work / "xquad.out")
+
+    def _dir(self, name: str) -> Path:
+        # each process in a folder of its own: `--profile px4` run beside a folder named
+        # px4 would read that folder as the profile's path
+        (self.work / name).mkdir(exist_ok=True)
+        return self.work / name
 
 
 # -- the link's budget ------------------------------------------------------------
@@ -126,9 +138,9 @@ def bridge_bad_frames(summary: str) -> int | None:
 
 
 def run(root: Path, work: Path, *, fault: float = 0.0, seed: int = 0, mission: bool = True,
-        hovers: int = 1) -> dict:
+        hovers: int = 1, **rig) -> dict:
     gcs = pf.Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
-    with HitlRig(root, work, fault=fault, seed=seed) as rig:
+    with HitlRig(root, work, fault=fault, seed=seed, **rig) as rig:
         try:
             res = pf.fly(gcs, mission=mission, hovers=hovers)
         finally:
@@ -181,11 +193,13 @@ def main(argv: list[str]) -> int:
     opt = {a.split("=", 1)[0]: a.split("=", 1)[1] if "=" in a else "" for a in argv}
     seed = int(opt.get("--seed", 0))
     mission = "--no-mission" not in opt
+    rig = {k: int(opt[f"--{k.replace('_', '-')}"]) if k == "wire_baud" else opt[f"--{k.replace('_', '-')}"]
+           for k in ("wire_baud", "mav_mode") if f"--{k.replace('_', '-')}" in opt}
     flights = [("hitl", 0.0)] + ([("hitl-fault", float(opt["--fault"]))] if "--fault" in opt else [])
     results = {}
     for name, fault in flights:
         work = Path(tempfile.mkdtemp(prefix=f"px4-{name}-"))
-        results[name] = run(root, work, fault=fault, seed=seed, mission=mission)
+        results[name] = run(root, work, fault=fault, seed=seed, mission=mission, **rig)
         print(f"== {name} ({work}): warnings {results[name]['px4_warnings']}", flush=True)
         if os.environ.get("PX4_FLIGHT_KEEP") != "1":
             shutil.rmtree(work, ignore_errors=True)

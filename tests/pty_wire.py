@@ -9,14 +9,19 @@ something, and the harness's measuring point and fault:
   a byte leaves no earlier than the wire could carry it, and a burst waits its turn;
 - it counts the bytes each way, and what it did to them;
 - `fault` > 0 damages bytes at that rate (seeded): half of them dropped, half changed
-  (XOR with a random non-zero byte), in both directions.
+  (XOR with a random non-zero byte), in both directions; with `per_write`, that rate is of
+  the writes (one frame, or a step's few frames), each hit losing or changing one byte.
 
 Run as a program it prints the two devices on one line (`A B`: A for PX4, B for the bridge),
 then copies until SIGTERM, appending its counters once a second to `--stats FILE` as JSON
 lines (`t` Unix s, then per direction `ab`/`ba`: bytes in, bytes out, dropped, changed,
 overflowed):
 
-    python tests/pty_wire.py --baud 921600 [--fault 0.01] [--seed 0] [--stats FILE]
+    python tests/pty_wire.py --baud 921600 [--fault 0.01 [--per-write]] [--seed 0] [--stats FILE]
+        [--rt-priority N]
+
+`--rt-priority N` runs it at SCHED_FIFO N: it stands for the kernel's serial driver, which no
+ordinary process on the host delays (without the permission it says so and runs as it is).
 """
 from __future__ import annotations
 
@@ -71,14 +76,27 @@ def damage(data: bytes, rate: float, rng: random.Random, d: Direction) -> bytes:
     return bytes(out)
 
 
+def damage_one(data: bytes, rate: float, rng: random.Random, d: Direction) -> bytes:
+    """`data` (one write), at `rate`, with one byte of it dropped or changed (half each)."""
+    if not data or rng.random() >= rate:
+        return data
+    i = rng.randrange(len(data))
+    if rng.random() < 0.5:
+        d.dropped += 1
+        return data[:i] + data[i + 1:]
+    d.changed += 1
+    return data[:i] + bytes((data[i] ^ rng.randrange(1, 256),)) + data[i + 1:]
+
+
 class Wire:
     """The two ptys and the copying between them (call `run()`; `stop()` from a signal)."""
 
-    def __init__(self, baud: int, fault: float = 0.0, seed: int = 0):
+    def __init__(self, baud: int, fault: float = 0.0, seed: int = 0, per_write: bool = False):
         self.a_m, self.a_s, self.a_path = open_pty()
         self.b_m, self.b_s, self.b_path = open_pty()
         self.byte_s = BITS_PER_BYTE / baud
         self.fault = fault
+        self._damage = damage_one if per_write else damage
         self.rng = random.Random(seed)
         self.ab, self.ba = Direction(), Direction()
         self._queue = {self.a_m: collections.deque(), self.b_m: collections.deque()}   # by sender
@@ -91,11 +109,14 @@ class Wire:
     def _read(self, src: int, now: float) -> None:
         try:
             data = os.read(src, 4096)
-        except (BlockingIOError, OSError):       # EIO: the other end is not open (now)
+        except BlockingIOError:
+            return
+        except OSError:                          # EIO: no end open (we hold both: not expected)
+            time.sleep(0.001)
             return
         _, d = self._dest(src)
         d.bytes_in += len(data)
-        data = damage(data, self.fault, self.rng, d)
+        data = self._damage(data, self.fault, self.rng, d) if self.fault else data
         if data:
             done = max(now, self._free_at[src]) + len(data) * self.byte_s
             self._free_at[src] = done
@@ -154,13 +175,21 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--baud", type=int, default=921600)
     ap.add_argument("--fault", type=float, default=0.0, help="rate of damaged bytes, 0..1")
+    ap.add_argument("--per-write", action="store_true", help="--fault is a rate of writes, not bytes")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--stats", help="append the counters here once a second (JSON lines)")
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority, 1-99 (0: none)")
     a = ap.parse_args(argv)
     if not 0.0 <= a.fault <= 1.0 or a.baud <= 0:
         print("pty_wire: --fault must be 0..1 and --baud positive", file=sys.stderr)
         return 2
-    w = Wire(a.baud, a.fault, a.seed)
+    if a.rt_priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.rt_priority))
+        except (PermissionError, OSError) as e:
+            print(f"pty_wire: no SCHED_FIFO {a.rt_priority} ({e.strerror}): ordinary priority",
+                  file=sys.stderr)
+    w = Wire(a.baud, a.fault, a.seed, a.per_write)
     signal.signal(signal.SIGTERM, w.stop)
     signal.signal(signal.SIGINT, w.stop)
     print(w.a_path, w.b_path, flush=True)

@@ -378,7 +378,7 @@ def take_off_hover_land(gcs: Gcs, thr_hover_param) -> dict:
     t0 = time.time()
     gcs.pump(5.0)
     a = [-row[3] for row in _window(r.lpos, t0, time.time())]
-    out["after_landing_height_m"] = sum(a) / len(a)
+    out["after_landing_height_m"] = sum(a) / len(a) if a else float("nan")   # nan: PX4 went silent
     return out
 
 
@@ -506,18 +506,20 @@ def estimate_vs_truth(gpos, truth, t0: float, t1: float) -> dict:
             "est_truth_horizontal_max_m": max(dh)}
 
 
-def ulog_sensor_stream(work: Path) -> dict:
+def ulog_sensor_stream(work: Path, topic: str = "sensor_combined", field: str = "timestamp",
+                       name: str = "sensor") -> dict:
     """The sensor stream as PX4 logged it (sensor_combined, stamped by PX4 on arrival when
     it runs without lockstep), while airborne by PX4's land detector, over every log of
     the run (PX4 starts a file at each arming): its largest gap and its closest pair (a
-    burst of stale samples reads as intervals far below a period)."""
+    burst of stale samples reads as intervals far below a period). `topic`/`field`: another
+    stream (vehicle_angular_velocity's timestamp_sample: each gyro sample), figures `name`_..."""
     from pyulog import ULog
     logs = sorted((work / "px4").rglob("*.ulg"))
     d: list[float] = []
     for path in logs:
-        u = ULog(str(path), ["sensor_combined", "vehicle_land_detected"])
+        u = ULog(str(path), [topic, "vehicle_land_detected"])
         try:
-            t = u.get_dataset("sensor_combined").data["timestamp"]
+            t = u.get_dataset(topic).data[field]
             ld = u.get_dataset("vehicle_land_detected").data
         except (KeyError, IndexError, ValueError):
             continue
@@ -534,8 +536,8 @@ def ulog_sensor_stream(work: Path) -> dict:
         d += [(b - a) * 1e-3 for a, b in zip(t, t[1:]) if any(s0 <= a and b <= s1 for s0, s1 in spans)]
     out = {"ulogs": [str(p) for p in logs]}
     if d:
-        out.update({"sensor_gap_max_airborne_ms": max(d), "sensor_gap_min_airborne_ms": min(d),
-                    "sensor_gaps_over_15ms": sum(x > 15.0 for x in d), "sensor_samples_airborne": len(d) + 1})
+        out.update({f"{name}_gap_max_airborne_ms": max(d), f"{name}_gap_min_airborne_ms": min(d),
+                    f"{name}_gaps_over_15ms": sum(x > 15.0 for x in d), f"{name}_samples_airborne": len(d) + 1})
     return out
 
 

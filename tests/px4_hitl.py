@@ -2,7 +2,8 @@
 board in HITL starts, its MAVLink on a serial line that the bridge opens as a board's.
 
     PX4_ROOT=/path/to/PX4-Autopilot python tests/px4_hitl.py [--fault=0.01] [--seed=N]
-        [--no-mission] [--sitl] [--out=PREFIX]
+        [--per-write] [--no-clean] [--no-mission] [--mav-mode=MODE] [--wire-baud=N] [--sitl]
+        [--out=PREFIX]
 
 - PX4 runs tests/px4_hitl.rcS (no simulator module; SYS_HITL 1, `sensors start -h`,
   `commander start -h`, `pwm_out_sim start -m hil`, airframe 1001) in a temporary work dir;
@@ -39,6 +40,8 @@ HERE = Path(__file__).resolve().parent
 RCS = HERE / "px4_hitl.rcS"
 BAUD = 921600
 WIRE_BYTES_S = BAUD / 10            # what 8N1 at 921,600 baud carries, B/s
+WIRE_RT_PRIORITY = 80               # the cable stands for a kernel driver: above PX4's telemetry
+                                    # threads (50) and the bridge (10), below its controllers (99)
 HOVER_SD_MAX_M, HOVER_TILT_MAX_DEG, HOVER_MEAN_TOL_M = 0.015, 0.5, 0.03    # the strict hover's bars
 
 
@@ -46,21 +49,23 @@ class HitlRig(pf.Rig):
     """The cable, the bridge on one end, PX4 (HITL start-up) on the other; in a work dir."""
 
     def __init__(self, root: Path, work: Path, *, fault: float = 0.0, seed: int = 0,
-                 extra: tuple[str, ...] = (), wire_baud: int = BAUD, mav_mode: str = "normal"):
+                 extra: tuple[str, ...] = (), wire_baud: int = BAUD, mav_mode: str = "normal",
+                 per_write: bool = False):
         self.root, self.work, self.sim_name = root, work, "xquad"
         self.procs: list[subprocess.Popen] = []
         work.mkdir(parents=True, exist_ok=True)
         self.stats = work / "wire.jsonl"
         try:
-            self._start(root, work, fault, seed, extra, wire_baud, mav_mode)
+            self._start(root, work, fault, seed, extra, wire_baud, mav_mode, per_write)
         except BaseException:
             self.close()                 # no process outlives a start that failed
             raise
 
-    def _start(self, root, work, fault, seed, extra, wire_baud, mav_mode) -> None:
-        wire = subprocess.Popen([sys.executable, str(HERE / "pty_wire.py"), "--baud", str(wire_baud),
-                                 "--fault", str(fault), "--seed", str(seed), "--stats", str(self.stats)],
-                                stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, start_new_session=True)
+    def _start(self, root, work, fault, seed, extra, wire_baud, mav_mode, per_write) -> None:
+        cmd = [sys.executable, str(HERE / "pty_wire.py"), "--baud", str(wire_baud), "--fault", str(fault),
+               "--seed", str(seed), "--stats", str(self.stats), "--rt-priority", str(WIRE_RT_PRIORITY)]
+        wire = subprocess.Popen(cmd + (["--per-write"] if per_write else []), stdout=subprocess.PIPE,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
         self.procs.append(wire)
         line = wire.stdout.readline().decode().split()
         if len(line) != 2:
@@ -140,17 +145,21 @@ def bridge_bad_frames(summary: str) -> int | None:
 def run(root: Path, work: Path, *, fault: float = 0.0, seed: int = 0, mission: bool = True,
         hovers: int = 1, **rig) -> dict:
     gcs = pf.Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
+    t_start = time.time()
     with HitlRig(root, work, fault=fault, seed=seed, **rig) as rig:
         try:
             res = pf.fly(gcs, mission=mission, hovers=hovers)
+        except RuntimeError as e:         # PX4 never ready, or refused: the link's figures still count
+            res = {"flight_error": str(e)}
         finally:
             gcs.m.close()
     res.update(path="hitl", fault=fault)
     res.update(pf.ulog_sensor_stream(work))
+    res.update(pf.ulog_sensor_stream(work, "vehicle_angular_velocity", "timestamp_sample", "gyro"))
     summary = (work / "xquad.out").read_text(errors="replace")
     res.update(pf.bridge_timing(summary))
     res["bridge_bad_frames"] = bridge_bad_frames(summary)
-    t0, t1 = res["hover_window_wall_s"]
+    t0, t1 = res.get("hover_window_wall_s", (t_start + 20.0, time.time()))     # else: the run on the ground
     res.update(wire_budget(rig.stats, t0, t1))
     tl = sorted((work / "logs").glob("*.tlog"))
     if tl:
@@ -161,9 +170,10 @@ def run(root: Path, work: Path, *, fault: float = 0.0, seed: int = 0, mission: b
     return res
 
 
-FIGURES = ("ready_after_s", "ground_height_move_m", "hover_height_mean_m", "hover_height_sd_m",
+FIGURES = ("flight_error", "ready_after_s", "ground_height_move_m", "hover_height_mean_m", "hover_height_sd_m",
            "hover_max_tilt_deg", "after_landing_height_m", "waypoint_pass_error_max_m",
            "rtl_land_from_home_m", "sensor_gap_max_airborne_ms", "sensor_gaps_over_15ms",
+           "gyro_gap_max_airborne_ms", "gyro_gap_min_airborne_ms", "gyro_gaps_over_15ms",
            "bridge_longest_stall_ms", "bridge_skipped_steps", "bridge_closest_sends_ms",
            "hil_sensor_hz", "hil_gps_hz", "actuator_hz", "actuator_gap_max_ms",
            "wire_bridge_to_px4_B_s", "wire_px4_to_bridge_B_s", "wire_bridge_to_px4_peak_B_s",
@@ -195,7 +205,10 @@ def main(argv: list[str]) -> int:
     mission = "--no-mission" not in opt
     rig = {k: int(opt[f"--{k.replace('_', '-')}"]) if k == "wire_baud" else opt[f"--{k.replace('_', '-')}"]
            for k in ("wire_baud", "mav_mode") if f"--{k.replace('_', '-')}" in opt}
-    flights = [("hitl", 0.0)] + ([("hitl-fault", float(opt["--fault"]))] if "--fault" in opt else [])
+    if "--per-write" in opt:
+        rig["per_write"] = True
+    flights = ([] if "--no-clean" in opt else [("hitl", 0.0)]) + \
+        ([("hitl-fault", float(opt["--fault"]))] if "--fault" in opt else [])
     results = {}
     for name, fault in flights:
         work = Path(tempfile.mkdtemp(prefix=f"px4-{name}-"))

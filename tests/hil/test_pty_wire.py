@@ -87,3 +87,13 @@ def test_the_bridge_link_counts_what_the_fault_breaks():
     assert 0.34 * 2000 <= len(good) <= 0.44 * 2000
     assert all(m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.controls[0] == 0.5 for m in good)
     assert link.bad_frames >= 2000 - len(good)
+
+
+def test_damage_per_write_hits_one_byte_of_that_share_of_writes():
+    from pty_wire import damage_one
+    d, rng = Direction(), random.Random(2)
+    writes = [bytes(range(1, 78))] * 20000               # HIL_SENSOR-sized writes
+    out = [damage_one(w, 0.01, rng, d) for w in writes]
+    hit = sum(o != w for o, w in zip(out, writes))
+    assert hit == d.dropped + d.changed and 140 <= hit <= 260           # 200 expected, sd 14
+    assert all(len(w) - len(o) in (0, 1) for o, w in zip(out, writes))

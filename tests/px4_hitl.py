@@ -36,6 +36,11 @@ from pymavlink import mavutil
 
 import px4_flight as pf
 
+try:
+    from peers import one_peer_at_a_time          # one peer flight on the machine at a time
+except ImportError:                               # (tests/peers.py, from branch newcomer)
+    from contextlib import nullcontext as one_peer_at_a_time
+
 HERE = Path(__file__).resolve().parent
 RCS = HERE / "px4_hitl.rcS"
 BAUD = 921600
@@ -83,7 +88,12 @@ class HitlRig(pf.Rig):
                      str(build / "etc")], env, work / "px4.out", cwd=self._dir("px4"))
         # No simulator module says "Simulator connected": the bridge's stage says the
         # sensors flow (PX4 sends actuators only once its controllers run on them).
-        pf.restart_ekf2(build, work / "px4", None, work / "xquad.out")
+        try:
+            pf.restart_ekf2(build, work / "px4", None, work / "xquad.out")
+        except RuntimeError:
+            if b"server already running" in (work / "px4.out").read_bytes():
+                raise RuntimeError("another PX4 (instance 0) runs on this machine: one at a time") from None
+            raise
 
     def _dir(self, name: str) -> Path:
         # each process in a folder of its own: `--profile px4` run beside a folder named
@@ -146,7 +156,7 @@ def run(root: Path, work: Path, *, fault: float = 0.0, seed: int = 0, mission: b
         hovers: int = 1, **rig) -> dict:
     gcs = pf.Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
     t_start = time.time()
-    with HitlRig(root, work, fault=fault, seed=seed, **rig) as rig:
+    with one_peer_at_a_time(), HitlRig(root, work, fault=fault, seed=seed, **rig) as rig:
         try:
             res = pf.fly(gcs, mission=mission, hovers=hovers)
         except RuntimeError as e:         # PX4 never ready, or refused: the link's figures still count

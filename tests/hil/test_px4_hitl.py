@@ -16,9 +16,14 @@ import pytest
 import px4_flight as pf
 import px4_hitl as hitl
 
+try:
+    from peers import PEERS                          # the peer flights' xdist group (branch newcomer)
+except ImportError:
+    PEERS = pytest.mark.xdist_group("peers")
+
 ROOT = pf.px4_root(pf.NOLOCKSTEP_BUILD)
 pytestmark = [pytest.mark.skipif(ROOT is None, reason=f"PX4_ROOT has no build/{pf.NOLOCKSTEP_BUILD}"),
-              pytest.mark.xdist_group("px4")]        # one PX4 at a time: they share ports
+              PEERS]                                 # one PX4 at a time: they share ports
 FAULT = 0.01
 SENSOR_HZ, GPS_HZ, ACTUATOR_HZ = 250.0, 10.0, 200.0   # the px4 profile's; PX4's HIL stream
 

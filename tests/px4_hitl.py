@@ -161,13 +161,15 @@ def bridge_bad_frames(summary: str) -> int | None:
 
 def run(root: Path, work: Path, *, fault: float = 0.0, seed: int = 0, mission: bool = True,
         hovers: int = 1, **rig) -> dict:
-    gcs = pf.Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
-    t_start = time.time()
-    with one_peer_at_a_time(), HitlRig(root, work, fault=fault, seed=seed, **rig) as rig:
+    with one_peer_at_a_time():          # udp 14550 and PX4's instance 0 are the machine's
+        gcs = pf.Gcs()                  # bound before PX4 starts: its preflight STATUSTEXT is heard
+        t_start = time.time()
         try:
-            res = pf.fly(gcs, mission=mission, hovers=hovers)
-        except RuntimeError as e:         # PX4 never ready, or refused: the link's figures still count
-            res = {"flight_error": str(e)}
+            with HitlRig(root, work, fault=fault, seed=seed, **rig) as rig:
+                try:
+                    res = pf.fly(gcs, mission=mission, hovers=hovers)
+                except RuntimeError as e:   # PX4 never ready, or refused: the link's figures still count
+                    res = {"flight_error": str(e)}
         finally:
             gcs.m.close()
     res.update(path="hitl", fault=fault)

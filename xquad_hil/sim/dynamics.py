@@ -13,6 +13,10 @@ Forces and moments (paper eqs 5-12, generalised to the rotor positions; docs/mod
   gyroscopic: tau = J_r Omega [-q, p, 0], Omega = sum s_i w_i   (eq 4, sign fixed)
   rigid body: I dw/dt = tau - w x (I w)
   drag: F = -c_t |v - wind| (v - wind) (NED), tau = -c_r w (FRD)
+  air ([aero], optional): RotorPy's rotor H-force, flapping, translational lift and parasitic
+  drag from each hub's airspeed, and the ground effect by each hub's height (`_air_term`)
+Each is a term: a small function of one RK4 stage's state, summed in one place (`d`'s first
+lines); the accelerometer's specific force takes the same functions.
 Hot path: plain floats, no numpy (measured faster for 13 states).
 """
 from __future__ import annotations
@@ -194,7 +198,7 @@ class RigidBodyModel:
             if at_rest:
                 an = ae = ad = 0.0
             else:                       # d's force terms at x, in d's order (the same bits)
-                _, pd, vx, vy, vz, qw, qx, qy, qz, p, q, r = x[1:]
+                _, _, pd, vx, vy, vz, qw, qx, qy, qz, p, q, r = x
                 wn, we, wd = wind
                 an, ae, ad, _, _, _ = rotors(qw, qx, qy, qz, p, q, wr)
                 ad += g

@@ -45,12 +45,12 @@ def test_h_force_in_forward_flight_is_minus_kd_w_v_per_rotor():
 def test_h_force_axial_balances_a_steady_descent():
     """Rotors below hover speed, k_z only: the vehicle sinks at the speed where thrust plus the
     rotors' axial drag 4 k_z w v carries the weight (no body drag)."""
-    w, kz = 0.97 * W, 1.5e-3
+    w, kz = 0.97 * W, 3.0e-3
     af = aero_af(h_force_axial_n_s2_rad_m=kz)
     v_exact = (AF.mass_kg * G0_M_S2 - 4 * AF.rotors[0].k_thrust * w * w) / (4 * kz * w)
     sim = Simulator(af, drag=False, ground=False, noise=False)
     sim.reset(pos_ned_m=(0.0, 0.0, -100.0), rotor_speed_rad_s=[w] * 4)
-    for _ in range(3000):                             # 12 s: 28 time constants m / (4 k_z w)
+    for _ in range(1500):                             # 6 s: 27 time constants m / (4 k_z w)
         sim.step(0.004, [w] * 4)
     assert sim.state.vel_ned_m_s[2] == pytest.approx(v_exact, rel=1e-9)
     assert max(map(abs, sim.state.vel_ned_m_s[:2])) < 1e-12

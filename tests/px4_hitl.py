@@ -170,6 +170,7 @@ def run(root: Path, work: Path, *, fault: float = 0.0, seed: int = 0, mission: b
                     res = pf.fly(gcs, mission=mission, hovers=hovers)
                 except RuntimeError as e:   # PX4 never ready, or refused: the link's figures still count
                     res = {"flight_error": str(e)}
+                t_end = time.time()         # before the processes stop
         finally:
             gcs.m.close()
     res.update(path="hitl", fault=fault)
@@ -178,7 +179,7 @@ def run(root: Path, work: Path, *, fault: float = 0.0, seed: int = 0, mission: b
     summary = (work / "xquad.out").read_text(errors="replace")
     res.update(pf.bridge_timing(summary))
     res["bridge_bad_frames"] = bridge_bad_frames(summary)
-    t0, t1 = res.get("hover_window_wall_s", (t_start + 20.0, time.time()))     # else: the run on the ground
+    t0, t1 = res.get("hover_window_wall_s", (t_start + 20.0, t_end))     # else: the run on the ground
     res.update(wire_budget(rig.stats, t0, t1))
     tl = sorted((work / "logs").glob("*.tlog"))
     if tl:

@@ -10,7 +10,7 @@ to `fly.fly`. The format, key by key: docs/flight-spec.md.
     [controller]                   # name (absent: the scenario's), params_file; [controller.params]
     [link]                         # kind; gcs, flightgear: URLs
     [pacing]                       # realtime, speed (absent: as fast as it goes), rate_hz, timeout_s
-    [wind]                         # sim.environment.WindConfig's fields
+    [wind]                         # sim.environment.WindConfig's fields (absent: the scenario's [wind])
     [sensors]                      # sim.sensors.SensorConfig's fields (absent: the profile's GPS)
     [logging]                      # dir (absent: nothing written), rerun, spawn
 
@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .config import ConfigError, Table, load_toml
-from .sim.environment import WindConfig
+from .sim.environment import TURBULENCE, WindConfig
 from .sim.sensors import SensorConfig
 
 LINKS = ("udp", "tcp", "serial", "mem", "direct")
@@ -102,7 +102,7 @@ class FlightSpec:
     controller: ControllerSpec = ControllerSpec()
     link: LinkSpec = LinkSpec()
     pacing: PacingSpec = PacingSpec()
-    wind: WindConfig = WindConfig()
+    wind: WindConfig | None = None            # None: the scenario's [wind] (still air without one)
     sensors: SensorConfig | None = None       # None: defaults, GPS at the controller profile's rate and delay
     logging: LoggingSpec = LoggingSpec()
 
@@ -246,7 +246,8 @@ def _read_controller(t: Table) -> ControllerSpec:
 _NONNEG = {"min": 0.0}
 SENSOR_LIMITS = {f.name: _NONNEG for f in dataclasses.fields(SensorConfig)} | \
     {"gps_rate_hz": {"positive": True}, "gps_pos_tau_s": {"positive": True}}
-WIND_LIMITS = {"gust_sigma_m_s": _NONNEG, "gust_tau_s": {"positive": True}}
+WIND_LIMITS = {"gust_sigma_m_s": _NONNEG, "gust_tau_s": {"positive": True}, "turbulence": {"choices": TURBULENCE},
+               "turbulence_sigma_m_s": _NONNEG}
 
 def plain(cls, limits: dict | None = None, read=None) -> tuple:
     """A SECTIONS row for a table: read(document, name) by `read(table)` (default: its

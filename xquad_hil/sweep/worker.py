@@ -9,6 +9,7 @@ A flight that raises, or runs past its wall limit, comes back as a failed row.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import tempfile
@@ -70,7 +71,7 @@ def with_values(spec, values):
     from .spec import axis_fields
     fields = axis_fields()
     keys: dict = {}
-    params, override, sensors = dict(spec.controller.params), dict(spec.airframe.override), {}
+    params, override, sensors, wind = dict(spec.controller.params), dict(spec.airframe.override), {}, {}
     for k, v in values:
         group, _, field = k.rpartition(".")
         if k == "controller":
@@ -83,13 +84,25 @@ def with_values(spec, values):
         if group == "sensors":
             sensors[field] = v
         elif group == "wind":
-            keys[f"wind.{field}"] = v
+            wind[field] = v
         else:
             override[f"rotors.{field}" if group == "airframe.rotors" else field] = v
     keys.update({"controller.params": params, "airframe.override": override})
     if sensors:      # the same base `fly` uses without overrides: GPS at the profile's rate
         keys["sensors"] = SensorConfig(gps_rate_hz=load_profile("kk2").gps_rate_hz, **sensors)
+    if wind:
+        keys["wind"] = grid_wind(spec, wind)
     return spec.with_keys(keys, "the sweep's grid")
+
+
+def grid_wind(spec, values: dict):
+    """The flight's wind (the spec's, else its scenario's [wind]) with a row's `wind.<field>`
+    values; a turbulence intensity on the grid flies Dryden turbulence (its 0 is still air)."""
+    from ..pilot import load_scenario
+    base = spec.wind if spec.wind is not None else load_scenario(spec.scenario.file).wind
+    if "turbulence_sigma_m_s" in values and base.turbulence == "none":
+        values = {**values, "turbulence": "dryden"}
+    return dataclasses.replace(base, **values)
 
 
 def fly_one(t: dict) -> dict:

@@ -53,21 +53,26 @@ def test_version():
 
 def test_hil_quiet_drops_the_chatter_and_keeps_the_result(tmp_path, capsys):
     """--quiet means what it means for fly: no banner, stage lines or hints; the result (the
-    summary, here of a run stopped by Ctrl-C while it waits for its KK-2) still prints."""
-    import _thread
+    summary, here of a run stopped by SIGTERM while it waits for its KK-2) still prints."""
+    import os
+    import signal
     import threading
-    from xquad_hil.cli import EXIT_SIGINT, main
     import time
+    from xquad_hil.cli import EXIT_SIGTERM, main
 
-    def stop_once_flying():                  # the session is up once its tlog exists
+    def stop_once_waiting():                 # the session is up once its tlog exists
         t_end = time.monotonic() + 30
         while not list(tmp_path.glob("*.tlog")) and time.monotonic() < t_end:
             time.sleep(0.02)
         time.sleep(0.1)
-        _thread.interrupt_main()
-    threading.Thread(target=stop_once_flying, daemon=True).start()
-    rc = main(["hil", "--profile", "kk2", "--link", "udpin://127.0.0.1:0", "--no-rerun", "--quiet",
-               "--log-dir", str(tmp_path)])
+        os.kill(os.getpid(), signal.SIGTERM)
+    before = signal.getsignal(signal.SIGTERM)
+    threading.Thread(target=stop_once_waiting, daemon=True).start()
+    try:
+        rc = main(["hil", "--profile", "kk2", "--link", "udpin://127.0.0.1:0", "--no-rerun", "--quiet",
+                   "--connect-timeout", "60", "--log-dir", str(tmp_path)])
+    finally:
+        signal.signal(signal.SIGTERM, before)      # main() set its own for the run
     out, err = capsys.readouterr()
-    assert rc == EXIT_SIGINT and err == "stopped; logs closed\n", err
+    assert rc == EXIT_SIGTERM and err == "stopped; logs closed\n", err
     assert out.startswith("simulated 0.00 s: 0 steps, 0 actuator messages, stopped in stage waiting for heartbeat")

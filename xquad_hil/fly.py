@@ -311,17 +311,23 @@ def _linked_session(flight: Flight, status):
                         crash_ends_flight=flight.sc.crash_ends_flight)
     sess = build_session(cfg, pilot=flight.pilot, recorder_factory=rec_factory, port=port, status=status,
                          clock=flight.clock, observers=flight.observers)
-    if sess.recorder is not None:
-        from .hil.estimate import TelemetryTap
-        sess.router.attach(sess.link, TelemetryTap(sess.node, sess.recorder.series))
     proc = None
-    if node is not None:
-        from .link import Link
-        ctrl_link = Link(ctrl_port, system_id=1, component_id=1)
-        sess.router.attach(ctrl_link, node)
-        ctrl_link.send(node.heartbeat())
-    else:
-        proc = _start_controller(flight, ctrl_url)
+    try:
+        if sess.recorder is not None:
+            from .hil.estimate import TelemetryTap
+            sess.router.attach(sess.link, TelemetryTap(sess.node, sess.recorder.series))
+        if node is not None:
+            from .link import Link
+            ctrl_link = Link(ctrl_port, system_id=1, component_id=1)
+            sess.router.attach(ctrl_link, node)
+            ctrl_link.send(node.heartbeat())
+        else:
+            proc = _start_controller(flight, ctrl_url)
+    except BaseException:                 # the session's logs and ports, and the pty's other end
+        sess.close()
+        for c in closers:
+            c()
+        raise
     return sess, node, proc, closers
 
 

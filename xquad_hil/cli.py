@@ -77,7 +77,7 @@ NO_RERUN_HELP = "do not write the .rrd recording (the .tlog still is)"
 SPAWN_HELP = "also stream live to a Rerun viewer"
 LOG_DIR_HELP = "folder for the run's .tlog and .rrd (default: logs)"
 SEED_HELP = "seed of the sensor noise and gusts (default: 0): the same seed flies the same flight"
-AIRFRAME_HELP = "shipped name (paper-x, paper-table2) or a TOML path (default: paper-x)"
+AIRFRAME_HELP = "shipped name (paper-x, ardupilot-quad, gazebo-iris, ...) or a TOML path (default: paper-x)"
 JSON_HELP = "print the result as one JSON object"
 SILENCE_HELP = "leave when the bridge that talked to it has been silent S seconds (default: serve until stopped)"
 CONNECT_HELP = "give up (exit 3) when no bridge talks within S seconds (default: wait forever)"
@@ -438,7 +438,8 @@ def _params_options(sub) -> None:
              "ardupilot-sitl"),
             ("px4-params", "PX4", "QGroundControl .params file", "px4-sitl")):
         c = sub.add_parser(name, help=f"{what} parameters that fit an airframe, as a {fmt}")
-        c.add_argument("airframe", metavar="AIRFRAME", help="shipped name (paper-x, paper-table2) or a TOML path")
+        c.add_argument("airframe", metavar="AIRFRAME",
+                       help="shipped name (paper-x, ardupilot-quad, gazebo-iris, ...) or a TOML path")
         c.add_argument("--out", type=Path, metavar="FILE", help="write here (default: print)")
         c.add_argument("--profile", default=default, metavar="NAME", help=f"{what} profile giving the output "
                        f"order{' and PWM range' if what == 'ArduCopter' else ''} (default: {default})")

@@ -249,6 +249,7 @@ SENSOR_LIMITS = {f.name: _NONNEG for f in dataclasses.fields(SensorConfig)} | \
 WIND_LIMITS = {"gust_sigma_m_s": _NONNEG, "gust_tau_s": {"positive": True}, "turbulence": {"choices": TURBULENCE},
                "turbulence_sigma_m_s": _NONNEG}
 
+
 def plain(cls, limits: dict | None = None, read=None) -> tuple:
     """A SECTIONS row for a table: read(document, name) by `read(table)` (default: its
     dataclass's plain fields), written from its fields (write None)."""

@@ -115,6 +115,7 @@ def _open_loop(airframes, wind_ned=(2.0, 1.0, 0.0), dt=0.004, steps=750):
     """RotorPy's Multirotor (aero on, its own params and integrator) and our Simulator, one per
     airframe, from the same tumbling state in a steady wind, the same rotor commands each step:
     the largest position (m) and attitude (deg) differences of each, and how far RotorPy's turned (rad)."""
+    params = _hummingbird_params()                     # skips without rotorpy
     from rotorpy.vehicles.multirotor import Multirotor
     pos, vel, om = (0.0, 0.0, -10.0), (3.0, -2.0, 1.0), (0.5, -0.3, 0.8)
     q = quat_from_euler(math.radians(10), math.radians(-5), math.radians(30))
@@ -123,7 +124,7 @@ def _open_loop(airframes, wind_ned=(2.0, 1.0, 0.0), dt=0.004, steps=750):
             for af in airframes]
     for sim in sims:
         sim.reset(pos_ned_m=pos, vel_ned_m_s=vel, q_ned_frd=q, omega_frd_rad_s=om, rotor_speed_rad_s=w0)
-    vehicle = Multirotor(_hummingbird_params(), aero=True)
+    vehicle = Multirotor(params, aero=True)
     st = {"x": rp.ned_to_zup(pos), "v": rp.ned_to_zup(vel), "q": rp.quat_to_rotorpy(q), "w": rp.ned_to_zup(om),
           "wind": rp.ned_to_zup(wind_ned), "rotor_speeds": np.array(w0)}
     diffs = [[0.0, 0.0] for _ in sims]

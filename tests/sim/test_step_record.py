@@ -64,7 +64,8 @@ def fly() -> str:
     sim = Simulator(af, seed=11, wind=WindConfig(mean_ned_m_s=(1.0, -0.5, 0.0), gust_sigma_m_s=0.8))
     sim.reset(pos_ned_m=(0.0, 0.0, -1.0), rotor_speed_rad_s=[af.hover_speed_rad_s()] * 4)
     _steps(sim, 2000, h)
-    assert [e.kind for e in sim.events] == ["touchdown", "liftoff", "touchdown", "crash"], sim.events
+    # the lift-off presses the gear as the rotors spin up (the samples as before): no touch-down
+    assert [e.kind for e in sim.events] == ["touchdown", "liftoff", "crash"], sim.events
     bare = Simulator(af, seed=11, drag=False, ground=False, noise=False)
     bare.reset(pos_ned_m=(0.0, 0.0, -1.0), q_ned_frd=(0.9, 0.1, -0.2, 0.3), omega_frd_rad_s=(0.2, -0.1, 0.5))
     _steps(bare, 500, h)

@@ -6,7 +6,10 @@ Public API (fixed names, see docs/api.md):
     sim.step(0.004, [w1, w2, w3, w4])     # rotor speed commands, rad/s, airframe order
     sim.state.pos_ned_m, sim.imu, sim.gps    # frozen samples: Truth, ImuSample, GpsSample
 Ground: NED down = 0 at home. Resting on it the vehicle is held exactly (no
-sinking, drift or jitter) until the rotors' thrust exceeds its weight. A
+sinking, drift or jitter) until the rotors' thrust exceeds its weight; it is then on
+its landing gear, and lifts off (an event) when a step ends above the ground: the
+rotors still spinning up through the step may first press it into the gear, which is
+no touch-down. A
 touch-down is stopped by the landing gear, a critically damped spring
 (GEAR_OMEGA_RAD_S), so the deceleration reaches the accelerometer as it
 would on a real vehicle (an estimator integrating it sees the vehicle stop);
@@ -165,8 +168,8 @@ class Simulator:
         if self.landed and not (self.crashed and self.crash_ends_flight):   # a wreck stays down
             wr, w_end = m.end_of_step(self._w, u, dt_s)
             if wr[0] > m.m * self.g:
-                self.landed = False
-                self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
+                self.landed = False     # off its rest; lifted off once the step ends above the ground
+                self.contact = True
             else:
                 self._w, self._wrench = w_end, wr
         self._ground_acc_d = 0.0
@@ -180,7 +183,8 @@ class Simulator:
                     if self.contact:
                         self._gear(dt_s)
                 elif self.contact:
-                    self.contact = False     # lifted off again before coming to rest
+                    self.contact = False     # off the ground: from rest, or before coming to rest
+                    self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
         self.t += dt_s
         truth = self._sample(dt_s)
         self.gps = self._gps(truth) if self.t + GPS_EPS_S >= self.sensors.due_t_s else None

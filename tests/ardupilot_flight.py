@@ -36,6 +36,7 @@ from typing import NamedTuple
 from pymavlink import mavutil
 
 import px4_flight as pf
+from peers import one_peer_at_a_time
 
 REPO = Path(__file__).resolve().parent.parent
 HOME = (47.397742, 8.545594, 488.0)        # xquad-hil's Home(): the same for both simulators
@@ -423,6 +424,11 @@ def fly(gcs: Gcs, rig: Rig, mission: bool = True) -> dict:
 
 def run(sim: str, root: Path, work: Path, *, instance: int = 1, speedup: float = 1.0, params="derive",
         mission: bool = True, record: bool = False, airframe: str = "paper-x") -> dict:
+    with one_peer_at_a_time():
+        return _run(sim, root, work, instance, speedup, params, mission, record, airframe)
+
+
+def _run(sim, root, work, instance, speedup, params, mission, record, airframe) -> dict:
     with Rig(sim, root, work, instance, speedup, params, record, airframe=airframe) as rig:
         gcs = Gcs(f"tcp:127.0.0.1:{5760 + 10 * instance}")
         try:

@@ -42,6 +42,7 @@ from pathlib import Path
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from peers import loaded, one_peer_at_a_time
 from xquad_hil.hil.px4_clock import HINT_MIN_WAIT_S, ekf_wait_s, host_monotonic_s
 
 REPO = Path(__file__).resolve().parent.parent
@@ -558,6 +559,11 @@ def bridge_timing(summary: str) -> dict:
 
 def run(sim: str, root: Path, work: Path, *, mission: bool = True, px4_params: Path | None = None,
         seed: int = 0, hovers: int = 1, extra=(), nolockstep: bool = False) -> dict:
+    with one_peer_at_a_time():
+        return _run(sim, root, work, mission, px4_params, seed, hovers, extra, nolockstep)
+
+
+def _run(sim, root, work, mission, px4_params, seed, hovers, extra, nolockstep) -> dict:
     gcs = Gcs()          # bound before PX4 starts: its preflight STATUSTEXT is heard
     with Rig(sim, root, work, px4_params, seed, extra, nolockstep=nolockstep):
         try:

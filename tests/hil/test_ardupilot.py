@@ -14,9 +14,10 @@ from pathlib import Path
 import pytest
 
 import ardupilot_flight as af
+from peers import PEERS, one_peer_at_a_time
 
 ROOT = af.ardupilot_root()
-pytestmark = pytest.mark.skipif(ROOT is None, reason="ARDUPILOT_ROOT not set to a built ArduPilot tree")
+pytestmark = [pytest.mark.skipif(ROOT is None, reason="ARDUPILOT_ROOT not set to a built ArduPilot tree"), PEERS]
 
 
 def _fly(sim, **kw):

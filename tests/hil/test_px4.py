@@ -13,12 +13,13 @@ from pathlib import Path
 import pytest
 
 import px4_flight as pf
+from peers import PEERS
 from xquad_hil.hil.profiles import load_profile
 
 ROOT = pf.px4_root()
 HOVERS = 3          # one hover's height sd: 0.006-0.013 m ours, 0.012-0.017 jMAVSim; medians
                     # of three: 0.008-0.012 ours, 0.015-0.017 jMAVSim
-pytestmark = pytest.mark.skipif(ROOT is None, reason="PX4_ROOT not set to a built PX4 tree")
+pytestmark = [pytest.mark.skipif(ROOT is None, reason="PX4_ROOT not set to a built PX4 tree"), PEERS]
 
 
 def _fly(sim, **kw):

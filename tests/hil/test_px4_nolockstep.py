@@ -11,9 +11,10 @@ from pathlib import Path
 import pytest
 
 import px4_flight as pf
+from peers import PEERS
 
 ROOT = pf.px4_root(pf.NOLOCKSTEP_BUILD)
-pytestmark = pytest.mark.skipif(ROOT is None, reason=f"PX4_ROOT has no build/{pf.NOLOCKSTEP_BUILD}")
+pytestmark = [pytest.mark.skipif(ROOT is None, reason=f"PX4_ROOT has no build/{pf.NOLOCKSTEP_BUILD}"), PEERS]
 PERIOD_MS = 4.0          # the px4-sitl profile's 250 Hz
 
 

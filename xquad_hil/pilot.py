@@ -77,10 +77,10 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     desc = t.str("description", "")
     dur = t.num("duration_s", positive=True)
     ctrl = t.str("controller")
-    if ":" not in ctrl:
+    if ctrl and ":" not in ctrl:
         from .control.load import NAMES
         if ctrl not in NAMES:
-            raise t.fail("controller", f"must be one of {', '.join(NAMES)} or FILE.py:Class, got {ctrl!r}")
+            t.bad("controller", f"must be one of {', '.join(NAMES)} or FILE.py:Class, got {ctrl!r}")
     sl = t.bool("self_level")
     dist = t.sub("disturbance", {})
     mism = dist.vec("thrust_mismatch", default=None) if dist.has("thrust_mismatch") else None
@@ -97,7 +97,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         if thr is not None and thr != "hold":
             thr = st.num("throttle", min=0.0, max=1.0)
         if thr == "hold" and hold is None:
-            raise st.fail("throttle", '"hold" needs an [altitude_hold] table')
+            st.bad("throttle", '"hold" needs an [altitude_hold] table')
         g = st.str("gesture", None, choices=("arm", "disarm")) if st.has("gesture") else None
         steps.append(Step(st.num("t_s", min=0.0),
                           *(st.num(k, min=-1.0, max=1.0) if st.has(k) else None
@@ -107,7 +107,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         st.done()
     ts = [s.t_s for s in steps]
     if ts != sorted(ts):
-        raise t.fail("step", "steps must be in time order")
+        t.bad("step", "steps must be in time order")
     params = []
     if t.has("param"):
         for pt in t.subs("param"):

@@ -114,6 +114,7 @@ def pendulum(path: Path) -> dict:
         n = len(per)
     else:
         series = t.str("series_csv")
+        t.check()
         sp = (path.parent / series)
         data = read_table(sp, ("time", "angle"), min_rows=10)
         T, sT = _period_from_series(np.array(data["time"]), np.array(data["angle"]), sp)

@@ -22,7 +22,7 @@ import re
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
-from ..config import Table
+from ..config import Table, near_miss
 from ..errors import UserError
 
 OPS = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge, "=": operator.eq}
@@ -72,7 +72,8 @@ class Verdict:
 
 
 def _unknown(name: str, known: Iterable[str]) -> str:
-    return f"no figure {name!r} (have {', '.join(known)})"
+    near = near_miss(name, known)
+    return f"no figure {name!r} " + (f"(did you mean {near}?)" if near else f"(have {', '.join(known)})")
 
 
 def _number(v) -> float | bool | None:
@@ -95,9 +96,10 @@ def from_table(t: Table, known: tuple[str, ...]) -> tuple[Expectation, ...]:
     """A scenario's [expect] table; a ConfigError names the file and the key."""
     out = []
     for name in list(t.data):
-        if name not in known:
-            raise t.fail(name, _unknown(name, known))
         v = t.raw(name)
+        if name not in known:
+            t.bad(name, _unknown(name, known))
+            continue
         if isinstance(v, dict):
             sub = t.sub(name)
             lims = tuple(Limit(_TABLE_OPS[k], sub.num(k)) for k in ("min", "max") if sub.has(k))

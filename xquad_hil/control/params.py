@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError, load_toml
+from ..config import ConfigError, load_toml, near_miss
 
 TYPES = {"float": float, "int": int, "bool": bool, float: float, int: int, bool: bool}
 MAX_NAME = 16
@@ -86,13 +86,23 @@ def build(cls, values: dict, source: str, base=None):
     """Params from `values` (name -> value) over `base` (default: the declared defaults);
     an unknown name, wrong type or out-of-range value is one ConfigError naming source and name."""
     by_name = {s.name: s for s in specs(cls)}
-    out = {}
+    out, problems, guess = {}, [], False
     for k, v in values.items():
         s = by_name.get(k)
         if s is None:
-            raise ConfigError(f"{source}: {k}: unknown parameter of {cls.__qualname__} "
-                              f"(have {', '.join(by_name) or 'none'})")
-        out[k] = _check(s, v, f"{source}: {k}")
+            near = near_miss(k, by_name)
+            guess |= near is None
+            problems.append(f"{k}: unknown parameter of {cls.__qualname__}"
+                            + (f" (did you mean {near}?)" if near else ""))
+            continue
+        try:
+            out[k] = _check(s, v, k)
+        except ConfigError as e:
+            problems.append(str(e))
+    if problems:
+        have = f" ({cls.__qualname__} has {', '.join(by_name) or 'none'})" if guess else ""
+        raise ConfigError(f"{source}: " + (problems[0] if len(problems) == 1 else
+                                          f"{len(problems)} problems: " + "; ".join(problems)) + have)
     return dataclasses.replace(base if base is not None else cls(), **out)
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Table, data_path, load_toml
+from ..config import MISSING, Table, data_path, load_toml
 from .environment import G0_M_S2
 
 SPIN = {"cw": 1, "ccw": -1}
@@ -114,7 +114,7 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
     curve = _curve(prop_t, "throttle_curve")
     prop_t.done()
     if prop["min_speed_rad_s"] >= prop["max_speed_rad_s"]:
-        raise prop_t.fail("min_speed_rad_s", "must be below max_speed_rad_s")
+        prop_t.bad("min_speed_rad_s", "must be below max_speed_rad_s")
     rotors = []
     for rt in t.subs("rotor"):
         pos = rt.vec("position_frd_m", 3)
@@ -126,7 +126,7 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
             inertia_kg_m2=rp["rotor_inertia_kg_m2"], time_constant_s=rp["time_constant_s"],
             min_speed_rad_s=rp["min_speed_rad_s"], max_speed_rad_s=rp["max_speed_rad_s"]))
         if math.hypot(pos[0], pos[1]) == 0:
-            raise rt.fail("position_frd_m", "a rotor cannot sit on the z axis")
+            rt.bad("position_frd_m", "a rotor cannot sit on the z axis")
         rt.done()
     if len(rotors) < 3:
         raise t.fail("rotor", f"need at least 3 rotors, got {len(rotors)}")
@@ -140,29 +140,37 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
                     throttle_curve=curve)
 
 
+_UNIT_INERTIA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))   # stands in for a bad one
+
+
 def _inertia(t: Table) -> tuple[tuple[float, float, float], ...]:
     v = t.raw("inertia_kg_m2")
+    if v is MISSING:
+        return _UNIT_INERTIA
     if (not isinstance(v, list) or len(v) != 3
             or not all(isinstance(r, list) and len(r) == 3 for r in v)
             or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for r in v for x in r)):
-        raise t.fail("inertia_kg_m2", "expected a 3x3 list of numbers")
+        return t.bad("inertia_kg_m2", "expected a 3x3 list of numbers", _UNIT_INERTIA)
     a = np.array(v, float)
     if not np.all(np.isfinite(a)):
-        raise t.fail("inertia_kg_m2", "must be finite")
+        return t.bad("inertia_kg_m2", "must be finite", _UNIT_INERTIA)
     if not np.allclose(a, a.T, rtol=1e-9, atol=1e-15):
-        raise t.fail("inertia_kg_m2", "must be symmetric")
+        return t.bad("inertia_kg_m2", "must be symmetric", _UNIT_INERTIA)
     eig = np.linalg.eigvalsh(a)
     if eig.min() <= 0:
-        raise t.fail("inertia_kg_m2", f"not positive definite (eigenvalues {eig.round(9).tolist()})")
+        return t.bad("inertia_kg_m2", f"not positive definite (eigenvalues {eig.round(9).tolist()})",
+                     _UNIT_INERTIA)
     e1, e2, e3 = sorted(eig)
     if e1 + e2 < e3 * (1 - 1e-9):
-        raise t.fail("inertia_kg_m2", f"breaks the triangle inequality: principal moments "
-                     f"{e1:.6g} + {e2:.6g} < {e3:.6g}")
+        return t.bad("inertia_kg_m2", f"breaks the triangle inequality: principal moments "
+                     f"{e1:.6g} + {e2:.6g} < {e3:.6g}", _UNIT_INERTIA)
     return tuple(tuple(float(x) for x in r) for r in a)
 
 
 def _curve(t: Table, k: str) -> tuple[tuple[float, float], ...]:
     v = t.raw(k)
+    if v is MISSING:
+        return ((0.0, 0.0), (1.0, 1.0))
     ok = isinstance(v, list) and len(v) >= 2 and all(
         isinstance(p, list) and len(p) == 2 and all(
             isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in p)

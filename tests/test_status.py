@@ -51,7 +51,7 @@ def test_fly_shows_a_live_line_on_a_terminal_and_the_summary_after_ctrl_c(tmp_pa
     live = _live(out)
     assert len(live) >= 2 and all(len(seg.rstrip()) <= 79 for seg in live)
     assert any("1.0x" in seg for seg in live)                       # real-time factor
-    assert code == 143 and "The flight so far" in out and "logs:" in out   # SIGTERM: summary, logs
+    assert code == 143 and "the flight so far, not judged" in out and "logs:" in out   # SIGTERM: summary, logs
 
 
 def test_fly_is_quiet_when_piped(tmp_path):
@@ -116,7 +116,7 @@ def test_piped_hil_and_kk2_say_where_they_wait_each_stage_and_where_they_stopped
     assert "\r" not in "".join(h) + k_err + h_out + k_out and "Traceback" not in "".join(h) + k_err
     stages = [x.split(" at ")[0][len("xquad-hil: "):] for x in h if x.startswith("xquad-hil: ") and " at " in x]
     assert stages[0] == "waiting for heartbeat" and "armed" in stages
-    assert h[-1] == "stopped; logs closed"
+    assert h[-1] == "xquad-hil: stopped; logs closed"
     summary = h_out.splitlines()                                       # the result: standard output
     assert summary[0].startswith("simulated ") and summary[0].endswith(f"stopped in stage {stages[-1]}")
     assert summary[-1].startswith("  logs: ")
@@ -130,7 +130,7 @@ def test_piped_hil_stopped_before_any_controller_names_the_stage(tmp_path):
     StderrLines(p).until("waiting for a heartbeat from PX4 on tcpin://127.0.0.1:")
     p.send_signal(signal.SIGINT)                                       # Ctrl-C
     out, err = (x.decode() for x in p.communicate(timeout=20))
-    assert p.returncode == 130 and err.splitlines()[-1] == "stopped; logs closed"
+    assert p.returncode == 130 and err.splitlines()[-1] == "xquad-hil: stopped; logs closed"
     assert out.startswith("simulated 0.00 s: 0 steps, 0 actuator messages, stopped in stage waiting for heartbeat")
 
 

@@ -283,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
         return COMMANDS[args.cmd](args)
     except KeyboardInterrupt as e:
         if args.cmd not in ("kk2", "controller", "view"):   # they say their own stop line
-            print("stopped; logs closed", file=sys.stderr)
+            print("xquad-hil: stopped; logs closed", file=sys.stderr)
         return EXIT_SIGTERM if isinstance(e, Terminated) else EXIT_SIGINT
     except UserError as e:            # only our own: anything else is a bug and keeps its traceback
         print_controller_error(e)
@@ -316,22 +316,22 @@ def cmd_fly(args) -> int:
     if args.junit is not None:
         from .ci.junit import write_report
         write_report(args.junit, s)
-    if s["interrupted"]:
-        print(f"{s['stop_reason']}; logs closed. The flight so far:", file=sys.stderr)
+    if s["interrupted"]:              # the flight so far, not judged (docs/output.md)
+        print(f"xquad-hil: {s['stop_reason']}; logs closed; the flight so far, not judged:", file=sys.stderr)
     if args.json:
         print(json.dumps({**s, "final_truth": s["final_truth"]._asdict()}))
     else:
         print(summary_text(s))
-    if s["controller_fault"]:         # the user's bug: its line, its traceback, a failed flight
+    if s["controller_traceback"] is not None:    # in this process; in its own, the controller said it
         print(f"xquad-hil: error: {s['controller_fault']}", file=sys.stderr)
-        print((s["controller_traceback"] or "").rstrip(), file=sys.stderr)
-        return 1
+        if s["controller_traceback"].strip():
+            print(s["controller_traceback"].rstrip(), file=sys.stderr)
     if s["interrupted"]:
         return {"Terminated": EXIT_SIGTERM, "KeyboardInterrupt": EXIT_SIGINT}.get(s["interrupted"], 3)
     for v in s["expectations"]:
         if not v["met"]:
             print(f"xquad-hil: missed: {v['line']}", file=sys.stderr)
-    return 0 if s["met"] and s["sim_duration_s"] > 0 else 1
+    return 0 if s["met"] and s["sim_duration_s"] > 0 and not s["controller_fault"] else 1
 
 
 def cmd_hil(args) -> int:

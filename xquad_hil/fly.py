@@ -242,7 +242,9 @@ class Flight:
         figures = {k: _figure(v) for k, v in self.metrics.result().items()}
         figures.update({col: tracking[k] for col, k in TRACKING.items()})
         figures.update(crashed=s.crashed, landed=s.landed)
+        figures = rounded(figures)
         verdicts = check(self.exps, figures)
+        fault_text = str(fault) if fault is not None else _fault_told(events)
         return {
             "scenario": self.sc.name, "controller": self.ctrl, "observes": self.loaded.observes,
             "link": self.link, "seed": self.seed,
@@ -257,14 +259,38 @@ class Flight:
             "final_truth": s,
             "armed_at_end": armed,
             "expectations": [v.as_dict() for v in verdicts],
-            "met": all(v.met for v in verdicts),
-            "controller_fault": str(fault) if fault is not None else None,
+            "met": interrupted is None and all(v.met for v in verdicts),
+            "verdict": _verdict(interrupted, verdicts),
+            "controller_fault": fault_text,
             "controller_traceback": fault.detail if fault is not None else None,
             "controller_late_loops": slot.late if slot is not None else None,
             "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in events],
             "interrupted": type(interrupted).__name__ if interrupted is not None else None,
             "stop_reason": STOPPED.get(type(interrupted).__name__, str(interrupted)) if interrupted else None,
         }
+
+
+FAULT = "controller fault: "      # how a controller's node says its fault (control/node.py)
+
+
+def _fault_told(events) -> str | None:
+    """A controller's fault as its own process said it over the link (STATUSTEXT), else None."""
+    return next((txt[len(FAULT):] for _, k, txt in events if k == "controller" and txt.startswith(FAULT)), None)
+
+
+def _verdict(interrupted, verdicts) -> str:
+    """met, missed, or why the flight was not judged: timed out, stopped by Ctrl-C or SIGTERM."""
+    if interrupted is not None:
+        return "timed out" if isinstance(interrupted, FlightTimeout) else \
+            STOPPED.get(type(interrupted).__name__, str(interrupted))
+    return "met" if all(v.met for v in verdicts) else "missed"
+
+
+def rounded(figures: dict) -> dict:
+    """Each float figure rounded to its precision (sweep.metrics.PRECISION)."""
+    from .sweep.metrics import PRECISION
+    return {k: round(v, PRECISION[k]) if isinstance(v, float) and k in PRECISION else v
+            for k, v in figures.items()}
 
 
 def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, spawn, status,
@@ -334,6 +360,9 @@ def summary_text(s: dict) -> str:
             if s["link"] == "direct" else
             f"  link: {ls['tx_msgs']} sent, {ls['rx_msgs']} received, {ls['bad_frames']} bad frames, "
             f"{ls['lockstep_timeouts']} lockstep timeouts")
+    judged = [f"  {'met' if v['met'] else 'MISSED'} {v['line']}" for v in s["expectations"]]
+    if s["interrupted"] and s["expectations"]:
+        judged = [f"  not judged ({s['verdict']}): {len(s['expectations'])} expectations"]
     lines = [
         f"scenario {s['scenario']} ({s['controller']}, {s['observes']}-fed, {s['link']}, {s['mode']}, "
         f"seed {s['seed']})",
@@ -341,13 +370,21 @@ def summary_text(s: dict) -> str:
         f"({s['wall_s']:.2f} s in all): {s['real_time_factor']}x real time, {s['exchanges_per_s']} exchanges/s",
         f"  max tilt {s['max_tilt_deg']:.1f} deg, max altitude {s['max_altitude_m']:.2f} m, "
         f"final position NED {s['final_pos_ned_m']} m",
-        f"  {'CRASHED' if s['crashed'] else 'no crash'}, {'landed' if s['landed'] else 'airborne'}, "
-        f"{'armed' if s['armed_at_end'] else 'disarmed'}",
+        f"  {states_text(s['crashed'], s['landed'], s['armed_at_end'])}",
         *track,
         f"  energy {s['energy_j']:.0f} J (rotor shafts)",
         link,
         *(f"  event {e}" for e in s["events"]),
-        *(f"  {'met' if v['met'] else 'MISSED'} {v['line']}" for v in s["expectations"]),
+        *judged,
         f"  logs: {s['tlog'] or 'no tlog (direct)'}" + (f", {s['rrd']}" if s["rrd"] else ""),
     ]
     return "\n".join(lines)
+
+
+def states_text(crashed: bool, landed: bool, armed: bool) -> str:
+    """The vehicle's end states in words that do not contradict each other: a wreck is on the
+    ground, not landed; armed is the controller's word, not the vehicle's."""
+    if crashed:
+        return "CRASHED, " + ("on the ground" if landed else "airborne again") + \
+            (", the controller still armed" if armed else ", the controller disarmed")
+    return f"no crash, {'landed' if landed else 'airborne'}, {'armed' if armed else 'disarmed'}"

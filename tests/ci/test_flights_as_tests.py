@@ -90,7 +90,7 @@ def test_missed_exits_1_one_line_per_miss_and_the_command_line_replaces_the_scen
     p = _fly(tmp_path, "--scenario", "open-loop", "--no-rerun", "--json", "--expect", "max_tilt_deg<15",
              "--expect", "crashed=false", "--expect", "energy_j>1", "--junit", str(tmp_path / "r.xml"))
     assert p.returncode == 1, p.stderr
-    assert p.stderr.splitlines() == ["xquad-hil: missed: max_tilt_deg: expected max_tilt_deg < 15, got 91.6245",
+    assert p.stderr.splitlines() == ["xquad-hil: missed: max_tilt_deg: expected max_tilt_deg < 15, got 91.62",
                                      "xquad-hil: missed: crashed: expected crashed = false, got true"]
     s = json.loads(p.stdout)
     assert not s["met"] and [(v["limit"], v["met"], v["source"]) for v in s["expectations"]] == [
@@ -98,7 +98,7 @@ def test_missed_exits_1_one_line_per_miss_and_the_command_line_replaces_the_scen
         ("energy_j > 1", True, "--expect")]
     suite, cases = _junit(tmp_path / "r.xml")
     assert suite.get("failures") == "2" and suite.get("tests") == "3"
-    assert cases[0].find("failure").get("message") == "max_tilt_deg: expected max_tilt_deg < 15, got 91.6245"
+    assert cases[0].find("failure").get("message") == "max_tilt_deg: expected max_tilt_deg < 15, got 91.62"
     assert cases[2].find("failure") is None
 
 
@@ -125,7 +125,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, names):
 def test_timeout_exits_3_and_reports_errors(tmp_path):
     p = _fly(tmp_path, "--scenario", "hover", "--timeout", "0.2", "--junit", str(tmp_path / "r.xml"))
     assert p.returncode == 3, p.stderr
-    assert p.stderr.startswith("timed out: wall limit 0.2 s passed at t=")
+    assert p.stderr.startswith("xquad-hil: timed out: wall limit 0.2 s passed at t=")
     suite, cases = _junit(tmp_path / "r.xml")
     assert suite.get("errors") == str(len(cases)) == "5" and suite.get("failures") == "0"
     assert cases[0].find("error").get("message").startswith("timed out: wall limit 0.2 s")
@@ -151,7 +151,7 @@ def test_signals_exit_143_and_130_with_the_report_written(tmp_path, sig, code, w
         if p.poll() is None:
             p.kill()
     assert p.returncode == code, err
-    assert err.startswith(why)
+    assert err.startswith(f"xquad-hil: {why}")
     suite, cases = _junit(tmp_path / "r.xml")
     assert suite.get("errors") == str(len(cases)) and cases[0].find("error").get("message") == why
 

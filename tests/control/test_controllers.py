@@ -218,9 +218,10 @@ def test_a_bad_controller_ends_in_a_failsafe_with_its_file_and_line(tmp_path, lo
     if "BROKEN" in what:
         assert 'File "' in err and "mine.py\", line 27, in update" in err       # the user's traceback
         assert "xquad_hil/control/slot.py" not in err                          # not our frames
-    assert "failsafe" in out
+    assert f"controller: controller fault: {first.split('error: ', 1)[1]}" in out   # whole, as over a link
+    assert "disarm: controller disarmed" in out
     ev = read_events(next(logdir.glob("*.rrd")))                               # closed and complete
-    assert any("failsafe" in e for e in ev)
+    assert any("controller fault" in e for e in ev)
     if "BROKEN" not in what:
         return
     s = fly("hover", spec, link="mem", log_dir=logdir, recorder=False, duration_s=5.0)   # over MAVLink too

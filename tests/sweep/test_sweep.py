@@ -17,7 +17,7 @@ import pytest
 
 from xquad_hil.cli import main
 from xquad_hil.config import ConfigError
-from xquad_hil.fly import fly
+from xquad_hil.fly import fly, rounded
 from xquad_hil.pilot import load_scenario
 from xquad_hil.sweep.metrics import TRACKING, FlightMetrics, first_step, set_point
 from xquad_hil.sweep.run import Progress
@@ -193,9 +193,9 @@ def test_direct_figures_from_blocks_are_those_step_by_step():
     s = fly("roll-step", link="direct", log_dir=None, duration_s=7.1, observers=[_EachStep(m), _EachStep(tr)])
     each, track = m.result(), tr.result()
     assert s["exchanges"] % 256 and each["settling_s"] > 0 and track["rms_pos_err_m"] > 0   # a partial block; both
-    assert {k: s[k] for k in each} == each                                                  # figures defined
-    assert {col: s[col] for col in TRACKING} == {col: None if math.isnan(track[k]) else track[k]  # None: JSON's
-                                                  for col, k in TRACKING.items()}              # empty figure
+    assert {k: s[k] for k in each} == rounded(each)                      # figures defined, to their precision
+    assert {col: s[col] for col in TRACKING} == rounded({col: None if math.isnan(track[k]) else track[k]
+                                                          for col, k in TRACKING.items()})  # None: JSON's empty
     assert track["energy_j"] == each["energy_j"]
 
 
@@ -238,7 +238,7 @@ def test_a_sweep_flight_is_the_same_flight_as_fly(tmp_path):
             kk2_params={"ROLL_P": 40, "STK_ROLL": 40}, wind=WindConfig(gust_sigma_m_s=2.0),
             sensors=SensorConfig(gyro_noise_rad_s=0.02), observers=[m])
     ref = m.result()
-    assert {k: row[k] for k in ref} == ref             # exactly, every metric
+    assert {k: row[k] for k in ref} == rounded(ref)    # exactly, every metric (to its precision)
     assert row["max_tilt_deg"] == s["max_tilt_deg"] and row["crashed"] == s["crashed"]
     assert ref["settling_s"] == ref["settling_s"]       # the step happened and settled (not NaN)
     # and the inputs the worker built are these

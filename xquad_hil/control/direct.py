@@ -17,7 +17,6 @@ from .api import Inputs
 from .slot import ControllerFault
 
 EPS_S = 1e-9
-STATUS_TEXT = 50                       # STATUSTEXT's length: what a link would carry
 BLOCK_STEPS = 256                      # steps handed to block observers at once; the status line's check
 
 
@@ -164,10 +163,10 @@ class DirectLoop:
                                             for u in controls_wire(cmd.rotors)]
                             else:                    # as Airframe.throttle_to_speed, bit for bit
                                 self.cmd = [speed(u) if u > 0.0 else 0.0 for u in controls_wire(cmd.rotors)]
-                    except ControllerFault as e:
+                    except ControllerFault as e:     # as the controller's node says it over a link
                         self.fault = e
-                        c.failsafes += 1
-                        self.event("failsafe", f"{e}: motors stopped")
+                        self._say(f"controller fault: {e}")
+                        self._arm(False)
                         self.cmd = stopped
                 step(dt_s, self.cmd)
                 k = self.k = k + 1
@@ -185,7 +184,12 @@ class DirectLoop:
                 self.wall_s = mono() - t_wall0
 
     def _say(self, text: str) -> None:
-        self.event("controller", text.encode()[:STATUS_TEXT].decode(errors="replace"))
+        self.event("controller", codec.text_wire(text))
+
+    def _arm(self, armed: bool) -> None:
+        self.armed = armed
+        self.event("arm" if armed else "disarm",
+                   f"controller {'armed' if armed else 'disarmed'} at t={self.t_s:.2f} s")
 
     def _news(self, cmd) -> None:
         """What a loop says besides its rotors: text, telemetry, arming."""
@@ -199,9 +203,7 @@ class DirectLoop:
             elif self.telemetry is not None:
                 self.telemetry(self.t_s, cmd.telemetry)
         if cmd.armed != self.armed:
-            self.armed = cmd.armed
-            self.event("arm" if cmd.armed else "disarm",
-                       f"controller {'armed' if cmd.armed else 'disarmed'} at t={self.t_s:.2f} s")
+            self._arm(cmd.armed)
 
     def _observe(self) -> None:
         """The last step's sample, and every step not yet handed to the block observers."""

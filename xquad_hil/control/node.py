@@ -47,6 +47,7 @@ class ControllerNode:
         self.loops = 0
         self._gps = self._frame = self._frame_t = self._ref = self._truth = None
         self._n_out = max(16, max(i for i, _ in self.pairs) + 1)
+        self._text_id = 0                # the last chunked STATUSTEXT's id
 
     def _t(self, time_usec: int) -> float:
         """Controller time (s) from the first message: integer us first, so dt is exact."""
@@ -99,12 +100,13 @@ class ControllerNode:
         if t == "PARAM_SET":
             if self.set_param(msg.param_id, msg.param_value):
                 return [self._param_value(msg.param_id)]
-            return [self._text(f"PARAM_SET {msg.param_id}: rejected", mavlink.MAV_SEVERITY_WARNING)]
+            return self._text(f"PARAM_SET {msg.param_id}: rejected", mavlink.MAV_SEVERITY_WARNING)
         return []
 
-    @staticmethod
-    def _text(text: str, severity=mavlink.MAV_SEVERITY_INFO):
-        return mavlink.MAVLink_statustext_message(severity, text.encode()[:50])
+    def _text(self, text: str, severity=mavlink.MAV_SEVERITY_INFO) -> list:
+        """STATUSTEXT carrying the text whole (in chunks when longer than 50 bytes)."""
+        self._text_id = self._text_id % 65535 + 1
+        return codec.statustexts(severity, text, self._text_id)
 
     def _loop(self, msg) -> list:
         ts = self._t(msg.time_usec)
@@ -119,11 +121,12 @@ class ControllerNode:
             except ControllerFault as e:
                 self.fault = e
                 self.armed = False
-                replies.append(self._text(f"controller fault: {e}"[:50], mavlink.MAV_SEVERITY_CRITICAL))
+                replies += self._text(f"controller fault: {e}", mavlink.MAV_SEVERITY_CRITICAL)
                 if self.on_fault is not None:
                     self.on_fault(e)
             else:
-                replies += [self._text(m) for m in cmd.messages]
+                for m in cmd.messages:
+                    replies += self._text(m)
                 self.armed = cmd.armed
                 controls = [0.0] * self._n_out
                 rotors = codec.controls_wire(cmd.rotors)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from . import codec
 from ..errors import UserError
 from ..link.ports import parse_url
 
@@ -37,6 +38,7 @@ class ArduPilotWatch:
 
     def __init__(self, face):
         self.face = face
+        self._texts = codec.TextJoiner()       # ArduPilot's long STATUSTEXT, whole again
         self.target: tuple[int, int] | None = None
         self.ready = False
 
@@ -53,7 +55,9 @@ class ArduPilotWatch:
         if src != self.target:
             return []
         if t == "STATUSTEXT":
-            text = msg.text
+            text = self._texts.feed(src, msg)
+            if text is None:
+                return []
             self.face.event("controller", text)
             if text.startswith("PreArm:") and not self.ready:
                 self.face.ardupilot_status = text

@@ -303,3 +303,54 @@ def stick_frame(ch) -> StickFrame:
 def rc_channels(m) -> tuple:
     """A received HIL_RC_INPUTS_RAW's channels 1-5 (us)."""
     return (m.chan1_raw, m.chan2_raw, m.chan3_raw, m.chan4_raw, m.chan5_raw)
+
+
+# -- text -------------------------------------------------------------------------------
+STATUSTEXT_BYTES = 50     # one STATUSTEXT's text; a longer one goes in chunks (MAVLink 2 id, chunk_seq)
+
+
+def text_wire(text: str) -> str:
+    """A text as STATUSTEXT carries it: whole, up to 255 chunks of 50 bytes."""
+    return text.encode()[:STATUSTEXT_BYTES * 255 - 1].decode(errors="ignore")
+
+
+def statustexts(severity: int, text: str, text_id: int) -> list:
+    """STATUSTEXT messages carrying `text` whole: one with id 0 when it fits, else chunks of
+    50 bytes with id `text_id` (1-65535), the last shorter than 50 (empty if need be), as
+    MAVLink 2 sends long texts. At most 255 chunks (chunk_seq is a byte)."""
+    b = text_wire(text).encode()
+    if len(b) <= STATUSTEXT_BYTES:
+        return [mavlink.MAVLink_statustext_message(severity, b)]
+    chunks = [b[i:i + STATUSTEXT_BYTES] for i in range(0, len(b), STATUSTEXT_BYTES)]
+    if len(chunks[-1]) == STATUSTEXT_BYTES:
+        chunks.append(b"")
+    return [mavlink.MAVLink_statustext_message(severity, c, text_id, i) for i, c in enumerate(chunks)]
+
+
+class TextJoiner:
+    """A sender's chunked STATUSTEXT joined again: `feed(src, msg)` returns the whole text when
+    it is complete, else None. A chunk out of order drops the text it belonged to (counted)."""
+
+    def __init__(self):
+        self._parts: dict[tuple, list[bytes]] = {}
+        self.dropped = 0
+
+    def feed(self, src, msg) -> str | None:
+        text_id = getattr(msg, "id", 0)
+        t = msg.text
+        raw = (t if isinstance(t, (bytes, bytearray)) else t.encode()).split(b"\0", 1)[0]
+        if not text_id:
+            return raw.decode(errors="replace")
+        key = (src, text_id)
+        parts = self._parts.setdefault(key, [])
+        if msg.chunk_seq != len(parts):
+            self.dropped += 1
+            del self._parts[key]
+            if msg.chunk_seq != 0:
+                return None
+            parts = self._parts[key] = []
+        parts.append(raw)
+        if len(raw) < STATUSTEXT_BYTES:
+            del self._parts[key]
+            return b"".join(parts).decode(errors="replace")
+        return None

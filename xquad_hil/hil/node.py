@@ -58,6 +58,7 @@ class HilNode:
         self.armed = False
         self.cmd = [0.0] * len(sim.airframe.rotors)
         self.controller_debug = None
+        self._texts = codec.TextJoiner()      # a controller's long STATUSTEXT, whole again
         self._speed = sim.airframe.throttle_to_speed
         self._answered_k = -1             # step index the last accepted actuator message answered
         self._last_act_us = -1
@@ -129,7 +130,9 @@ class HilNode:
         if t == "DEBUG_FLOAT_ARRAY":
             self.controller_debug = msg.data
         elif t == "STATUSTEXT":
-            self.event("controller", msg.text)
+            text = self._texts.feed(src, msg)
+            if text is not None:
+                self.event("controller", text)
         return []
 
     def _actuators(self, msg, src) -> None:

@@ -36,6 +36,12 @@ TRACKING = {"rms_pos_err_m": "rms_pos_err_m", "max_pos_err_m": "max_pos_err_m",
 METRICS = ("crashed", "max_tilt_deg", "rms_att_err_deg", "rms_alt_err_m", "settling_s",
            "overshoot_pct", "energy_j", *TRACKING)
 FIGURES = (*METRICS, "max_altitude_m", "landed")
+# decimals each figure is given to (fly's summary, --json, results.csv): a step's time at
+# 400 Hz is 2.5 ms (ms); a position to a millimetre; angles to a hundredth of a degree
+# (the RMS, an average, to a thousandth); percentages to a hundredth; energy to 0.1 J
+PRECISION = {"max_tilt_deg": 2, "rms_att_err_deg": 3, "rms_alt_err_m": 4, "settling_s": 3,
+             "overshoot_pct": 2, "energy_j": 1, "rms_pos_err_m": 4, "max_pos_err_m": 3,
+             "pos_settling_s": 3, "pos_overshoot_pct": 2, "max_altitude_m": 3}
 DEG = 180.0 / math.pi
 
 

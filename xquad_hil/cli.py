@@ -386,7 +386,7 @@ def cmd_hil(args) -> int:
         if args.px4_params is not None:
             from .hil.px4_params import start
             start(args.px4_params, args.airframe, prof, sess, args.px4_params_link,
-                  report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
+                  report=lambda s: _say(progress, s))
         if args.px4_estimate is not None:
             _px4_estimate(sess, prof, args.px4_estimate)
         if prof.wire == "ardupilot-json":
@@ -403,6 +403,13 @@ def cmd_hil(args) -> int:
     return 0
 
 
+def _say(progress, text: str) -> None:
+    """A line on stderr with the tool's prefix, off the live status line."""
+    if progress is not None:
+        progress.clear()
+    print(f"xquad-hil: {text}", file=sys.stderr, flush=True)
+
+
 def _px4_sitl(prof, url: str) -> bool:
     """PX4 SITL on this host: a PX4 profile whose controller comes over loopback TCP."""
     return "px4" in prof.name and url.startswith(("tcpin://127.", "tcp://127.", "tcpin://localhost",
@@ -417,7 +424,7 @@ def _ardupilot(sess, args) -> None:
         from .hil import ardupilot_params as ap
         params = ap.for_airframe(args.airframe, args.profile) if args.ardupilot_params == "derive" \
             else ap.read_parm(args.ardupilot_params)
-    attach(sess, args.ardupilot_mavlink, params, report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
+    attach(sess, args.ardupilot_mavlink, params, report=lambda s: _say(None, s))
 
 
 def _px4_estimate(sess, prof, url: str) -> None:

@@ -175,7 +175,7 @@ def test_guide_stops_on_eof_and_ctrl_c(tmp_path, exc):
         raise exc
     errs = []
     assert guide(out, tmp_path, inp=inp, out=said.append, err=errs.append) == 2
-    assert errs == ["bench guide: stopped; nothing written"] and not out.exists()
+    assert errs == ["xquad-hil: bench guide: stopped; nothing written"] and not out.exists()
     assert all("stopped" not in s for s in said)
 
 
@@ -183,7 +183,7 @@ def test_guide_cli_eof_no_traceback(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("builtins.input", lambda _: (_ for _ in ()).throw(EOFError))
     assert main(["bench", "guide", "--out", str(tmp_path / "g.toml"), "--dir", str(tmp_path)]) == 2
     cap = capsys.readouterr()
-    assert cap.err == "bench guide: stopped; nothing written\n" and "stopped" not in cap.out
+    assert cap.err == "xquad-hil: bench guide: stopped; nothing written\n" and "stopped" not in cap.out
     assert "Traceback" not in cap.out + cap.err
 
 
@@ -304,5 +304,5 @@ def test_guide_with_standard_input_closed_stops_on_stderr(tmp_path):
     p = subprocess.run([sys.executable, "-m", "xquad_hil", "bench", "guide", "--out", str(tmp_path / "g.toml"),
                         "--dir", str(tmp_path)], preexec_fn=lambda: os.close(0), capture_output=True, text=True,
                        timeout=60)
-    assert p.returncode == 2 and p.stderr == "bench guide: stopped; nothing written\n"
+    assert p.returncode == 2 and p.stderr == "xquad-hil: bench guide: stopped; nothing written\n"
     assert "1. Mass" in p.stdout and "stopped" not in p.stdout and not (tmp_path / "g.toml").exists()

@@ -140,8 +140,8 @@ def test_view_web_prints_only_the_url_on_stdout_and_stops_on_sigterm(tmp_path):
         p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=20)
     assert url.startswith("web viewer for r.rrd: http://127.0.0.1:") and out == ""      # the result alone
-    said = [x for x in err.splitlines() if x in ("Ctrl-C to stop", "viewer stopped")]
-    assert p.returncode == 143 and said == ["Ctrl-C to stop", "viewer stopped"]     # (and Rerun's own)
+    said = [x for x in err.splitlines() if x in ("xquad-hil: Ctrl-C to stop", "xquad-hil: viewer stopped")]
+    assert p.returncode == 143 and said == ["xquad-hil: Ctrl-C to stop", "xquad-hil: viewer stopped"]     # (and Rerun's own)
     assert not _serving(rrd), "the Rerun viewer outlived xquad-hil view"
 
 

@@ -137,11 +137,11 @@ def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, mot
                     break
     except Stop:
         out("")                                  # end the prompt's line
-        err("bench guide: stopped; nothing written")
+        err("xquad-hil: bench guide: stopped; nothing written")
         return 2
     if not got:
         out("")
-        err("bench guide: no step measured: nothing written")
+        err("xquad-hil: bench guide: no step measured: nothing written")
         return 2
     from .airframe_file import airframe_from
     res = airframe_from(out_path.stem, out_path, "paper-x", inertia=got.get("inertia", [None])[0],

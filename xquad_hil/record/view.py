@@ -146,7 +146,7 @@ def view(path: Path, *, web: bool = False, open_browser: bool = False, port: int
         proc, url = start_web(path, port, grpc_port)
     try:                           # from here on a stop, however early, takes the viewer with it
         if url is not None:
-            err("Ctrl-C to stop")
+            err("xquad-hil: Ctrl-C to stop")
             out(f"web viewer for {path.name}: {url}")
             if open_browser:
                 import webbrowser
@@ -154,7 +154,7 @@ def view(path: Path, *, web: bool = False, open_browser: bool = False, port: int
                     err("xquad-hil: warning: no browser to open; copy the URL above")
         return proc.wait()
     except KeyboardInterrupt:
-        err("viewer stopped")
+        err("xquad-hil: viewer stopped")
         raise
     finally:                       # Ctrl-C or SIGTERM: do not leave the viewer behind
         stop_process(proc)

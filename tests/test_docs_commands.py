@@ -93,3 +93,11 @@ def test_the_scenario_page_s_minimal_file_flies_as_documented(tmp_path, monkeypa
     assert main(shlex.split(line)[1:] + ["--no-rerun", "--quiet"]) == 0      # its [expect] met
     out = capsys.readouterr().out
     assert "met max_altitude_m" in out and "scenario mini (kk2" in out
+
+
+def test_the_readme_names_the_figures_that_figures_writes():
+    from xquad_hil.record import figures as F
+    numbers = [int(f.stem[3:5]) for f in (*F.FIGURES, F.PATH_FIGURE)]
+    assert numbers == [*range(8, 16), 16] and F.PATH_FIGURE.title.startswith("Figs 16, 18")
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert "paper's Figs 8-15 and 16/18 (the 3D path)" in readme and "Fig 17's three angles are Fig 10's of a" in readme

@@ -206,7 +206,8 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--grpc-port", type=number(int, 1, 65535), help="with --web: port of the gRPC proxy that streams "
                    "the recording (default 9876, or any free port when it is taken)")
 
-    fg = sub.add_parser("figures", help="the paper's figures (Figs 8-18) as PNG files and CSV series")
+    fg = sub.add_parser("figures", help="the paper's figures (Figs 8-16, 18; 17 is 10 of a sticks-3d "
+                        "flight) as PNG files and CSV series")
     fg.add_argument("file", type=Path, metavar="RUN.rrd|RUN.tlog")
     fg.add_argument("--out", type=Path, required=True, help="folder for the PNGs and CSVs")
 

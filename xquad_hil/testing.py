@@ -80,8 +80,8 @@ def pytest_addoption(parser) -> None:
 def xquad_fly(request, tmp_path):
     """A function that flies a scenario and returns its FlightSummary:
 
-    xquad_fly(scenario="hover", *, controller=None (the scenario's; kk2 or none), link="mem"
-              (udp, tcp, serial: the KK-2 in its own process), airframe="paper-x" (name, path or
+    xquad_fly(scenario="hover", *, controller=None (the scenario's; any `fly --controller`), link="mem"
+              (direct; udp, tcp, serial: the controller in its own process), airframe="paper-x" (name, path or
               Airframe), seed=0, duration_s=None (the scenario's), expect=() ("max_tilt_deg<15", ...
               added to the scenario's), record=True (.rrd beside the .tlog), **options of `fly.fly`
               (kk2_params, wind, sensors, rate_hz, timeout_s))

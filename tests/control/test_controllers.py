@@ -258,6 +258,18 @@ def test_the_documented_controller_flies(tmp_path):
     assert s["observes"] == "truth" and s["tracking"]["rms_pos_err_m"] < 0.05, s["tracking"]
 
 
+def test_the_documented_sensor_fed_controller_climbs_to_hover_s_height(tmp_path):
+    """docs/controllers.md's sensor-fed controller, as printed there: up to hover's 2 m (reached
+    at about 5.3 s) on its barometer and GPS, level."""
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "controllers.md").read_text()
+    code = doc.split("```python\n")[2].split("```", 1)[0]
+    (tmp_path / "my_sensed.py").write_text(code)
+    s = fly("hover", f"{tmp_path / 'my_sensed.py'}:Sensed", link="direct", log_dir=None, duration_s=7.0)
+    assert s["observes"] == "sensors" and not s["crashed"] and s["max_tilt_deg"] < 2.0
+    assert abs(s["final_truth"].pos_ned_m[2] + 2.0) < 0.15 and s["max_altitude_m"] < 2.2
+
+
 SLOW = '''
 import time
 from xquad_hil.control.api import Command, Controller

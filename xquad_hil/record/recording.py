@@ -324,7 +324,7 @@ class Recorder:
 
 def blueprint(n_rotors: int = 4) -> rrb.Blueprint:
     """A chase view that follows the vehicle beside the whole-path view, the
-    paper's plots (Figs 8-18), motors and link health."""
+    paper's plots (Figs 8-16, 18), motors and link health."""
     all_time = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
                                     end=rrb.TimeRangeBoundary.cursor_relative())
     ts = rrb.TimeSeriesView

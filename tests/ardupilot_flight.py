@@ -36,7 +36,7 @@ from typing import NamedTuple
 from pymavlink import mavutil
 
 import px4_flight as pf
-from peers import one_peer_at_a_time
+from peers import loaded, one_peer_at_a_time
 
 REPO = Path(__file__).resolve().parent.parent
 HOME = (47.397742, 8.545594, 488.0)        # xquad-hil's Home(): the same for both simulators
@@ -61,7 +61,7 @@ def ardupilot_root() -> Path | None:
 class Gcs(pf.Gcs):
     """The PX4 script's ground station on ArduPilot's SERIAL0, plus its own messages."""
 
-    def __init__(self, url: str, deadline_s: float = 30.0):
+    def __init__(self, url: str, deadline_s: float = loaded(30.0)):
         end = time.monotonic() + deadline_s
         while True:                        # arducopter listens a moment after it starts
             try:
@@ -90,8 +90,6 @@ class Gcs(pf.Gcs):
         elif k == "SIM_STATE":
             self.truth.append((t, msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))   # its lat, lon: degE7 floats
             self.truth_att.append((t, msg.roll, msg.pitch))
-        elif k == "ATTITUDE":
-            self.boot_ms = msg.time_boot_ms
         elif k == "HEARTBEAT" and msg.get_srcSystem() == 1 and msg.get_srcComponent() == 1:
             self.heartbeats += 1
         super()._take(msg, t)
@@ -100,12 +98,6 @@ class Gcs(pf.Gcs):
     def ready(self) -> bool:
         return (self.r.prearm_ok and self.r.home is not None and self.gps_fix >= 3
                 and self.ekf_flags & EKF_READY == EKF_READY and not self.ekf_flags & EKF_CONST_POS)
-
-    def wait_sim(self, seconds: float) -> None:
-        """Read until ArduPilot's own clock (ATTITUDE time_boot_ms) has advanced `seconds`:
-        the script's waits are simulated time, whatever the machine's load."""
-        end = self.boot_ms + 1000 * seconds
-        self.pump(20 * seconds + 10, lambda: self.boot_ms >= end)
 
     def set_mode(self, mode: int) -> int | None:
         return self.command(176, 1, mode)          # MAV_CMD_DO_SET_MODE, custom mode enabled
@@ -186,7 +178,7 @@ class Rig(pf.Rig):
                 cmd.append("--no-rerun")
             self._spawn(cmd, env, work / "xquad.out", REPO)
             self.xquad = self.procs[-1]
-            time.sleep(1.5)                   # listening on udp 9002 + 10 N
+            pf.wait_for_line(work / "xquad.out", b"xquad-hil hil: ", loaded(10))   # listening on udp 9002 + 10 N
             model = "JSON:127.0.0.1"
         else:
             model, extra = builtin_model(sim, work)
@@ -205,8 +197,9 @@ class Rig(pf.Rig):
 
 
 # -- the script -----------------------------------------------------------------------
-def _height(r, t0, t1):
-    return [-row[3] for row in pf._window(r.lpos, t0, t1)]
+def _height(r, t0, t1, when: str):
+    return [-row[3] for row in pf.got(pf._window(r.lpos, t0, t1), f"LOCAL_POSITION_NED from ArduPilot {when}",
+                                      r.lpos)]
 
 
 def _truth_ne(truth, t0, t1):
@@ -223,7 +216,7 @@ def take_off_hover_land(gcs: Gcs, rig: Rig) -> dict:
     out["guided_ack"] = gcs.set_mode(GUIDED)
     if gcs.command(400, 1) != 0:                    # MAV_CMD_COMPONENT_ARM_DISARM
         raise RuntimeError("arm refused: " + "; ".join(t for _, _, t in r.text[-5:]))
-    out["armed"] = gcs.pump(3, lambda: r.armed)
+    out["armed"] = gcs.pump(loaded(3), lambda: r.armed)
     out["takeoff_ack"] = gcs.command(22, 0, 0, 0, 0, 0, 0, TAKEOFF_ALT_M)     # MAV_CMD_NAV_TAKEOFF
     gcs.wait_sim(12.0)
     t0, cpu0, boot0 = time.time(), rig.cpu(), gcs.boot_ms
@@ -234,18 +227,20 @@ def take_off_hover_land(gcs: Gcs, rig: Rig) -> dict:
     out["hover_sim_per_wall"] = (boot1 - boot0) * 1e-3 / (t1 - t0)
     for k in cpu0:
         out[f"cpu_us_per_step_{k}"] = (cpu1[k] - cpu0[k]) / frames * 1e6
-    h = _height(r, t0, t1)
+    h = _height(r, t0, t1, "in the hover")
     out["hover_height_mean_m"], out["hover_height_sd_m"] = pf._mean_sd(h)
     out["hover_height_error_m"] = abs(out["hover_height_mean_m"] - TAKEOFF_ALT_M)
-    out["hover_max_tilt_deg"] = max(pf._tilt_deg(a) for a in pf._window(r.att, t0, t1))
-    out["hover_max_tilt_truth_deg"] = max(pf._tilt_deg(a) for a in pf._window(gcs.truth_att, t0, t1))
+    out["hover_max_tilt_deg"] = max(pf._tilt_deg(a) for a in pf.got(pf._window(r.att, t0, t1),
+                                                                      "ATTITUDE from ArduPilot in the hover", r.att))
+    out["hover_max_tilt_truth_deg"] = max(pf._tilt_deg(a) for a in pf.got(
+        pf._window(gcs.truth_att, t0, t1), "SIM_STATE's attitude in the hover", gcs.truth_att))
     out.update(attitude_error(r.att, gcs.truth_att, t0, t1))
     out["hover_window_wall_s"] = (t0, t1)
     out["land_ack"] = gcs.set_mode(LAND)
-    out["landed_disarmed"] = gcs.pump(60, lambda: not r.armed)
+    out["landed_disarmed"] = gcs.pump(loaded(60), lambda: not r.armed)
     t0 = time.time()
     gcs.wait_sim(5.0)
-    a = _height(r, t0, time.time())
+    a = _height(r, t0, time.time(), "in the 5 s after landing")
     out["after_landing_height_m"] = sum(a) / len(a)
     return out
 
@@ -285,11 +280,11 @@ def fly_mission(gcs: Gcs) -> dict:
     out["mission_armed"] = gcs.command(400, 1) == 0
     if not out["mission_armed"]:
         return out
-    gcs.pump(5, lambda: r.armed)
-    out["mission_landed_disarmed"] = gcs.pump(200, lambda: not r.armed)
+    gcs.pump(loaded(5), lambda: r.armed)
+    out["mission_landed_disarmed"] = gcs.pump(loaded(200), lambda: not r.armed)
     t1 = time.time()
     out["mission_s"] = t1 - t0
-    track = pf._window(r.lpos, t0, t1)
+    track = pf.got(pf._window(r.lpos, t0, t1), "LOCAL_POSITION_NED from ArduPilot in the mission", r.lpos)
     errs = [min(math.hypot(row[1] - (hx + n), row[2] - (hy + e)) for row in track) for n, e in wps]
     out["waypoint_pass_error_m"] = errs
     out["waypoint_pass_error_max_m"] = max(errs)
@@ -390,22 +385,23 @@ def estimate_vs_truth(gcs: Gcs, t0: float, t1: float) -> dict:
 def fly(gcs: Gcs, rig: Rig, mission: bool = True) -> dict:
     r = gcs.r
     out: dict = {}
-    if not gcs.pump(60, lambda: gcs.heartbeats > 0):
-        raise RuntimeError("no heartbeat from ArduPilot within 60 s")
+    if not gcs.pump(loaded(60), lambda: gcs.heartbeats > 0):
+        raise RuntimeError(f"no heartbeat from ArduPilot within {loaded(60):.0f} s")
     for mid, hz in ((32, 50), (30, 50), (33, 50), (1, 10), (193, 10), (24, 10), (242, 1), (108, 50)):
         gcs.interval(mid, hz)
     for name, v in SCRIPT_PARAMS:
         if not gcs.set_param(name, v):
             raise RuntimeError(f"ArduPilot did not confirm {name} = {v}")
-    if not gcs.pump(120, lambda: gcs.ready):
-        raise RuntimeError(f"ArduPilot not ready to arm within 120 s (EKF flags {gcs.ekf_flags:#x}, GPS "
+    if not gcs.pump(loaded(120), lambda: gcs.ready):
+        raise RuntimeError(f"ArduPilot not ready to arm within {loaded(120):.0f} s (EKF flags {gcs.ekf_flags:#x}, GPS "
                            f"fix {gcs.gps_fix}): " + "; ".join(t for _, _, t in r.text[-5:]))
     out["ready_after_wall_s"] = time.time() - rig.t_start
     out["ready_after_s"] = gcs.boot_ms * 1e-3          # ArduPilot's own clock from its start
     out.update(gcs.read_params("MOT_THST_HOVER", "FRAME_TYPE", "ATC_RAT_RLL_P", "INS_GYROFFS_X"))
     t0 = time.time()
     gcs.wait_sim(10.0)
-    g = pf._window(r.lpos, t0, time.time())
+    g = pf.got(pf._window(r.lpos, t0, time.time()), "LOCAL_POSITION_NED from ArduPilot in 10 s on the ground",
+               r.lpos)
     out["ground_drift_m"] = max(math.hypot(a[1] - b[1], a[2] - b[2]) for a in g for b in g[::10])
     zs = [-row[3] for row in g]
     out["ground_height_move_m"] = max(zs) - min(zs)

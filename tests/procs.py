@@ -1,7 +1,10 @@
-"""Finding and waiting for the recorder's process in tests that kill its bridge.
+"""Processes in tests: the recorder's, found and waited for in tests that kill its bridge,
+and the ones a test leaves running, ended after it (conftest.py).
 
 The recorder runs in a session of its own and outlives a kill -9 of the bridge: it
 writes all it got, then exits. A test reads the recording only once it has exited."""
+import os
+import signal
 import time
 
 
@@ -32,3 +35,30 @@ def wait_recorder_exit(rec: int, timeout_s: float = 20.0) -> None:
     while b"record.process" in cmdline(rec):
         assert time.monotonic() - t0 < timeout_s, "the recorder did not finish"
         time.sleep(0.05)
+
+
+def running(pid: int) -> bool:
+    """Alive and not a zombie waiting to be reaped."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
+
+
+def end_leftovers(before: set[int]) -> list[str]:
+    """Kill (SIGKILL, its whole session if it leads one) every child of this process started
+    since `before` that still runs; returns their command lines."""
+    ended = []
+    for pid in children(os.getpid()):
+        if pid in before or not running(pid):
+            continue
+        ended.append(cmdline(pid).replace(b"\0", b" ").decode(errors="replace").strip())
+        try:
+            if os.getpgid(pid) == pid:
+                os.killpg(pid, signal.SIGKILL)
+            else:
+                os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return ended

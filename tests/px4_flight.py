@@ -92,6 +92,13 @@ class Gcs:
         self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190)
         self.r = Record()
         self.target = (1, 1)
+        self.boot_ms = 0                  # the autopilot's own clock (ATTITUDE time_boot_ms)
+
+    def wait_sim(self, seconds: float) -> None:
+        """Read until the autopilot's clock has advanced `seconds`: the script's waits are
+        simulated time, whatever the machine's load (lockstep runs slower when it is loaded)."""
+        end = self.boot_ms + 1000 * seconds
+        self.pump(loaded(2 * seconds) + 10, lambda: self.boot_ms >= end)
 
     def pump(self, seconds: float, until=None) -> bool:
         """Read for up to `seconds`; stop early (True) once until() holds."""
@@ -114,6 +121,7 @@ class Gcs:
             r.lpos.append((t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
         elif k == "ATTITUDE":
             r.att.append((t, msg.roll, msg.pitch))
+            self.boot_ms = msg.time_boot_ms
         elif k == "ATTITUDE_TARGET":
             r.thrust.append((t, msg.thrust))
         elif k == "GLOBAL_POSITION_INT":
@@ -140,7 +148,7 @@ class Gcs:
             r.params[msg.param_id] = msg.param_value
 
     # -- commands ---------------------------------------------------------------
-    def command(self, cmd: int, *p: float, wait_s: float = 3.0) -> int | None:
+    def command(self, cmd: int, *p: float, wait_s: float = loaded(3.0)) -> int | None:
         """COMMAND_LONG and its ACK result (None if none came)."""
         p = list(p) + [0.0] * (7 - len(p))
         n = len(self.r.acks)
@@ -150,15 +158,15 @@ class Gcs:
         return res[0] if res else None
 
     def interval(self, msg_id: int, hz: float) -> None:
-        self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz, wait_s=1.0)
+        self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz, wait_s=loaded(1.0))
 
     def read_params(self, *names: str) -> dict:
-        """Each parameter as the autopilot answers now (None where it does not within 2 s)."""
+        """Each parameter as the autopilot answers now (None where it does not in time)."""
         out = {}
         for name in names:
             self.r.params.pop(name, None)
             self.m.mav.param_request_read_send(*self.target, name.encode(), -1)
-            self.pump(2.0, lambda: name in self.r.params)
+            self.pump(loaded(2.0), lambda: name in self.r.params)
             out[name] = self.r.params.get(name)
         return out
 
@@ -171,7 +179,7 @@ class Gcs:
         for _ in range(3):        # UDP: a PARAM_SET or its echo can be lost (RTL_RETURN_ALT once was)
             self.r.params.pop(name, None)
             self.m.mav.param_set_send(*self.target, name.encode(), v, t)
-            if self.pump(1.0, lambda: name in self.r.params):
+            if self.pump(loaded(1.0), lambda: name in self.r.params):
                 return abs(self.r.params[name] - v) <= 1e-4 * max(1.0, abs(v))
         return False
 
@@ -182,7 +190,7 @@ class Gcs:
         r.mission_ack = None
         self.m.mav.mission_count_send(*self.target, len(items), 0)
         sent = set()
-        end = time.monotonic() + 15
+        end = time.monotonic() + loaded(15)
         while r.mission_ack is None and time.monotonic() < end:
             self.pump(0.05, lambda: bool(r.mission_requests) or r.mission_ack is not None)
             while r.mission_requests:
@@ -192,8 +200,17 @@ class Gcs:
         return r.mission_ack == mavlink.MAV_MISSION_ACCEPTED and len(sent) == len(items)
 
 
+def wait_for_line(out: Path, word: bytes, timeout_s: float) -> None:
+    """Until a process's output file holds `word` (RuntimeError naming it after timeout_s)."""
+    t_end = time.time() + timeout_s
+    while word not in (out.read_bytes() if out.exists() else b""):
+        if time.time() > t_end:
+            raise RuntimeError(f"{out.name}: no {word.decode()!r} within {timeout_s:.0f} s")
+        time.sleep(0.1)
+
+
 def restart_ekf2(build: Path, px4_dir: Path, px4_out: Path, sim_out: Path | None = None,
-                 timeout_s: float = 30.0) -> None:
+                 timeout_s: float = loaded(30.0)) -> None:
     """PX4 without lockstep takes the host's uptime as its first IMU interval, which holds
     EKF2 back for uptime / 20 on a host up under 71.6 min (xquad_hil/hil/px4_clock.py):
     once the sensors flow, start ekf2 afresh. The sensors flow once PX4 says "Simulator
@@ -242,7 +259,10 @@ class Rig:
         else:
             raise ValueError(f"unknown simulator {sim!r}")
         self._spawn(cmd, env, work / f"{sim}.out", cwd=JMAVSIM_JAR.parent if sim == "jmavsim" else work)
-        time.sleep(1.0 if sim == "xquad" else 3.0)       # listening on tcp 4560
+        if sim == "xquad":                 # listening on tcp 4560 once it says what it waits for
+            wait_for_line(work / "xquad.out", b"xquad-hil hil: ", loaded(10))
+        else:
+            time.sleep(loaded(3.0))
         build = root / "build" / (NOLOCKSTEP_BUILD if nolockstep else "px4_sitl_default")
         (work / "px4").mkdir(exist_ok=True)
         env = dict(os.environ, PX4_SYS_AUTOSTART="10016", PX4_SIM_MODEL="none_iris")
@@ -283,6 +303,16 @@ class Rig:
 # -- the script ----------------------------------------------------------------
 def _window(rows, t0, t1):
     return [r for r in rows if t0 <= r[0] <= t1]
+
+
+def got(rows: list, what: str, stream: list | None = None) -> list:
+    """`rows`, or a RuntimeError saying what the harness did not get (and, given the whole
+    `stream` of that message, how many came in all and when the last did)."""
+    if rows:
+        return rows
+    heard = "" if stream is None else f" ({len(stream)} in all" + (
+        f", the last {time.time() - stream[-1][0]:.1f} s ago)" if stream else ")")
+    raise RuntimeError(f"no {what}{heard}")
 
 
 def _mean_sd(v):
@@ -365,20 +395,22 @@ def take_off_hover_land(gcs: Gcs, thr_hover_param) -> dict:
     nan = float("nan")
     t_tko = time.time()
     out["takeoff_ack"] = gcs.command(mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan)
-    gcs.pump(12.0)
+    gcs.wait_sim(12.0)
     t0 = time.time()
-    gcs.pump(10.0)
+    gcs.wait_sim(10.0)
     t1 = time.time()
-    h = [-row[3] for row in _window(r.lpos, t0, t1)]
+    h = [-row[3] for row in got(_window(r.lpos, t0, t1), "LOCAL_POSITION_NED from PX4 in the hover", r.lpos)]
     out["hover_window_wall_s"] = (t0, t1)
     out["hover_height_mean_m"], out["hover_height_sd_m"] = _mean_sd(h)
-    out["hover_max_tilt_deg"] = max(_tilt_deg(a) for a in _window(r.att, t0, t1))
+    out["hover_max_tilt_deg"] = max(_tilt_deg(a) for a in got(_window(r.att, t0, t1),
+                                                               "ATTITUDE from PX4 in the hover", r.att))
     out.update(take_off_figures(r, t_tko, t0, t1, thr_hover_param))
     out["land_ack"] = gcs.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
-    out["landed_disarmed"] = gcs.pump(40, lambda: not r.armed)
+    out["landed_disarmed"] = gcs.pump(loaded(40), lambda: not r.armed)
     t0 = time.time()
-    gcs.pump(5.0)
-    a = [-row[3] for row in _window(r.lpos, t0, time.time())]
+    gcs.wait_sim(5.0)
+    a = [-row[3] for row in got(_window(r.lpos, t0, time.time()),
+                                "LOCAL_POSITION_NED from PX4 in the 5 s after landing", r.lpos)]
     out["after_landing_height_m"] = sum(a) / len(a)
     return out
 
@@ -388,23 +420,23 @@ def fly(gcs: Gcs, *, mission: bool = True, hovers: int = 1, log=print) -> dict:
     r = gcs.r
     out: dict = {}
     t_start = time.time()
-    if not gcs.pump(60, lambda: bool(r.lpos)):
-        raise RuntimeError("no LOCAL_POSITION_NED from PX4 within 60 s")
+    if not gcs.pump(loaded(60), lambda: bool(r.lpos)):
+        raise RuntimeError(f"no LOCAL_POSITION_NED from PX4 within {loaded(60):.0f} s")
     for mid, hz in ((32, 50), (30, 50), (33, 50), (83, 50), (245, 5), (242, 1)):
         gcs.interval(mid, hz)
     for name, v in (("RTL_RETURN_ALT", MISSION_ALT_M), ("RTL_DESCEND_ALT", MISSION_ALT_M),
                     ("COM_DISARM_LAND", 2.0)):
         if not gcs.set_param(name, v):
             raise RuntimeError(f"PX4 did not confirm {name} = {v}")
-    if not gcs.pump(90, lambda: r.prearm_ok and r.home is not None):
-        raise RuntimeError("PX4 not ready to arm within 90 s: " +
+    if not gcs.pump(loaded(90), lambda: r.prearm_ok and r.home is not None):
+        raise RuntimeError(f"PX4 not ready to arm within {loaded(90):.0f} s: " +
                            "; ".join(t for _, _, t in r.text[-5:]))
     out["ready_after_s"] = time.time() - t_start
     out.update(gcs.read_params("MPC_THR_HOVER", "EKF2_GPS_DELAY"))   # EKF2_GPS_DELAY: ms, SITL sets 10
     # On the ground, ready, 10 s: how far does the height estimate move?
     t0 = time.time()
-    gcs.pump(10.0)
-    g = _window(r.lpos, t0, time.time())
+    gcs.wait_sim(10.0)
+    g = got(_window(r.lpos, t0, time.time()), "LOCAL_POSITION_NED from PX4 in 10 s on the ground", r.lpos)
     zs = [-row[3] for row in g]
     out["ground_height_first_m"], out["ground_height_last_m"] = zs[0], zs[-1]
     out["ground_height_move_m"] = max(zs) - min(zs)
@@ -442,11 +474,11 @@ def fly_mission(gcs: Gcs, log=print) -> dict:
         out["mission_armed"] = False
         return out
     out["mission_armed"] = True
-    gcs.pump(15, lambda: r.armed)
-    done = gcs.pump(150, lambda: not r.armed)
+    gcs.pump(loaded(15), lambda: r.armed)
+    done = gcs.pump(loaded(150), lambda: not r.armed)
     out["mission_landed_disarmed"] = done
     out["mission_s"] = time.time() - t0
-    track = _window(r.lpos, t0, time.time())
+    track = got(_window(r.lpos, t0, time.time()), "LOCAL_POSITION_NED from PX4 in the mission", r.lpos)
     errs = []
     for n, e in wps:
         wn, we = hx + n, hy + e

@@ -46,14 +46,19 @@ def running(pid: int) -> bool:
         return False
 
 
+KEPT = (b"multiprocessing.resource_tracker", b"multiprocessing.forkserver")   # the interpreter's own helpers
+
+
 def end_leftovers(before: set[int]) -> list[str]:
     """Kill (SIGKILL, its whole session if it leads one) every child of this process started
-    since `before` that still runs; returns their command lines."""
+    since `before` that still runs, but multiprocessing's helpers (they serve the process for
+    its lifetime); returns their command lines."""
     ended = []
     for pid in children(os.getpid()):
-        if pid in before or not running(pid):
+        cmd = cmdline(pid)
+        if pid in before or not running(pid) or any(k in cmd for k in KEPT):
             continue
-        ended.append(cmdline(pid).replace(b"\0", b" ").decode(errors="replace").strip())
+        ended.append(cmd.replace(b"\0", b" ").decode(errors="replace").strip())
         try:
             if os.getpgid(pid) == pid:
                 os.killpg(pid, signal.SIGKILL)

@@ -3,6 +3,7 @@ comes down. Each shipped controller lifts off on `hover` and `step` (each flight
 direct, half a second past its lift-off), and the docs' example on `circle`."""
 import pytest
 
+from xquad_hil.flightspec import FlightSpec
 from xquad_hil.fly import fly
 from xquad_hil.sim.airframe import load_airframe
 from xquad_hil.sim.simulator import Simulator
@@ -13,7 +14,7 @@ GROUND = ("liftoff", "touchdown", "crash")
 
 
 def _ground_events(scenario: str, controller: str, duration_s: float) -> list[str]:
-    s = fly(scenario, controller, link="direct", log_dir=None, recorder=False, duration_s=duration_s)
+    s = fly(FlightSpec.of(scenario, controller, link="direct", log_dir=None, recorder=False, duration_s=duration_s))
     kinds = [e.split(" ", 2)[1].rstrip(":") for e in s["events"]]
     return [k for k in kinds if k in GROUND]
 

@@ -8,7 +8,7 @@ import pytest
 
 from xquad_hil.cli import main
 from xquad_hil.fly import rounded, states_text
-from xquad_hil.sweep.metrics import FIGURES, PRECISION
+from xquad_hil.record.metrics import FIGURES, PRECISION
 
 BAD = '''from xquad_hil.control.api import Command, Controller
 

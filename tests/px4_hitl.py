@@ -35,18 +35,7 @@ from pathlib import Path
 from pymavlink import mavutil
 
 import px4_flight as pf
-
-try:
-    from peers import one_peer_at_a_time          # one peer flight on the machine at a time
-except ImportError:                               # (tests/peers.py, branch newcomer): until it is
-    import contextlib                             # merged, the same machine-wide lock file
-    import fcntl
-
-    @contextlib.contextmanager
-    def one_peer_at_a_time():
-        with open(Path(tempfile.gettempdir()) / "xquad-hil-peers.lock", "a+") as f:
-            fcntl.flock(f, fcntl.LOCK_EX)         # freed when closed, or when its holder dies
-            yield
+from peers import one_peer_at_a_time
 
 HERE = Path(__file__).resolve().parent
 RCS = HERE / "px4_hitl.rcS"

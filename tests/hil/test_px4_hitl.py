@@ -15,11 +15,7 @@ import pytest
 
 import px4_flight as pf
 import px4_hitl as hitl
-
-try:
-    from peers import PEERS                          # the peer flights' xdist group (branch newcomer)
-except ImportError:
-    PEERS = pytest.mark.xdist_group("peers")
+from peers import PEERS
 
 ROOT = pf.px4_root(pf.NOLOCKSTEP_BUILD)
 pytestmark = [pytest.mark.skipif(ROOT is None, reason=f"PX4_ROOT has no build/{pf.NOLOCKSTEP_BUILD}"),

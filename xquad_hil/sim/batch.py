@@ -1,0 +1,522 @@
+"""N vehicles stepped together: `Simulator`'s model (sim/dynamics.py, sim/simulator.py) on
+numpy arrays, one column per vehicle, airframes free to differ within a batch.
+
+One source for the constants: each vehicle's come from its own `RigidBodyModel` (mass,
+inertia, rotor positions, spins, K_T, K_D, J_r, the exact motor lag's factors, drag), the
+landing gear's from `simulator.py`, the sensors' from `SensorConfig`. The equations are the
+scalar model's, written on arrays in the same order of operations (the same bits where numpy
+rounds as Python does; tests/sim/test_batch.py flies both side by side).
+
+Arrays: state (13, N) in dynamics' slices (POS_NED_M, VEL_NED_M_S, Q_NED_FRD [w, x, y, z]
+body-to-NED, OMEGA_FRD_RAD_S); rotors (n_rotors, N) in airframe order (rad/s); per-vehicle
+flags and times (N,). Each vehicle has its own clock `t_s`, so a vector env can reset some.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from .airframe import Airframe
+from .dynamics import N_STATE, RigidBodyModel
+from .environment import G0_M_S2, GeoFrame, Home, WindConfig, isa_pressure_pa
+from .sensors import GPS_EPS_S, SensorConfig
+from .simulator import GEAR_OMEGA_RAD_S, GEAR_REST_SPEED_M_S
+
+PX, PY, PD, VX, VY, VZ, QW, QX, QY, QZ, WP, WQ, WR = range(N_STATE)   # rows of the state
+
+
+def _stack(models: Sequence[RigidBodyModel], name: str) -> np.ndarray:
+    """(n_rotors, N): a per-rotor list attribute of each vehicle's model, stacked."""
+    return np.array([getattr(m, name) for m in models], float).T.copy()
+
+
+class BatchModel:
+    """The constants of N vehicles (each from its airframe's `RigidBodyModel`) and the
+    derivative / RK4 step on (13, N) states, as `RigidBodyModel.rk4`."""
+
+    def __init__(self, airframes: Sequence[Airframe], g_m_s2: float = G0_M_S2, drag: bool = True):
+        if not airframes:
+            raise ValueError("a batch needs at least one vehicle")
+        self.models = models = [RigidBodyModel(af, g_m_s2, drag) for af in airframes]
+        n = {m.n for m in models}
+        if len(n) != 1:
+            raise ValueError(f"the airframes of a batch must have the same rotor count, got {sorted(n)}")
+        self.n, self.N, self.g = n.pop(), len(models), g_m_s2
+        self.m = np.array([m.m for m in models])
+        self.c_t = np.array([m.c_t for m in models])
+        self.c_r = np.array([m.c_r for m in models])
+        self.drag = bool(self.c_t.any())
+        self.I = np.array([m.I for m in models])              # (N, 3, 3) kg m^2, FRD
+        self.Iinv = np.array([m.Iinv for m in models])
+        self.diag = np.array([m.diag for m in models])
+        self.all_diag = bool(self.diag.all())
+        self.ix, self.iy, self.iz = (self.I[:, k, k].copy() for k in range(3))
+        self.rx, self.ry, self.s = _stack(models, "rx"), _stack(models, "ry"), _stack(models, "s")
+        self.kt, self.kd, self.jr = _stack(models, "kt"), _stack(models, "kd"), _stack(models, "jr")
+        self.sj = self.s * self.jr
+        self.wmin, self.wmax = _stack(models, "wmin"), _stack(models, "wmax")
+        self.weight_n = self.m * g_m_s2
+        self._lag_dt = None
+
+    def lag_factors(self, dt: float):
+        """(exp(-dt/2/tau), exp(-dt/tau), 1/tau), each (n_rotors, N): the models' own."""
+        if dt != self._lag_dt:
+            f = np.array([m.lag_factors(dt) for m in self.models], float)   # (N, n, 3)
+            self._lag = tuple(f[:, :, k].T.copy() for k in range(3))
+            self._lag_dt = dt
+        return self._lag
+
+    def clamp_command(self, u: np.ndarray) -> np.ndarray:
+        """Rotor speed commands (n_rotors, N, rad/s) limited to [min, max]; 0, below or NaN stops."""
+        u = np.asarray(u, float)
+        ok = (u > 0.0) & (self.wmin <= u) & (u <= self.wmax)
+        if ok.all():
+            return u
+        return np.where(ok, u, np.where(~(u > 0.0), 0.0, np.where(u < self.wmin, self.wmin, self.wmax)))
+
+    def wrench(self, w: np.ndarray, a: np.ndarray):
+        """(T, tau_x, tau_y, tau_z, h_z), each (N,): `RigidBodyModel.wrench` on arrays, summed
+        rotor by rotor from 0.0 in the same order."""
+        kt, kd, rx, ry, s, jr, sj = self.kt, self.kd, self.rx, self.ry, self.s, self.jr, self.sj
+        T = tx = ty = tz = h = 0.0
+        for k in range(self.n):
+            wk = w[k]
+            f = kt[k] * wk * wk
+            T = T + f
+            tx = tx - ry[k] * f
+            ty = ty + rx[k] * f
+            tz = tz - s[k] * (kd[k] * wk * wk + jr[k] * a[k])
+            h = h + sj[k] * wk
+        return T, tx, ty, tz, h
+
+    def stages(self, w0: np.ndarray, u: np.ndarray, dt: float):
+        """The wrench at t, t + dt/2 and t + dt of a step and the speeds at its end (exact lag)."""
+        e_half, e_full, inv_tau = self.lag_factors(dt)
+        d = w0 - u
+        a = -d * inv_tau
+        w_end = u + d * e_full
+        return (self.wrench(w0, a), self.wrench(u + d * e_half, a * e_half),
+                self.wrench(w_end, a * e_full), w_end)
+
+    def end_of_step(self, w0: np.ndarray, u: np.ndarray, dt: float):
+        """The wrench at the end of a step and the speeds then."""
+        _, e_full, inv_tau = self.lag_factors(dt)
+        d = w0 - u
+        w_end = u + d * e_full
+        return self.wrench(w_end, -d * inv_tau * e_full), w_end
+
+    def deriv(self, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wind):
+        """d(vel, q, omega)/dt, ten (N,) arrays: dynamics' `d` on arrays."""
+        T, tx, ty, tz, h = wr
+        tm = T / self.m
+        ax = -tm * 2.0 * (qx * qz + qw * qy)
+        ay = -tm * 2.0 * (qy * qz - qw * qx)
+        az = -tm * (1.0 - 2.0 * (qx * qx + qy * qy)) + self.g
+        if self.drag:
+            wn, we, wd = wind
+            ux, uy, uz = vx - wn, vy - we, vz - wd
+            sp = np.sqrt(ux * ux + uy * uy + uz * uz) * self.c_t / self.m
+            ax = ax - sp * ux
+            ay = ay - sp * uy
+            az = az - sp * uz
+        cr = self.c_r
+        mx = tx - q * h - cr * p
+        my = ty + p * h - cr * q
+        mz = tz - cr * r
+        ix, iy, iz = self.ix, self.iy, self.iz
+        dp = (mx - q * r * (iz - iy)) / ix
+        dq = (my - r * p * (ix - iz)) / iy
+        dr = (mz - p * q * (iy - ix)) / iz
+        if not self.all_diag:
+            I, J = self.I, self.Iinv
+            lx = I[:, 0, 0] * p + I[:, 0, 1] * q + I[:, 0, 2] * r
+            ly = I[:, 1, 0] * p + I[:, 1, 1] * q + I[:, 1, 2] * r
+            lz = I[:, 2, 0] * p + I[:, 2, 1] * q + I[:, 2, 2] * r
+            gx, gy, gz = mx - (q * lz - r * ly), my - (r * lx - p * lz), mz - (p * ly - q * lx)
+            full = ~self.diag
+            dp = np.where(full, J[:, 0, 0] * gx + J[:, 0, 1] * gy + J[:, 0, 2] * gz, dp)
+            dq = np.where(full, J[:, 1, 0] * gx + J[:, 1, 1] * gy + J[:, 1, 2] * gz, dq)
+            dr = np.where(full, J[:, 2, 0] * gx + J[:, 2, 1] * gy + J[:, 2, 2] * gz, dr)
+        return (ax, ay, az,
+                0.5 * (-qx * p - qy * q - qz * r),
+                0.5 * (qw * p + qy * r - qz * q),
+                0.5 * (qw * q + qz * p - qx * r),
+                0.5 * (qw * r + qx * q - qy * p),
+                dp, dq, dr)
+
+    def rk4(self, x: np.ndarray, w0: np.ndarray, u: np.ndarray, dt: float, wind):
+        """One RK4 step of every vehicle: (new state (13, N), rotor speeds at the end, wrench then)."""
+        r0, rm, re, wc = self.stages(w0, u, dt)
+        d = self.deriv
+        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
+        h = 0.5 * dt
+        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d(x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, r0, wind)
+        v3, v4, v5 = x3 + h * a3, x4 + h * a4, x5 + h * a5
+        b3, b4, b5, b6, b7, b8, b9, b10, b11, b12 = d(
+            v3, v4, v5, x6 + h * a6, x7 + h * a7, x8 + h * a8, x9 + h * a9,
+            x10 + h * a10, x11 + h * a11, x12 + h * a12, rm, wind)
+        w3, w4, w5 = x3 + h * b3, x4 + h * b4, x5 + h * b5
+        c3, c4, c5, c6, c7, c8, c9, c10, c11, c12 = d(
+            w3, w4, w5, x6 + h * b6, x7 + h * b7, x8 + h * b8, x9 + h * b9,
+            x10 + h * b10, x11 + h * b11, x12 + h * b12, rm, wind)
+        y3, y4, y5 = x3 + dt * c3, x4 + dt * c4, x5 + dt * c5
+        e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = d(
+            y3, y4, y5, x6 + dt * c6, x7 + dt * c7, x8 + dt * c8, x9 + dt * c9,
+            x10 + dt * c10, x11 + dt * c11, x12 + dt * c12, re, wind)
+        s = dt / 6.0
+        qw = x6 + s * (a6 + 2.0 * (b6 + c6) + e6)
+        qx = x7 + s * (a7 + 2.0 * (b7 + c7) + e7)
+        qy = x8 + s * (a8 + 2.0 * (b8 + c8) + e8)
+        qz = x9 + s * (a9 + 2.0 * (b9 + c9) + e9)
+        nq = 1.0 / np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        xn = np.empty_like(x)
+        xn[0] = x0 + s * (x3 + 2.0 * (v3 + w3) + y3)
+        xn[1] = x1 + s * (x4 + 2.0 * (v4 + w4) + y4)
+        xn[2] = x2 + s * (x5 + 2.0 * (v5 + w5) + y5)
+        xn[3] = x3 + s * (a3 + 2.0 * (b3 + c3) + e3)
+        xn[4] = x4 + s * (a4 + 2.0 * (b4 + c4) + e4)
+        xn[5] = x5 + s * (a5 + 2.0 * (b5 + c5) + e5)
+        xn[6], xn[7], xn[8], xn[9] = qw * nq, qx * nq, qy * nq, qz * nq
+        xn[10] = x10 + s * (a10 + 2.0 * (b10 + c10) + e10)
+        xn[11] = x11 + s * (a11 + 2.0 * (b11 + c11) + e11)
+        xn[12] = x12 + s * (a12 + 2.0 * (b12 + c12) + e12)
+        return xn, wc, re
+
+    def specific_force_frd(self, x: np.ndarray, r, T, wind, at_rest, ground_acc_d):
+        """What a perfect accelerometer reads (3, N), FRD m/s^2: dynamics' `specific_force_frd`
+        on arrays (r: `dcm_rows(x)`; at rest dv/dt = 0; plus the gear's push, NED down)."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+        tm = T / self.m
+        an = -tm * r02
+        ae = -tm * r12
+        ad = -tm * r22 + self.g
+        if self.drag:
+            wn, we, wd = wind
+            ux, uy, uz = x[VX] - wn, x[VY] - we, x[VZ] - wd
+            sp = np.sqrt(ux * ux + uy * uy + uz * uz) * self.c_t / self.m
+            an = an - sp * ux
+            ae = ae - sp * uy
+            ad = ad - sp * uz
+        an, ae, ad = np.where(at_rest, 0.0, an), np.where(at_rest, 0.0, ae), np.where(at_rest, 0.0, ad)
+        ad = ad + (ground_acc_d - self.g)
+        return np.array((an * r00 + ae * r10 + ad * r20, an * r01 + ae * r11 + ad * r21,
+                         an * r02 + ae * r12 + ad * r22))
+
+
+def dcm_rows(x: np.ndarray):
+    """`frames.dcm_frd_to_ned_rows` of each vehicle's attitude: nine (N,) arrays, row by row."""
+    w, a, b, c = x[QW], x[QX], x[QY], x[QZ]
+    xx, yy, zz = a * a, b * b, c * c
+    xy, wz, xz, wy, yz, wx = a * b, w * c, a * c, w * b, b * c, w * a
+    return (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
+            2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
+            2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy))
+
+
+class BatchImu(NamedTuple):
+    """The IMU, magnetometer and barometer of every vehicle after a step, as `ImuSample`'s
+    fields: (3, N) FRD arrays and (N,) arrays."""
+    accel_frd_m_s2: np.ndarray
+    gyro_frd_rad_s: np.ndarray
+    mag_frd_ga: np.ndarray
+    abs_pressure_hpa: np.ndarray
+    pressure_alt_m: np.ndarray
+
+
+class BatchGps(NamedTuple):
+    """The newest GPS fix of each vehicle released by its delay (`GpsSample`'s fields; the
+    position as measured, NED m from home, not through geodetic degrees). `new`: a fix was
+    released this step; `t_s`: its measurement time (NaN: none yet)."""
+    new: np.ndarray
+    t_s: np.ndarray
+    pos_ned_m: np.ndarray
+    vel_ned_m_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    """What `Simulator`'s keywords say, for every vehicle of a batch."""
+    drag: bool = True
+    ground: bool = True
+    noise: bool = True
+    crash_ends_flight: bool = True
+    home: Home = Home()
+    sensors: SensorConfig = SensorConfig()
+    g_m_s2: float = G0_M_S2
+
+
+class BatchSimulator:
+    """N vehicles of `Simulator`: rigid body, motor lag, ground contact (rest, landing gear,
+    crash), wind (a mean per vehicle plus Gauss-Markov gusts) and sensors, stepped together.
+
+        b = BatchSimulator([af] * 1024, seed=0)
+        b.reset(pos_ned_m=np.zeros((3, 1024)))
+        b.step(0.0025, w_cmd)            # (n_rotors, N) rad/s, airframe order
+        b.x, b.w, b.imu, b.gps, b.landed, b.crashed
+
+    Noise: its own numpy generator (the same model and statistics as `Sensors`, not its
+    stream). `reset(mask=...)` places some vehicles and leaves the others flying.
+    """
+
+    def __init__(self, airframes: Sequence[Airframe], seed: int = 0, config: BatchConfig = BatchConfig(),
+                 wind: WindConfig | Sequence[WindConfig] = WindConfig()):
+        self.airframes = list(airframes)
+        self.cfg = config
+        self.model = m = BatchModel(self.airframes, config.g_m_s2, config.drag)
+        self.N, self.n = N, n = m.N, m.n
+        self.geo = GeoFrame(config.home)
+        self.crash_speed = np.array([af.crash_speed_m_s for af in self.airframes])
+        self.rng = np.random.default_rng(seed)
+        self.x = np.zeros((N_STATE, N))
+        self.x[QW] = 1.0
+        self.w = np.zeros((n, N))
+        self.t_s = np.zeros(N)
+        self.landed = np.zeros(N, bool)
+        self.crashed = np.zeros(N, bool)
+        self.contact = np.zeros(N, bool)
+        self.ground_acc_d = np.zeros(N)
+        self.wind_ned_m_s = np.zeros((3, N))
+        self.gust = np.zeros((3, N))
+        self.set_wind(wind)
+        s = config.sensors
+        self._gps_k = max(2, math.ceil(s.gps_delay_s * s.gps_rate_hz) + 2)   # fixes in flight, at most
+        self.ba, self.bg = np.zeros((3, N)), np.zeros((3, N))
+        self.gps_err = np.zeros((3, N))
+        self.wrench = m.wrench(self.w, np.zeros((n, N)))
+        self.reset()
+
+    def set_wind(self, wind: WindConfig | Sequence[WindConfig]) -> None:
+        """One WindConfig for every vehicle, or one each."""
+        ws = [wind] * self.N if isinstance(wind, WindConfig) else list(wind)
+        if len(ws) != self.N:
+            raise ValueError(f"expected {self.N} wind configurations, got {len(ws)}")
+        self.wind_mean = np.array([w.mean_ned_m_s for w in ws], float).T.copy()
+        self.gust_sigma = np.array([w.gust_sigma_m_s for w in ws], float)
+        self.gust_tau = np.array([w.gust_tau_s for w in ws], float)
+        self.wind_on = bool(self.wind_mean.any() or self.gust_sigma.any())
+        self._gust_dt = None
+
+    # -- state -------------------------------------------------------------------
+    def reset(self, pos_ned_m=None, vel_ned_m_s=None, q_ned_frd=None, omega_frd_rad_s=None,
+              rotor_speed_rad_s=None, mask=None) -> None:
+        """Place the vehicles of `mask` (all by default): each part (3|4, N) or None for
+        zeros (level, at rest, rotors stopped). On or below the ground they rest there, level."""
+        N, n = self.N, self.n
+        sel = np.ones(N, bool) if mask is None else np.asarray(mask, bool)
+        x = np.zeros((N_STATE, N))
+        x[QW] = 1.0
+        for rows, v in ((slice(0, 3), pos_ned_m), (slice(3, 6), vel_ned_m_s),
+                        (slice(6, 10), q_ned_frd), (slice(10, 13), omega_frd_rad_s)):
+            if v is not None:
+                x[rows] = v
+        nq = np.sqrt((x[6:10] ** 2).sum(axis=0))
+        if not (nq[sel] > 0).all():
+            raise ValueError("q_ned_frd must be non-zero quaternions")
+        x[6:10] /= nq
+        w = np.zeros((n, N)) if rotor_speed_rad_s is None else np.broadcast_to(
+            np.asarray(rotor_speed_rad_s, float), (n, N))
+        self.x[:, sel] = x[:, sel]
+        self.w[:, sel] = w[:, sel]
+        for a in (self.landed, self.crashed, self.contact):
+            a[sel] = False
+        self.t_s[sel] = 0.0
+        self.ground_acc_d[sel] = 0.0
+        self.gust[:, sel] = 0.0
+        self.wind_ned_m_s[:, sel] = 0.0
+        if self.cfg.ground:
+            self._settle(sel & (self.x[PD] >= 0.0))
+        wr = self.model.wrench(self.w, np.zeros((n, N)))
+        self.wrench = tuple(np.where(sel, a, b) for a, b in zip(wr, self.wrench))
+        s = self.cfg.sensors
+        self.ba[:, sel] = 0.0
+        self.bg[:, sel] = 0.0
+        self.gps_err[:, sel] = 0.0
+        if mask is None:
+            k = self._gps_k
+            self.next_gps_t = np.full(N, s.gps_start_s)
+            self._q_rel = np.full((k, N), np.inf)          # release time of each fix in flight
+            self._q_val = np.zeros((k, 7, N))              # t, pos NED, vel NED
+            self._q_i = np.zeros(N, int)                   # each vehicle's next slot
+            self.gps = BatchGps(np.zeros(N, bool), np.full(N, np.nan), np.zeros((3, N)), np.zeros((3, N)))
+        else:
+            self.next_gps_t[sel] = s.gps_start_s
+            self._q_rel[:, sel] = np.inf
+            self.gps.new[sel] = False
+            self.gps.t_s[sel] = np.nan
+            self.gps.pos_ned_m[:, sel] = 0.0
+            self.gps.vel_ned_m_s[:, sel] = 0.0
+        self._sample(0.0, None if mask is None else sel)
+
+    def _settle(self, sel: np.ndarray) -> None:
+        """Rest on the ground: down 0, level with the same heading, no motion (`Simulator._settle`)."""
+        if not sel.any():
+            return
+        x = self.x
+        qw, qx, qy, qz = x[QW, sel], x[QX, sel], x[QY, sel], x[QZ, sel]
+        yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        x[PD:QW, sel] = 0.0
+        x[QW, sel] = np.cos(yaw / 2)
+        x[QX, sel] = 0.0
+        x[QY, sel] = 0.0
+        x[QZ, sel] = np.sin(yaw / 2)
+        x[WP:, sel] = 0.0
+        self.landed |= sel
+        self.contact &= ~sel
+
+    # -- stepping ----------------------------------------------------------------
+    def step(self, dt_s: float, rotor_speed_cmd_rad_s: np.ndarray) -> None:
+        """Advance every vehicle dt_s with rotor speed commands ((n_rotors, N) rad/s), then
+        sample the sensors: `Simulator.step` on arrays."""
+        if not dt_s > 0:
+            raise ValueError(f"dt_s must be > 0, got {dt_s}")
+        m, cfg = self.model, self.cfg
+        u = m.clamp_command(rotor_speed_cmd_rad_s)
+        if self.wind_on:
+            self._step_wind(dt_s)
+        wreck = self.crashed & cfg.crash_ends_flight
+        on_ground = self.landed & ~wreck
+        if on_ground.any():
+            wr, w_end = m.end_of_step(self.w, u, dt_s)
+            lift = on_ground & (wr[0] > m.weight_n)
+            stay = on_ground & ~lift
+            self.landed &= ~lift
+            self.w = np.where(stay, w_end, self.w)
+            self.wrench = tuple(np.where(stay, a, b) for a, b in zip(wr, self.wrench))
+        self.ground_acc_d[:] = 0.0
+        fly = ~self.landed
+        if fly.any():
+            x, w, wr = m.rk4(self.x, self.w, u, dt_s, self.wind_ned_m_s)
+            if fly.all():
+                self.x, self.w, self.wrench = x, w, wr
+            else:
+                self.x = np.where(fly, x, self.x)
+                self.w = np.where(fly, w, self.w)
+                self.wrench = tuple(np.where(fly, a, b) for a, b in zip(wr, self.wrench))
+            if cfg.ground:
+                self._ground(fly, dt_s)
+        self.t_s += dt_s
+        self._sample(dt_s)
+        self._step_gps()
+
+    def _step_wind(self, dt: float) -> None:
+        if dt != self._gust_dt:
+            self._gust_a = np.exp(-dt / self.gust_tau)
+            self._gust_b = self.gust_sigma * np.sqrt(1.0 - self._gust_a * self._gust_a)
+            self._gust_dt = dt
+        if self.gust_sigma.any():
+            self.gust = self._gust_a * self.gust + self._gust_b * self.rng.standard_normal((3, self.N))
+        self.wind_ned_m_s = self.wind_mean + self.gust
+
+    def _ground(self, fly: np.ndarray, dt: float) -> None:
+        """Touch-down, crash, landing gear and lift-off of the vehicles that flew this step."""
+        x = self.x
+        below = fly & (x[PD] > 0.0)
+        if not below.any():
+            self.contact &= ~fly
+            return
+        self.contact &= ~(fly & ~below)           # lifted off again before coming to rest
+        first = below & ~self.contact
+        if first.any():
+            crash = first & (x[VZ] > self.crash_speed)
+            if crash.any():
+                self._settle(crash)
+                self.crashed |= crash
+                if self.cfg.crash_ends_flight:
+                    self.w[:, crash] = 0.0
+                    wr = self.model.wrench(self.w, np.zeros_like(self.w))
+                    self.wrench = tuple(np.where(crash, a, b) for a, b in zip(wr, self.wrench))
+            self.contact |= first & ~crash
+        gear = below & self.contact
+        if gear.any():
+            self._gear(gear, dt)
+
+    def _gear(self, sel: np.ndarray, dt: float) -> None:
+        """`Simulator._gear` (backward Euler on the critically damped spring) for `sel`."""
+        x = self.x
+        wg = GEAR_OMEGA_RAD_S
+        k, c = wg * wg, 2.0 * wg
+        dv = -dt * (k * x[PD] + c * x[VZ]) / (1.0 + c * dt + k * dt * dt)
+        push = sel & (dv < 0.0)
+        x[VZ] = np.where(push, x[VZ] + dv, x[VZ])
+        x[PD] = np.where(push, x[PD] + dt * dv, x[PD])
+        self.ground_acc_d = np.where(push, dv / dt, self.ground_acc_d)
+        rest = sel & (np.abs(x[VZ]) < GEAR_REST_SPEED_M_S) & (self.wrench[0] < self.model.weight_n)
+        if rest.any():
+            self.ground_acc_d = np.where(rest, self.ground_acc_d - x[VZ] / dt, self.ground_acc_d)
+            self._settle(rest)
+
+    # -- sensors -----------------------------------------------------------------
+    def _sample(self, dt: float, sel=None) -> None:
+        """Truth-derived values and the sensors after a step of dt (s); a reset's (dt 0) for
+        the vehicles of `sel` only, the others keep theirs. The noise's layout is `Sensors.draw`'s:
+        bias walks, then accelerometer, gyroscope, magnetometer and barometer noise."""
+        x, cfg, s = self.x, self.cfg, self.cfg.sensors
+        r = dcm_rows(x)
+        at_rest = self.landed & (self.ground_acc_d == 0.0)
+        f = self.model.specific_force_frd(x, r, self.wrench[0], self.wind_ned_m_s, at_rest, self.ground_acc_d)
+        alt = self.geo.altitude_m(x[PX], x[PY], x[PD])   # its cheap form: ~1 mm within 10 km
+        bn, be, bd = cfg.home.mag_ned_ga
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+        mag = np.array((r00 * bn + r10 * be + r20 * bd, r01 * bn + r11 * be + r21 * bd,
+                        r02 * bn + r12 * be + r22 * bd))
+        gyro = x[WP:]
+        truth_f, truth_alt = f, alt
+        if cfg.noise:
+            z = self.rng.standard_normal((16, self.N), np.float32)   # float32: twice as fast
+            if dt:
+                rd = math.sqrt(dt)
+                self.ba = self.ba + (s.accel_bias_walk_m_s2_sqrt_s * rd) * z[0:3]
+                self.bg = self.bg + (s.gyro_bias_walk_rad_s_sqrt_s * rd) * z[3:6]
+            f = f + self.ba + s.accel_noise_m_s2 * z[6:9]
+            gyro = gyro + self.bg + s.gyro_noise_rad_s * z[9:12]
+            mag = mag + s.mag_noise_ga * z[12:15]
+            alt = alt + s.baro_noise_m * z[15]
+        else:
+            gyro = gyro.copy()
+        imu = BatchImu(f, gyro, mag, isa_pressure_pa(alt) * 0.01, alt)
+        if sel is None:
+            self.specific_force_frd_m_s2, self.alt_m, self.imu = truth_f, truth_alt, imu
+        else:
+            self.specific_force_frd_m_s2 = np.where(sel, truth_f, self.specific_force_frd_m_s2)
+            self.alt_m = np.where(sel, truth_alt, self.alt_m)
+            self.imu = BatchImu(*(np.where(sel, a, b) for a, b in zip(imu, self.imu)))
+
+    def _step_gps(self) -> None:
+        """Measure a fix where one is due (a Gauss-Markov position error); release each whose
+        delay has passed (`Sensors.gps` on arrays)."""
+        s, t = self.cfg.sensors, self.t_s
+        due = t + GPS_EPS_S >= self.next_gps_t
+        if due.any():
+            period = 1.0 / s.gps_rate_hz
+            late = np.maximum(1, np.floor((t - self.next_gps_t) / period) + 1)
+            self.next_gps_t = np.where(due, self.next_gps_t + period * late, self.next_gps_t)
+            x = self.x
+            vel = x[VX:QW].copy()
+            if self.cfg.noise:
+                a = math.exp(-period / s.gps_pos_tau_s)
+                b = math.sqrt(1 - a * a)
+                z = self.rng.standard_normal((6, self.N))
+                sig = np.array([[s.gps_pos_sigma_h_m], [s.gps_pos_sigma_h_m], [s.gps_pos_sigma_v_m]])
+                self.gps_err = np.where(due, a * self.gps_err + b * sig * z[:3], self.gps_err)
+                vel = vel + s.gps_vel_noise_m_s * z[3:]
+            j = np.flatnonzero(due)
+            i = self._q_i[j]
+            self._q_i[j] = (i + 1) % self._gps_k
+            self._q_rel[i, j] = t[j] + s.gps_delay_s
+            self._q_val[i, :, j] = np.concatenate((t[None], x[PX:VX] + self.gps_err, vel))[:, j].T
+        g = self.gps
+        g.new[:] = False
+        ready = self._q_rel <= t + GPS_EPS_S                  # (k, N)
+        if ready.any():
+            rel = np.where(ready, self._q_rel, -np.inf)
+            newest = rel.argmax(axis=0)
+            got = ready.any(axis=0)
+            v = self._q_val[newest, :, np.arange(self.N)].T    # (7, N)
+            g.new[:] = got
+            g.t_s[got] = v[0, got]
+            g.pos_ned_m[:, got] = v[1:4, got]
+            g.vel_ned_m_s[:, got] = v[4:7, got]
+            self._q_rel[ready] = np.inf

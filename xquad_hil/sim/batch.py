@@ -28,45 +28,90 @@ from .simulator import GEAR_OMEGA_RAD_S, GEAR_REST_SPEED_M_S
 PX, PY, PD, VX, VY, VZ, QW, QX, QY, QZ, WP, WQ, WR = range(N_STATE)   # rows of the state
 
 
+ROTOR_KEYS = ("rx", "ry", "s", "kt", "kd", "jr", "wmin", "wmax")   # RigidBodyModel's per-rotor lists
+
+
 def _stack(models: Sequence[RigidBodyModel], name: str) -> np.ndarray:
-    """(n_rotors, N): a per-rotor list attribute of each vehicle's model, stacked."""
+    """(n_rotors, M): a per-rotor list attribute of each model, stacked."""
     return np.array([getattr(m, name) for m in models], float).T.copy()
 
 
 class BatchModel:
-    """The constants of N vehicles (each from its airframe's `RigidBodyModel`) and the
-    derivative / RK4 step on (13, N) states, as `RigidBodyModel.rk4`."""
+    """The constants of N vehicles and the derivative / RK4 step on (13, N) states, as
+    `RigidBodyModel.rk4`. The constants come from one `RigidBodyModel` per distinct airframe
+    (a variant); `assign` gives vehicles another variant (domain randomisation at a reset)."""
 
     def __init__(self, airframes: Sequence[Airframe], g_m_s2: float = G0_M_S2, drag: bool = True):
         if not airframes:
             raise ValueError("a batch needs at least one vehicle")
-        self.models = models = [RigidBodyModel(af, g_m_s2, drag) for af in airframes]
+        ids: dict[int, int] = {}
+        self.variants = []
+        for af in airframes:
+            if id(af) not in ids:
+                ids[id(af)] = len(self.variants)
+                self.variants.append(af)
+        self.models = models = [RigidBodyModel(af, g_m_s2, drag) for af in self.variants]
         n = {m.n for m in models}
         if len(n) != 1:
             raise ValueError(f"the airframes of a batch must have the same rotor count, got {sorted(n)}")
-        self.n, self.N, self.g = n.pop(), len(models), g_m_s2
-        self.m = np.array([m.m for m in models])
-        self.c_t = np.array([m.c_t for m in models])
-        self.c_r = np.array([m.c_r for m in models])
+        self.n, self.N, self.g, self.drag_on = n.pop(), len(airframes), g_m_s2, drag
+        self._table = {                      # per variant: (M,) or (n_rotors, M) or (M, 3, 3)
+            "m": np.array([m.m for m in models]), "c_t": np.array([m.c_t for m in models]),
+            "c_r": np.array([m.c_r for m in models]),
+            "I": np.array([m.I for m in models]), "Iinv": np.array([m.Iinv for m in models]),
+            "diag": np.array([m.diag for m in models]),
+            "crash": np.array([af.crash_speed_m_s for af in self.variants]),
+            **{k: _stack(models, k) for k in ROTOR_KEYS}}
+        self.variant = np.array([ids[id(af)] for af in airframes])
+        self._lag_dt = None
+        self._gather()
+
+    def add_variants(self, airframes: Sequence[Airframe]) -> np.ndarray:
+        """More variants (same rotor count) for `assign`; returns their indices."""
+        new = [RigidBodyModel(af, self.g, self.drag_on) for af in airframes]
+        if any(m.n != self.n for m in new):
+            raise ValueError(f"every variant needs {self.n} rotors")
+        first = len(self.models)
+        self.models += new
+        self.variants += list(airframes)
+        t = self._table
+        for k in ("m", "c_t", "c_r", "I", "Iinv", "diag"):
+            t[k] = np.concatenate((t[k], np.array([getattr(m, k) for m in new])))
+        t["crash"] = np.concatenate((t["crash"], [af.crash_speed_m_s for af in airframes]))
+        for k in ROTOR_KEYS:
+            t[k] = np.concatenate((t[k], _stack(new, k)), axis=1)
+        self._lag_dt = None
+        return np.arange(first, len(self.models))
+
+    def assign(self, sel: np.ndarray, variant: np.ndarray) -> None:
+        """Vehicles `sel` (mask) take the constants of `variant` (indices, one per selected)."""
+        self.variant[sel] = variant
+        self._gather()
+
+    def _gather(self) -> None:
+        """Each vehicle's constants from its variant's."""
+        t, v = self._table, self.variant
+        self.m, self.c_t, self.c_r = t["m"][v], t["c_t"][v], t["c_r"][v]
         self.drag = bool(self.c_t.any())
-        self.I = np.array([m.I for m in models])              # (N, 3, 3) kg m^2, FRD
-        self.Iinv = np.array([m.Iinv for m in models])
-        self.diag = np.array([m.diag for m in models])
+        self.I, self.Iinv, self.diag = t["I"][v], t["Iinv"][v], t["diag"][v]
         self.all_diag = bool(self.diag.all())
         self.ix, self.iy, self.iz = (self.I[:, k, k].copy() for k in range(3))
-        self.rx, self.ry, self.s = _stack(models, "rx"), _stack(models, "ry"), _stack(models, "s")
-        self.kt, self.kd, self.jr = _stack(models, "kt"), _stack(models, "kd"), _stack(models, "jr")
+        self.crash_speed = t["crash"][v]
+        for k in ROTOR_KEYS:
+            setattr(self, k, t[k][:, v])
         self.sj = self.s * self.jr
-        self.wmin, self.wmax = _stack(models, "wmin"), _stack(models, "wmax")
-        self.weight_n = self.m * g_m_s2
-        self._lag_dt = None
+        self.weight_n = self.m * self.g
+        self._lag_v = None
 
     def lag_factors(self, dt: float):
         """(exp(-dt/2/tau), exp(-dt/tau), 1/tau), each (n_rotors, N): the models' own."""
         if dt != self._lag_dt:
-            f = np.array([m.lag_factors(dt) for m in self.models], float)   # (N, n, 3)
-            self._lag = tuple(f[:, :, k].T.copy() for k in range(3))
-            self._lag_dt = dt
+            f = np.array([m.lag_factors(dt) for m in self.models], float)   # (M, n, 3)
+            self._lag_table = tuple(f[:, :, k].T.copy() for k in range(3))
+            self._lag_dt, self._lag_v = dt, None
+        if self._lag_v is None:
+            self._lag = tuple(a[:, self.variant] for a in self._lag_table)
+            self._lag_v = True
         return self._lag
 
     def clamp_command(self, u: np.ndarray) -> np.ndarray:
@@ -268,7 +313,6 @@ class BatchSimulator:
         self.model = m = BatchModel(self.airframes, config.g_m_s2, config.drag)
         self.N, self.n = N, n = m.N, m.n
         self.geo = GeoFrame(config.home)
-        self.crash_speed = np.array([af.crash_speed_m_s for af in self.airframes])
         self.rng = np.random.default_rng(seed)
         self.x = np.zeros((N_STATE, N))
         self.x[QW] = 1.0
@@ -420,7 +464,7 @@ class BatchSimulator:
         self.contact &= ~(fly & ~below)           # lifted off again before coming to rest
         first = below & ~self.contact
         if first.any():
-            crash = first & (x[VZ] > self.crash_speed)
+            crash = first & (x[VZ] > self.model.crash_speed)
             if crash.any():
                 self._settle(crash)
                 self.crashed |= crash

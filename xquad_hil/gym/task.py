@@ -1,0 +1,157 @@
+"""The environments' keywords, checked once into a frozen Task that both envs (single and
+vector) read: airframe, scenario and reference, observation and action, rate, episode,
+start, noise, wind, domain randomisation, reward and bounds.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..config import ConfigError
+from ..control.reference import Piece, Trajectory
+from ..sim.airframe import Airframe, load_airframe
+from ..sim.environment import WindConfig
+from . import spaces as S
+
+try:
+    from gymnasium.error import Error as _GymError
+except ImportError:                      # pragma: no cover - the [gym] extra is missing
+    _GymError = Exception
+
+TASKS = ("hover", "track")
+STARTS = ("air", "ground")
+RANDOMIZE = ("mass", "inertia", "k_thrust", "motor_tau", "wind_m_s")
+
+
+class KeywordError(_GymError, ValueError):
+    """A bad keyword value of an xquad-hil env: one line naming the keyword."""
+
+
+@dataclass(frozen=True)
+class Task:
+    kind: str                              # hover or track
+    airframe: Airframe
+    pieces: tuple                          # control.reference.Piece: the reference
+    t0_s: float                            # the reference's time at the episode's start
+    ref_start_ned_m: tuple                 # where the reference starts (control.reference.Trajectory)
+    scenario: object                       # pilot.Scenario (start="ground": its flight, as `fly`) or None
+    observes: str = "sensors"
+    action: str = "ctbr"
+    rate_hz: float = 100.0
+    episode_s: float = 5.0
+    start: str = "air"
+    start_spread_m: float = 0.5            # air start: uniform +- this about the reference (NED, m)
+    start_tilt_deg: float = 10.0           # and +- this in roll and pitch, random heading +- 180 deg
+    noise: bool = True
+    wind: WindConfig = WindConfig()
+    randomize: dict = field(default_factory=dict)   # name -> +- fraction (wind_m_s: m/s, horizontal)
+    reward: S.RewardWeights = S.RewardWeights()
+    bounds: S.Bounds = S.Bounds()
+    rate_loop: S.RateLoop = S.RateLoop()
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.episode_s * self.rate_hz))
+
+    def reference(self):
+        """t (s, the episode's) -> control.api.Reference or None."""
+        at = Trajectory(self.pieces, self.ref_start_ned_m).at
+        t0 = self.t0_s
+        return at if not t0 else (lambda t: at(t + t0))
+
+    def airframe_for(self, rng: np.random.Generator) -> Airframe:
+        """The airframe of an episode: the nominal one, randomised by `randomize`'s ranges."""
+        r = self.randomize
+        af = self.airframe
+        if not any(r.get(k, 0.0) for k in ("mass", "inertia", "k_thrust", "motor_tau")):
+            return af
+        u = rng.uniform(-1.0, 1.0, 4)
+        m = 1.0 + r.get("mass", 0.0) * u[0]
+        i = 1.0 + r.get("inertia", 0.0) * u[1]
+        rot = tuple(replace(x, k_thrust=x.k_thrust * (1.0 + r.get("k_thrust", 0.0) * u[2]),
+                            time_constant_s=x.time_constant_s * (1.0 + r.get("motor_tau", 0.0) * u[3]))
+                    for x in af.rotors)
+        return replace(af, mass_kg=af.mass_kg * m, rotors=rot,
+                       inertia_kg_m2=tuple(tuple(v * i for v in row) for row in af.inertia_kg_m2))
+
+    def wind_for(self, rng: np.random.Generator) -> WindConfig:
+        """The wind of an episode: the task's, plus a random horizontal mean up to wind_m_s."""
+        s = self.randomize.get("wind_m_s", 0.0)
+        if not s:
+            return self.wind
+        sp, az = s * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        m = self.wind.mean_ned_m_s
+        return replace(self.wind, mean_ned_m_s=(m[0] + sp * math.cos(az), m[1] + sp * math.sin(az), m[2]))
+
+
+def _choice(name: str, v, choices) -> str:
+    if v not in choices:
+        raise KeywordError(f"{name}={v!r}: must be one of {', '.join(map(repr, choices))}")
+    return v
+
+
+def _positive(name: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 or not math.isfinite(v):
+        raise KeywordError(f"{name}={v!r}: must be a positive number")
+    return float(v)
+
+
+def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observes: str = "sensors",
+              action: str = "ctbr", rate_hz: float = 100.0, episode_s: float | None = None,
+              start: str = "air", target_ned_m=(0.0, 0.0, -2.0), start_spread_m: float = 0.5,
+              start_tilt_deg: float = 10.0, noise: bool = True, wind: WindConfig | None = None,
+              randomize: dict | None = None, reward: dict | None = None, bounds_m: float = 3.0,
+              max_tilt_deg: float = 80.0, max_rate_rad_s: float = 4.0, kp_rate_1_s: float = 20.0) -> Task:
+    """A Task from an env's keywords, each checked (KeywordError: one line naming it)."""
+    kind = _choice("task", kind, TASKS)
+    observes = _choice("observes", observes, S.OBSERVES)
+    action = _choice("action", action, S.ACTIONS)
+    start = _choice("start", start, STARTS)
+    try:
+        af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+    except ConfigError as e:
+        raise KeywordError(f"airframe={airframe!r}: {e}") from None
+    sc = None
+    if kind == "track" and scenario is None:
+        scenario = "circle"
+    if scenario is not None:
+        from ..pilot import load_scenario
+        try:
+            sc = load_scenario(scenario)
+        except ConfigError as e:
+            raise KeywordError(f"scenario={scenario!r}: {e}") from None
+        pieces = sc.reference
+        if not pieces:
+            raise KeywordError(f"scenario={scenario!r}: gives no reference (no [[reference]] nor altitude hold)")
+    else:
+        if len(target_ned_m) != 3:
+            raise KeywordError(f"target_ned_m={target_ned_m!r}: expected [north, east, down] (m)")
+        pieces = (Piece(0.0, "hold", (tuple(float(v) for v in target_ned_m),), speed_m_s=1.0),)
+    live = [p for p in pieces if p.kind != "off"]
+    if start == "ground":
+        t0, p0 = 0.0, (0.0, 0.0, 0.0)
+        dur = sc.duration_s if sc is not None else 10.0
+    else:                                 # from the reference's first point, in the air, at once
+        t0 = live[0].t_s if live else 0.0
+        p0 = live[0].points[0] if live and live[0].points else (0.0, 0.0, -2.0)
+        dur = sc.duration_s - t0 if sc is not None else 5.0
+    randomize = dict(randomize or {})
+    for k, v in randomize.items():
+        _choice("randomize key", k, RANDOMIZE)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v or (k != "wind_m_s" and v >= 1):
+            raise KeywordError(f"randomize[{k!r}]={v!r}: a +- fraction in [0, 1) (wind_m_s: m/s >= 0)")
+    try:
+        w = S.weights_from(reward or {})
+    except ValueError as e:
+        raise KeywordError(str(e)) from None
+    return Task(kind, af, tuple(pieces), t0, tuple(p0), sc if start == "ground" else None, observes, action,
+                _positive("rate_hz", rate_hz), _positive("episode_s", episode_s if episode_s is not None else dur),
+                start, float(start_spread_m), float(start_tilt_deg), bool(noise), wind or WindConfig(),
+                randomize, w, S.Bounds(_positive("bounds_m", bounds_m), _positive("max_tilt_deg", max_tilt_deg)),
+                S.RateLoop(_positive("max_rate_rad_s", max_rate_rad_s), _positive("kp_rate_1_s", kp_rate_1_s)))

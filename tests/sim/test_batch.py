@@ -6,22 +6,29 @@ import numpy as np
 import pytest
 
 from xquad_hil import Simulator, load_airframe
+from xquad_hil.sim.airframe import Aero
 from xquad_hil.control.mixing import Allocation
 from xquad_hil.sim.batch import BatchConfig, BatchSimulator
 from xquad_hil.sim.environment import G0_M_S2, WindConfig
 from xquad_hil.sim.sensors import SensorConfig
 
-PAPER_X, TABLE2 = load_airframe("paper-x"), load_airframe("paper-table2")
+PAPER_X, TABLE2, AERO = load_airframe("paper-x"), load_airframe("paper-table2"), load_airframe("paper-x-aero")
+# every rotor-aerodynamics term on (RotorPy's coefficients' order of magnitude), ground effect too
+FULL_AERO = replace(AERO, name="full-aero", aero=Aero(
+    h_force_inplane_n_s2_rad_m=2e-4, h_force_axial_n_s2_rad_m=1e-4, flapping_n_m_s2_rad_m=5e-6,
+    translational_lift_n_s2_m2=2e-3, parasitic_drag_frd_n_s2_m2=(0.02, 0.03, 0.05), rotor_radius_m=0.127,
+    ground_effect=True))
 DT_S = 0.02          # 50 Hz: the 1,024-vehicle flight in about a second
 
 
 def airframes(n: int, seed: int = 3):
-    """n airframes: the two shipped ones, then perturbed copies (mass, inertia with products,
-    K_T, K_D, motor time constant, drag), so a batch mixes them."""
+    """n airframes: paper-x, paper-table2, paper-x-aero and one with every aerodynamic term,
+    then perturbed copies (mass, inertia with products, K_T, K_D, motor time constant, drag),
+    so a batch mixes them."""
     rng = np.random.default_rng(seed)
-    out = [PAPER_X, TABLE2][:n]
+    out = [PAPER_X, TABLE2, AERO, FULL_AERO][:n]
     while len(out) < n:
-        base = out[len(out) % 2]
+        base = out[len(out) % 4]
         s = rng.uniform(0.8, 1.25, 6)
         i = np.array(base.inertia_kg_m2) * s[1]
         if len(out) % 3 == 0:                     # products of inertia: the general branch
@@ -62,7 +69,7 @@ def reference(t):
         return np.array((0.0, 0.0, -1.5))
     if t < 6.0:
         return np.array((1.0, 1.0, -1.5))
-    return np.array((1.0, 1.0, 0.6))
+    return np.array((1.0, 1.0, 2.0))          # below the ground: down until it rests
 
 
 def fly_batch(afs, wind):
@@ -83,7 +90,7 @@ def angle_between(q1, q2) -> float:
         2.0 * float(np.linalg.norm(np.array(q1[1:]) * q2[0] - np.array(q2[1:]) * q1[0]))
 
 
-@pytest.mark.parametrize("n, sample", [(1, [0]), (7, range(7)), (1024, [0, 1, 2, 3, 511, 700, 1023])])
+@pytest.mark.parametrize("n, sample", [(1, [0]), (7, range(7)), (1024, [0, 1, 2, 3, 510, 701, 1023])])
 def test_each_vehicle_flies_as_the_scalar_simulator(n, sample):
     afs = airframes(n)
     winds = [WindConfig(mean_ned_m_s=(1.0, -0.5, 0.0)) if k % 4 == 1 else WindConfig() for k in range(n)]

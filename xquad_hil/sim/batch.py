@@ -19,8 +19,8 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from .airframe import Airframe
-from .dynamics import N_STATE, RigidBodyModel
+from .airframe import Aero, Airframe
+from .dynamics import GROUND_EFFECT_MAX_E, N_STATE, RigidBodyModel
 from .environment import G0_M_S2, GeoFrame, Home, WindConfig, isa_pressure_pa
 from .sensors import GPS_EPS_S, SensorConfig
 from .simulator import GEAR_OMEGA_RAD_S, GEAR_REST_SPEED_M_S
@@ -29,6 +29,23 @@ PX, PY, PD, VX, VY, VZ, QW, QX, QY, QZ, WP, WQ, WR = range(N_STATE)   # rows of 
 
 
 ROTOR_KEYS = ("rx", "ry", "s", "kt", "kd", "jr", "wmin", "wmax")   # RigidBodyModel's per-rotor lists
+AERO_KEYS = ("rz", "k_d", "k_z", "k_flap", "k_h", "c_d", "r4_sq", "ge")
+
+
+def _aero_table(airframes: Sequence[Airframe], ground: bool) -> dict:
+    """Per airframe, the constants of dynamics' `_air_term`, read from its `Aero` (zeros without one):
+    hub z (n_rotors, M), k_d, k_z, k_flap, k_h (M,), parasitic c_D (3, M), (R / 4)^2, ground effect on."""
+    z = Aero()
+    aero = [af.aero or z for af in airframes]
+    return {"rz": np.array([[r.position_frd_m[2] for r in af.rotors] for af in airframes], float).T.copy(),
+            "k_d": np.array([a.h_force_inplane_n_s2_rad_m for a in aero]),
+            "k_z": np.array([a.h_force_axial_n_s2_rad_m for a in aero]),
+            "k_flap": np.array([a.flapping_n_m_s2_rad_m for a in aero]),
+            "k_h": np.array([a.translational_lift_n_s2_m2 for a in aero]),
+            "c_d": np.array([a.parasitic_drag_frd_n_s2_m2 for a in aero], float).T.copy(),
+            "r4_sq": np.array([(0.25 * a.rotor_radius_m) ** 2 for a in aero]),
+            "ge": np.array([a.ground_effect and ground for a in aero]),
+            "has_aero": np.array([af.aero is not None for af in airframes])}
 
 
 def _stack(models: Sequence[RigidBodyModel], name: str) -> np.ndarray:
@@ -41,7 +58,8 @@ class BatchModel:
     `RigidBodyModel.rk4`. The constants come from one `RigidBodyModel` per distinct airframe
     (a variant); `assign` gives vehicles another variant (domain randomisation at a reset)."""
 
-    def __init__(self, airframes: Sequence[Airframe], g_m_s2: float = G0_M_S2, drag: bool = True):
+    def __init__(self, airframes: Sequence[Airframe], g_m_s2: float = G0_M_S2, drag: bool = True,
+                 ground: bool = True):
         if not airframes:
             raise ValueError("a batch needs at least one vehicle")
         ids: dict[int, int] = {}
@@ -50,7 +68,8 @@ class BatchModel:
             if id(af) not in ids:
                 ids[id(af)] = len(self.variants)
                 self.variants.append(af)
-        self.models = models = [RigidBodyModel(af, g_m_s2, drag) for af in self.variants]
+        self.ground_on = ground
+        self.models = models = [RigidBodyModel(af, g_m_s2, drag, ground) for af in self.variants]
         n = {m.n for m in models}
         if len(n) != 1:
             raise ValueError(f"the airframes of a batch must have the same rotor count, got {sorted(n)}")
@@ -61,14 +80,14 @@ class BatchModel:
             "I": np.array([m.I for m in models]), "Iinv": np.array([m.Iinv for m in models]),
             "diag": np.array([m.diag for m in models]),
             "crash": np.array([af.crash_speed_m_s for af in self.variants]),
-            **{k: _stack(models, k) for k in ROTOR_KEYS}}
+            **{k: _stack(models, k) for k in ROTOR_KEYS}, **_aero_table(self.variants, ground)}
         self.variant = np.array([ids[id(af)] for af in airframes])
         self._lag_dt = None
         self._gather()
 
     def add_variants(self, airframes: Sequence[Airframe]) -> np.ndarray:
         """More variants (same rotor count) for `assign`; returns their indices."""
-        new = [RigidBodyModel(af, self.g, self.drag_on) for af in airframes]
+        new = [RigidBodyModel(af, self.g, self.drag_on, self.ground_on) for af in airframes]
         if any(m.n != self.n for m in new):
             raise ValueError(f"every variant needs {self.n} rotors")
         first = len(self.models)
@@ -80,6 +99,8 @@ class BatchModel:
         t["crash"] = np.concatenate((t["crash"], [af.crash_speed_m_s for af in airframes]))
         for k in ROTOR_KEYS:
             t[k] = np.concatenate((t[k], _stack(new, k)), axis=1)
+        for k, v in _aero_table(airframes, self.ground_on).items():
+            t[k] = np.concatenate((t[k], v), axis=-1)
         self._lag_dt = None
         return np.arange(first, len(self.models))
 
@@ -101,6 +122,10 @@ class BatchModel:
             setattr(self, k, t[k][:, v])
         self.sj = self.s * self.jr
         self.weight_n = self.m * self.g
+        for k in AERO_KEYS:
+            setattr(self, k, t[k][..., v])
+        self.air = self._air if t["has_aero"][v].any() else None
+        self.any_ge = bool(self.ge.any())
         self._lag_v = None
 
     def lag_factors(self, dt: float):
@@ -123,8 +148,8 @@ class BatchModel:
         return np.where(ok, u, np.where(~(u > 0.0), 0.0, np.where(u < self.wmin, self.wmin, self.wmax)))
 
     def wrench(self, w: np.ndarray, a: np.ndarray):
-        """(T, tau_x, tau_y, tau_z, h_z), each (N,): `RigidBodyModel.wrench` on arrays, summed
-        rotor by rotor from 0.0 in the same order."""
+        """(T, tau_x, tau_y, tau_z, h_z), each (N,), and the speeds w (n_rotors, N):
+        `RigidBodyModel.wrench` on arrays, summed rotor by rotor from 0.0 in the same order."""
         kt, kd, rx, ry, s, jr, sj = self.kt, self.kd, self.rx, self.ry, self.s, self.jr, self.sj
         T = tx = ty = tz = h = 0.0
         for k in range(self.n):
@@ -135,7 +160,7 @@ class BatchModel:
             ty = ty + rx[k] * f
             tz = tz - s[k] * (kd[k] * wk * wk + jr[k] * a[k])
             h = h + sj[k] * wk
-        return T, tx, ty, tz, h
+        return T, tx, ty, tz, h, w
 
     def stages(self, w0: np.ndarray, u: np.ndarray, dt: float):
         """The wrench at t, t + dt/2 and t + dt of a step and the speeds at its end (exact lag)."""
@@ -153,24 +178,36 @@ class BatchModel:
         w_end = u + d * e_full
         return self.wrench(w_end, -d * inv_tau * e_full), w_end
 
-    def deriv(self, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wind):
-        """d(vel, q, omega)/dt, ten (N,) arrays: dynamics' `d` on arrays."""
-        T, tx, ty, tz, h = wr
+    def forces(self, pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wind):
+        """`RigidBodyModel.forces` on arrays: the terms' sum at one stage's state, force per unit
+        mass (NED, m/s^2) and moment (FRD, N m), term by term in its order: rotors (thrust,
+        their moments, gyroscopic), gravity, body drag, rotational drag, rotor aerodynamics."""
+        T, tx, ty, tz, h, w = wr
         tm = T / self.m
-        ax = -tm * 2.0 * (qx * qz + qw * qy)
-        ay = -tm * 2.0 * (qy * qz - qw * qx)
-        az = -tm * (1.0 - 2.0 * (qx * qx + qy * qy)) + self.g
+        an = -tm * 2.0 * (qx * qz + qw * qy)
+        ae = -tm * 2.0 * (qy * qz - qw * qx)
+        ad = -tm * (1.0 - 2.0 * (qx * qx + qy * qy))
+        mx, my, mz = tx - q * h, ty + p * h, tz
+        ad = ad + self.g
+        wn, we, wd = wind
+        ux, uy, uz = vx - wn, vy - we, vz - wd
         if self.drag:
-            wn, we, wd = wind
-            ux, uy, uz = vx - wn, vy - we, vz - wd
             sp = np.sqrt(ux * ux + uy * uy + uz * uz) * self.c_t / self.m
-            ax = ax - sp * ux
-            ay = ay - sp * uy
-            az = az - sp * uz
+            an = an + -sp * ux
+            ae = ae + -sp * uy
+            ad = ad + -sp * uz
         cr = self.c_r
-        mx = tx - q * h - cr * p
-        my = ty + p * h - cr * q
-        mz = tz - cr * r
+        mx = mx - cr * p
+        my = my - cr * q
+        mz = mz - cr * r
+        if self.air is not None:
+            fn, fe, fd, ax, ay, az = self.air(pd, ux, uy, uz, qw, qx, qy, qz, p, q, r, w)
+            an, ae, ad, mx, my, mz = an + fn, ae + fe, ad + fd, mx + ax, my + ay, mz + az
+        return an, ae, ad, mx, my, mz
+
+    def deriv(self, pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wind):
+        """d(vel, q, omega)/dt, ten (N,) arrays: dynamics' `d` on arrays."""
+        ax, ay, az, mx, my, mz = self.forces(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wind)
         ix, iy, iz = self.ix, self.iy, self.iz
         dp = (mx - q * r * (iz - iy)) / ix
         dq = (my - r * p * (ix - iz)) / iy
@@ -192,24 +229,64 @@ class BatchModel:
                 0.5 * (qw * r + qx * q - qy * p),
                 dp, dq, dr)
 
+    def _air(self, pd, ux, uy, uz, qw, qx, qy, qz, p, q, r, w):
+        """dynamics' `_air_term` on arrays: each hub's airspeed, its H-force, flapping moment,
+        translational lift and ground effect, then the parasitic drag; force per unit mass
+        (NED, m/s^2) and moment (FRD, N m). A vehicle without [aero] adds zeros."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = dcm_rows(qw, qx, qy, qz)
+        vx = r00 * ux + r10 * uy + r20 * uz
+        vy = r01 * ux + r11 * uy + r21 * uz
+        vz = r02 * ux + r12 * uy + r22 * uz
+        kd, kz, kf, kh, r4 = self.k_d, self.k_z, self.k_flap, self.k_h, self.r4_sq
+        upright = self.ge & (r22 > 0.0) if self.any_ge else None
+        fx = fy = fz = mx = my = mz = 0.0
+        for k in range(self.n):
+            x, y, z, kt, wk = self.rx[k], self.ry[k], self.rz[k], self.kt[k], w[k]
+            hx = vx + q * z - r * y
+            hy = vy + r * x - p * z
+            hz = vz + p * y - q * x
+            lift = kh * (hx * hx + hy * hy)
+            if upright is not None:
+                hh = -(pd + r20 * x + r21 * y + r22 * z)
+                # (R / 4 h)^2 capped: `_ground_e` (h = 0 too: the floor keeps r4 / h^2 finite)
+                e = np.minimum(r4 / np.maximum(hh * hh, 1e-300), GROUND_EFFECT_MAX_E)
+                lift = np.where(upright, lift + (kt * wk * wk + lift) * e / (1.0 - e), lift)
+            kw = kd * wk
+            f_x, f_y, f_z = -kw * hx, -kw * hy, -kz * wk * hz - lift
+            fx = fx + f_x
+            fy = fy + f_y
+            fz = fz + f_z
+            fw = kf * wk
+            mx = mx + (y * f_z - z * f_y + fw * hy)
+            my = my + (z * f_x - x * f_z - fw * hx)
+            mz = mz + (x * f_y - y * f_x)
+        sp = np.sqrt(vx * vx + vy * vy + vz * vz)
+        cdx, cdy, cdz = self.c_d
+        fx = fx - sp * cdx * vx
+        fy = fy - sp * cdy * vy
+        fz = fz - sp * cdz * vz
+        m = self.m
+        return ((r00 * fx + r01 * fy + r02 * fz) / m, (r10 * fx + r11 * fy + r12 * fz) / m,
+                (r20 * fx + r21 * fy + r22 * fz) / m, mx, my, mz)
+
     def rk4(self, x: np.ndarray, w0: np.ndarray, u: np.ndarray, dt: float, wind):
         """One RK4 step of every vehicle: (new state (13, N), rotor speeds at the end, wrench then)."""
         r0, rm, re, wc = self.stages(w0, u, dt)
         d = self.deriv
         x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
         h = 0.5 * dt
-        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d(x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, r0, wind)
+        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d(x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, r0, wind)
         v3, v4, v5 = x3 + h * a3, x4 + h * a4, x5 + h * a5
         b3, b4, b5, b6, b7, b8, b9, b10, b11, b12 = d(
-            v3, v4, v5, x6 + h * a6, x7 + h * a7, x8 + h * a8, x9 + h * a9,
+            x2 + h * x5, v3, v4, v5, x6 + h * a6, x7 + h * a7, x8 + h * a8, x9 + h * a9,
             x10 + h * a10, x11 + h * a11, x12 + h * a12, rm, wind)
         w3, w4, w5 = x3 + h * b3, x4 + h * b4, x5 + h * b5
         c3, c4, c5, c6, c7, c8, c9, c10, c11, c12 = d(
-            w3, w4, w5, x6 + h * b6, x7 + h * b7, x8 + h * b8, x9 + h * b9,
+            x2 + h * v5, w3, w4, w5, x6 + h * b6, x7 + h * b7, x8 + h * b8, x9 + h * b9,
             x10 + h * b10, x11 + h * b11, x12 + h * b12, rm, wind)
         y3, y4, y5 = x3 + dt * c3, x4 + dt * c4, x5 + dt * c5
         e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = d(
-            y3, y4, y5, x6 + dt * c6, x7 + dt * c7, x8 + dt * c8, x9 + dt * c9,
+            x2 + dt * w5, y3, y4, y5, x6 + dt * c6, x7 + dt * c7, x8 + dt * c8, x9 + dt * c9,
             x10 + dt * c10, x11 + dt * c11, x12 + dt * c12, re, wind)
         s = dt / 6.0
         qw = x6 + s * (a6 + 2.0 * (b6 + c6) + e6)
@@ -230,30 +307,20 @@ class BatchModel:
         xn[12] = x12 + s * (a12 + 2.0 * (b12 + c12) + e12)
         return xn, wc, re
 
-    def specific_force_frd(self, x: np.ndarray, r, T, wind, at_rest, ground_acc_d):
+    def specific_force_frd(self, x: np.ndarray, wr, wind, r, at_rest, ground_acc_d):
         """What a perfect accelerometer reads (3, N), FRD m/s^2: dynamics' `specific_force_frd`
-        on arrays (r: `dcm_rows(x)`; at rest dv/dt = 0; plus the gear's push, NED down)."""
+        on arrays (`forces` at state x and wrench wr; r: `dcm_rows`; at rest dv/dt = 0; plus the
+        gear's push, NED down)."""
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-        tm = T / self.m
-        an = -tm * r02
-        ae = -tm * r12
-        ad = -tm * r22 + self.g
-        if self.drag:
-            wn, we, wd = wind
-            ux, uy, uz = x[VX] - wn, x[VY] - we, x[VZ] - wd
-            sp = np.sqrt(ux * ux + uy * uy + uz * uz) * self.c_t / self.m
-            an = an - sp * ux
-            ae = ae - sp * uy
-            ad = ad - sp * uz
+        an, ae, ad, _, _, _ = self.forces(*x[2:], wr, wind)
         an, ae, ad = np.where(at_rest, 0.0, an), np.where(at_rest, 0.0, ae), np.where(at_rest, 0.0, ad)
         ad = ad + (ground_acc_d - self.g)
         return np.array((an * r00 + ae * r10 + ad * r20, an * r01 + ae * r11 + ad * r21,
                          an * r02 + ae * r12 + ad * r22))
 
 
-def dcm_rows(x: np.ndarray):
-    """`frames.dcm_frd_to_ned_rows` of each vehicle's attitude: nine (N,) arrays, row by row."""
-    w, a, b, c = x[QW], x[QX], x[QY], x[QZ]
+def dcm_rows(w, a, b, c):
+    """`frames.dcm_frd_to_ned_rows` of quaternions [w, x, y, z] ((N,) arrays): nine (N,) arrays, row by row."""
     xx, yy, zz = a * a, b * b, c * c
     xy, wz, xz, wy, yz, wx = a * b, w * c, a * c, w * b, b * c, w * a
     return (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
@@ -310,7 +377,7 @@ class BatchSimulator:
                  wind: WindConfig | Sequence[WindConfig] = WindConfig()):
         self.airframes = list(airframes)
         self.cfg = config
-        self.model = m = BatchModel(self.airframes, config.g_m_s2, config.drag)
+        self.model = m = BatchModel(self.airframes, config.g_m_s2, config.drag, config.ground)
         self.N, self.n = N, n = m.N, m.n
         self.geo = GeoFrame(config.home)
         self.rng = np.random.default_rng(seed)
@@ -498,9 +565,9 @@ class BatchSimulator:
         the vehicles of `sel` only, the others keep theirs. The noise's layout is `Sensors.draw`'s:
         bias walks, then accelerometer, gyroscope, magnetometer and barometer noise."""
         x, cfg, s = self.x, self.cfg, self.cfg.sensors
-        r = dcm_rows(x)
+        r = dcm_rows(*x[QW:WP])
         at_rest = self.landed & (self.ground_acc_d == 0.0)
-        f = self.model.specific_force_frd(x, r, self.wrench[0], self.wind_ned_m_s, at_rest, self.ground_acc_d)
+        f = self.model.specific_force_frd(x, self.wrench, self.wind_ned_m_s, r, at_rest, self.ground_acc_d)
         alt = self.geo.altitude_m(x[PX], x[PY], x[PD])   # its cheap form: ~1 mm within 10 km
         bn, be, bd = cfg.home.mag_ned_ga
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = r

@@ -45,11 +45,16 @@ class Actuator:
         self.thrust_max = S.thrust_max_n(airframe)
         self.j = self.alloc.inertia_diag
 
-    def rotors(self, action, gyro_frd_rad_s) -> list[float]:
-        a = np.clip(np.asarray(action, float), -1.0, 1.0)
+    def rotors(self, a: list[float], gyro_frd_rad_s) -> list[float]:
+        """a: the action, each value within [-1, 1] (`clip`)."""
         if self.mode == "rotors":
-            return S.rotors_from_action(a).tolist()
-        return self.alloc.commands(*S.ctbr_wrench(a.tolist(), gyro_frd_rad_s, self.thrust_max, self.j, self.loop))
+            return [S.rotors_from_action(v) for v in a]
+        return self.alloc.commands(*S.ctbr_wrench(a, gyro_frd_rad_s, self.thrust_max, self.j, self.loop))
+
+
+def clip(action) -> list[float]:
+    """An action as floats within [-1, 1]."""
+    return [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in np.asarray(action, np.float32).tolist()]
 
 
 class QuadEnv(gym.Env):
@@ -57,12 +62,13 @@ class QuadEnv(gym.Env):
 
     metadata = {"render_modes": ["rerun"], "render_fps": 30}
 
-    def __init__(self, task: str = "hover", render_mode: str | None = None, log_dir="logs", seed_offset: int = 0,
+    def __init__(self, task: str = "hover", render_mode: str | None = None, log_dir="logs", figures: bool | None = None,
                  **kw):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise KeywordError(f"render_mode={render_mode!r}: must be None or 'rerun'")
         self.task = t = make_task(task, **kw)
         self.render_mode, self.log_dir = render_mode, log_dir
+        self.figures_on = t.start == "ground" if figures is None else bool(figures)   # fly's figures in info
         self.action_space = action_space(t)
         self.observation_space = observation_space(t)
         self.observation_space.__doc__ = S.describe(t.observes)
@@ -99,9 +105,12 @@ class QuadEnv(gym.Env):
         self.observer = S.Observer(t.observes)
         self.k = 0
         self.gps_next = None               # the fix sent with the last step's sensors
-        self.prev_action = np.zeros(self.action_space.shape, np.float32)
+        self.prev_action = [0.0] * self.action_space.shape[0]
         self.armed = False
         self._figures_setup()
+        self.speed = t.airframe.throttle_to_speed
+        self.cos_tilt, self.air_start = t.bounds.cos_tilt, t.start == "air"
+        self.observers = self.figures_on or self.render_mode == "rerun"
         self._sticks = None
         self._next_sticks_t = 0.0
         if self.render_mode == "rerun":
@@ -128,13 +137,13 @@ class QuadEnv(gym.Env):
 
     def step(self, action):
         t, sim, inp = self.task, self.sim, self._inp
-        a = np.asarray(action, np.float32)
+        a = clip(action)
         if inp.ref is None:                  # no reference: disarmed, rotors stopped (as the policy in the slot)
             cmd = [0.0] * len(sim.airframe.rotors)
             self.armed = False
         else:
             gyro = inp.imu.gyro_frd_rad_s if t.observes == "sensors" else inp.truth.omega_frd_rad_s
-            speed = t.airframe.throttle_to_speed
+            speed = self.speed
             cmd = [speed(u) if u > 0.0 else 0.0 for u in codec.controls_wire(self.actuator.rotors(a, gyro))]
             self.armed = True
         sim.step(self.dt_s, cmd)
@@ -142,21 +151,21 @@ class QuadEnv(gym.Env):
         tr = sim.truth
         last = self.k >= t.steps
         self._inp = self._inputs(sticks=not last)
-        self._observe(tr, cmd)
+        if self.observers:
+            self._observe(tr, cmd)
         r = inp.ref
         ref_pos = r.pos_ned_m if r is not None else (0.0, 0.0, 0.0)
-        terms = S.reward_terms(t.reward, tr.pos_ned_m, ref_pos, tr.q_ned_frd, tr.omega_frd_rad_s,
-                               a.astype(float), self.prev_action.astype(float), float(tr.crashed))
-        terms = {k: float(v) for k, v in terms.items()}     # crash: -w.crash * 0.0 is -0.0: summed the same
+        q = tr.q_ned_frd
+        terms, err = S.reward_terms(t.reward, tr.pos_ned_m, ref_pos, q, tr.omega_frd_rad_s, S.mean_square(a),
+                                    S.mean_square(a, self.prev_action), 1.0 if tr.crashed else 0.0)
         self.prev_action = a
-        err = -terms["pos"] / t.reward.pos if t.reward.pos else math.dist(tr.pos_ned_m, ref_pos)
-        r22 = 1.0 - 2.0 * (tr.q_ned_frd[1] ** 2 + tr.q_ned_frd[2] ** 2)
-        out = (r is not None and err > t.bounds.pos_err_m) or r22 < t.bounds.cos_tilt
-        terminated = bool(tr.crashed or out or (t.start == "air" and (tr.landed or sim.contact)))
+        out = (r is not None and err > t.bounds.pos_err_m) or 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]) < self.cos_tilt
+        terminated = tr.crashed or out or (self.air_start and (tr.landed or sim.contact))
         truncated = last and not terminated
         info = {"t_s": tr.t_s, "reward_terms": terms, "pos_err_m": err, "crashed": tr.crashed}
         if terminated or truncated:
-            info["figures"] = self.figures()
+            if self.observers:
+                info["figures"] = self.figures()
             self._close_recording()
         return self.observer.observe(self._inp), sum(terms.values()), terminated, truncated, info
 

@@ -141,17 +141,26 @@ class RewardWeights:
 TERMS = ("alive", "pos", "att", "rate", "effort", "change", "crash")
 
 
-def reward_terms(w: RewardWeights, pos, ref_pos, q, omega, action, prev_action, crashed) -> dict:
-    """Each term of the reward (floats, or (N,) arrays with actions (k, N)); sum them for the reward.
-    pos, ref_pos: NED m; q: [w, x, y, z]; omega: FRD rad/s."""
+def reward_terms(w: RewardWeights, pos, ref_pos, q, omega, effort, change, crashed) -> tuple[dict, object]:
+    """Each term of the reward, and the position error (m), from floats or (N,) arrays alike; sum
+    the terms for the reward. pos, ref_pos: NED m; q: [w, x, y, z]; omega: FRD rad/s; effort and
+    change: the mean square of the action and of its change (`mean_square`); crashed 1 or 0."""
     dn, de, dd = pos[0] - ref_pos[0], pos[1] - ref_pos[1], pos[2] - ref_pos[2]
     err = (dn * dn + de * de + dd * dd) ** 0.5
     tilt = 2.0 * (q[1] * q[1] + q[2] * q[2])           # 1 - R22 = 1 - cos(tilt)
     rate = omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2]
-    da = action - prev_action
     return {"alive": w.alive + 0.0 * err, "pos": -w.pos * err, "att": -w.att * tilt, "rate": -w.rate * rate,
-            "effort": -w.effort * (action * action).mean(axis=0), "change": -w.change * (da * da).mean(axis=0),
-            "crash": -w.crash * crashed}
+            "effort": -w.effort * effort, "change": -w.change * change, "crash": -w.crash * crashed}, err
+
+
+def mean_square(a, b=None):
+    """mean(a^2) or mean((a - b)^2) over an action's components: lists of floats, or (k, N) arrays."""
+    if isinstance(a, np.ndarray):
+        d = a if b is None else a - b
+        return (d * d).mean(axis=0)
+    if b is None:
+        return sum(x * x for x in a) / len(a)
+    return sum((x - y) * (x - y) for x, y in zip(a, b)) / len(a)
 
 
 def weights_from(d) -> RewardWeights:

@@ -162,9 +162,9 @@ class QuadVectorEnv(VectorEnv):
         self.k += 1
         x = b.x
         crashed = b.crashed
-        terms = S.reward_terms(t.reward, x[0:3], ref_pos, x[6:10], x[10:13], a, self.prev_action, crashed * 1.0)
+        terms, err = S.reward_terms(t.reward, x[0:3], ref_pos, x[6:10], x[10:13], S.mean_square(a),
+                                    S.mean_square(a, self.prev_action), crashed * 1.0)
         self.prev_action = a
-        err = -terms["pos"] / t.reward.pos if t.reward.pos else np.linalg.norm(x[0:3] - ref_pos, axis=0)
         r22 = 1.0 - 2.0 * (x[7] * x[7] + x[8] * x[8])
         terminated = crashed | (on & (err > t.bounds.pos_err_m)) | (r22 < t.bounds.cos_tilt)
         if t.start == "air":

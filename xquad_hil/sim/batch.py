@@ -147,10 +147,13 @@ class BatchModel:
             return u
         return np.where(ok, u, np.where(~(u > 0.0), 0.0, np.where(u < self.wmin, self.wmin, self.wmax)))
 
-    def wrench(self, w: np.ndarray, a: np.ndarray):
+    def wrench(self, w: np.ndarray, a: np.ndarray, idx=None):
         """(T, tau_x, tau_y, tau_z, h_z), each (N,), and the speeds w (n_rotors, N):
-        `RigidBodyModel.wrench` on arrays, summed rotor by rotor from 0.0 in the same order."""
+        `RigidBodyModel.wrench` on arrays, summed rotor by rotor from 0.0 in the same order
+        (of the vehicles `idx` only, with w and a theirs, when given)."""
         kt, kd, rx, ry, s, jr, sj = self.kt, self.kd, self.rx, self.ry, self.s, self.jr, self.sj
+        if idx is not None:
+            kt, kd, rx, ry, s, jr, sj = (c[:, idx] for c in (kt, kd, rx, ry, s, jr, sj))
         T = tx = ty = tz = h = 0.0
         for k in range(self.n):
             wk = w[k]
@@ -396,7 +399,7 @@ class BatchSimulator:
         self._gps_k = max(2, math.ceil(s.gps_delay_s * s.gps_rate_hz) + 2)   # fixes in flight, at most
         self.ba, self.bg = np.zeros((3, N)), np.zeros((3, N))
         self.gps_err = np.zeros((3, N))
-        self.wrench = m.wrench(self.w, np.zeros((n, N)))
+        self.wrench = tuple(np.array(a) for a in m.wrench(self.w, np.zeros((n, N))))
         self.reset()
 
     def set_wind(self, wind: WindConfig | Sequence[WindConfig]) -> None:
@@ -417,20 +420,20 @@ class BatchSimulator:
         zeros (level, at rest, rotors stopped). On or below the ground they rest there, level."""
         N, n = self.N, self.n
         sel = np.ones(N, bool) if mask is None else np.asarray(mask, bool)
-        x = np.zeros((N_STATE, N))
+        idx = np.flatnonzero(sel)
+        x = np.zeros((N_STATE, len(idx)))
         x[QW] = 1.0
         for rows, v in ((slice(0, 3), pos_ned_m), (slice(3, 6), vel_ned_m_s),
                         (slice(6, 10), q_ned_frd), (slice(10, 13), omega_frd_rad_s)):
             if v is not None:
-                x[rows] = v
+                x[rows] = np.broadcast_to(np.asarray(v, float), (rows.stop - rows.start, N))[:, idx]
         nq = np.sqrt((x[6:10] ** 2).sum(axis=0))
-        if not (nq[sel] > 0).all():
+        if not (nq > 0).all():
             raise ValueError("q_ned_frd must be non-zero quaternions")
         x[6:10] /= nq
-        w = np.zeros((n, N)) if rotor_speed_rad_s is None else np.broadcast_to(
-            np.asarray(rotor_speed_rad_s, float), (n, N))
-        self.x[:, sel] = x[:, sel]
-        self.w[:, sel] = w[:, sel]
+        self.x[:, idx] = x
+        self.w[:, idx] = 0.0 if rotor_speed_rad_s is None else np.broadcast_to(
+            np.asarray(rotor_speed_rad_s, float), (n, N))[:, idx]
         for a in (self.landed, self.crashed, self.contact):
             a[sel] = False
         self.t_s[sel] = 0.0
@@ -439,8 +442,9 @@ class BatchSimulator:
         self.wind_ned_m_s[:, sel] = 0.0
         if self.cfg.ground:
             self._settle(sel & (self.x[PD] >= 0.0))
-        wr = self.model.wrench(self.w, np.zeros((n, N)))
-        self.wrench = tuple(np.where(sel, a, b) for a, b in zip(wr, self.wrench))
+        w = self.w[:, idx]
+        for a, b in zip(self.wrench, self.model.wrench(w, np.zeros_like(w), idx)):
+            a[..., idx] = b
         s = self.cfg.sensors
         self.ba[:, sel] = 0.0
         self.bg[:, sel] = 0.0
@@ -459,7 +463,7 @@ class BatchSimulator:
             self.gps.t_s[sel] = np.nan
             self.gps.pos_ned_m[:, sel] = 0.0
             self.gps.vel_ned_m_s[:, sel] = 0.0
-        self._sample(0.0, None if mask is None else sel)
+        self._imu = None                    # sampled when first read
 
     def _settle(self, sel: np.ndarray) -> None:
         """Rest on the ground: down 0, level with the same heading, no motion (`Simulator._settle`)."""
@@ -509,7 +513,13 @@ class BatchSimulator:
             if cfg.ground:
                 self._ground(fly, dt_s)
         self.t_s += dt_s
-        self._sample(dt_s)
+        if cfg.noise:                       # the biases' random walks, every step (the rest when read)
+            z = self.rng.standard_normal((6, self.N), np.float32)
+            rd = math.sqrt(dt_s)
+            s = cfg.sensors
+            self.ba = self.ba + (s.accel_bias_walk_m_s2_sqrt_s * rd) * z[0:3]
+            self.bg = self.bg + (s.gyro_bias_walk_rad_s_sqrt_s * rd) * z[3:6]
+        self._imu = None
         self._step_gps()
 
     def _step_wind(self, dt: float) -> None:
@@ -560,40 +570,50 @@ class BatchSimulator:
             self._settle(rest)
 
     # -- sensors -----------------------------------------------------------------
-    def _sample(self, dt: float, sel=None) -> None:
-        """Truth-derived values and the sensors after a step of dt (s); a reset's (dt 0) for
-        the vehicles of `sel` only, the others keep theirs. The noise's layout is `Sensors.draw`'s:
-        bias walks, then accelerometer, gyroscope, magnetometer and barometer noise."""
+    @property
+    def imu(self) -> BatchImu:
+        """Every vehicle's IMU, magnetometer and barometer after the last step or reset (built
+        when first read: its white noise drawn then; the bias walks advance every step)."""
+        if self._imu is None:
+            self._sample()
+        return self._imu
+
+    @property
+    def specific_force_frd_m_s2(self) -> np.ndarray:
+        """(3, N) FRD m/s^2: what a perfect accelerometer reads (Truth.specific_force_frd_m_s2)."""
+        if self._imu is None:
+            self._sample()
+        return self._f
+
+    @property
+    def alt_m(self) -> np.ndarray:
+        """(N,) m above the ellipsoid (GeoFrame.altitude_m: within 1 mm of Truth.alt_m within 10 km)."""
+        if self._imu is None:
+            self._sample()
+        return self._alt
+
+    def _sample(self) -> None:
+        """The sensors from the true state: `Sensors.imu_of` on arrays (noise after `draw`'s
+        layout: accelerometer, gyroscope, magnetometer, barometer)."""
         x, cfg, s = self.x, self.cfg, self.cfg.sensors
         r = dcm_rows(*x[QW:WP])
         at_rest = self.landed & (self.ground_acc_d == 0.0)
-        f = self.model.specific_force_frd(x, self.wrench, self.wind_ned_m_s, r, at_rest, self.ground_acc_d)
-        alt = self.geo.altitude_m(x[PX], x[PY], x[PD])   # its cheap form: ~1 mm within 10 km
+        self._f = f = self.model.specific_force_frd(x, self.wrench, self.wind_ned_m_s, r, at_rest, self.ground_acc_d)
+        self._alt = alt = self.geo.altitude_m(x[PX], x[PY], x[PD])   # its cheap form: ~1 mm within 10 km
         bn, be, bd = cfg.home.mag_ned_ga
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
         mag = np.array((r00 * bn + r10 * be + r20 * bd, r01 * bn + r11 * be + r21 * bd,
                         r02 * bn + r12 * be + r22 * bd))
         gyro = x[WP:]
-        truth_f, truth_alt = f, alt
         if cfg.noise:
-            z = self.rng.standard_normal((16, self.N), np.float32)   # float32: twice as fast
-            if dt:
-                rd = math.sqrt(dt)
-                self.ba = self.ba + (s.accel_bias_walk_m_s2_sqrt_s * rd) * z[0:3]
-                self.bg = self.bg + (s.gyro_bias_walk_rad_s_sqrt_s * rd) * z[3:6]
-            f = f + self.ba + s.accel_noise_m_s2 * z[6:9]
-            gyro = gyro + self.bg + s.gyro_noise_rad_s * z[9:12]
-            mag = mag + s.mag_noise_ga * z[12:15]
-            alt = alt + s.baro_noise_m * z[15]
+            z = self.rng.standard_normal((10, self.N), np.float32)   # float32: twice as fast
+            f = f + self.ba + s.accel_noise_m_s2 * z[0:3]
+            gyro = gyro + self.bg + s.gyro_noise_rad_s * z[3:6]
+            mag = mag + s.mag_noise_ga * z[6:9]
+            alt = alt + s.baro_noise_m * z[9]
         else:
             gyro = gyro.copy()
-        imu = BatchImu(f, gyro, mag, isa_pressure_pa(alt) * 0.01, alt)
-        if sel is None:
-            self.specific_force_frd_m_s2, self.alt_m, self.imu = truth_f, truth_alt, imu
-        else:
-            self.specific_force_frd_m_s2 = np.where(sel, truth_f, self.specific_force_frd_m_s2)
-            self.alt_m = np.where(sel, truth_alt, self.alt_m)
-            self.imu = BatchImu(*(np.where(sel, a, b) for a, b in zip(imu, self.imu)))
+        self._imu = BatchImu(f, gyro, mag, isa_pressure_pa(alt) * 0.01, alt)
 
     def _step_gps(self) -> None:
         """Measure a fix where one is due (a Gauss-Markov position error); release each whose

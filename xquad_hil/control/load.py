@@ -1,6 +1,7 @@
 """`--controller NAME`: a shipped controller (kk2, none, pid, lqr, se3), a class in a
-file (`my.py:Mine`), in an importable module (`package.module:Mine`), or one written
-for RotorPy (`rotorpy:MODULE_OR_FILE:Class`, control/rotorpy.py). Import failures are
+file (`my.py:Mine`), in an importable module (`package.module:Mine`), one written
+for RotorPy (`rotorpy:MODULE_OR_FILE:Class`, control/rotorpy.py), or a policy trained in the
+gym envs (`policy:FILE.npz`, gym/policy.py). Import failures are
 one line naming the file and line, with the user's traceback below.
 """
 from __future__ import annotations
@@ -75,7 +76,7 @@ def import_object(ref: str, what: str = "controller"):
     where, colon, attr = ref.rpartition(":")
     if not colon or not where or not attr:
         raise ConfigError(f"--controller {ref!r}: expected {', '.join(NAMES)}, FILE.py:Class, "
-                          f"package.module:Class or rotorpy:MODULE_OR_FILE:Class")
+                          f"package.module:Class, rotorpy:MODULE_OR_FILE:Class or policy:FILE.npz")
     is_file = where.endswith(".py") or os.sep in where
     if is_file and not Path(where).is_file():
         raise ConfigError(f"--controller {ref!r}: {where}: file not found")
@@ -119,6 +120,10 @@ def load(spec: str, params_file: str | Path | None = None, assignments=(), prese
         from ..kk2.node import make_board
         board = make_board("kk2", feedback=spec == "kk2")
         cls, base = Kk2Controller, Kk2Params(**dataclasses.asdict(board.s))
+    elif spec.startswith("policy:"):
+        from ..gym.policy import policy_class
+        cls = policy_class(spec[len("policy:"):], spec)
+        base = cls.Params()
     elif spec.startswith("rotorpy:"):
         from .rotorpy import adapter_for
         cls = adapter_for(import_object(spec[len("rotorpy:"):], "RotorPy controller"), spec)

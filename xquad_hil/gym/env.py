@@ -12,13 +12,13 @@ import gymnasium as gym
 import numpy as np
 
 from ..control.api import Inputs
-from ..control.mixing import Allocation
 from ..hil import codec
 from ..sim.environment import GeoFrame, Home
 from ..sim.frames import quat_from_euler
 from ..sim.sensors import SensorConfig
 from ..sim.simulator import Simulator
 from . import spaces as S
+from .spaces import Actuator, clip
 from .task import KeywordError, make_task
 
 EPS_S = 1e-9
@@ -33,28 +33,6 @@ def action_space(task) -> gym.spaces.Box:
 def observation_space(task) -> gym.spaces.Box:
     sp = gym.spaces.Box(-np.inf, np.inf, (S.size(task.observes),), np.float32)
     return sp
-
-
-class Actuator:
-    """An action -> the controller slot's Command rotors (0..1, airframe order): "rotors"
-    directly, "ctbr" through the rate loop (spaces.RateLoop) and the airframe's allocation."""
-
-    def __init__(self, airframe, action: str, loop: S.RateLoop):
-        self.mode, self.loop = action, loop
-        self.alloc = Allocation(airframe)
-        self.thrust_max = S.thrust_max_n(airframe)
-        self.j = self.alloc.inertia_diag
-
-    def rotors(self, a: list[float], gyro_frd_rad_s) -> list[float]:
-        """a: the action, each value within [-1, 1] (`clip`)."""
-        if self.mode == "rotors":
-            return [S.rotors_from_action(v) for v in a]
-        return self.alloc.commands(*S.ctbr_wrench(a, gyro_frd_rad_s, self.thrust_max, self.j, self.loop))
-
-
-def clip(action) -> list[float]:
-    """An action as floats within [-1, 1]."""
-    return [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in np.asarray(action, np.float32).tolist()]
 
 
 class QuadEnv(gym.Env):
@@ -87,8 +65,9 @@ class QuadEnv(gym.Env):
         t, rng = self.task, self.np_random
         self._close_recording()
         af = t.airframe_for(rng)
-        sim_seed = int(rng.integers(2 ** 31))
-        self.sim = sim = Simulator(af, seed=sim_seed, noise=t.noise, wind=t.wind_for(rng), sensors=self.sensors_cfg,
+        # the Simulator's own seed: reset(seed=S) is `fly --seed S`'s noise; later resets draw one
+        self.sim_seed = seed if seed is not None else int(rng.integers(2 ** 31))
+        self.sim = sim = Simulator(af, seed=self.sim_seed, noise=t.noise, wind=t.wind_for(rng), sensors=self.sensors_cfg,
                                    crash_ends_flight=t.scenario.crash_ends_flight if t.scenario else True)
         self.ref_at = t.reference()
         if t.start == "air":
@@ -97,7 +76,8 @@ class QuadEnv(gym.Env):
             p0 = p0 + rng.uniform(-t.start_spread_m, t.start_spread_m, 3)
             p0[2] = min(p0[2], -0.3)
             tl = math.radians(t.start_tilt_deg)
-            q = quat_from_euler(*rng.uniform(-tl, tl, 2), rng.uniform(-math.pi, math.pi))
+            yl = math.radians(t.start_yaw_deg)
+            q = quat_from_euler(*rng.uniform(-tl, tl, 2), rng.uniform(-yl, yl))
             sim.reset(pos_ned_m=p0, q_ned_frd=q, rotor_speed_rad_s=[af.hover_speed_rad_s()] * len(af.rotors))
         else:
             sim.reset()

@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..control.mixing import Allocation
 from ..sim.environment import Home
 
 OBSERVES = ("sensors", "truth")
@@ -35,6 +36,15 @@ HOME_ALT_M = Home().alt_m
 
 def layout(observes: str) -> tuple[tuple[str, int, str], ...]:
     return (SENSOR_FIELDS if observes == "sensors" else TRUTH_FIELDS) + REF_FIELDS
+
+
+def offsets(observes: str) -> dict[str, int]:
+    """Field name -> its first index in the observation."""
+    out, k = {}, 0
+    for name, w, _ in layout(observes):
+        out[name] = k
+        k += w
+    return out
 
 
 def size(observes: str) -> int:
@@ -122,6 +132,28 @@ def ctbr_wrench(action, gyro, thrust_max, j, loop: RateLoop):
 def rotors_from_action(action):
     """The "rotors" action [-1, 1] -> normalised rotor commands 0..1 (airframe order)."""
     return (action + 1.0) * 0.5
+
+
+class Actuator:
+    """An action -> the controller slot's Command rotors (0..1, airframe order): "rotors"
+    directly, "ctbr" through the rate loop (spaces.RateLoop) and the airframe's allocation."""
+
+    def __init__(self, airframe, action: str, loop: RateLoop):
+        self.mode, self.loop = action, loop
+        self.alloc = Allocation(airframe)
+        self.thrust_max = thrust_max_n(airframe)
+        self.j = self.alloc.inertia_diag
+
+    def rotors(self, a: list[float], gyro_frd_rad_s) -> list[float]:
+        """a: the action, each value within [-1, 1] (`clip`)."""
+        if self.mode == "rotors":
+            return [rotors_from_action(v) for v in a]
+        return self.alloc.commands(*ctbr_wrench(a, gyro_frd_rad_s, self.thrust_max, self.j, self.loop))
+
+
+def clip(action) -> list[float]:
+    """An action as floats within [-1, 1]."""
+    return [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in np.asarray(action, np.float32).tolist()]
 
 
 # -- reward ----------------------------------------------------------------------------

@@ -43,7 +43,8 @@ class Task:
     episode_s: float = 5.0
     start: str = "air"
     start_spread_m: float = 0.5            # air start: uniform +- this about the reference (NED, m)
-    start_tilt_deg: float = 10.0           # and +- this in roll and pitch, random heading +- 180 deg
+    start_tilt_deg: float = 10.0           # and +- this in roll and pitch
+    start_yaw_deg: float = 180.0           # and +- this in heading
     noise: bool = True
     wind: WindConfig = WindConfig()
     randomize: dict = field(default_factory=dict)   # name -> +- fraction (wind_m_s: m/s, horizontal)
@@ -105,7 +106,7 @@ def _positive(name: str, v) -> float:
 def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observes: str = "sensors",
               action: str = "ctbr", rate_hz: float = 100.0, episode_s: float | None = None,
               start: str = "air", target_ned_m=(0.0, 0.0, -2.0), start_spread_m: float = 0.5,
-              start_tilt_deg: float = 10.0, noise: bool = True, wind: WindConfig | None = None,
+              start_tilt_deg: float = 10.0, start_yaw_deg: float = 180.0, noise: bool = True, wind: WindConfig | None = None,
               randomize: dict | None = None, reward: dict | None = None, bounds_m: float = 3.0,
               max_tilt_deg: float = 80.0, max_rate_rad_s: float = 4.0, kp_rate_1_s: float = 20.0) -> Task:
     """A Task from an env's keywords, each checked (KeywordError: one line naming it)."""
@@ -152,6 +153,6 @@ def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observ
         raise KeywordError(str(e)) from None
     return Task(kind, af, tuple(pieces), t0, tuple(p0), sc if start == "ground" else None, observes, action,
                 _positive("rate_hz", rate_hz), _positive("episode_s", episode_s if episode_s is not None else dur),
-                start, float(start_spread_m), float(start_tilt_deg), bool(noise), wind or WindConfig(),
+                start, float(start_spread_m), float(start_tilt_deg), float(start_yaw_deg), bool(noise), wind or WindConfig(),
                 randomize, w, S.Bounds(_positive("bounds_m", bounds_m), _positive("max_tilt_deg", max_tilt_deg)),
                 S.RateLoop(_positive("max_rate_rad_s", max_rate_rad_s), _positive("kp_rate_1_s", kp_rate_1_s)))

@@ -107,7 +107,8 @@ class QuadVectorEnv(VectorEnv):
             pos[:, sel] = p0 + rng.uniform(-t.start_spread_m, t.start_spread_m, (3, m))
             pos[2] = np.minimum(pos[2], -0.3)
             tl = math.radians(t.start_tilt_deg)
-            r, p, y = rng.uniform(-tl, tl, m), rng.uniform(-tl, tl, m), rng.uniform(-math.pi, math.pi, m)
+            yl = math.radians(t.start_yaw_deg)
+            r, p, y = rng.uniform(-tl, tl, m), rng.uniform(-tl, tl, m), rng.uniform(-yl, yl, m)
             q[:, sel] = np.array([quat_from_euler(*e) for e in zip(r, p, y)]).reshape(m, 4).T
             mod = b.model
             w = np.broadcast_to(np.sqrt(mod.weight_n / mod.kt.sum(axis=0)), (self.n, N))

@@ -46,6 +46,12 @@ def canned(**over) -> dict:
                 "xquad": {"us_per_step": 220.0, "cpu_pct_core": 5.5, "px4_cpu_pct_core": 10.0, "seconds": 30.0},
                 "jmavsim": {"us_per_step": 200.0, "cpu_pct_core": 5.0, "px4_cpu_pct_core": 10.0, "seconds": 30.0}},
         "serial": costs.serial_capacity(57600, {"hil_sensor_bytes": 76, "hil_actuator_bytes": 93}),
+        "gym": {"rate_hz": 100.0, "physics_us_per_step": 13.0, "direct_us_per_step": 20.0, "env_us_per_step": 23.0,
+                "env_unwrapped_us_per_step": 22.0, "env_vs_direct": 1.15, "env_rotors_us_per_step": 21.0,
+                "env_rotors_vs_direct": 1.05, "vector_runs": [1_200_000] * 3, "vector_4096_vehicle_steps_per_s": 1_200_000,
+                "vector": {"num_envs": 4096, "steps": 300, "vehicle_steps_per_s": 1_200_000,
+                           "us_per_batch_step": 3413.0, "episodes_ended": 900},
+                "memory_4096_mb": 20.0},
     }
     for path, v in over.items():
         *head, last = path.split("__")

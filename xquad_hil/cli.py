@@ -62,8 +62,8 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--scenario", default="hover", help="shipped name (hover, open-loop, roll-step, "
                    "pitch-step, yaw-step, sticks-3d, manual, step, circle) or a TOML path")
     f.add_argument("--controller", metavar="NAME", help="kk2, none (KK-2 sticks to mixer), pid, lqr, se3, "
-                   "FILE.py:Class, package.module:Class or rotorpy:MODULE_OR_FILE:Class "
-                   "(default: the scenario's); see docs/controllers.md")
+                   "FILE.py:Class, package.module:Class, rotorpy:MODULE_OR_FILE:Class or policy:FILE.npz "
+                   "(default: the scenario's); see docs/controllers.md, docs/gym.md")
     _controller_options(f)
     f.add_argument("--link", choices=("udp", "tcp", "serial", "mem", "direct"), default="udp",
                    help="udp, tcp, serial: the controller in its own process over a real loopback link; "
@@ -168,7 +168,7 @@ def parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("controller", help="serve any controller as a MAVLink HIL peer on a link")
     c.add_argument("spec", metavar="CONTROLLER", help="kk2, none, pid, lqr, se3, FILE.py:Class, "
-                   "package.module:Class or rotorpy:MODULE_OR_FILE:Class")
+                   "package.module:Class, rotorpy:MODULE_OR_FILE:Class or policy:FILE.npz")
     c.add_argument("--link", required=True, help="e.g. udpout://127.0.0.1:14600 (the bridge: "
                    "xquad-hil hil --profile controller, or kk2 for kk2)")
     c.add_argument("--profile", help="the bridge's profile, for the output numbering and rate "
@@ -229,6 +229,7 @@ def parser() -> argparse.ArgumentParser:
     pf.add_argument("--idle-seconds", type=SECONDS, default=3.0, help="wall seconds per idle-CPU figure")
     pf.add_argument("--log-steps", type=COUNT, default=24000, help="steps for the logging figure")
     pf.add_argument("--memory-minutes", type=SECONDS, default=10.0, help="simulated minutes for peak memory")
+    pf.add_argument("--only", choices=("gym",), help="only these figures (gym: the Gymnasium envs, docs/gym.md)")
 
     sw = sub.add_parser("sweep", help="fly a campaign (grid x seeds) from a SPEC.toml on a Dask cluster")
     sw.add_argument("spec", nargs="?", type=Path, help="the SPEC (see docs/sweep.md)")

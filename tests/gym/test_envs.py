@@ -135,3 +135,37 @@ def test_render_rerun_writes_an_ordinary_recording(tmp_path):
     assert path.parent == tmp_path and path.suffix == ".rrd"
     t, v = read_series(path, "plots/pos_ned_m")
     assert len(t) > 10 and t[-1] == pytest.approx(0.5, abs=0.05)
+
+
+def test_same_step_autoreset_puts_the_last_observation_in_info():
+    envs = gym.make_vec("xquad-hil/Hover-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                        episode_s=0.03, observes="truth", autoreset_mode="same_step")
+    assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    envs.reset(seed=0)
+    for _ in range(2):
+        envs.step(np.zeros((3, 4), np.float32))
+    obs, r, te, tr, info = envs.step(np.zeros((3, 4), np.float32))
+    assert tr.all() and info["_final_obs"].all() and (envs.unwrapped.k == 0).all()
+    assert not np.allclose(info["final_obs"][:, :3], obs[:, :3])
+
+
+def test_sb3_vec_env_where_installed():
+    pytest.importorskip("stable_baselines3")
+    from xquad_hil.gym.sb3 import Sb3VecEnv
+    venv = Sb3VecEnv(4, episode_s=0.04, observes="truth")
+    obs = venv.reset()
+    assert obs.shape == (4, S.size("truth"))
+    for _ in range(4):
+        obs, r, done, infos = venv.step(np.zeros((4, 4), np.float32))
+    assert done.all() and all("terminal_observation" in i and i["TimeLimit.truncated"] for i in infos)
+
+
+def test_a_bad_policy_file_is_one_line(tmp_path):
+    from xquad_hil.config import ConfigError
+    from xquad_hil.control.load import load
+    with pytest.raises(ConfigError, match="file not found"):
+        load(f"policy:{tmp_path / 'none.npz'}")
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(ConfigError, match="not a policy file") as e:
+        load(f"policy:{tmp_path / 'bad.npz'}")
+    assert "\n" not in str(e.value)

@@ -32,9 +32,15 @@ POOL = 64                  # randomised airframes drawn at the start; each reset
 class QuadVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, task: str = "hover", render_mode: str | None = None, seed: int = 0, **kw):
+    def __init__(self, num_envs: int = 1, task: str = "hover", render_mode: str | None = None, seed: int = 0,
+                 autoreset_mode: str = "next_step", **kw):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise KeywordError(f"num_envs={num_envs!r}: must be an integer >= 1")
+        if autoreset_mode not in ("next_step", "same_step"):
+            raise KeywordError(f"autoreset_mode={autoreset_mode!r}: must be 'next_step' or 'same_step'")
+        self.same_step = autoreset_mode == "same_step"
+        self.metadata = {**self.metadata, "autoreset_mode": AutoresetMode.SAME_STEP if self.same_step
+                         else AutoresetMode.NEXT_STEP}
         if render_mode is not None:
             raise KeywordError(f"render_mode={render_mode!r}: the vector env does not render "
                                f"(gymnasium.make('xquad-hil/...', render_mode='rerun') records one episode)")
@@ -181,5 +187,10 @@ class QuadVectorEnv(VectorEnv):
         self.ended = terminated | truncated
         obs = self._obs()
         info = {"reward_terms": terms, "pos_err_m": err, "t_s": b.t_s.copy()}
+        if self.same_step and self.ended.any():   # reset now: the last observation in info["final_obs"]
+            info["final_obs"], info["_final_obs"] = obs.copy(), self.ended.copy()
+            self._place(self.ended)
+            self.ended = np.zeros(N, bool)
+            obs = self._obs()
         return obs, reward, terminated, truncated, info
 

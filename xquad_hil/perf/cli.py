@@ -15,7 +15,7 @@ from .direct import direct_flight
 from .floors import lockstep_floor, paced_floor, wakeup_floor
 from .px4 import beside_px4, px4_paths
 from .recorder import logging_cost
-from .report import table
+from .report import gym_table, table
 from .targets import missed, verdicts
 
 
@@ -51,9 +51,26 @@ def machine() -> dict:
     return {"cpus": os.cpu_count(), "load_avg_1_5_15": load, "python": sys.version.split()[0]}
 
 
+def _gym(args, progress: Progress) -> dict | None:
+    """The gym envs' figures (perf/gym.py), or None without Gymnasium (the [gym] extra)."""
+    try:
+        import gymnasium  # noqa: F401
+    except ImportError:
+        return None
+    from .gym import gym_figures
+    progress.step("gym: vector env N=4096, env.step against the direct slot, memory")
+    return gym_figures(args.loop_runs)
+
+
 def run(args, progress: Progress | None = None) -> dict:
     progress = progress or Progress(False)
-    progress.total = 14
+    if getattr(args, "only", None) == "gym":
+        progress.total = 1
+        res = {"machine_before": machine(), "gym": _gym(args, progress), "machine_after": machine()}
+        res["verdicts"] = [v for v in verdicts(res) if v["key"].startswith("gym")]
+        progress.done()
+        return res
+    progress.total = 15
     tmp = Path(tempfile.mkdtemp(prefix="xquad-perf-"))
     res = {"machine_before": machine()}
     progress.step("dynamics, sensors and codec costs")
@@ -87,6 +104,7 @@ def run(args, progress: Progress | None = None) -> dict:
                    "seconds": args.idle_seconds}
     progress.step("direct flight (fly --link direct, KK-2, 400 Hz) and its floor")
     res["direct"] = direct_flight(args.loop_runs)
+    res["gym"] = _gym(args, progress)
     progress.step(f"memory of a {args.memory_minutes:g}-minute flight")
     res["memory"] = memory(args.memory_minutes, tmp)
     if px4_paths() is not None:
@@ -104,5 +122,6 @@ def run(args, progress: Progress | None = None) -> dict:
 def main(args) -> int:
     """`xquad-hil perf` (the CLI's subcommand body): exit 1 with --strict when a target is missed."""
     r = run(args, Progress(False if args.json else None))
-    print(json.dumps(r) if args.json else table(r))
+    gym_only = getattr(args, "only", None) == "gym"
+    print(json.dumps(r) if args.json else gym_table(r) if gym_only else table(r))
     return 1 if args.strict and missed(r) else 0

@@ -105,6 +105,9 @@ def table(r: dict) -> str:
     if "direct" in r:
         from .direct import table_lines
         L += table_lines(r["direct"])
+    if r.get("gym"):
+        from .gym import table_lines as gym_lines
+        L += gym_lines(r["gym"])
     sc = r["serial"]
     L.append(f"serial {sc['baud']} baud          {sc['bytes_per_step_to_fc']} B/step to FC, "
              f"{sc['bytes_per_step_from_fc']} B/step back: max {sc['max_sensor_rate_hz']} Hz sensor rate")
@@ -118,3 +121,11 @@ def table(r: dict) -> str:
     L.append(f"targets: {len(vs) - n_missed} of {len(vs)} met" + (f", {n_missed} missed" if n_missed else ""))
     L += [verdict_line(v) for v in vs]
     return "\n".join(L)
+
+
+def gym_table(r: dict) -> str:
+    """`perf --only gym`: the gym figures and their verdicts."""
+    from .gym import table_lines as gym_lines
+    if r.get("gym") is None:
+        return "gym: Gymnasium is not installed (pip install -e '.[gym]')"
+    return "\n".join([*gym_lines(r["gym"]), "", *(verdict_line(v) for v in r["verdicts"])])

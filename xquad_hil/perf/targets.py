@@ -60,6 +60,10 @@ TARGETS = (
            "x", 22, ("direct", "floor_real_time_factor")),
     Target("direct_own", "direct slot's own work per step", ("direct", "overhead_us_per_step"), "<=", 5.0,
            "us", 22),
+    Target("gym_vector", "gym vector env N=4096, obs+rewards+resets", ("gym", "vector_4096_vehicle_steps_per_s"),
+           ">=", 1_000_000.0, "/s", 36),
+    Target("gym_env", "gym env.step / the direct slot's step", ("gym", "env_vs_direct"), "<=", 1.2, "x", 36),
+    Target("gym_memory", "gym vector env N=4096 memory", ("gym", "memory_4096_mb"), "<=", 200.0, "MB", 36),
     Target("px4_cpu", "CPU/step beside PX4 SITL / jMAVSim's", ("px4", "ratio_to_jmavsim"), "<=", 1.25, "x", 24),
 )
 

@@ -50,7 +50,7 @@ def test_a_policy_file_flies_through_the_slot_as_in_the_env(tmp_path):
     """`fly --controller policy:FILE --link direct` and the env on the same scenario from the
     ground (its flight as fly flies it) give the same figures, bit for bit."""
     from xquad_hil.fly import fly
-    env = gym.make("xquad-hil/Hover-v0", scenario="hover", start="ground", observes="truth", rate_hz=100.0)
+    env = gym.make("xquad-hil/Hover-v0", scenario="hover", start="ground", observes="truth", rate_hz=50.0)
     pol = pd_policy(env.unwrapped.task, (1.5, 2.0, 3.0, 2.5, 8.0, 2.0))
     path = pol.save(tmp_path / "pd.npz")
     again = MlpPolicy.load(path)
@@ -60,7 +60,7 @@ def test_a_policy_file_flies_through_the_slot_as_in_the_env(tmp_path):
     while not done:
         obs, r, te, tr, info = env.step(np.clip(again(obs), -1, 1))
         done = te or tr
-    s = fly("hover", f"policy:{path}", link="direct", rate_hz=100.0, seed=0, log_dir=None)
+    s = fly("hover", f"policy:{path}", link="direct", rate_hz=50.0, seed=0, log_dir=None)
     figs = info["figures"]
     assert figs["max_altitude_m"] > 1.5 and not figs["crashed"]
     for k, v in figs.items():

@@ -21,6 +21,17 @@ except ImportError:                      # pragma: no cover - the [gym] extra is
     _GymError = Exception
 
 TASKS = ("hover", "track")
+TRACKS = ("circle", "figure8", "waypoints")     # Track-v0's own references, when no scenario is given
+
+
+def track_pieces(kind: str, p0, radius_m: float, speed_m_s: float) -> tuple:
+    """Hold p0 (NED m) for 1 s, then a circle or figure eight of radius_m at speed_m_s through
+    it, or the corners of a square of side radius_m in turn (control/reference.py's pieces)."""
+    n, e, d = p0
+    if kind == "waypoints":
+        pts = ((n + radius_m, e, d), (n + radius_m, e + radius_m, d), (n, e + radius_m, d), (n, e, d))
+        return (Piece(0.0, "hold", (tuple(p0),)), Piece(1.0, "waypoints", pts, speed_m_s=speed_m_s))
+    return (Piece(0.0, "hold", (tuple(p0),)), Piece(1.0, kind, radius_m=radius_m, speed_m_s=speed_m_s))
 STARTS = ("air", "ground")
 RANDOMIZE = ("mass", "inertia", "k_thrust", "motor_tau", "wind_m_s")
 
@@ -108,7 +119,8 @@ def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observ
               start: str = "air", target_ned_m=(0.0, 0.0, -2.0), start_spread_m: float = 0.5,
               start_tilt_deg: float = 10.0, start_yaw_deg: float = 180.0, noise: bool = True, wind: WindConfig | None = None,
               randomize: dict | None = None, reward: dict | None = None, bounds_m: float = 3.0,
-              max_tilt_deg: float = 80.0, max_rate_rad_s: float = 4.0, kp_rate_1_s: float = 20.0) -> Task:
+              max_tilt_deg: float = 80.0, max_rate_rad_s: float = 4.0, kp_rate_1_s: float = 20.0,
+              track: str = "circle", track_radius_m: float = 2.0, track_speed_m_s: float = 0.5) -> Task:
     """A Task from an env's keywords, each checked (KeywordError: one line naming it)."""
     kind = _choice("task", kind, TASKS)
     observes = _choice("observes", observes, S.OBSERVES)
@@ -119,8 +131,6 @@ def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observ
     except ConfigError as e:
         raise KeywordError(f"airframe={airframe!r}: {e}") from None
     sc = None
-    if kind == "track" and scenario is None:
-        scenario = "circle"
     if scenario is not None:
         from ..pilot import load_scenario
         try:
@@ -133,7 +143,10 @@ def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observ
     else:
         if len(target_ned_m) != 3:
             raise KeywordError(f"target_ned_m={target_ned_m!r}: expected [north, east, down] (m)")
-        pieces = (Piece(0.0, "hold", (tuple(float(v) for v in target_ned_m),), speed_m_s=1.0),)
+        p0 = tuple(float(v) for v in target_ned_m)
+        pieces = (Piece(0.0, "hold", (p0,), speed_m_s=1.0),) if kind == "hover" else track_pieces(
+            _choice("track", track, TRACKS), p0, _positive("track_radius_m", track_radius_m),
+            _positive("track_speed_m_s", track_speed_m_s))
     live = [p for p in pieces if p.kind != "off"]
     if start == "ground":
         t0, p0 = 0.0, (0.0, 0.0, 0.0)
@@ -141,7 +154,7 @@ def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observ
     else:                                 # from the reference's first point, in the air, at once
         t0 = live[0].t_s if live else 0.0
         p0 = live[0].points[0] if live and live[0].points else (0.0, 0.0, -2.0)
-        dur = sc.duration_s - t0 if sc is not None else 5.0
+        dur = sc.duration_s - t0 if sc is not None else 5.0 if kind == "hover" else 10.0
     randomize = dict(randomize or {})
     for k, v in randomize.items():
         _choice("randomize key", k, RANDOMIZE)

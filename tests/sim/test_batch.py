@@ -207,3 +207,31 @@ def test_bias_walks_and_gps_error_grow_as_the_scalar_model_says():
     for axis, sigma in ((0, 0.5), (1, 0.5), (2, 0.8)):
         s = sigma * math.sqrt(1 - a ** (2 * k))
         assert abs(pos[axis].std(ddof=1) - s) < 4.5 * s / math.sqrt(2 * n)
+
+
+def test_a_vehicle_given_another_airframe_at_a_reset_flies_as_that_airframe():
+    """Domain randomisation's path: a new variant (paper-x-aero) assigned to one vehicle at
+    its reset; it then flies as a scalar Simulator of that airframe, its neighbour as before."""
+    b = BatchSimulator([PAPER_X, PAPER_X], config=BatchConfig(noise=False))
+    v = b.model.add_variants([AERO])
+    hover = np.full((4, 2), PAPER_X.hover_speed_rad_s())
+    b.reset(pos_ned_m=np.array([[0, 0, -2.0]] * 2).T, rotor_speed_rad_s=hover)
+    for _ in range(20):
+        b.step(DT_S, hover)
+    sel = np.array([False, True])
+    b.model.assign(sel, v)
+    b.reset(pos_ned_m=np.array([[0, 0, -1.0]] * 2).T, vel_ned_m_s=np.array([[2.0, 0, 0]] * 2).T,
+            rotor_speed_rad_s=hover, mask=sel)
+    sims = [Simulator(PAPER_X, noise=False), Simulator(AERO, noise=False), Simulator(PAPER_X, noise=False)]
+    for s in sims[1:]:
+        s.reset(pos_ned_m=(0, 0, -1.0), vel_ned_m_s=(2.0, 0, 0), rotor_speed_rad_s=hover[:, 1])
+    sims[0].reset(pos_ned_m=(0, 0, -2.0), rotor_speed_rad_s=hover[:, 0])
+    for _ in range(20):
+        sims[0].step(DT_S, hover[:, 0].tolist())
+    for _ in range(100):
+        b.step(DT_S, hover)
+        for s, i in zip(sims, (0, 1, 1)):
+            s.step(DT_S, hover[:, i].tolist())
+    for i, s in enumerate(sims[:2]):
+        assert np.abs(np.array(s.state.pos_ned_m) - b.x[0:3, i]).max() < 1e-9
+    assert sims[2].state.vel_ned_m_s[0] - b.x[3, 1] > 0.1    # the rotor drag slowed it: the variant flew

@@ -75,6 +75,8 @@ def parser() -> argparse.ArgumentParser:
                    "time per wall second: 1 (flying by hand, with --gcs), 2, ... (default: max)")
     f.add_argument("--airframe", default="paper-x")
     f.add_argument("--seed", type=SEED, default=0)
+    f.add_argument("--rate", type=number(float, 0, 2000, lo_open=True), help="loop rate in Hz "
+                   "(default: the controller profile's; a trained policy: the env's rate_hz)")
     f.add_argument("--log-dir", type=Path, default=Path("logs"))
     f.add_argument("--no-rerun", action="store_true", help="do not write the .rrd recording")
     f.add_argument("--spawn", action="store_true", help="also stream live to a Rerun viewer")
@@ -306,7 +308,7 @@ def cmd_fly(args) -> int:
                 args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
                 joystick=args.joystick, gcs=args.gcs, speed=args.speed, expect=args.expect or (),
                 timeout_s=args.timeout, status=status, params=_param_values(args),
-                controller_params=args.controller_params)
+                controller_params=args.controller_params, rate_hz=args.rate)
     except UserTimeout as e:          # no controller answered: a CI report says so too
         if args.junit is not None:
             from .ci.junit import write_error

@@ -59,7 +59,7 @@ def test_reward_terms_are_in_info_and_sum_to_the_reward():
     _, r, _, _, info = env.step(np.zeros(4, np.float32))
     terms = info["reward_terms"]
     assert set(terms) == set(S.TERMS) and r == pytest.approx(sum(terms.values()))
-    assert terms["pos"] == pytest.approx(-info["pos_err_m"]) and terms["pos"] < 0
+    assert terms["pos"] == pytest.approx(-S.RewardWeights().pos * info["pos_err_m"]) and terms["pos"] < 0
 
 
 def test_make_vec_is_a_vector_env_on_the_batch_with_next_step_autoreset():
@@ -91,8 +91,8 @@ def test_a_crash_terminates_and_the_rest_fly_on():
         if te[0]:
             break
     assert te[0] and not te[1:].any()
-    assert envs.unwrapped.b.crashed[0] and info["reward_terms"]["crash"][0] == -S.RewardWeights().crash
-    assert (info["reward_terms"]["crash"][1:] == 0).all()
+    assert envs.unwrapped.b.crashed[0] and info["reward_terms"]["terminated"][0] == -S.RewardWeights().terminated
+    assert (info["reward_terms"]["terminated"][1:] == 0).all()
 
 
 @pytest.mark.parametrize("kw, what", [({"airframe": "no-such"}, "airframe="), ({"action": "thrust"}, "action="),

@@ -30,7 +30,8 @@ def _returns(envs, policies, seed, steps):
 def test_cross_entropy_over_pd_gains_raises_the_return():
     steps = int(2.0 * RATE_HZ)
     envs = gym.make_vec("xquad-hil/Hover-v0", num_envs=POP * STARTS, vectorization_mode="vector_entry_point",
-                        observes="truth", action="ctbr", rate_hz=RATE_HZ, episode_s=2.0, start_yaw_deg=0.0)
+                        observes="truth", action="ctbr", rate_hz=RATE_HZ, episode_s=2.0, start_yaw_deg=0.0,
+                        reward={"pos": 1.0, "att": 1.0, "rate": 0.05})   # steeper than the default: a clearer signal
     task = envs.unwrapped.task
     rng = np.random.default_rng(0)
     mean, sd = np.log([0.3, 0.3, 0.5, 0.3, 1.0, 1.0]), np.full(6, 0.8)   # weak gains to start from

@@ -137,11 +137,12 @@ class QuadEnv(gym.Env):
         ref_pos = r.pos_ned_m if r is not None else (0.0, 0.0, 0.0)
         q = tr.q_ned_frd
         terms, err = S.reward_terms(t.reward, tr.pos_ned_m, ref_pos, q, tr.omega_frd_rad_s, S.mean_square(a),
-                                    S.mean_square(a, self.prev_action), 1.0 if tr.crashed else 0.0)
+                                    S.mean_square(a, self.prev_action))
         self.prev_action = a
         out = (r is not None and err > t.bounds.pos_err_m) or 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]) < self.cos_tilt
         terminated = tr.crashed or out or (self.air_start and (tr.landed or sim.contact))
         truncated = last and not terminated
+        terms["terminated"] = -t.reward.terminated if terminated else 0.0
         info = {"t_s": tr.t_s, "reward_terms": terms, "pos_err_m": err, "crashed": tr.crashed}
         if terminated or truncated:
             if self.observers:

@@ -160,29 +160,31 @@ def clip(action) -> list[float]:
 @dataclass(frozen=True)
 class RewardWeights:
     """reward = alive - pos |p - p_ref| - att (1 - cos tilt) - rate |omega|^2 - effort mean(a^2)
-    - change mean((a - a_prev)^2), each term in info["reward_terms"]; a crash costs `crash` once."""
+    - change mean((a - a_prev)^2), each term in info["reward_terms"]; an episode ended early
+    (terminated: a crash, out of bounds, the ground) costs `terminated` once. The defaults keep
+    a step's reward above 0 while within bounds, so that ending an episode never pays."""
     alive: float = 1.0
-    pos: float = 1.0              # per m of position error
-    att: float = 1.0              # per unit of 1 - cos(tilt): thrust axis against NED down
-    rate: float = 0.05            # per (rad/s)^2
+    pos: float = 0.25             # per m of position error
+    att: float = 0.25             # per unit of 1 - cos(tilt): thrust axis against NED down
+    rate: float = 0.002           # per (rad/s)^2
     effort: float = 0.02          # per mean squared action
-    change: float = 0.1           # per mean squared action change
-    crash: float = 10.0
+    change: float = 0.05          # per mean squared action change
+    terminated: float = 10.0
 
 
-TERMS = ("alive", "pos", "att", "rate", "effort", "change", "crash")
+TERMS = ("alive", "pos", "att", "rate", "effort", "change", "terminated")
 
 
-def reward_terms(w: RewardWeights, pos, ref_pos, q, omega, effort, change, crashed) -> tuple[dict, object]:
-    """Each term of the reward, and the position error (m), from floats or (N,) arrays alike; sum
-    the terms for the reward. pos, ref_pos: NED m; q: [w, x, y, z]; omega: FRD rad/s; effort and
-    change: the mean square of the action and of its change (`mean_square`); crashed 1 or 0."""
+def reward_terms(w: RewardWeights, pos, ref_pos, q, omega, effort, change) -> tuple[dict, object]:
+    """Each term of the reward but `terminated` (the caller's, once it knows), and the position
+    error (m), from floats or (N,) arrays alike. pos, ref_pos: NED m; q: [w, x, y, z]; omega:
+    FRD rad/s; effort and change: the mean square of the action and of its change (`mean_square`)."""
     dn, de, dd = pos[0] - ref_pos[0], pos[1] - ref_pos[1], pos[2] - ref_pos[2]
     err = (dn * dn + de * de + dd * dd) ** 0.5
     tilt = 2.0 * (q[1] * q[1] + q[2] * q[2])           # 1 - R22 = 1 - cos(tilt)
     rate = omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2]
     return {"alive": w.alive + 0.0 * err, "pos": -w.pos * err, "att": -w.att * tilt, "rate": -w.rate * rate,
-            "effort": -w.effort * effort, "change": -w.change * change, "crash": -w.crash * crashed}, err
+            "effort": -w.effort * effort, "change": -w.change * change}, err
 
 
 def mean_square(a, b=None):

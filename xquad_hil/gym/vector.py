@@ -170,20 +170,23 @@ class QuadVectorEnv(VectorEnv):
         x = b.x
         crashed = b.crashed
         terms, err = S.reward_terms(t.reward, x[0:3], ref_pos, x[6:10], x[10:13], S.mean_square(a),
-                                    S.mean_square(a, self.prev_action), crashed * 1.0)
+                                    S.mean_square(a, self.prev_action))
         self.prev_action = a
         r22 = 1.0 - 2.0 * (x[7] * x[7] + x[8] * x[8])
         terminated = crashed | (on & (err > t.bounds.pos_err_m)) | (r22 < t.bounds.cos_tilt)
         if t.start == "air":
             terminated |= b.landed | b.contact
         truncated = (self.k >= t.steps) & ~terminated
-        reward = sum(terms.values())
         was = self.ended                                  # ended last step: reset now (next-step autoreset)
         if was.any():
             self._place(was)
-            reward = np.where(was, 0.0, reward)
             terminated = terminated & ~was
             truncated = truncated & ~was
+        terms["terminated"] = np.where(terminated, -t.reward.terminated, 0.0)
+        reward = sum(terms.values())
+        if was.any():
+            reward = np.where(was, 0.0, reward)
+            terms = {k: np.where(was, 0.0, v) for k, v in terms.items()}
         self.ended = terminated | truncated
         obs = self._obs()
         info = {"reward_terms": terms, "pos_err_m": err, "t_s": b.t_s.copy()}

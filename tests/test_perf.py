@@ -49,6 +49,7 @@ def canned(**over) -> dict:
         "gym": {"rate_hz": 100.0, "physics_us_per_step": 13.0, "direct_us_per_step": 20.0, "env_us_per_step": 23.0,
                 "env_unwrapped_us_per_step": 22.0, "env_vs_direct": 1.15, "env_rotors_us_per_step": 21.0,
                 "env_rotors_vs_direct": 1.05, "vector_runs": [1_200_000] * 3, "vector_4096_vehicle_steps_per_s": 1_200_000,
+                "vector_truth_vehicle_steps_per_s": 1_500_000, "vector_vs_physics": 15.6,
                 "vector": {"num_envs": 4096, "steps": 300, "vehicle_steps_per_s": 1_200_000,
                            "us_per_batch_step": 3413.0, "episodes_ended": 900},
                 "memory_4096_mb": 20.0},

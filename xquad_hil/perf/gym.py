@@ -73,10 +73,10 @@ def _env_us(steps: int, unwrapped: bool, action: str = "ctbr") -> float:
     return (time.process_time() - t0) / steps * 1e6
 
 
-def _vector(n: int, steps: int) -> dict:
+def _vector(n: int, steps: int, observes: str = "sensors") -> dict:
     import gymnasium as gym
     envs = gym.make_vec("xquad-hil/Hover-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                        rate_hz=RATE_HZ, episode_s=2.0)
+                        rate_hz=RATE_HZ, episode_s=2.0, observes=observes)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
     acts = (-0.34 + 0.2 * rng.standard_normal((8, n, 4))).astype(np.float32)
@@ -116,6 +116,7 @@ def gym_figures(runs: int = 3, n: int = 4096, vector_steps: int = 300, steps: in
         rot.append(_env_us(steps, False, "rotors"))
         vec.append(_vector(n, vector_steps))
     v = sorted(vec, key=lambda d: d["vehicle_steps_per_s"])[len(vec) // 2]
+    truth = _vector(n, vector_steps, "truth")        # the IMU unread: sampled only when read
     d, e = statistics.median(direct), statistics.median(env)
     return {"rate_hz": RATE_HZ, "physics_us_per_step": round(statistics.median(phys), 2),
             "direct_us_per_step": round(d, 2), "env_us_per_step": round(e, 2),
@@ -124,6 +125,8 @@ def gym_figures(runs: int = 3, n: int = 4096, vector_steps: int = 300, steps: in
             "env_rotors_vs_direct": round(statistics.median(rot) / d, 3), "vector": v,
             "vector_runs": [x["vehicle_steps_per_s"] for x in vec],
             "vector_4096_vehicle_steps_per_s": v["vehicle_steps_per_s"] if n == 4096 else None,
+            "vector_truth_vehicle_steps_per_s": truth["vehicle_steps_per_s"],
+            "vector_vs_physics": round(v["vehicle_steps_per_s"] * statistics.median(phys) * 1e-6, 1),
             "memory_4096_mb": _memory_mb(4096)}
 
 
@@ -132,6 +135,8 @@ def table_lines(g: dict) -> list[str]:
     return [f"gym vector env, N={v['num_envs']}     {v['vehicle_steps_per_s']:10,d} vehicle-steps/s on one core "
             f"({v['us_per_batch_step']} us a batch step, obs, rewards and {v['episodes_ended']} resets in; "
             f"runs {', '.join(f'{x:,d}' for x in g['vector_runs'])})",
+            f"  {g['vector_vs_physics']}x the scalar physics step's rate; observing the truth (IMU unread) "
+            f"{g['vector_truth_vehicle_steps_per_s']:,d}/s",
             f"gym env.step (ctbr)           {g['env_us_per_step']:8.2f} us (unwrapped {g['env_unwrapped_us_per_step']}), "
             f"{g['env_vs_direct']:.2f}x the direct slot's step {g['direct_us_per_step']} us",
             f"gym env.step (rotors)         {g['env_rotors_us_per_step']:8.2f} us, {g['env_rotors_vs_direct']:.2f}x the "

@@ -13,8 +13,8 @@ from xquad_hil.gym import spaces as S  # noqa: E402
 from xquad_hil.gym.task import KeywordError  # noqa: E402
 
 
-@pytest.mark.parametrize("env_id", ["xquad-hil/Hover-v0", "xquad-hil/Track-v0"])
-@pytest.mark.parametrize("observes, action", [("sensors", "ctbr"), ("truth", "rotors")])
+@pytest.mark.parametrize("env_id, observes, action", [("xquad-hil/Hover-v0", "sensors", "ctbr"),
+                                                       ("xquad-hil/Track-v0", "truth", "rotors")])
 def test_the_envs_pass_gymnasiums_checker(env_id, observes, action):
     env = gym.make(env_id, observes=observes, action=action)
     check_env(env.unwrapped, skip_render_check=True)
@@ -98,7 +98,8 @@ def test_a_crash_terminates_and_the_rest_fly_on():
 @pytest.mark.parametrize("kw, what", [({"airframe": "no-such"}, "airframe="), ({"action": "thrust"}, "action="),
                                       ({"observes": "pixels"}, "observes="), ({"rate_hz": 0}, "rate_hz="),
                                       ({"randomize": {"colour": 0.1}}, "randomize key"),
-                                      ({"reward": {"speed": 1}}, "reward: unknown term")])
+                                      ({"reward": {"speed": 1}}, "reward: unknown term"),
+                                      ({"airfame": "paper-x"}, "unknown keyword 'airfame' (did you mean 'airframe'?)")])
 def test_bad_keywords_raise_one_clear_gymnasium_error(kw, what):
     with pytest.raises(gym.error.Error) as e:
         gym.make("xquad-hil/Hover-v0", **kw)

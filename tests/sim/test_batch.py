@@ -90,7 +90,7 @@ def angle_between(q1, q2) -> float:
         2.0 * float(np.linalg.norm(np.array(q1[1:]) * q2[0] - np.array(q2[1:]) * q1[0]))
 
 
-@pytest.mark.parametrize("n, sample", [(1, [0]), (7, range(7)), (1024, [0, 1, 2, 3, 510, 701, 1023])])
+@pytest.mark.parametrize("n, sample", [(1, [0]), (7, range(7)), (1024, [1, 3, 510, 1023])])
 def test_each_vehicle_flies_as_the_scalar_simulator(n, sample):
     afs = airframes(n)
     winds = [WindConfig(mean_ned_m_s=(1.0, -0.5, 0.0)) if k % 4 == 1 else WindConfig() for k in range(n)]

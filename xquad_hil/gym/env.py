@@ -19,7 +19,7 @@ from ..sim.sensors import SensorConfig
 from ..sim.simulator import Simulator
 from . import spaces as S
 from .spaces import Actuator, clip
-from .task import KeywordError, make_task
+from .task import KeywordError, task_from
 
 EPS_S = 1e-9
 STICKS_HZ = 50.0                       # the controller profile's receiver frames (fly's pilot)
@@ -44,7 +44,7 @@ class QuadEnv(gym.Env):
                  **kw):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise KeywordError(f"render_mode={render_mode!r}: must be None or 'rerun'")
-        self.task = t = make_task(task, **kw)
+        self.task = t = task_from(task, kw)
         self.render_mode, self.log_dir = render_mode, log_dir
         self.figures_on = t.start == "ground" if figures is None else bool(figures)   # fly's figures in info
         self.action_space = action_space(t)

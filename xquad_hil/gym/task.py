@@ -114,6 +114,19 @@ def _positive(name: str, v) -> float:
     return float(v)
 
 
+def task_from(kind: str, kw: dict) -> Task:
+    """make_task(kind, **kw), an unknown keyword named in one line (not Python's TypeError)."""
+    import difflib
+    import inspect
+    known = [k for k in inspect.signature(make_task).parameters if k != "kind"]
+    for k in kw:
+        if k not in known:
+            near = difflib.get_close_matches(k, known, 1)
+            raise KeywordError(f"unknown keyword {k!r}" + (f" (did you mean {near[0]!r}?)" if near else
+                                                            f" (keywords: {', '.join(known)})"))
+    return make_task(kind, **kw)
+
+
 def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observes: str = "sensors",
               action: str = "ctbr", rate_hz: float = 100.0, episode_s: float | None = None,
               start: str = "air", target_ned_m=(0.0, 0.0, -2.0), start_spread_m: float = 0.5,

@@ -24,7 +24,7 @@ from ..sim.frames import quat_from_euler
 from ..sim.sensors import SensorConfig
 from . import spaces as S
 from .env import action_space, observation_space
-from .task import KeywordError, make_task
+from .task import KeywordError, task_from
 
 POOL = 64                  # randomised airframes drawn at the start; each reset picks one
 
@@ -44,7 +44,7 @@ class QuadVectorEnv(VectorEnv):
         if render_mode is not None:
             raise KeywordError(f"render_mode={render_mode!r}: the vector env does not render "
                                f"(gymnasium.make('xquad-hil/...', render_mode='rerun') records one episode)")
-        self.task = t = make_task(task, **kw)
+        self.task = t = task_from(task, kw)
         self.num_envs = N = int(num_envs)
         self.render_mode = None
         self.single_action_space = action_space(t)

@@ -26,8 +26,10 @@ class _Still:
         return self.cmd
 
 
-def _direct_us(seconds: float) -> float:
-    """CPU us per step of a direct flight (DirectLoop, the slot, the codec, the physics) at RATE_HZ."""
+def _direct_us(seconds: float, policy: bool = False) -> float:
+    """CPU us per step of a direct flight (DirectLoop, the slot, the codec, the physics) at RATE_HZ,
+    its controller one that answers at once, or (policy) a PolicyController of a constant
+    ctbr policy at hover: the env's observation and actuation in the slot, the policy a matmul."""
     from ..control.direct import DirectLoop
     from ..control.slot import Slot
     from ..hil.profiles import load_profile
@@ -36,10 +38,38 @@ def _direct_us(seconds: float) -> float:
     af, prof = load_airframe("paper-x"), load_profile("controller")
     sim = Simulator(af, seed=0)
     sim.reset(pos_ned_m=(0, 0, -2), rotor_speed_rad_s=[af.hover_speed_rad_s()] * 4)
-    loop = DirectLoop(sim, Slot(_Still(af, RATE_HZ, None), 4, RATE_HZ), prof, rate_hz=RATE_HZ)
+    if policy:
+        from ..gym import spaces as S
+        from ..gym.policy import MlpPolicy, PolicyController
+        pol = MlpPolicy((np.zeros((4, S.size("sensors")), np.float32),), (np.array([-0.34, 0, 0, 0], np.float32),),
+                        "identity", (("observes", "sensors"), ("action", "ctbr")))
+        ctl = type("Constant", (PolicyController,), {"policy": pol})(af, RATE_HZ, None)
+    else:
+        ctl = _Still(af, RATE_HZ, None)
+    loop = DirectLoop(sim, Slot(ctl, 4, RATE_HZ), prof, rate_hz=RATE_HZ,
+                      pilot=_Hold() if policy else None)
     t0 = time.process_time()
     loop.run(seconds)
     return (time.process_time() - t0) / loop.k * 1e6
+
+
+class _Hold:
+    """A pilot with no sticks whose reference holds 2 m (the policy controller flies armed)."""
+    def __init__(self):
+        from ..control.api import Reference
+        self.ref = Reference((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0)
+
+    def reference(self, t):
+        return self.ref
+
+    def sticks(self, t, truth):
+        return None
+
+    def messages(self, t):
+        return ()
+
+    def pulses(self, s):
+        return None
 
 
 def _physics_us(steps: int) -> float:
@@ -107,10 +137,11 @@ def _memory_mb(n: int) -> float:
 def gym_figures(runs: int = 3, n: int = 4096, vector_steps: int = 300, steps: int = 3000) -> dict:
     """Medians of `runs` rounds, CPU time of this process (one core)."""
     import xquad_hil.gym  # noqa: F401  (registers the envs)
-    phys, direct, env, raw, rot, vec = [], [], [], [], [], []
+    phys, direct, env, raw, rot, vec, dpol = [], [], [], [], [], [], []
     for _ in range(runs):
         phys.append(_physics_us(steps))
         direct.append(_direct_us(steps / RATE_HZ))
+        dpol.append(_direct_us(steps / RATE_HZ, policy=True))
         env.append(_env_us(steps, False))
         raw.append(_env_us(steps, True))
         rot.append(_env_us(steps, False, "rotors"))
@@ -121,7 +152,9 @@ def gym_figures(runs: int = 3, n: int = 4096, vector_steps: int = 300, steps: in
     return {"rate_hz": RATE_HZ, "physics_us_per_step": round(statistics.median(phys), 2),
             "direct_us_per_step": round(d, 2), "env_us_per_step": round(e, 2),
             "env_unwrapped_us_per_step": round(statistics.median(raw), 2),
-            "env_vs_direct": round(e / d, 3), "env_rotors_us_per_step": round(statistics.median(rot), 2),
+            "env_vs_direct": round(e / d, 3),
+            "direct_policy_us_per_step": round(statistics.median(dpol), 2),
+            "env_vs_direct_policy": round(e / statistics.median(dpol), 3), "env_rotors_us_per_step": round(statistics.median(rot), 2),
             "env_rotors_vs_direct": round(statistics.median(rot) / d, 3), "vector": v,
             "vector_runs": [x["vehicle_steps_per_s"] for x in vec],
             "vector_4096_vehicle_steps_per_s": v["vehicle_steps_per_s"] if n == 4096 else None,
@@ -138,7 +171,8 @@ def table_lines(g: dict) -> list[str]:
             f"  {g['vector_vs_physics']}x the scalar physics step's rate; observing the truth (IMU unread) "
             f"{g['vector_truth_vehicle_steps_per_s']:,d}/s",
             f"gym env.step (ctbr)           {g['env_us_per_step']:8.2f} us (unwrapped {g['env_unwrapped_us_per_step']}), "
-            f"{g['env_vs_direct']:.2f}x the direct slot's step {g['direct_us_per_step']} us",
+            f"{g['env_vs_direct']:.2f}x the direct slot's step {g['direct_us_per_step']} us; "
+            f"{g['env_vs_direct_policy']:.2f}x the slot flying a policy {g['direct_policy_us_per_step']} us",
             f"gym env.step (rotors)         {g['env_rotors_us_per_step']:8.2f} us, {g['env_rotors_vs_direct']:.2f}x the "
             f"direct slot's; the scalar physics step {g['physics_us_per_step']} us ({g['rate_hz']:.0f} Hz)",
             f"gym memory, N=4096            {g['memory_4096_mb']:8.1f} MB peak (tracemalloc)"]

@@ -31,8 +31,8 @@ def action_space(task) -> gym.spaces.Box:
 
 
 def observation_space(task) -> gym.spaces.Box:
-    sp = gym.spaces.Box(-np.inf, np.inf, (S.size(task.observes),), np.float32)
-    return sp
+    """Unbounded float32 (N, size) values in spaces' layout (`spaces.describe`, docs/gym.md)."""
+    return gym.spaces.Box(-np.inf, np.inf, (S.size(task.observes),), np.float32)
 
 
 class QuadEnv(gym.Env):

@@ -163,7 +163,7 @@ def test_sb3_vec_env_where_installed():
 
 def test_a_bad_policy_file_is_one_line(tmp_path):
     from xquad_hil.config import ConfigError
-    from xquad_hil.control.load import load
+    from xquad_hil.controllers import load
     with pytest.raises(ConfigError, match="file not found"):
         load(f"policy:{tmp_path / 'none.npz'}")
     (tmp_path / "bad.npz").write_bytes(b"not a zip")

@@ -8,7 +8,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 import xquad_hil.gym  # noqa: E402,F401
 
-from xquad_hil.gym.policy import MlpPolicy, pd_policy  # noqa: E402
+from xquad_hil.control.policy import MlpPolicy, pd_policy  # noqa: E402
 
 POP, STARTS, RATE_HZ = 24, 4, 50.0
 
@@ -50,6 +50,7 @@ def test_cross_entropy_over_pd_gains_raises_the_return():
 def test_a_policy_file_flies_through_the_slot_as_in_the_env(tmp_path):
     """`fly --controller policy:FILE --link direct` and the env on the same scenario from the
     ground (its flight as fly flies it) give the same figures, bit for bit."""
+    from xquad_hil.flightspec import ControllerSpec, FlightSpec, LinkSpec, LoggingSpec, PacingSpec, ScenarioSpec
     from xquad_hil.fly import fly
     env = gym.make("xquad-hil/Hover-v0", scenario="hover", start="ground", observes="truth", rate_hz=50.0)
     pol = pd_policy(env.unwrapped.task, (1.5, 2.0, 3.0, 2.5, 8.0, 2.0))
@@ -61,7 +62,8 @@ def test_a_policy_file_flies_through_the_slot_as_in_the_env(tmp_path):
     while not done:
         obs, r, te, tr, info = env.step(np.clip(again(obs), -1, 1))
         done = te or tr
-    s = fly("hover", f"policy:{path}", link="direct", rate_hz=50.0, seed=0, log_dir=None)
+    s = fly(FlightSpec(seed=0, scenario=ScenarioSpec("hover"), controller=ControllerSpec(f"policy:{path}"),
+                       link=LinkSpec("direct"), pacing=PacingSpec(rate_hz=50.0), logging=LoggingSpec(dir="")))
     figs = info["figures"]
     assert figs["max_altitude_m"] > 1.5 and not figs["crashed"]
     for k, v in figs.items():

@@ -1,7 +1,7 @@
 """The single env: one `Simulator` stepped as `fly --link direct` steps it (control/direct.py).
 Its observation is made from the controller slot's own Inputs (through the codec's wire
 functions, a GPS fix one loop late as over a link), so a policy flown in the slot
-(gym/policy.py) sees what it saw here, and a scenario flown from the ground
+(control/policy.py) sees what it saw here, and a scenario flown from the ground
 (`start="ground"`) is `fly`'s flight: `info["figures"]` at its end are fly's summary figures.
 """
 from __future__ import annotations
@@ -11,6 +11,7 @@ import math
 import gymnasium as gym
 import numpy as np
 
+from ..control import wire
 from ..control.api import Inputs
 from ..hil import codec
 from ..sim.environment import GeoFrame, Home
@@ -104,15 +105,15 @@ class QuadEnv(gym.Env):
         sim, k = self.sim, self.k
         t_ctrl = (k * self.dt_us) * 1e-6
         r = self.ref_at(k * self.dt_s)
-        ref = codec.reference_from_wire(codec.reference_wire(r)) if r is not None else None
-        truth = codec.state_from_wire(codec.state_wire(sim.truth)) if self.task.observes == "truth" else None
+        ref = wire.reference_from_wire(codec.reference_wire(r)) if r is not None else None
+        truth = wire.state_from_wire(codec.state_wire(sim.truth)) if self.task.observes == "truth" else None
         gps = self.gps_next
         g = sim.gps
-        self.gps_next = codec.gps_from_wire(codec.gps_wire(g), self.geo) if g is not None else None
+        self.gps_next = wire.gps_from_wire(codec.gps_wire(g), self.geo) if g is not None else None
         if sticks and self.pilot is not None and k * self.dt_s + EPS_S >= self._next_sticks_t:   # fly's pilot, for its figures
             self._next_sticks_t += 1.0 / STICKS_HZ
             self._sticks = self.pilot.sticks(k * self.dt_s, sim.truth)
-        return tuple.__new__(Inputs, (t_ctrl, codec.imu_from_wire(t_ctrl, codec.imu_wire(sim.imu)), gps,
+        return tuple.__new__(Inputs, (t_ctrl, wire.imu_from_wire(t_ctrl, codec.imu_wire(sim.imu)), gps,
                                       None, None, ref, truth))
 
     def step(self, action):
@@ -154,7 +155,7 @@ class QuadEnv(gym.Env):
     def _figures_setup(self) -> None:
         from ..control.tracking import Tracking
         from ..pilot import ScenarioPilot
-        from ..sweep.metrics import FlightMetrics, stick_scaling
+        from ..record.metrics import FlightMetrics, stick_scaling
         t, af = self.task, self.sim.airframe
         sc = t.scenario
         self.pilot = ScenarioPilot(sc, af.speed_to_throttle(af.hover_speed_rad_s())) if sc is not None else None
@@ -175,7 +176,7 @@ class QuadEnv(gym.Env):
 
     def figures(self) -> dict:
         """The flight's figures so far, as `fly`'s summary names them."""
-        from ..sweep.metrics import TRACKING
+        from ..record.metrics import TRACKING
         tr = self.tracking.result()
         out = dict(self.metrics.result()) if self.metrics is not None else {}
         out.update({col: tr[k] for col, k in TRACKING.items()})

@@ -177,6 +177,8 @@ def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observ
         w = S.weights_from(reward or {})
     except ValueError as e:
         raise KeywordError(str(e)) from None
+    if wind is None:                     # a scenario's own [wind], as `fly` flies it
+        wind = getattr(sc, "wind", None) if sc is not None else None
     return Task(kind, af, tuple(pieces), t0, tuple(p0), sc if start == "ground" else None, observes, action,
                 _positive("rate_hz", rate_hz), _positive("episode_s", episode_s if episode_s is not None else dur),
                 start, float(start_spread_m), float(start_tilt_deg), float(start_yaw_deg), bool(noise), wind or WindConfig(),

@@ -1,5 +1,5 @@
 """The vector env: N vehicles on the batch physics (sim/batch.py), observations, actions and
-rewards as arrays with the single env's layouts and formulas (gym/spaces.py), Gymnasium's
+rewards as arrays with the single env's layouts and formulas (control/observation.py, gym/spaces.py), Gymnasium's
 next-step autoreset: the step after an episode ends resets that vehicle (its action ignored,
 reward 0, terminated and truncated False) and returns its first observation.
 

@@ -39,8 +39,8 @@ def _direct_us(seconds: float, policy: bool = False) -> float:
     sim = Simulator(af, seed=0)
     sim.reset(pos_ned_m=(0, 0, -2), rotor_speed_rad_s=[af.hover_speed_rad_s()] * 4)
     if policy:
-        from ..gym import spaces as S
-        from ..gym.policy import MlpPolicy, PolicyController
+        from ..control import observation as S
+        from ..control.policy import MlpPolicy, PolicyController
         pol = MlpPolicy((np.zeros((4, S.size("sensors")), np.float32),), (np.array([-0.34, 0, 0, 0], np.float32),),
                         "identity", (("observes", "sensors"), ("action", "ctbr")))
         ctl = type("Constant", (PolicyController,), {"policy": pol})(af, RATE_HZ, None)

@@ -3,8 +3,8 @@
 The file is a small multilayer perceptron in numpy (no torch at flight time), with what it
 was trained on: the observation ("sensors" or "truth"), the action ("rotors" or "ctbr") and
 the ctbr rate loop's constants. `PolicyController` builds the observation from the slot's
-Inputs with the env's own code (gym/spaces.py), asks the policy and turns its action into
-rotor commands as the env does (gym/env.py's Actuator): the flight `fly` flies is the env's.
+Inputs with the envs' own code (control/observation.py), asks the policy and turns its action
+into rotor commands as the env does (its Actuator): the flight `fly` flies is the env's.
 
     policy = MlpPolicy.from_sb3(model)                      # a Stable-Baselines3 PPO/A2C/SAC actor
     policy.save("hover.npz", observes="sensors", action="ctbr")
@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError
-from ..control.api import Command, NoParams
-from . import spaces as S
-from .spaces import Actuator, clip
+from . import observation as S
+from .api import Command, NoParams
+from .observation import Actuator, clip
 
 FORMAT = "xquad-hil-mlp-1"
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0), "identity": lambda x: x}

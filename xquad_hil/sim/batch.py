@@ -504,12 +504,12 @@ class BatchSimulator:
         fly = ~self.landed
         if fly.any():
             x, w, wr = m.rk4(self.x, self.w, u, dt_s, self.wind_ned_m_s)
-            if fly.all():
-                self.x, self.w, self.wrench = x, w, wr
-            else:
-                self.x = np.where(fly, x, self.x)
-                self.w = np.where(fly, w, self.w)
-                self.wrench = tuple(np.where(fly, a, b) for a, b in zip(wr, self.wrench))
+            rest = np.flatnonzero(~fly)           # the few on the ground keep theirs
+            if len(rest):
+                x[:, rest], w[:, rest] = self.x[:, rest], self.w[:, rest]
+                for a, b in zip(wr, self.wrench):
+                    a[..., rest] = b[..., rest]
+            self.x, self.w, self.wrench = x, w, wr
             if cfg.ground:
                 self._ground(fly, dt_s)
         self.t_s += dt_s

@@ -74,5 +74,5 @@ def test_hil_quiet_drops_the_chatter_and_keeps_the_result(tmp_path, capsys):
     finally:
         signal.signal(signal.SIGTERM, before)      # main() set its own for the run
     out, err = capsys.readouterr()
-    assert rc == EXIT_SIGTERM and err == "stopped; logs closed\n", err
+    assert rc == EXIT_SIGTERM and err == "xquad-hil: stopped; logs closed\n", err
     assert out.startswith("simulated 0.00 s: 0 steps, 0 actuator messages, stopped in stage waiting for heartbeat")

@@ -18,7 +18,6 @@ from .api import Inputs
 from .slot import ControllerFault
 
 EPS_S = 1e-9
-STATUS_TEXT = 50                       # STATUSTEXT's length: what a link would carry
 BLOCK_STEPS = 256                      # steps handed to block observers at once; the status line's check
 
 
@@ -170,9 +169,10 @@ class DirectLoop:
         return wire.gps_from_wire(codec.gps_wire(g), self.geo)
 
     def _failsafe(self, e: ControllerFault) -> None:
+        """As the controller's node says its fault over a link: the text whole, then disarmed."""
         self.fault = e
-        self.c.failsafes += 1
-        self.event("failsafe", f"{e}: motors stopped")
+        self._say(f"controller fault: {e}")
+        self._arm(False)
         self.cmd = self._stopped
 
     def _set_params(self, pending: list) -> list:
@@ -218,7 +218,12 @@ class DirectLoop:
         return len(evs)
 
     def _say(self, text: str) -> None:
-        self.event("controller", text.encode()[:STATUS_TEXT].decode(errors="replace"))
+        self.event("controller", codec.text_wire(text))
+
+    def _arm(self, armed: bool) -> None:
+        self.armed = armed
+        self.event("arm" if armed else "disarm",
+                   f"controller {'armed' if armed else 'disarmed'} at t={self.t_s:.2f} s")
 
     def _news(self, cmd) -> None:
         """What a loop says besides its rotors: text, telemetry, arming."""
@@ -232,9 +237,7 @@ class DirectLoop:
             elif self.telemetry is not None:
                 self.telemetry(self.t_s, cmd.telemetry)
         if cmd.armed != self.armed:
-            self.armed = cmd.armed
-            self.event("arm" if cmd.armed else "disarm",
-                       f"controller {'armed' if cmd.armed else 'disarmed'} at t={self.t_s:.2f} s")
+            self._arm(cmd.armed)
 
     def _observe(self) -> None:
         """The last step's sample, and every step not yet handed to the block observers."""

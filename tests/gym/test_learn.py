@@ -49,7 +49,7 @@ def test_cross_entropy_over_pd_gains_raises_the_return():
 
 def test_a_policy_file_flies_through_the_slot_as_in_the_env(tmp_path):
     """`fly --controller policy:FILE --link direct` and the env on the same scenario from the
-    ground (its flight as fly flies it) give the same figures, bit for bit."""
+    ground (its flight as fly flies it) give the same figures: bit for bit, then fly's rounding."""
     from xquad_hil.flightspec import ControllerSpec, FlightSpec, LinkSpec, LoggingSpec, PacingSpec, ScenarioSpec
     from xquad_hil.fly import fly
     env = gym.make("xquad-hil/Hover-v0", scenario="hover", start="ground", observes="truth", rate_hz=50.0)
@@ -64,7 +64,11 @@ def test_a_policy_file_flies_through_the_slot_as_in_the_env(tmp_path):
         done = te or tr
     s = fly(FlightSpec(seed=0, scenario=ScenarioSpec("hover"), controller=ControllerSpec(f"policy:{path}"),
                        link=LinkSpec("direct"), pacing=PacingSpec(rate_hz=50.0), logging=LoggingSpec(dir="")))
+    from xquad_hil.record.metrics import PRECISION
     figs = info["figures"]
     assert figs["max_altitude_m"] > 1.5 and not figs["crashed"]
-    for k, v in figs.items():
-        assert s[k] == v or (isinstance(v, float) and math.isnan(v) and s[k] is None), k
+    for k, v in figs.items():                 # fly's summary rounds each to its precision
+        if isinstance(v, float) and math.isnan(v):
+            assert s[k] is None, k
+        else:
+            assert s[k] == (round(v, PRECISION[k]) if k in PRECISION and isinstance(v, float) else v), k

@@ -170,3 +170,10 @@ def test_a_bad_policy_file_is_one_line(tmp_path):
     with pytest.raises(ConfigError, match="not a policy file") as e:
         load(f"policy:{tmp_path / 'bad.npz'}")
     assert "\n" not in str(e.value)
+
+
+def test_the_vector_env_refuses_turbulence_it_does_not_model():
+    from xquad_hil.sim.environment import WindConfig
+    with pytest.raises(gym.error.Error, match="Dryden|mean wind and gusts only"):
+        gym.make_vec("xquad-hil/Hover-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                     wind=WindConfig(mean_ned_m_s=(3.0, 0.0, 0.0), turbulence="dryden"))

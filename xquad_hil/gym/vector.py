@@ -45,6 +45,9 @@ class QuadVectorEnv(VectorEnv):
             raise KeywordError(f"render_mode={render_mode!r}: the vector env does not render "
                                f"(gymnasium.make('xquad-hil/...', render_mode='rerun') records one episode)")
         self.task = t = task_from(task, kw)
+        if t.wind.turbulence != "none":
+            raise KeywordError(f"wind turbulence {t.wind.turbulence!r}: the vector env's batch physics has "
+                               f"mean wind and gusts only (the single env flies turbulence)")
         self.num_envs = N = int(num_envs)
         self.render_mode = None
         self.single_action_space = action_space(t)

@@ -407,6 +407,10 @@ class BatchSimulator:
         ws = [wind] * self.N if isinstance(wind, WindConfig) else list(wind)
         if len(ws) != self.N:
             raise ValueError(f"expected {self.N} wind configurations, got {len(ws)}")
+        turb = {w.turbulence for w in ws} - {"none"}
+        if turb:                           # not modelled here yet: refused, never silently calm
+            raise ValueError(f"wind turbulence {sorted(turb)[0]!r}: the batch physics has no Dryden "
+                             f"turbulence (the scalar Simulator has); mean wind and gusts only")
         self.wind_mean = np.array([w.mean_ned_m_s for w in ws], float).T.copy()
         self.gust_sigma = np.array([w.gust_sigma_m_s for w in ws], float)
         self.gust_tau = np.array([w.gust_tau_s for w in ws], float)

@@ -5,7 +5,7 @@ start, noise, wind, domain randomisation, reward and bounds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -114,73 +114,103 @@ def _positive(name: str, v) -> float:
     return float(v)
 
 
+@dataclass(frozen=True)
+class Keywords:
+    """The envs' keywords as given (docs/gym.md), before `make_task` checks them."""
+    airframe: object = "paper-x"
+    scenario: str | None = None
+    observes: str = "sensors"
+    action: str = "ctbr"
+    rate_hz: float = 100.0
+    episode_s: float | None = None
+    start: str = "air"
+    target_ned_m: tuple = (0.0, 0.0, -2.0)
+    start_spread_m: float = 0.5
+    start_tilt_deg: float = 10.0
+    start_yaw_deg: float = 180.0
+    noise: bool = True
+    wind: WindConfig | None = None
+    randomize: dict | None = None
+    reward: dict | None = None
+    bounds_m: float = 3.0
+    max_tilt_deg: float = 80.0
+    max_rate_rad_s: float = 4.0
+    kp_rate_1_s: float = 20.0
+    track: str = "circle"
+    track_radius_m: float = 2.0
+    track_speed_m_s: float = 0.5
+
+
 def task_from(kind: str, kw: dict) -> Task:
-    """make_task(kind, **kw), an unknown keyword named in one line (not Python's TypeError)."""
+    """The Task of an env's keywords; an unknown one named in one line (not Python's TypeError)."""
     import difflib
-    import inspect
-    known = [k for k in inspect.signature(make_task).parameters if k != "kind"]
+    known = [f.name for f in fields(Keywords)]
     for k in kw:
         if k not in known:
             near = difflib.get_close_matches(k, known, 1)
             raise KeywordError(f"unknown keyword {k!r}" + (f" (did you mean {near[0]!r}?)" if near else
                                                             f" (keywords: {', '.join(known)})"))
-    return make_task(kind, **kw)
+    return make_task(kind, Keywords(**kw))
 
 
-def make_task(kind: str, airframe="paper-x", scenario: str | None = None, observes: str = "sensors",
-              action: str = "ctbr", rate_hz: float = 100.0, episode_s: float | None = None,
-              start: str = "air", target_ned_m=(0.0, 0.0, -2.0), start_spread_m: float = 0.5,
-              start_tilt_deg: float = 10.0, start_yaw_deg: float = 180.0, noise: bool = True, wind: WindConfig | None = None,
-              randomize: dict | None = None, reward: dict | None = None, bounds_m: float = 3.0,
-              max_tilt_deg: float = 80.0, max_rate_rad_s: float = 4.0, kp_rate_1_s: float = 20.0,
-              track: str = "circle", track_radius_m: float = 2.0, track_speed_m_s: float = 0.5) -> Task:
+def make_task(kind: str, kw: Keywords = Keywords()) -> Task:
     """A Task from an env's keywords, each checked (KeywordError: one line naming it)."""
     kind = _choice("task", kind, TASKS)
-    observes = _choice("observes", observes, S.OBSERVES)
-    action = _choice("action", action, S.ACTIONS)
-    start = _choice("start", start, STARTS)
     try:
-        af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+        af = kw.airframe if isinstance(kw.airframe, Airframe) else load_airframe(kw.airframe)
     except ConfigError as e:
-        raise KeywordError(f"airframe={airframe!r}: {e}") from None
-    sc = None
-    if scenario is not None:
-        from ..pilot import load_scenario
-        try:
-            sc = load_scenario(scenario)
-        except ConfigError as e:
-            raise KeywordError(f"scenario={scenario!r}: {e}") from None
-        pieces = sc.reference
-        if not pieces:
-            raise KeywordError(f"scenario={scenario!r}: gives no reference (no [[reference]] nor altitude hold)")
-    else:
-        if len(target_ned_m) != 3:
-            raise KeywordError(f"target_ned_m={target_ned_m!r}: expected [north, east, down] (m)")
-        p0 = tuple(float(v) for v in target_ned_m)
-        pieces = (Piece(0.0, "hold", (p0,), speed_m_s=1.0),) if kind == "hover" else track_pieces(
-            _choice("track", track, TRACKS), p0, _positive("track_radius_m", track_radius_m),
-            _positive("track_speed_m_s", track_speed_m_s))
-    live = [p for p in pieces if p.kind != "off"]
-    if start == "ground":
-        t0, p0 = 0.0, (0.0, 0.0, 0.0)
-        dur = sc.duration_s if sc is not None else 10.0
-    else:                                 # from the reference's first point, in the air, at once
-        t0 = live[0].t_s if live else 0.0
-        p0 = live[0].points[0] if live and live[0].points else (0.0, 0.0, -2.0)
-        dur = sc.duration_s - t0 if sc is not None else 5.0 if kind == "hover" else 10.0
-    randomize = dict(randomize or {})
-    for k, v in randomize.items():
-        _choice("randomize key", k, RANDOMIZE)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v or (k != "wind_m_s" and v >= 1):
-            raise KeywordError(f"randomize[{k!r}]={v!r}: a +- fraction in [0, 1) (wind_m_s: m/s >= 0)")
+        raise KeywordError(f"airframe={kw.airframe!r}: {e}") from None
+    sc = _scenario(kw.scenario)
+    start = _choice("start", kw.start, STARTS)
+    pieces, t0, p0, dur = _reference(kind, kw, sc, start)
+    randomize = dict(kw.randomize or {})
+    for name, v in randomize.items():
+        _choice("randomize key", name, RANDOMIZE)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v or (name != "wind_m_s" and v >= 1):
+            raise KeywordError(f"randomize[{name!r}]={v!r}: a +- fraction in [0, 1) (wind_m_s: m/s >= 0)")
     try:
-        w = S.weights_from(reward or {})
+        w = S.weights_from(kw.reward or {})
     except ValueError as e:
         raise KeywordError(str(e)) from None
-    if wind is None:                     # a scenario's own [wind], as `fly` flies it
-        wind = getattr(sc, "wind", None) if sc is not None else None
-    return Task(kind, af, tuple(pieces), t0, tuple(p0), sc if start == "ground" else None, observes, action,
-                _positive("rate_hz", rate_hz), _positive("episode_s", episode_s if episode_s is not None else dur),
-                start, float(start_spread_m), float(start_tilt_deg), float(start_yaw_deg), bool(noise), wind or WindConfig(),
-                randomize, w, S.Bounds(_positive("bounds_m", bounds_m), _positive("max_tilt_deg", max_tilt_deg)),
-                S.RateLoop(_positive("max_rate_rad_s", max_rate_rad_s), _positive("kp_rate_1_s", kp_rate_1_s)))
+    wind = kw.wind if kw.wind is not None else getattr(sc, "wind", None)   # else the scenario's own, as `fly`
+    return Task(kind, af, tuple(pieces), t0, tuple(p0), sc if start == "ground" else None,
+                _choice("observes", kw.observes, S.OBSERVES), _choice("action", kw.action, S.ACTIONS),
+                _positive("rate_hz", kw.rate_hz),
+                _positive("episode_s", kw.episode_s if kw.episode_s is not None else dur),
+                start, float(kw.start_spread_m), float(kw.start_tilt_deg), float(kw.start_yaw_deg), bool(kw.noise),
+                wind or WindConfig(), randomize, w,
+                S.Bounds(_positive("bounds_m", kw.bounds_m), _positive("max_tilt_deg", kw.max_tilt_deg)),
+                S.RateLoop(_positive("max_rate_rad_s", kw.max_rate_rad_s), _positive("kp_rate_1_s", kw.kp_rate_1_s)))
+
+
+def _scenario(name):
+    """The pilot.Scenario named, or None."""
+    if name is None:
+        return None
+    from ..pilot import load_scenario
+    try:
+        sc = load_scenario(name)
+    except ConfigError as e:
+        raise KeywordError(f"scenario={name!r}: {e}") from None
+    if not sc.reference:
+        raise KeywordError(f"scenario={name!r}: gives no reference (no [[reference]] nor altitude hold)")
+    return sc
+
+
+def _reference(kind: str, kw: Keywords, sc, start: str):
+    """(pieces, the reference's time at the start, where it starts (NED m), the episode's default length)."""
+    if sc is not None:
+        pieces = sc.reference
+    else:
+        if len(kw.target_ned_m) != 3:
+            raise KeywordError(f"target_ned_m={kw.target_ned_m!r}: expected [north, east, down] (m)")
+        p0 = tuple(float(v) for v in kw.target_ned_m)
+        pieces = (Piece(0.0, "hold", (p0,), speed_m_s=1.0),) if kind == "hover" else track_pieces(
+            _choice("track", kw.track, TRACKS), p0, _positive("track_radius_m", kw.track_radius_m),
+            _positive("track_speed_m_s", kw.track_speed_m_s))
+    live = [p for p in pieces if p.kind != "off"]
+    if start == "ground":
+        return pieces, 0.0, (0.0, 0.0, 0.0), sc.duration_s if sc is not None else 10.0
+    t0 = live[0].t_s if live else 0.0          # from the reference's first point, in the air, at once
+    p0 = live[0].points[0] if live and live[0].points else (0.0, 0.0, -2.0)
+    return pieces, t0, p0, sc.duration_s - t0 if sc is not None else 5.0 if kind == "hover" else 10.0

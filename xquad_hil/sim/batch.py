@@ -181,10 +181,12 @@ class BatchModel:
         w_end = u + d * e_full
         return self.wrench(w_end, -d * inv_tau * e_full), w_end
 
-    def forces(self, pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wind):
-        """`RigidBodyModel.forces` on arrays: the terms' sum at one stage's state, force per unit
+    def forces(self, st, wr, wind):
+        """`RigidBodyModel.forces` on arrays: the terms' sum at one stage's state st (pd, vx, vy,
+        vz, qw, qx, qy, qz, p, q, r: dynamics' slices from the down position on), force per unit
         mass (NED, m/s^2) and moment (FRD, N m), term by term in its order: rotors (thrust,
         their moments, gyroscopic), gravity, body drag, rotational drag, rotor aerodynamics."""
+        pd, vx, vy, vz, qw, qx, qy, qz, p, q, r = st
         T, tx, ty, tz, h, w = wr
         tm = T / self.m
         an = -tm * 2.0 * (qx * qz + qw * qy)
@@ -204,13 +206,14 @@ class BatchModel:
         my = my - cr * q
         mz = mz - cr * r
         if self.air is not None:
-            fn, fe, fd, ax, ay, az = self.air(pd, ux, uy, uz, qw, qx, qy, qz, p, q, r, w)
+            fn, fe, fd, ax, ay, az = self.air(pd, (ux, uy, uz), (qw, qx, qy, qz), (p, q, r), w)
             an, ae, ad, mx, my, mz = an + fn, ae + fe, ad + fd, mx + ax, my + ay, mz + az
         return an, ae, ad, mx, my, mz
 
-    def deriv(self, pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wind):
-        """d(vel, q, omega)/dt, ten (N,) arrays: dynamics' `d` on arrays."""
-        ax, ay, az, mx, my, mz = self.forces(pd, vx, vy, vz, qw, qx, qy, qz, p, q, r, wr, wind)
+    def deriv(self, st, wr, wind):
+        """d(vel, q, omega)/dt, ten (N,) arrays: dynamics' `d` on arrays (st as `forces`')."""
+        _, vx, vy, vz, qw, qx, qy, qz, p, q, r = st
+        ax, ay, az, mx, my, mz = self.forces(st, wr, wind)
         ix, iy, iz = self.ix, self.iy, self.iz
         dp = (mx - q * r * (iz - iy)) / ix
         dq = (my - r * p * (ix - iz)) / iy
@@ -232,10 +235,12 @@ class BatchModel:
                 0.5 * (qw * r + qx * q - qy * p),
                 dp, dq, dr)
 
-    def _air(self, pd, ux, uy, uz, qw, qx, qy, qz, p, q, r, w):
+    def _air(self, pd, u, quat, rates, w):
         """dynamics' `_air_term` on arrays: each hub's airspeed, its H-force, flapping moment,
         translational lift and ground effect, then the parasitic drag; force per unit mass
-        (NED, m/s^2) and moment (FRD, N m). A vehicle without [aero] adds zeros."""
+        (NED, m/s^2) and moment (FRD, N m). A vehicle without [aero] adds zeros. pd: down (m);
+        u: airspeed (NED, m/s); quat: [w, x, y, z]; rates: FRD rad/s; w: rotor speeds."""
+        (ux, uy, uz), (qw, qx, qy, qz), (p, q, r) = u, quat, rates
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = dcm_rows(qw, qx, qy, qz)
         vx = r00 * ux + r10 * uy + r20 * uz
         vy = r01 * ux + r11 * uy + r21 * uz
@@ -278,19 +283,19 @@ class BatchModel:
         d = self.deriv
         x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
         h = 0.5 * dt
-        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d(x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, r0, wind)
+        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d((x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12), r0, wind)
         v3, v4, v5 = x3 + h * a3, x4 + h * a4, x5 + h * a5
-        b3, b4, b5, b6, b7, b8, b9, b10, b11, b12 = d(
+        b3, b4, b5, b6, b7, b8, b9, b10, b11, b12 = d((
             x2 + h * x5, v3, v4, v5, x6 + h * a6, x7 + h * a7, x8 + h * a8, x9 + h * a9,
-            x10 + h * a10, x11 + h * a11, x12 + h * a12, rm, wind)
+            x10 + h * a10, x11 + h * a11, x12 + h * a12), rm, wind)
         w3, w4, w5 = x3 + h * b3, x4 + h * b4, x5 + h * b5
-        c3, c4, c5, c6, c7, c8, c9, c10, c11, c12 = d(
+        c3, c4, c5, c6, c7, c8, c9, c10, c11, c12 = d((
             x2 + h * v5, w3, w4, w5, x6 + h * b6, x7 + h * b7, x8 + h * b8, x9 + h * b9,
-            x10 + h * b10, x11 + h * b11, x12 + h * b12, rm, wind)
+            x10 + h * b10, x11 + h * b11, x12 + h * b12), rm, wind)
         y3, y4, y5 = x3 + dt * c3, x4 + dt * c4, x5 + dt * c5
-        e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = d(
+        e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = d((
             x2 + dt * w5, y3, y4, y5, x6 + dt * c6, x7 + dt * c7, x8 + dt * c8, x9 + dt * c9,
-            x10 + dt * c10, x11 + dt * c11, x12 + dt * c12, re, wind)
+            x10 + dt * c10, x11 + dt * c11, x12 + dt * c12), re, wind)
         s = dt / 6.0
         qw = x6 + s * (a6 + 2.0 * (b6 + c6) + e6)
         qx = x7 + s * (a7 + 2.0 * (b7 + c7) + e7)
@@ -315,7 +320,7 @@ class BatchModel:
         on arrays (`forces` at state x and wrench wr; r: `dcm_rows`; at rest dv/dt = 0; plus the
         gear's push, NED down)."""
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-        an, ae, ad, _, _, _ = self.forces(*x[2:], wr, wind)
+        an, ae, ad, _, _, _ = self.forces(tuple(x[2:]), wr, wind)
         an, ae, ad = np.where(at_rest, 0.0, an), np.where(at_rest, 0.0, ae), np.where(at_rest, 0.0, ad)
         ad = ad + (ground_acc_d - self.g)
         return np.array((an * r00 + ae * r10 + ad * r20, an * r01 + ae * r11 + ad * r21,

@@ -159,8 +159,8 @@ def _fly_options(sub) -> None:
     key("--scenario", dest="scenario.file", metavar="NAME", help="shipped name (hover, open-loop, roll-step, "
         "pitch-step, yaw-step, sticks-3d, manual, step, circle) or a TOML path (default: hover)")
     key("--controller", dest="controller.name", metavar="NAME", help="kk2, none (KK-2 sticks to mixer), pid, "
-        "lqr, se3, FILE.py:Class, package.module:Class or rotorpy:MODULE_OR_FILE:Class "
-        "(default: the scenario's); see docs/controllers.md")
+        "lqr, se3, FILE.py:Class, package.module:Class, rotorpy:MODULE_OR_FILE:Class or policy:FILE.npz "
+        "(default: the scenario's); see docs/controllers.md, docs/gym.md")
     key("--controller-params", dest="controller.params_file", type=str, metavar="FILE",
         help="the controller's parameters from a TOML file of NAME = VALUE lines")
     key("--param", dest="controller.params", action="append", metavar="NAME=VALUE", help="set one of "
@@ -175,6 +175,8 @@ def _fly_options(sub) -> None:
         "simulated time per wall second: 1 (flying by hand, with --gcs), 2, ..., or max (default: max)")
     key("--airframe", dest="airframe.file", metavar="NAME", help=AIRFRAME_HELP)
     key("--seed", dest="seed", type=SEED, metavar="N", help=SEED_HELP)
+    key("--rate", dest="pacing.rate_hz", type=number(float, 0, 2000, lo_open=True), metavar="HZ",
+        help="the loop's rate in Hz (default: the controller profile's; a trained policy: its env's rate_hz)")
     key("--log-dir", dest="logging.dir", type=str, metavar="DIR", help=LOG_DIR_HELP)
     key("--no-rerun", dest="logging.rerun", action="store_const", const=False, help=NO_RERUN_HELP)
     key("--spawn", dest="logging.spawn", action="store_const", const=True, help=SPAWN_HELP)
@@ -541,7 +543,7 @@ def cmd_kk2(args) -> int:
 def _controller_cmd_options(sub) -> None:
     c = sub.add_parser("controller", help="serve any controller as a MAVLink HIL peer on a link")
     c.add_argument("spec", metavar="CONTROLLER", help="kk2, none, pid, lqr, se3, FILE.py:Class, "
-                   "package.module:Class or rotorpy:MODULE_OR_FILE:Class")
+                   "package.module:Class, rotorpy:MODULE_OR_FILE:Class or policy:FILE.npz")
     c.add_argument("--link", required=True, metavar="URL", help="e.g. udpout://127.0.0.1:14600 (the "
                    "bridge: xquad-hil hil --profile controller, or kk2 for kk2)")
     c.add_argument("--profile", metavar="NAME", help="the bridge's profile, for the output numbering and "
@@ -662,6 +664,7 @@ def _perf_options(sub) -> None:
             ("--log-steps", COUNT, 24000, "N", "steps for the logging figure"),
             ("--memory-minutes", SECONDS, 10.0, "MIN", "simulated minutes for peak memory")):
         pf.add_argument(flag, type=kind, default=default, metavar=metavar, help=f"{what} (default: {default:g})")
+    pf.add_argument("--only", choices=("gym",), help="only these figures (gym: the Gymnasium envs, docs/gym.md)")
 
 
 def cmd_perf(args) -> int:

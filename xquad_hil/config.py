@@ -28,7 +28,7 @@ def data_path(kind: str, name_or_path: str | os.PathLike, suffix: str = ".toml")
     or `firmware_profiles`.
     """
     p = Path(name_or_path)
-    if p.suffix or os.sep in str(name_or_path) or p.exists():
+    if p.suffix or os.sep in str(name_or_path) or p.is_file():     # a folder of that name is not it
         if not p.exists():
             raise ConfigError(f"{p}: file not found")
         return p

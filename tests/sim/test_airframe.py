@@ -66,3 +66,12 @@ def _write(tmp_path, s):
     p = tmp_path / "t.toml"
     p.write_text(s)
     return p
+
+
+def test_a_folder_named_like_a_shipped_file_is_not_taken_for_it(tmp_path, monkeypatch):
+    from xquad_hil.config import data_path
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "px4").mkdir()                     # e.g. a PX4 checkout beside the user's runs
+    (tmp_path / "paper-x").mkdir()
+    assert data_path("firmware_profiles", "px4").name == "px4.toml"
+    assert data_path("airframes", "paper-x").name == "paper-x.toml"

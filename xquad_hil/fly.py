@@ -17,6 +17,7 @@ from .proc import stop_process
 from .sim.airframe import Airframe, load_airframe
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
+from .sim.faults import check_rotors
 from .sim.simulator import with_thrust_mismatch
 
 
@@ -113,6 +114,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     params = {**(kk2_params or {}), **(params or {})}
     loaded = _controller(ctrl, sc, controller_params, params)
     af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+    check_rotors(sc.faults, af)
     nominal = af                          # what the controller is told (not the disturbance)
     if sc.thrust_mismatch is not None:
         af = with_thrust_mismatch(af, sc.thrust_mismatch)
@@ -155,7 +157,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
                         seed=seed, log_dir=log_dir, tag=sc.name, rate_hz=rate_hz, flightgear=flightgear,
                         wind=wind or WindConfig(), sensors=sensors, gcs_url=gcs,
                         connect_timeout_s=min(20.0, timeout_s) if timeout_s else 20.0,
-                        crash_ends_flight=sc.crash_ends_flight)
+                        crash_ends_flight=sc.crash_ends_flight, faults=sc.faults)
     sess = build_session(cfg, pilot=pilot, recorder_factory=rec_factory, port=port, status=status,
                          clock=clock, observers=[metrics, *limit, *observers])
     track = Tracking(pilot.reference, sc.reference, af, sess.recorder, energy=metrics)
@@ -282,7 +284,7 @@ def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, 
     rate = rate_hz or profile.sensor_rate_hz
     sensors = sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
     sim = Simulator(af, seed=flight.seed, wind=wind or WindConfig(), sensors=sensors,
-                    crash_ends_flight=sc.crash_ends_flight)
+                    crash_ends_flight=sc.crash_ends_flight, faults=sc.faults)
     slot = Slot(flight.loaded.new(nominal, rate), len(af.rotors), rate)
     _set_params(slot, params)
     run = rec = tel = None

@@ -68,6 +68,7 @@ class Scenario:
     crash_ends_flight: bool         # after_crash = "stay-down" (default) or "continue"
     expect: tuple                   # ci.expect.Expectation: the [expect] table
     reference: tuple = ()           # control.reference.Piece: [[reference]], or from the hold steps
+    faults: tuple = ()              # sim.faults.Fault: [[faults]] (docs/faults.md)
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
@@ -119,9 +120,11 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     from .sweep.metrics import FIGURES
     expect = from_table(t.sub("expect", {}), FIGURES)
     ref = pieces_from_table(t) if t.has("reference") else pieces_from_steps(steps)
+    from .sim.faults import faults_from_table
+    faults = faults_from_table(t) if t.has("faults") else ()
     t.done()
     return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params),
-                    after == "stay-down", expect, ref)
+                    after == "stay-down", expect, ref, faults)
 
 
 class ScenarioPilot:

@@ -41,6 +41,7 @@ class SessionConfig:
     flightgear: str | None = None
     connect_timeout_s: float | None = None
     crash_ends_flight: bool = True       # False: a crashed vehicle may lift off again
+    faults: tuple = ()                   # sim.faults.Fault, scheduled in simulated time
     rt_priority: int = RT_FIFO           # real time: the SCHED_FIFO priority asked for (0: none)
 
 
@@ -115,7 +116,7 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     lockstep = profile.lockstep if cfg.lockstep is None else cfg.lockstep
     sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
     sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors,
-                    crash_ends_flight=cfg.crash_ends_flight)
+                    crash_ends_flight=cfg.crash_ends_flight, faults=cfg.faults)
     url = cfg.link_url or profile.default_link
     face = None
     if cfg.gcs_url and profile.gcs == "telemetry":

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Table, data_path, load_toml
+from .battery import LIPO_CELL_CURVE, BatteryConfig
 from .environment import G0_M_S2
 
 SPIN = {"cw": 1, "ccw": -1}
@@ -55,6 +56,7 @@ class Airframe:
     rot_drag_n_m_s: float      # rotational drag: tau = -c omega (FRD, N m)
     crash_speed_m_s: float     # touch-down faster than this is a crash
     throttle_curve: tuple[tuple[float, float], ...]         # (throttle 0..1, rad/s)
+    battery: BatteryConfig | None = None    # [battery]; None: a constant supply (no sag, no drain)
 
     def throttle_to_speed(self, u: float) -> float:
         """Steady rotor speed (rad/s) for a normalised throttle 0..1 (linear interpolation)."""
@@ -128,6 +130,7 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
         if math.hypot(pos[0], pos[1]) == 0:
             raise rt.fail("position_frd_m", "a rotor cannot sit on the z axis")
         rt.done()
+    battery = _battery(t.sub("battery")) if t.has("battery") else None
     if len(rotors) < 3:
         raise t.fail("rotor", f"need at least 3 rotors, got {len(rotors)}")
     idx = [r.index for r in rotors]
@@ -137,7 +140,32 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
     return Airframe(name=name, description=desc, source=str(path), mass_kg=mass,
                     inertia_kg_m2=inertia, rotors=tuple(sorted(rotors, key=lambda r: r.index)),
                     drag_n_s2_m2=drag_lin, rot_drag_n_m_s=drag_rot, crash_speed_m_s=crash,
-                    throttle_curve=curve)
+                    throttle_curve=curve, battery=battery)
+
+
+def _battery(t: Table) -> BatteryConfig:
+    """The [battery] table: cells, capacity_mah, resistance_ohm, esc_efficiency, motor_efficiency and
+    an optional cell_curve of [charge %, rest volts] pairs (ArduPilot's LiPo table by default)."""
+    curve = LIPO_CELL_CURVE
+    if t.has("cell_curve"):
+        v = t.raw("cell_curve")
+        ok = isinstance(v, list) and len(v) >= 2 and all(
+            isinstance(p, list) and len(p) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in p)
+            for p in v)
+        if not ok:
+            raise t.fail("cell_curve", "expected a list of at least two [charge_pct, volts] pairs")
+        curve = tuple((float(a), float(b)) for a, b in v)
+        if curve[0][0] <= 0.0 or curve[-1][0] != 100.0:
+            raise t.fail("cell_curve", "charge must run from above 0 to 100 %")
+        if any(s1 <= s0 or v1 < v0 for (s0, v0), (s1, v1) in zip(curve, curve[1:])) or curve[0][1] <= 0:
+            raise t.fail("cell_curve", "charge must increase and volts (> 0) must not decrease")
+    cfg = BatteryConfig(cells=t.int("cells", min=1), capacity_mah=t.num("capacity_mah", positive=True),
+                        resistance_ohm=t.num("resistance_ohm", min=0.0),
+                        esc_efficiency=t.num("esc_efficiency", positive=True, max=1.0),
+                        motor_efficiency=t.num("motor_efficiency", positive=True, max=1.0), cell_curve=curve)
+    t.done()
+    return cfg
 
 
 def _inertia(t: Table) -> tuple[tuple[float, float, float], ...]:

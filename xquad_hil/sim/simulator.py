@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 from .airframe import Airframe
+from .battery import BatteryState
 from .dynamics import RigidBodyModel, state_vector
 from .environment import G0_M_S2, GeoFrame, Home, Wind, WindConfig
 from .frames import dcm_frd_to_ned_rows
@@ -69,11 +70,14 @@ class Simulator:
     def __init__(self, airframe: Airframe, seed: int = 0, drag: bool = True, ground: bool = True,
                  noise: bool = True, *, home: Home = Home(), wind: WindConfig = WindConfig(),
                  sensors: SensorConfig = SensorConfig(), g_m_s2: float = G0_M_S2,
-                 crash_ends_flight: bool = True):
+                 crash_ends_flight: bool = True, faults: tuple = ()):
         self.airframe = airframe
+        self.faults = tuple(faults)            # sim.faults.Fault, scheduled (sim/injection.py)
+        self.seed = seed
         self.crash_ends_flight = crash_ends_flight
         self.g = g_m_s2
         self.model = RigidBodyModel(airframe, g_m_s2, drag)
+        self._drag = drag
         self.ground = ground
         self.geo = GeoFrame(home)
         self._specific_force, self._geodetic = self.model.specific_force_frd, self.geo.ned_to_geodetic
@@ -83,6 +87,7 @@ class Simulator:
         self.sensors = Sensors(sensors, self.geo, self.noise, noise)
         self._imu, self._draw, self._gps = self.sensors.imu_of, self.sensors.draw, self.sensors.gps
         self.events: list[Event] = []
+        self._noise_sigma = (sensors.accel_noise_m_s2, sensors.gyro_noise_rad_s) if noise else (0.0, 0.0)
         self.reset()
 
     # -- state ---------------------------------------------------------------
@@ -110,6 +115,11 @@ class Simulator:
         self._rest = None               # (r, f, lat, lon, alt) of the pose at rest, while it rests
         if self.ground and self._x[2] >= 0.0:
             self._settle()
+        self.injection = None                  # faults and the battery: none for a plain airframe and flight
+        if self.faults or self.airframe.battery is not None:
+            from .injection import Injection
+            self.set_thrust_scale(None)
+            self.injection = Injection(self.faults, self.airframe, self.seed, self._noise_sigma)
         self._wrench = self.model.wrench(self._w, [0.0] * n)
         self.truth: Truth
         self._sample(0.0)
@@ -118,6 +128,18 @@ class Simulator:
     @property
     def state(self) -> Truth:
         return self.truth
+
+    @property
+    def battery(self) -> BatteryState | None:
+        """The pack after the last step (None: the airframe has no [battery])."""
+        return self.injection.battery_state if self.injection is not None else None
+
+    def set_thrust_scale(self, scale) -> None:
+        """Each rotor's K_T scaled (a propeller's fault), or None for the airframe's own."""
+        af = self.airframe if scale is None else with_thrust_mismatch(self.airframe, tuple(scale))
+        if af is not self.model.af:
+            self.model = RigidBodyModel(af, self.g, self._drag)
+            self._specific_force = self.model.specific_force_frd
 
     def _sample(self, dt: float) -> Truth:
         """Sample the state after a step of dt (s): `truth` now; the IMU's randomness is drawn
@@ -148,6 +170,9 @@ class Simulator:
             tr = self.truth
             s = self._imu_sample = self._imu(tr.t_s, tr.specific_force_frd_m_s2, tr.omega_frd_rad_s, self._r,
                                              tr.alt_m)
+            inj = self.injection
+            if inj is not None and inj.imu_on:
+                s = self._imu_sample = inj.imu(s, tr.t_s)
         return s
 
     # -- stepping ------------------------------------------------------------
@@ -158,6 +183,12 @@ class Simulator:
         """
         if not dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
+        inj = self.injection
+        if inj is not None:                    # the battery's voltage and the faults, at the boundary
+            if self.t + 1e-9 >= inj.next_t:
+                inj.update(self)
+            if inj.shape_on:
+                rotor_speed_cmd_rad_s = inj.command(rotor_speed_cmd_rad_s)
         m = self.model
         u = m.clamp_command(rotor_speed_cmd_rad_s)
         if self._wind_on:
@@ -182,8 +213,12 @@ class Simulator:
                 elif self.contact:
                     self.contact = False     # lifted off again before coming to rest
         self.t += dt_s
+        if inj is not None:
+            inj.after(dt_s, self._w)
         truth = self._sample(dt_s)
         self.gps = self._gps(truth) if self.t + GPS_EPS_S >= self.sensors.due_t_s else None
+        if inj is not None and inj.gps_on:
+            self.gps = inj.gps(self.gps, self.geo)
         return truth
 
     # -- ground ------------------------------------------------------------------

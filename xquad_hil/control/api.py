@@ -72,6 +72,14 @@ class StickFrame(NamedTuple):
     aux: float | None
 
 
+class BatteryReading(NamedTuple):
+    """The flight pack as BATTERY_STATUS carries it (mV, cA, mAh, %), in SI."""
+    voltage_v: float                    # the pack's terminal voltage (its cells' sum)
+    current_a: float
+    consumed_mah: float
+    remaining_pct: float                # -1: unknown
+
+
 class Inputs(NamedTuple):
     """What a controller gets at each loop."""
     t_s: float                          # loop time from the first sensor step
@@ -81,6 +89,7 @@ class Inputs(NamedTuple):
     sticks_t_s: float | None            # when that frame arrived (a board's receiver-loss clock)
     ref: Reference | None               # None: the scenario gives no reference now (stay idle)
     truth: VehicleState | None          # only for observes = "truth"
+    battery: BatteryReading | None = None   # the pack (an airframe with a [battery]), else None
 
 
 class Command(NamedTuple):

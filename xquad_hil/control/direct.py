@@ -76,7 +76,9 @@ class DirectLoop:
         sticks_on = pilot is not None and p.sticks != "none"
         sticks_period = 1.0 / p.sticks_rate_hz if sticks_on else 0.0
         next_sticks_t = 0.0
-        gps = frame = frame_t = None
+        gps = frame = frame_t = batt = None
+        batt_period = 1.0 / p.battery_rate_hz if p.battery_rate_hz and sim.battery is not None else 0.0
+        next_batt_t = 0.0
         pending_params: list = []
         c, events, sim_events = self.c, self.events, sim.events
         observers, blocks = self._steppers, self._blocks    # per step; BLOCK_STEPS at a time
@@ -106,7 +108,7 @@ class DirectLoop:
                     r = ref_at(t)
                     ref = codec.reference_from_wire(codec.reference_wire(r)) if r is not None else None
                 inp_truth = codec.state_from_wire(codec.state_wire(sim.truth)) if truth_fed else None
-                inp_gps, inp_frame, inp_frame_t = gps, frame, frame_t
+                inp_gps, inp_frame, inp_frame_t, inp_batt = gps, frame, frame_t, batt
                 if pending_params:               # PARAM_SET sent with the last sensors
                     for name, value in pending_params:
                         if not slot.set_param(name, value):
@@ -119,6 +121,9 @@ class DirectLoop:
                     c.gps_msgs += 1
                 else:
                     gps = None
+                if batt_period and t + EPS_S >= next_batt_t:     # BATTERY_STATUS at the profile's rate
+                    next_batt_t += batt_period
+                    batt = codec.battery_from_wire(codec.battery_wire(sim.battery))
                 if sticks_on and t + EPS_S >= next_sticks_t:
                     next_sticks_t += sticks_period
                     s = self.sticks = pilot.sticks(t, sim.truth)
@@ -149,7 +154,7 @@ class DirectLoop:
                 if self.fault is None:
                     try:
                         cmd = call(new(Inputs, (t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
-                                                inp_frame, inp_frame_t, ref, inp_truth)))
+                                                inp_frame, inp_frame_t, ref, inp_truth, inp_batt)))
                         if wall_period and slot.last_s > wall_period:
                             self.dropped += 1        # in real time a late answer misses its step
                         else:                        # as the HIL node takes HIL_ACTUATOR_CONTROLS

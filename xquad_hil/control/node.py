@@ -45,7 +45,7 @@ class ControllerNode:
         self.next_hb_wall_s = 0.0
         self.t0_us = None
         self.loops = 0
-        self._gps = self._frame = self._frame_t = self._ref = self._truth = None
+        self._gps = self._frame = self._frame_t = self._ref = self._truth = self._battery = None
         self._n_out = max(16, max(i for i, _ in self.pairs) + 1)
 
     def _t(self, time_usec: int) -> float:
@@ -76,6 +76,9 @@ class ControllerNode:
         if t == "HIL_RC_INPUTS_RAW":
             self._frame, self._frame_t = codec.stick_frame(codec.rc_channels(msg)), self._t(msg.time_usec)
             return []
+        if t == "BATTERY_STATUS":
+            self._battery = codec.battery_from_wire(codec.battery_status_wire(msg))
+            return []
         if t == "HIL_GPS":
             self._gps = codec.gps_from_wire(codec.hil_gps_wire(msg), self.geo)
             return []
@@ -104,7 +107,7 @@ class ControllerNode:
 
     @staticmethod
     def _text(text: str, severity=mavlink.MAV_SEVERITY_INFO):
-        return mavlink.MAVLink_statustext_message(severity, text.encode()[:50])
+        return codec.statustext(text, severity)
 
     def _loop(self, msg) -> list:
         ts = self._t(msg.time_usec)
@@ -112,7 +115,7 @@ class ControllerNode:
         controls = ZEROS_16 if self._n_out == 16 else [0.0] * self._n_out
         if self.fault is None:
             inp = Inputs(ts, codec.imu_from_wire(ts, codec.hil_sensor_wire(msg)), self._gps, self._frame,
-                         self._frame_t, self._ref, self._truth if self.slot.truth_fed else None)
+                         self._frame_t, self._ref, self._truth if self.slot.truth_fed else None, self._battery)
             self._gps = None
             try:
                 cmd = self.slot.call(inp)

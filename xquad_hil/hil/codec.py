@@ -8,7 +8,7 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..control.api import GpsFix, ImuReading, Reference, StickFrame, VehicleState
+from ..control.api import BatteryReading, GpsFix, ImuReading, Reference, StickFrame, VehicleState
 from ..link import fastpath
 from ..sim.environment import G0_M_S2
 from ..sim.frames import euler_from_quat
@@ -286,6 +286,45 @@ def sys_status(present: int, enabled: int, health: int):
     """SYS_STATUS with the sensor bit masks; battery unknown (no battery model)."""
     return mavlink.MAVLink_sys_status_message(present, enabled, health, 0, 65535, -1, -1, 0, 0, 0, 0,
                                               0, 0)
+
+
+def statustext(text: str, severity: int = mavlink.MAV_SEVERITY_INFO):
+    """STATUSTEXT of at most its 50 bytes."""
+    return mavlink.MAVLink_statustext_message(severity, text.encode()[:50])
+
+
+UNKNOWN_CELL_MV = 65535             # BATTERY_STATUS: a cell not there
+SIM_BATTERY_ID = 0
+
+
+def battery_wire(b) -> tuple:
+    """BATTERY_STATUS's values of a sim BatteryState: cell voltages (mV, 10 of them: each working
+    cell's share of the terminal voltage, a failed one 0, the rest unknown), current (cA),
+    consumed (mAh), remaining (%)."""
+    n = max(b.cells, 1)
+    cell_mv = min(int(round(b.voltage_v * 1000.0 / n)), 65534)
+    cells = [cell_mv] * b.cells + [0] * (n - b.cells) + [UNKNOWN_CELL_MV] * (10 - n)
+    return (tuple(cells[:10]), int(round(b.current_a * 100.0)), int(round(b.consumed_mah)),
+            max(0, min(100, int(round(b.remaining_pct)))))
+
+
+def battery_status(w, charge_state: int = mavlink.MAV_BATTERY_CHARGE_STATE_OK):
+    """BATTERY_STATUS from battery_wire's values (the simulator's pack, id 0, LiPo, for the flight)."""
+    cells, ca, mah, pct = w
+    return mavlink.MAVLink_battery_status_message(
+        SIM_BATTERY_ID, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, 32767, list(cells),
+        ca, mah, -1, pct, 0, charge_state, [0, 0, 0, 0], 0, 0)
+
+
+def battery_status_wire(m) -> tuple:
+    """A received BATTERY_STATUS's battery_wire values."""
+    return tuple(m.voltages), m.current_battery, m.current_consumed, m.battery_remaining
+
+
+def battery_from_wire(w) -> BatteryReading:
+    """A controller's BatteryReading from battery_wire's values: the voltage is the known cells' sum."""
+    cells, ca, mah, pct = w
+    return BatteryReading(sum(c for c in cells if c != UNKNOWN_CELL_MV) * 1e-3, ca * 0.01, float(mah), float(pct))
 
 
 def autopilot_version(capabilities: int, uid: int = 0):

@@ -19,6 +19,7 @@ from .outputs import OutputMap, armed_by_outputs, check_controls, rotor_commands
 
 HIL_ACTUATOR_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 NO_REPLY: tuple = ()
+FAULT_EVENTS = {"fault": mavlink.MAV_SEVERITY_WARNING, "fault-end": mavlink.MAV_SEVERITY_NOTICE}
 __all__ = ["HilNode", "StepSample", "STAGES", "Counters", "HIL_ACTUATOR_ID"]
 
 
@@ -227,6 +228,8 @@ class HilNode:
         if len(ev) > self._sim_events:
             for e in ev[self._sim_events:]:
                 self.events.append((e.t_s, e.kind, e.text))
+                if e.kind in FAULT_EVENTS:
+                    self.out.texts.append(codec.statustext(e.text, FAULT_EVENTS[e.kind]))
             self._sim_events = len(ev)
 
     def skip(self, n: int) -> None:

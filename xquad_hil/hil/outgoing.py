@@ -1,6 +1,8 @@
 """The outgoing message schedule: what the simulator sends at each sensor step.
 
-HIL_SENSOR every step; HIL_GPS when the GPS model releases a fix; ground truth
+HIL_SENSOR every step; HIL_GPS when the GPS model releases a fix; BATTERY_STATUS of a
+modelled pack at the profile's battery rate; STATUSTEXT for each fault's start and end
+(from the simulator's component: a ground station and the tlog see it); ground truth
 (HIL_STATE_QUATERNION) at the interval the controller asked for (SITL only);
 pilot sticks at the profile's rate; SYSTEM_TIME when the profile wants it.
 With the profile's `feed`, the scenario's reference (SET_POSITION_TARGET_LOCAL_NED)
@@ -21,6 +23,8 @@ class Outgoing:
         self.next_state_t = 0.0
         self.next_sticks_t = 0.0
         self.next_time_t = 0.0
+        self.next_battery_t = 0.0
+        self.texts: list = []             # STATUSTEXT to send with the next sensors
         self.sticks = None                # the last sticks sent (None: receiver silent)
 
     def set_state_interval(self, interval_us: float) -> bool:
@@ -60,6 +64,12 @@ class Outgoing:
                 else:
                     out.append(codec.manual_control(target_system, s.roll, s.pitch, s.throttle, s.yaw))
             out.extend(pilot.messages(t))
+        if p.battery_rate_hz and sim.battery is not None and t + EPS_S >= self.next_battery_t:
+            self.next_battery_t += 1.0 / p.battery_rate_hz
+            out.append(codec.battery_status(codec.battery_wire(sim.battery)))
+        if self.texts:
+            out.extend(self.texts)
+            self.texts.clear()
         if p.system_time_rate_hz and t + EPS_S >= self.next_time_t:
             self.next_time_t += 1.0 / p.system_time_rate_hz
             out.append(codec.SystemTime(time_usec, int(t * 1000) & 0xFFFFFFFF))

@@ -47,6 +47,7 @@ class Settings:
     HD_GAIN: float = 0; HD_LIM: float = 30   # height dampening, off by default
     AUTO_DISARM: float = 1                   # after 20 s at idle
     FEEDBACK: float = 1                      # 0: sticks through the mixer only (no controller)
+    ALARM_V10: float = 0                     # low-voltage alarm, 1/10 V of the pack (Misc.); 0: off
     ACC_BLEND: float = 0.00005               # up-vector correction per loop toward the accel
     ACC_LPF: float = 0.03                    # accelerometer low-pass factor per loop
 
@@ -75,6 +76,8 @@ AUTO_DISARM_S = 20.0
 RX_LOSS_S = 0.6
 IDLE_US = 1150
 RUDDER_ARM_US = 200      # off centre
+LVA_FILTER = 1.0 / 8.0   # the battery reading's low-pass, per loop
+LVA_HYSTERESIS_V = 0.25  # (derived) 10 counts of 25 mV above the alarm before it stops
 
 
 def _clamp(v: float, lim: float) -> float:
@@ -105,6 +108,8 @@ class Kk2:
         self.messages: list[str] = []                # STATUSTEXT to send
         self.vz_f = 0.0
         self.outputs = [0.0] * len(self.mixer)
+        self.battery_v = None                        # the low-passed battery reading (V)
+        self.alarm = False                           # the low-voltage alarm sounding
 
     # -- receiver ---------------------------------------------------------------
     def receive(self, t: float, pulses: list[int]) -> None:
@@ -184,9 +189,26 @@ class Kk2:
         return (math.degrees(math.atan2(u[1], u[2])) - self.s.ACC_TRIM_R,
                 math.degrees(math.atan2(-u[0], math.hypot(u[1], u[2]))) - self.s.ACC_TRIM_P)
 
+    # -- battery ------------------------------------------------------------------
+    def _lva(self, v: float) -> None:
+        """The low-voltage alarm: the pack's reading low-passed each loop; below ALARM_V10 / 10 V the
+        buzzer sounds, and stops LVA_HYSTERESIS_V above it."""
+        lp = self.battery_v
+        self.battery_v = lp = v if lp is None else lp + LVA_FILTER * (v - lp)
+        limit = self.s.ALARM_V10 * 0.1
+        if not self.alarm and lp < limit:
+            self.alarm = True
+            self.messages.append(f"low voltage alarm: {lp:.2f} V (alarm {limit:.1f} V)")
+        elif self.alarm and lp > limit + LVA_HYSTERESIS_V:
+            self.alarm = False
+            self.messages.append(f"low voltage alarm off: {lp:.2f} V")
+
     # -- loop ---------------------------------------------------------------------
-    def loop(self, t: float, gyro_rad_s, accel_m_s2) -> list[float]:
-        """One control loop at time t (s) with body rates (rad/s, FRD) and specific force (m/s^2)."""
+    def loop(self, t: float, gyro_rad_s, accel_m_s2, battery_v: float | None = None) -> list[float]:
+        """One control loop at time t (s) with body rates (rad/s, FRD), specific force (m/s^2) and
+        the pack's voltage (V; None: no reading)."""
+        if battery_v is not None and self.s.ALARM_V10:
+            self._lva(battery_v)
         if self.t is None:
             dt = 1.0 / LOOP_HZ
         else:                                           # min(max(t - t_last, 1e-4), 0.02)

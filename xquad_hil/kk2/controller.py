@@ -98,7 +98,8 @@ class Kk2Controller(Controller):
             b.receive(inp.sticks_t_s, [_pulse(st.roll), _pulse(st.pitch), _pulse(st.throttle * 2.0, 1000),
                                        _pulse(st.yaw), 0 if st.aux is None else _pulse(st.aux)])
         imu = inp.imu
-        outs = b.loop(inp.t_s, imu.gyro_frd_rad_s, imu.accel_frd_m_s2)
+        bat = inp.battery
+        outs = b.loop(inp.t_s, imu.gyro_frd_rad_s, imu.accel_frd_m_s2, bat.voltage_v if bat is not None else None)
         rotors = self._in_airframe_order(outs)
         msgs = ()
         if b.messages:

@@ -125,10 +125,10 @@ def make_fault(kind: Any, values: Mapping[str, Any], fail) -> Fault:
         raise fail(chosen[1] if len(chosen) > 1 else "kind",
                    f"a {kind} fault takes exactly one of {', '.join(modes)}"
                    + (f", got {', '.join(chosen)}" if chosen else ""))
-    if not modes and len(given) == len(REQUIRED.get(kind, ())):
+    if not modes and len(given) == len(REQUIRED.get(kind, ())) < len(keys):
         raise fail("kind", f"a {kind} fault needs at least one of "
                    f"{', '.join(k for k in keys if k not in REQUIRED.get(kind, ()))}")
-    return Fault(kind, float(at), None if end is None else float(end), tuple(sorted(out)))
+    return Fault(kind, float(at), None if end is None else float(end), tuple(out))
 
 
 def faults_from_table(t: Table) -> tuple[Fault, ...]:

@@ -200,7 +200,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     return {
         **flight.summary(sess.sim.truth, wall, loop_wall, n.c, track, n.armed, n.events,
                          node.fault if node is not None else None, node.slot if node is not None else None,
-                         interrupted),
+                         interrupted, sess.sim),
         "mode": "realtime" if realtime else "lockstep",
         "timing": {"overruns": tm.overruns, "skipped_sensor_steps": n.c.skipped_steps,
                    "longest_stall_ms": round(tm.longest_stall_s * 1e3, 2),
@@ -237,7 +237,7 @@ class Flight:
         self.sc, self.ctrl, self.loaded, self.link, self.seed = sc, ctrl, loaded, link, seed
         self.exps, self.metrics = exps, metrics
 
-    def summary(self, s, wall, loop_wall, c, track, armed, events, fault, slot, interrupted) -> dict:
+    def summary(self, s, wall, loop_wall, c, track, armed, events, fault, slot, interrupted, sim=None) -> dict:
         from .ci.expect import check
         from .sweep.metrics import TRACKING
         tracking = {k: _figure(v) for k, v in track.result().items()}
@@ -264,6 +264,8 @@ class Flight:
             "controller_traceback": fault.detail if fault is not None else None,
             "controller_late_loops": slot.late if slot is not None else None,
             "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in events],
+            "faults": [f.as_dict() for f in (sim.faults if sim is not None else ())],
+            "battery": battery_summary(sim.injection) if sim is not None and sim.battery is not None else None,
             "interrupted": type(interrupted).__name__ if interrupted is not None else None,
             "stop_reason": STOPPED.get(type(interrupted).__name__, str(interrupted)) if interrupted else None,
         }
@@ -314,13 +316,21 @@ def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, 
     c = loop.c
     return {
         **flight.summary(sim.truth, wall, loop.wall_s or wall, c, track, loop.armed, loop.events, loop.fault,
-                         slot, interrupted),
+                         slot, interrupted, sim),
         "mode": "lockstep", "loop_cpu_s": round(loop.cpu_s, 4), "dropped_answers": loop.dropped,
         "timing": {"overruns": 0, "skipped_sensor_steps": 0, "longest_stall_ms": 0.0, "closest_sends_ms": None},
         "link_stats": {"tx_msgs": 0, "rx_msgs": 0, "bad_frames": 0, "lockstep_timeouts": 0,
                        "nonfinite_controls": 0, "failsafes": c.failsafes},
         "run": run, "tlog": None, "rrd": str(rec.path) if rec is not None else None, "gcs": None,
     }
+
+
+def battery_summary(inj) -> dict:
+    """The pack over the flight (sim.injection's): voltages (V), charge used (mAh), what is left (%)."""
+    b = inj.battery_state
+    return {"start_v": round(inj.started_v, 3), "end_v": round(b.voltage_v, 3), "min_v": round(inj.min_v, 3),
+            "used_mah": round(b.consumed_mah, 1), "remaining_pct": round(b.remaining_pct, 1),
+            "current_a": round(b.current_a, 2)}
 
 
 def summary_text(s: dict) -> str:
@@ -347,6 +357,8 @@ def summary_text(s: dict) -> str:
         f"{'armed' if s['armed_at_end'] else 'disarmed'}",
         *track,
         f"  energy {s['energy_j']:.0f} J (rotor shafts)",
+        *([f"  battery: {b['start_v']:.1f} -> {b['end_v']:.1f} V ({b['min_v']:.1f} V at the lowest), "
+           f"{b['used_mah']:,.0f} mAh used, {b['remaining_pct']:.0f} % left"] if (b := s.get("battery")) else []),
         link,
         *(f"  event {e}" for e in s["events"]),
         *(f"  {'met' if v['met'] else 'MISSED'} {v['line']}" for v in s["expectations"]),

@@ -35,7 +35,7 @@ def test_motor_efficiency_stop_and_stuck_on_one_rotor():
     assert speeds[240][0] == pytest.approx(w)                       # the other rotors untouched
     assert speeds[-1][1] == pytest.approx(w, rel=1e-3)              # ended at 1 s, recovered
     assert [(e.kind, round(e.t_s, 3)) for e in sim.events] == [("fault", 0.2), ("fault-end", 1.0)]
-    assert "motor rotor=2 efficiency=0.49 starts" in sim.events[0].text
+    assert sim.events[0].text == "motor rotor=2 efficiency=0.49 at t=0.20 s"
     _, out = _fly(["motor rotor=3 stop at=0"], steps=200)
     assert out[-1][0].rotor_speed_rad_s[2] < 1.0
     _, out = _fly(["motor rotor=4 stuck_rad_s=300 at=0"], steps=200)

@@ -229,7 +229,7 @@ class HilNode:
             for e in ev[self._sim_events:]:
                 self.events.append((e.t_s, e.kind, e.text))
                 if e.kind in FAULT_EVENTS:
-                    self.out.texts.append(codec.statustext(e.text, FAULT_EVENTS[e.kind]))
+                    self.out.texts.append(codec.statustext(f"{e.kind}: {e.text}", FAULT_EVENTS[e.kind]))
             self._sim_events = len(ev)
 
     def skip(self, n: int) -> None:

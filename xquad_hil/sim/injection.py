@@ -77,9 +77,7 @@ class Injection:
         if f.kind == "baro" and start:
             self._baro_t0 = sim.t
             self._baro_hold = None
-        kind = "fault" if start else "fault-end"
-        verb = "starts" if start else "ends"
-        sim.events.append(Event(sim.t, kind, f"fault {f.label} {verb} at t={sim.t:.2f} s"))
+        sim.events.append(Event(sim.t, "fault" if start else "fault-end", f"{f.label} at t={sim.t:.2f} s"))
 
     def _derive(self) -> None:
         """What the active faults do, worked out once per change (not per step)."""

@@ -76,7 +76,7 @@ class Simulator:
         self.seed = seed
         self.crash_ends_flight = crash_ends_flight
         self.g = g_m_s2
-        self.model = RigidBodyModel(airframe, g_m_s2, drag)
+        self.model = RigidBodyModel(airframe, g_m_s2, drag, ground)
         self._drag = drag
         self.ground = ground
         self.geo = GeoFrame(home)
@@ -138,7 +138,7 @@ class Simulator:
         """Each rotor's K_T scaled (a propeller's fault), or None for the airframe's own."""
         af = self.airframe if scale is None else with_thrust_mismatch(self.airframe, tuple(scale))
         if af is not self.model.af:
-            self.model = RigidBodyModel(af, self.g, self._drag)
+            self.model = RigidBodyModel(af, self.g, self._drag, self.ground)
             self._specific_force = self.model.specific_force_frd
 
     def _sample(self, dt: float) -> Truth:
@@ -152,7 +152,7 @@ class Simulator:
             r, f, lat, lon, alt = self._rest
         else:
             r = dcm_frd_to_ned_rows(x6, x7, x8, x9)        # the accelerometer's and the magnetometer's
-            f = self._specific_force(x3, x4, x5, r, self._wrench[0], wind, at_rest, a)
+            f = self._specific_force(self._x, self._wrench, wind, r, at_rest, a)
             lat, lon, alt = self._geodetic(x0, x1, x2)
             self._rest = (r, f, lat, lon, alt) if at_rest else None   # a pose that moves: none kept
         self._r = r

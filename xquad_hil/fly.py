@@ -300,6 +300,9 @@ def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, 
             for k, v in values.items():
                 series(f"plots/ctrl/{k}", t_s, [float(v)])
     track = Tracking(pilot.reference, sc.reference, af, rec, energy=flight.metrics)
+    if rec is not None and sim.battery is not None:
+        from .record.battery import BatteryPlot
+        observers = [*observers, BatteryPlot(sim, rec.series)]
     loop = DirectLoop(sim, slot, profile, rate_hz=rate, pilot=pilot,
                       observers=[observers[0], track, *observers[1:], *([rec] if rec is not None else [])],
                       clock=clock, speed=speed, status=status, telemetry=tel)

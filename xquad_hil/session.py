@@ -195,4 +195,7 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
         sched.observers.append(rec)
         sess.recorder = rec
         sess.closers.insert(0, rec.close)
+        if sim.battery is not None:
+            from .record.battery import BatteryPlot
+            sched.observers.append(BatteryPlot(sim, rec.series))
     return sess

@@ -8,6 +8,7 @@ from pymavlink import mavutil
 
 from xquad_hil.fly import fly
 from xquad_hil.kk2.control import LVA_HYSTERESIS_V, Kk2
+from xquad_hil.record.recording import read_events, read_series
 
 FLIGHT = Path(__file__).resolve().parents[1] / "flights" / "kk2-low-battery-motor-out.toml"
 
@@ -48,9 +49,13 @@ def test_low_battery_and_a_motor_out_on_the_kk2_quad_a_ci_flight(tmp_path):
 
 
 def test_over_mavlink_a_fault_is_a_statustext_from_the_simulator_and_the_pack_battery_status(tmp_path):
-    """The same flight's first 3.5 s over the in-memory link: the fault a STATUSTEXT from the
-    simulator's component (51) in the tlog, the pack's BATTERY_STATUS at 10 Hz (the board's reading)."""
-    s = fly(str(FLIGHT), link="mem", airframe="paper-x-3s", log_dir=tmp_path, recorder=False, duration_s=3.5)
+    """The same flight's first 3.2 s over the in-memory link: the fault a STATUSTEXT from the
+    simulator's component (51) in the tlog, the pack's BATTERY_STATUS at 10 Hz (the board's reading);
+    in the recording, the fault on the timeline and the pack's plots."""
+    s = fly(str(FLIGHT), link="mem", airframe="paper-x-3s", log_dir=tmp_path, duration_s=3.2)
+    assert "fault: battery capacity_lost=0.991 at t=3.00 s" in read_events(s["rrd"])
+    t, v = read_series(s["rrd"], "plots/battery/voltage_v")
+    assert len(t) == 33 and v[0].tolist() == [3 * 4.173] * 2 and v[-1, 0] < v[-1, 1] < v[0, 1]   # sag below rest
     m = mavutil.mavlink_connection(s["tlog"])
     texts, volts = [], []
     while (msg := m.recv_match(type=["STATUSTEXT", "BATTERY_STATUS"])) is not None:

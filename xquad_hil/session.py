@@ -122,6 +122,7 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     if cfg.gcs_url and profile.gcs == "telemetry":
         from .hil.gcs import GcsFace
         face = GcsFace()
+        face.battery = lambda: sim.battery
         pilot = face.pilot(fallback=pilot)     # the ground station's MANUAL_CONTROL takes over
     json_wire = profile.wire == "ardupilot-json"
     if json_wire:

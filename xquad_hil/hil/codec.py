@@ -282,10 +282,14 @@ def gps_raw_int(time_usec: int, truth, satellites: int = 10, hdop: float = 0.8):
         int(round(hdop * 100)), min(65535, int(round(ground * 100))), cog, satellites)
 
 
-def sys_status(present: int, enabled: int, health: int):
-    """SYS_STATUS with the sensor bit masks; battery unknown (no battery model)."""
-    return mavlink.MAVLink_sys_status_message(present, enabled, health, 0, 65535, -1, -1, 0, 0, 0, 0,
-                                              0, 0)
+def sys_status(present: int, enabled: int, health: int, battery=None):
+    """SYS_STATUS with the sensor bit masks; the pack's voltage (mV), current (cA) and charge left
+    (%) from battery_wire's values, or unknown without a battery model."""
+    mv, ca, pct = 65535, -1, -1
+    if battery is not None:
+        cells, ca, _, pct = battery
+        mv = min(sum(c for c in cells if c != UNKNOWN_CELL_MV), 65534)
+    return mavlink.MAVLink_sys_status_message(present, enabled, health, 0, mv, ca, pct, 0, 0, 0, 0, 0, 0)
 
 
 def statustext(text: str, severity: int = mavlink.MAV_SEVERITY_INFO):
@@ -301,9 +305,9 @@ def battery_wire(b) -> tuple:
     """BATTERY_STATUS's values of a sim BatteryState: cell voltages (mV, 10 of them: each working
     cell's share of the terminal voltage, a failed one 0, the rest unknown), current (cA),
     consumed (mAh), remaining (%)."""
-    n = max(b.cells, 1)
-    cell_mv = min(int(round(b.voltage_v * 1000.0 / n)), 65534)
-    cells = [cell_mv] * b.cells + [0] * (n - b.cells) + [UNKNOWN_CELL_MV] * (10 - n)
+    n = b.cells + b.failed_cells
+    cell_mv = min(int(round(b.voltage_v * 1000.0 / b.cells)), 65534) if b.cells else 0
+    cells = [cell_mv] * b.cells + [0] * b.failed_cells + [UNKNOWN_CELL_MV] * (10 - n)
     return (tuple(cells[:10]), int(round(b.current_a * 100.0)), int(round(b.consumed_mah)),
             max(0, min(100, int(round(b.remaining_pct)))))
 

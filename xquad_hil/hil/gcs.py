@@ -64,6 +64,7 @@ class GcsFace:
         self.manual_wall_s: float | None = None
         self.controller_heard = False
         self.held: list = []                 # ground station -> controller before the controller is up
+        self.battery = lambda: None          # the simulator's pack (sim.BatteryState) or None: session sets it
         self.counts = {"to_gcs": 0, "to_controller": 0, "manual_control": 0, "telemetry": 0}
 
     def connect(self, controller_link, gcs_link) -> None:
@@ -172,7 +173,11 @@ class GcsFace:
             else:
                 rc = mavlink.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
                 health = KK2_SENSORS & ~rc if sample.sticks is None else KK2_SENSORS
-                m = codec.sys_status(KK2_SENSORS, KK2_SENSORS, health)
+                b = self.battery()
+                m = codec.sys_status(KK2_SENSORS, KK2_SENSORS, health,
+                                     codec.battery_wire(b) if b is not None else None)
+                if b is not None:                # the pack's own message beside SYS_STATUS, 1 Hz
+                    q.append((gcs, codec.battery_status(codec.battery_wire(b))))
             q.append((gcs, m))
         self.counts["telemetry"] += len(due)
 

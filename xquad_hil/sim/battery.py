@@ -65,6 +65,7 @@ class BatteryState(NamedTuple):
     remaining_pct: float       # of the nominal capacity
     cells: int                 # cells still working
     motor_scale: float         # V / V_full: the motors' top speed as a share of a full pack's (0: dead)
+    failed_cells: int = 0      # cells whose voltage is gone (a fault)
 
 
 def load_current_a(rest_v: float, resistance_ohm: float, power_w: float) -> float:
@@ -101,7 +102,7 @@ class Battery:
         v = max(rest - current_a * cfg.resistance_ohm, 0.0)
         scale = v / cfg.full_v
         return BatteryState(v, rest, current_a, self.used_mah, 100.0 * max(left, 0.0) / cfg.capacity_mah,
-                            self.cells, scale if scale >= DEAD_SCALE else 0.0)
+                            self.cells, scale if scale >= DEAD_SCALE else 0.0, cfg.cells - self.cells)
 
     def step(self, dt_s: float, shaft_power_w: float) -> BatteryState:
         """Draw the current of the rotors' shaft power (W) for dt_s at this step's charge."""

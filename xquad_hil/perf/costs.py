@@ -19,7 +19,9 @@ def _us(f, n: int) -> float:
 def sim_costs(n: int = 500, rounds: int = 40) -> dict:
     """Per call (us): the model's RK4 step alone (the reference: the same 13 states,
     plain floats), the sensors' sample, the whole `Simulator.step` (its truth built, the IMU
-    left until read), and a step whose IMU is read, as a bridge reads it; each timed over
+    left until read), a step whose IMU is read, as a bridge reads it, and that step with a
+    battery (paper-x-3s) and three active faults (a motor at 70 %, IMU vibration, a degraded
+    GPS: every boundary of the step shaped, sim/injection.py); each timed over
     `n` steps of a fresh flight 5 km up, the rounds interleaved, the best round kept (the
     least disturbed by the rest of the machine)."""
     from ..sim.airframe import load_airframe
@@ -29,8 +31,13 @@ def sim_costs(n: int = 500, rounds: int = 40) -> dict:
     cmd = [w * 1.001, w, w * 0.999, w]
     wind = (0.0, 0.0, 0.0)
 
-    def fresh() -> Simulator:
-        sim = Simulator(af, seed=0)
+    from ..sim.faults import parse_fault
+    af_3s = load_airframe("paper-x-3s")
+    faults = tuple(parse_fault(f) for f in ("motor rotor=1 efficiency=0.7 at=0", "imu vibration_m_s2=2 at=0",
+                                            "gps degraded=3 at=0"))
+
+    def fresh(airframe=af, faults=()) -> Simulator:
+        sim = Simulator(airframe, seed=0, faults=faults)
         sim.reset(pos_ned_m=(0.0, 0.0, -5000.0), rotor_speed_rad_s=[w] * 4)
         return sim
 
@@ -57,17 +64,21 @@ def sim_costs(n: int = 500, rounds: int = 40) -> dict:
             st(0.004, cmd)
             _ = sim.imu
 
-    best = {f: float("inf") for f in (rk4, sensors, step, step_read)}
+    def step_faults(sim):                     # the same, with the battery and the faults
+        step_read(sim)
+
+    best = {f: float("inf") for f in (rk4, sensors, step, step_read, step_faults)}
     clock = time.perf_counter
     for _ in range(rounds):
         for f in best:
-            sim = fresh()
+            sim = fresh(af_3s, faults) if f is step_faults else fresh()
             t0 = clock()
             f(sim)
             best[f] = min(best[f], (clock() - t0) / n * 1e6)
     dyn, sens, whole = best[rk4], best[sensors], best[step]
     return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(whole, 2),
             "sim_step_imu_read_us": round(best[step_read], 2),
+            "sim_step_faults_us": round(best[step_faults], 2),
             "dyn_plus_sensors_us": round(dyn + sens, 2), "step_vs_rk4": round(whole / dyn, 3)}
 
 

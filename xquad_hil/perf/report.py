@@ -37,6 +37,9 @@ def table(r: dict) -> str:
     if "sim_step_imu_read_us" in s:
         L.append(f"  with its IMU read            {s['sim_step_imu_read_us']:8.2f} us   (as a bridge steps: "
                  f"{s['sim_step_imu_read_us'] / s['dynamics_us']:.2f}x the RK4 step)")
+    if "sim_step_faults_us" in s:
+        L.append(f"  with a battery, 3 faults     {s['sim_step_faults_us']:8.2f} us   (paper-x-3s, a motor at 70 %, "
+                 f"IMU vibration, GPS degraded: {s['sim_step_faults_us'] / s['sim_step_imu_read_us']:.2f}x)")
     L.append(f"HIL_SENSOR pack / parse       {c['hil_sensor_pack_us']:8.2f} / {c['hil_sensor_parse_us']:.2f} us"
              + (f" (pymavlink's pack {c['hil_sensor_pack_pymavlink_us']:.2f})"
                 if "hil_sensor_pack_pymavlink_us" in c else ""))

@@ -11,6 +11,7 @@ SI units: volts, amperes, ohms, seconds; capacity and charge drawn in mAh as pac
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -23,6 +24,7 @@ LIPO_CELL_CURVE: tuple[tuple[float, float], ...] = (
     (34.62, 3.588), (38.46, 3.636), (42.31, 3.679), (46.15, 3.715), (50.0, 3.742), (53.85, 3.783),
     (57.69, 3.801), (61.54, 3.833), (65.38, 3.854), (69.23, 3.887), (73.08, 3.908), (76.92, 3.943),
     (80.77, 3.987), (84.62, 4.039), (88.46, 4.071), (92.31, 4.085), (96.15, 4.112), (100.0, 4.173))
+_new = tuple.__new__      # a NamedTuple from its fields without its Python-level __new__ (each step)
 DEAD_SCALE = 0.1          # V / V_full below which the motors make nothing (SIM_Motor.cpp)
 MAH_PER_C = 1.0 / 3.6     # 1 mAh = 3.6 C
 
@@ -46,14 +48,16 @@ class BatteryConfig:
         return self.cells * self.cell_curve[-1][1]
 
     def cell_v(self, soc_pct: float) -> float:
-        """A cell's rest voltage (V) at a state of charge (percent), linear between points."""
+        """A cell's rest voltage (V) at a state of charge (percent), linear between points
+        (and from 0 V at 0 % to the first)."""
         c = self.cell_curve
-        if soc_pct <= c[0][0]:
+        k = bisect_left(c, (soc_pct,))
+        if k == 0:
             return c[0][1] * max(soc_pct, 0.0) / c[0][0]
-        for (s0, v0), (s1, v1) in zip(c, c[1:]):
-            if soc_pct <= s1:
-                return v0 + (v1 - v0) * (soc_pct - s0) / (s1 - s0)
-        return c[-1][1]
+        if k == len(c):
+            return c[-1][1]
+        (s0, v0), (s1, v1) = c[k - 1], c[k]
+        return v0 + (v1 - v0) * (soc_pct - s0) / (s1 - s0)
 
 
 class BatteryState(NamedTuple):
@@ -89,25 +93,28 @@ class Battery:
     def __init__(self, cfg: BatteryConfig):
         self.cfg = cfg
         self.eta = cfg.esc_efficiency * cfg.motor_efficiency
+        self.r, self.full_v, self.cell_v = cfg.resistance_ohm, cfg.full_v, cfg.cell_v
         self.used_mah = 0.0
         self.lost_mah = 0.0               # capacity lost to a fault
         self.cells = cfg.cells
         self.state = self._state(0.0)
 
     def _state(self, current_a: float) -> BatteryState:
-        cfg = self.cfg
-        left = cfg.capacity_mah - self.lost_mah - self.used_mah
-        soc = 100.0 * max(left, 0.0) / (cfg.capacity_mah - self.lost_mah) if left > 0 else 0.0
-        rest = self.cells * cfg.cell_v(soc)
-        v = max(rest - current_a * cfg.resistance_ohm, 0.0)
-        scale = v / cfg.full_v
-        return BatteryState(v, rest, current_a, self.used_mah, 100.0 * max(left, 0.0) / cfg.capacity_mah,
-                            self.cells, scale if scale >= DEAD_SCALE else 0.0, cfg.cells - self.cells)
+        cap, lost = self.cfg.capacity_mah, self.lost_mah
+        left = cap - lost - self.used_mah
+        if left < 0.0:
+            left = 0.0
+        rest = self.cells * self.cell_v(100.0 * left / (cap - lost) if left > 0.0 else 0.0)
+        v = rest - current_a * self.r
+        if v < 0.0:
+            v = 0.0
+        scale = v / self.full_v
+        return _new(BatteryState, (v, rest, current_a, self.used_mah, 100.0 * left / cap, self.cells,
+                                   scale if scale >= DEAD_SCALE else 0.0, self.cfg.cells - self.cells))
 
     def step(self, dt_s: float, shaft_power_w: float) -> BatteryState:
         """Draw the current of the rotors' shaft power (W) for dt_s at this step's charge."""
-        s = self.state
-        i = load_current_a(s.rest_voltage_v, self.cfg.resistance_ohm, shaft_power_w / self.eta)
+        i = load_current_a(self.state.rest_voltage_v, self.r, shaft_power_w / self.eta)
         self.used_mah += i * dt_s * MAH_PER_C
         self.state = s = self._state(i)
         return s

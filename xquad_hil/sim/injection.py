@@ -15,9 +15,12 @@ import math
 from .battery import Battery, BatteryState, shaft_power_w
 from .environment import isa_pressure_pa
 from .faults import Fault
-from .sensors import Noise
+from .sensors import ImuSample, Noise
+
+_new = tuple.__new__      # a NamedTuple from its fields without its Python-level __new__ (each step)
 
 EPS_S = 1e-9
+TWO_PI = 2.0 * math.pi
 NO_FIX_EPH_M = 99.99       # jammed: what a receiver without a fix reports (HIL_GPS eph/epv, cm: 9999)
 
 
@@ -159,9 +162,7 @@ class Injection:
             if s.voltage_v < self.min_v:
                 self.min_v = s.voltage_v
         if self.imu_on:
-            ph = self.phase
-            for k, wk in enumerate(w):
-                ph[k] = (ph[k] + wk * dt_s) % (2.0 * math.pi)
+            self.phase = [(p + wk * dt_s) % TWO_PI for p, wk in zip(self.phase, w)]
 
     @property
     def battery_state(self) -> BatteryState | None:
@@ -195,19 +196,16 @@ class Injection:
             ax, ay, az = (min(max(v, -ca), ca) for v in (ax, ay, az))
         if cg < math.inf:
             gx, gy, gz = (min(max(v, -cg), cg) for v in (gx, gy, gz))
-        mx, my, mz = s.mag_frd_ga
+        t, _, _, (mx, my, mz), p, temp, alt = s
         m = self.mag
-        s = s._replace(accel_frd_m_s2=(ax, ay, az), gyro_frd_rad_s=(gx, gy, gz),
-                       mag_frd_ga=(mx + m[0], my + m[1], mz + m[2]))
         if self.baro_freeze:
             if self._baro_hold is None:
-                self._baro_hold = (s.abs_pressure_hpa, s.pressure_alt_m)
+                self._baro_hold = (p, alt)
             p, alt = self._baro_hold
-            s = s._replace(abs_pressure_hpa=p, pressure_alt_m=alt)
         elif self.baro_drift:
-            alt = s.pressure_alt_m + self.baro_drift * (t_s - self._baro_t0)
-            s = s._replace(abs_pressure_hpa=isa_pressure_pa(alt) * 0.01, pressure_alt_m=alt)
-        return s
+            alt = alt + self.baro_drift * (t_s - self._baro_t0)
+            p = isa_pressure_pa(alt) * 0.01
+        return _new(ImuSample, (t, (ax, ay, az), (gx, gy, gz), (mx + m[0], my + m[1], mz + m[2]), p, temp, alt))
 
     def gps(self, g, geo):
         """The GPS fix of this step (or None) with the active GPS fault: loss (none), a glitch (a

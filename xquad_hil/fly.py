@@ -17,7 +17,7 @@ from .proc import stop_process
 from .sim.airframe import Airframe, load_airframe
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
-from .sim.faults import check_rotors
+from .sim.faults import check_faults
 from .sim.simulator import with_thrust_mismatch
 
 
@@ -114,7 +114,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     params = {**(kk2_params or {}), **(params or {})}
     loaded = _controller(ctrl, sc, controller_params, params)
     af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
-    check_rotors(sc.faults, af)
+    check_faults(sc.faults, af, lockstep_link=link != "direct" and not realtime)
     nominal = af                          # what the controller is told (not the disturbance)
     if sc.thrust_mismatch is not None:
         af = with_thrust_mismatch(af, sc.thrust_mismatch)
@@ -206,7 +206,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
                    "longest_stall_ms": round(tm.longest_stall_s * 1e3, 2),
                    "closest_sends_ms": round(tm.closest_sends_s * 1e3, 3) if tm.period_err_s else None},
         "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
-                       "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
+                       "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes,
+                       "fault_drops": n.c.fault_drops},
         "run": sess.run,
         "tlog": str(sess.tlog_path) if sess.tlog_path else None,
         "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
@@ -323,7 +324,7 @@ def _fly_direct(flight, params, profile, af, nominal, pilot, log_dir, recorder, 
         "mode": "lockstep", "loop_cpu_s": round(loop.cpu_s, 4), "dropped_answers": loop.dropped,
         "timing": {"overruns": 0, "skipped_sensor_steps": 0, "longest_stall_ms": 0.0, "closest_sends_ms": None},
         "link_stats": {"tx_msgs": 0, "rx_msgs": 0, "bad_frames": 0, "lockstep_timeouts": 0,
-                       "nonfinite_controls": 0, "failsafes": c.failsafes},
+                       "nonfinite_controls": 0, "failsafes": c.failsafes, "fault_drops": c.fault_drops},
         "run": run, "tlog": None, "rrd": str(rec.path) if rec is not None else None, "gcs": None,
     }
 

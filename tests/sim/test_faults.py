@@ -7,7 +7,7 @@ import pytest
 
 from xquad_hil.config import ConfigError
 from xquad_hil.sim.airframe import load_airframe
-from xquad_hil.sim.faults import check_rotors, parse_fault
+from xquad_hil.sim.faults import check_faults, parse_fault
 from xquad_hil.sim.simulator import Simulator
 
 DT_S = 0.004
@@ -121,10 +121,10 @@ def test_a_bad_fault_spec_is_one_line_naming_the_key(spec, key):
 
 def test_a_fault_on_a_missing_rotor_or_battery_is_refused_before_flight():
     with pytest.raises(ConfigError, match="paper-x has no rotor 7 .its rotors: 1, 2, 3, 4."):
-        check_rotors([parse_fault("motor rotor=7 stop at=1")], AF)
+        check_faults([parse_fault("motor rotor=7 stop at=1")], AF)
     with pytest.raises(ConfigError, match="no \\[battery\\]"):
-        check_rotors([parse_fault("battery cell_failed at=1")], AF)
-    check_rotors([parse_fault("motor rotor=4 stop at=1")], AF)
+        check_faults([parse_fault("battery cell_failed at=1")], AF)
+    check_faults([parse_fault("motor rotor=4 stop at=1")], AF)
 
 
 def test_faults_leave_the_other_streams_alone():
@@ -136,3 +136,20 @@ def test_faults_leave_the_other_streams_alone():
     assert [o[1] for o in plain[100:]] != [o[1] for o in f[100:]]
     assert dataclasses.asdict(parse_fault("gps degraded=2 at=1 end=2")) == {
         "kind": "gps", "at_s": 1.0, "end_s": 2.0, "values": (("degraded", 2.0),)}
+
+
+def test_a_link_fault_drops_its_share_of_sensor_messages_and_delays_the_rest():
+    sim, out = _fly(["link drop=0.3 at=0 end=8"], steps=2500)
+    drops = 0
+    sim2 = Simulator(AF, seed=3, noise=False, faults=(parse_fault("link drop=0.3 at=0 end=8"),))
+    for _ in range(2000):
+        sim2.step(DT_S, [AF.hover_speed_rad_s()] * 4)
+        drops += sim2.injection.dropped
+    assert drops / 2000 == pytest.approx(0.3, abs=3 * math.sqrt(0.3 * 0.7 / 2000))   # 3 sigma
+    assert [e.kind for e in sim.events] == ["fault", "fault-end"] and not sim.injection.dropped
+    _, plain = _fly([], steps=100, noise=True)
+    _, late = _fly(["link latency_s=0.02 at=0.2"], steps=100, noise=True)
+    assert [o[1] for o in late[:49]] == [o[1] for o in plain[:49]]
+    assert [o[1] for o in late[60:]] == [o[1] for o in plain[55:95]]   # 5 steps of 4 ms behind
+    with pytest.raises(ConfigError, match="drop: a lockstep link waits"):
+        check_faults([parse_fault("link drop=0.1 at=1")], AF, lockstep_link=True)

@@ -151,7 +151,10 @@ class DirectLoop:
                     wait = t_wall0 + (k + 1) * dt_s / self.speed - mono()
                     if wait > 0:
                         clock.sleep(wait)
-                if self.fault is None:
+                inj = sim.injection
+                if inj is not None and inj.dropped:      # a link fault lost this step's sensors: no
+                    c.fault_drops += 1                   # loop, the rotors keep their commands
+                elif self.fault is None:
                     try:
                         cmd = call(new(Inputs, (t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
                                                 inp_frame, inp_frame_t, ref, inp_truth, inp_batt)))

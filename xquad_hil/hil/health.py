@@ -30,6 +30,7 @@ class Counters:
     bad_packets: int = 0            # ArduPilot's wire: datagrams that are no servo packet (dropped)
     repeated_frames: int = 0        # ArduPilot's wire: a frame sent again (answered again, no step)
     restarts: int = 0               # ArduPilot's wire: its frame count started over
+    fault_drops: int = 0            # sensor messages a link fault dropped (sim/injection.py)
 
 
 class LinkHealth:

@@ -46,8 +46,12 @@ class Outgoing:
                                              codec.reference_wire(r) if r is not None else None))
         if p.feed_truth:
             out.append(codec.odometry(time_usec, codec.state_wire(sim.truth)))
-        out.append(codec.hil_sensor(time_usec, sim.imu))
-        c.sensor_msgs += 1
+        inj = sim.injection
+        if inj is not None and inj.dropped:      # a link fault lost it (real time only: lockstep waits)
+            c.fault_drops += 1
+        else:
+            out.append(codec.hil_sensor(time_usec, sim.imu))
+            c.sensor_msgs += 1
         if gps is not None:
             out.append(codec.hil_gps(time_usec, gps))
             c.gps_msgs += 1

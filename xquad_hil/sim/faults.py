@@ -173,10 +173,15 @@ def _word(v: str) -> Any:
     return nums if len(parts) > 1 else nums[0]
 
 
-def check_rotors(faults, airframe) -> None:
-    """Each rotor a fault names must be one of the airframe's (one line otherwise)."""
+def check_faults(faults, airframe, *, lockstep_link: bool = False) -> None:
+    """Before a flight: each rotor a fault names must be one of the airframe's, a battery fault
+    needs a [battery], and a link's dropped sensor messages need real time or the direct
+    placement (a lockstep link waits for each one). One line otherwise."""
     have = [r.index for r in airframe.rotors]
     for f in faults:
+        if lockstep_link and f.get("drop"):
+            raise ConfigError(f"fault {f.label} {f.window()}: drop: a lockstep link waits for every sensor "
+                              "message; fly it with --realtime, or --link direct")
         r = f.get("rotor")
         if r is not None and r not in have:
             raise ConfigError(f"fault {f.label} {f.window()}: rotor: {airframe.name} has no rotor {r} "

@@ -11,6 +11,8 @@ it was.
 from __future__ import annotations
 
 import math
+import random
+from collections import deque
 
 from .battery import Battery, BatteryState, shaft_power_w
 from .environment import isa_pressure_pa
@@ -39,8 +41,12 @@ class Injection:
         self.kd = [r.k_torque for r in airframe.rotors]
         self.battery = Battery(airframe.battery) if airframe.battery is not None else None
         self.noise = Noise(seed + 104729)      # its own stream
+        self.uniform = random.Random(seed + 1299709).random    # the link's drops: a stream of their own
+        self.dropped = False                   # this step's sensor message lost (a link fault)
+        self.delay_line: deque = deque()       # IMU samples waiting out a link's latency
         self.next_t = self.pending[0].at_s if self.pending else math.inf
         self.phase = [0.0] * len(airframe.rotors)   # each rotor's angle (rad), for once-per-revolution
+        self.dt_s = 0.004                           # the last step's (s): the latency in steps
         self.min_v = self.battery.state.voltage_v if self.battery else None
         self.started_v = self.min_v
         self.noise_sigma = noise_sigma
@@ -137,7 +143,10 @@ class Injection:
             any(s is not None for s in self.stuck)
         self.imu_on = any(self.prop_vib) or any(self.accel_bias) or any(self.gyro_bias) or \
             self.noise_factor != 1.0 or self.accel_clip < math.inf or self.gyro_clip < math.inf or \
-            bool(self.imu_vib) or any(self.mag) or bool(self.baro_drift) or self.baro_freeze
+            bool(self.imu_vib) or any(self.mag) or bool(self.baro_drift) or self.baro_freeze or \
+            bool(self.latency_s)
+        if not self.latency_s:
+            self.delay_line.clear()
         self.gps_on = self.gps_mode is not None
 
     # -- the step ------------------------------------------------------------------
@@ -163,6 +172,8 @@ class Injection:
                 self.min_v = s.voltage_v
         if self.imu_on:
             self.phase = [(p + wk * dt_s) % TWO_PI for p, wk in zip(self.phase, w)]
+        self.dropped = bool(self.drop) and self.uniform() < self.drop
+        self.dt_s = dt_s
 
     @property
     def battery_state(self) -> BatteryState | None:
@@ -205,7 +216,15 @@ class Injection:
         elif self.baro_drift:
             alt = alt + self.baro_drift * (t_s - self._baro_t0)
             p = isa_pressure_pa(alt) * 0.01
-        return _new(ImuSample, (t, (ax, ay, az), (gx, gy, gz), (mx + m[0], my + m[1], mz + m[2]), p, temp, alt))
+        s = _new(ImuSample, (t, (ax, ay, az), (gx, gy, gz), (mx + m[0], my + m[1], mz + m[2]), p, temp, alt))
+        if self.latency_s:                     # a link's latency: the sample of latency_s ago (whole steps)
+            q = self.delay_line
+            q.append(s)
+            n = int(round(self.latency_s / self.dt_s))
+            while len(q) > n + 1:
+                q.popleft()
+            s = q[0]
+        return s
 
     def gps(self, g, geo):
         """The GPS fix of this step (or None) with the active GPS fault: loss (none), a glitch (a

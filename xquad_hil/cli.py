@@ -149,14 +149,14 @@ def parser() -> argparse.ArgumentParser:
 
     ap = sub.add_parser("ardupilot-params", help="ArduCopter parameters that fit an airframe, as a "
                         ".parm file (arducopter --defaults, MAVProxy, Mission Planner)")
-    ap.add_argument("airframe", help="shipped name (paper-x, paper-table2) or a TOML path")
+    ap.add_argument("airframe", help="shipped name (paper-x, paper-x-3s, paper-table2) or a TOML path")
     ap.add_argument("--out", type=Path, help="write here (default: print)")
     ap.add_argument("--profile", default="ardupilot-sitl", help="ArduPilot profile giving the output "
                     "order and PWM range")
 
     pp = sub.add_parser("px4-params", help="PX4 parameters that fit an airframe, as a "
                         "QGroundControl .params file")
-    pp.add_argument("airframe", help="shipped name (paper-x, paper-table2) or a TOML path")
+    pp.add_argument("airframe", help="shipped name (paper-x, paper-x-3s, paper-table2) or a TOML path")
     pp.add_argument("--out", type=Path, help="write here (default: print)")
     pp.add_argument("--profile", default="px4-sitl", help="PX4 profile giving the output order")
 

@@ -182,6 +182,13 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
                       flushers=[tlog] if tlog is not None else [])
     sess = Session(sim, node, link, router, sched, run, tlog_path, closers=closers, seed=cfg.seed,
                    gcs_link=gcs, gcs_face=face)
+    if sim.battery is not None and profile.battery_rate_hz and profile.battery_link:
+        from .hil.battery_out import BatteryOut
+        try:
+            sched.observers.append(BatteryOut(sess.extra_link(profile.battery_link), sim, profile.battery_rate_hz))
+        except BaseException:
+            sess.close()
+            raise
     if cfg.flightgear:
         from .record.flightgear import FlightGearOut
         fg = FlightGearOut(cfg.flightgear)

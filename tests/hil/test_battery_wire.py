@@ -44,3 +44,20 @@ def test_a_ground_station_gets_the_pack_once_a_second_with_sys_status():
     assert kinds.count("BATTERY_STATUS") == 1 and kinds.count("SYS_STATUS") == 1
     sys_status = next(m for _, m in face.queue if m.get_type() == "SYS_STATUS")
     assert sys_status.voltage_battery == 12000
+
+
+def test_battery_out_frames_the_pack_as_the_simulators_component_at_its_rate():
+    """PX4 SITL's second link: 10 Hz of simulated time, system 1, component 51 (PX4's receiver
+    takes an external battery from its own system id and another component)."""
+    from xquad_hil.hil.battery_out import BatteryOut
+    frames = []
+    link = SimpleNamespace(send_raw=frames.append)
+    b = BatteryState(11.7, 11.9, 8.0, 100.0, 95.0, 3, 0.93)
+    out = BatteryOut(link, SimpleNamespace(battery=b), 10.0)
+    for k in range(250):                                  # 1 s at 250 Hz
+        out.step(SimpleNamespace(truth=SimpleNamespace(t_s=k * 0.004)))
+    mav = mavlink.MAVLink(None)
+    msgs = [mav.parse_char(f) for f in frames]
+    assert len(msgs) == 10 and {(m.get_srcSystem(), m.get_srcComponent()) for m in msgs} == {(1, 51)}
+    assert [m.get_seq() for m in msgs] == list(range(10))
+    assert msgs[0].voltages[:3] == [3900, 3900, 3900] and msgs[0].current_battery == 800

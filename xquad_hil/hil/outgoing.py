@@ -68,7 +68,8 @@ class Outgoing:
                 else:
                     out.append(codec.manual_control(target_system, s.roll, s.pitch, s.throttle, s.yaw))
             out.extend(pilot.messages(t))
-        if p.battery_rate_hz and sim.battery is not None and t + EPS_S >= self.next_battery_t:
+        if p.battery_rate_hz and p.battery_link is None and sim.battery is not None \
+                and t + EPS_S >= self.next_battery_t:
             self.next_battery_t += 1.0 / p.battery_rate_hz
             out.append(codec.battery_status(codec.battery_wire(sim.battery)))
         if self.texts:

@@ -64,6 +64,7 @@ class Profile:
     feed_reference: bool = False    # optional `feed`: SET_POSITION_TARGET_LOCAL_NED each step, before
     feed_truth: bool = False        # HIL_SENSOR (the scenario's reference); ODOMETRY (the true state)
     battery_rate_hz: float = 0.0    # optional rates.battery_hz: BATTERY_STATUS of an airframe's [battery]
+    battery_link: str | None = None  # optional: a second link for it (PX4 SITL's UDP port); None: this link
 
     def sensor_dt_us(self, rate_hz: float | None = None) -> int:
         return int(round(1e6 / (rate_hz or self.sensor_rate_hz)))
@@ -87,6 +88,7 @@ def load_profile(name_or_path: str | os.PathLike) -> Profile:
         system_time_rate_hz=rates.num("system_time_hz", min=0.0),
         sticks_rate_hz=rates.num("sticks_hz", min=0.0),
         battery_rate_hz=rates.num("battery_hz", 0.0, min=0.0, max=100.0),
+        battery_link=t.str("battery_link", None),
         sticks=t.str("sticks", choices=STICKS),
         armed_from=t.str("armed_from", choices=ARMED_FROM),
         wait_for_heartbeat=t.bool("wait_for_heartbeat"),

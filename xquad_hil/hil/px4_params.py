@@ -13,6 +13,8 @@ position controller and control allocator:
 - CA_ROTOR_COUNT, CA_ROTORn_PX/PY/PZ (m, FRD), CA_ROTORn_KM (K_D / K_T, m,
   positive for a counter-clockwise rotor as PX4 defines it), CA_ROTORn_CT
   (full-command thrust, N), n = the PX4 output index from the firmware profile.
+- SIM_BAT_ENABLE 0 (SITL, an airframe with a [battery]): PX4 starts no battery simulator;
+  the pack's BATTERY_STATUS comes from the bridge over PX4's API port instead.
 - Mass-related limits: the largest tilt (MPC_TILTMAX_AIR) and upward
   acceleration (MPC_ACC_UP_MAX) the thrust can hold with 20 % collective
   thrust left for attitude control, never above PX4's defaults.
@@ -110,7 +112,12 @@ def for_airframe(airframe: str | Airframe, profile: str = "px4-sitl") -> list[Pa
     from ..sim.airframe import load_airframe
     from .profiles import load_profile, map_outputs
     af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
-    return derive(af, map_outputs(load_profile(profile), af))
+    prof = load_profile(profile)
+    out = derive(af, map_outputs(prof, af))
+    if af.battery is not None and prof.battery_link is not None:
+        out.append(Param("SIM_BAT_ENABLE", 0, INT32, "the pack is xquad-hil's (BATTERY_STATUS on "
+                         f"{prof.battery_link}); PX4 reads it at start: restart PX4 once"))
+    return out
 
 
 # -- QGroundControl .params ----------------------------------------------------------

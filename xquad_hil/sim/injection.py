@@ -53,20 +53,22 @@ class Injection:
         self._derive()
 
     # -- schedule ----------------------------------------------------------------
-    def update(self, sim) -> None:
-        """Start and end the faults due at sim.t (when sim.t + EPS_S reaches next_t)."""
+    def update(self, sim) -> list[tuple[str, str]]:
+        """Start and end the faults due at sim.t (when sim.t + EPS_S reaches next_t); returns
+        their events, (kind, text): "fault" or "fault-end"."""
         t = sim.t
         changed = False
+        events: list[tuple[str, str]] = []
         for f in [f for f in self.active if f.end_s is not None and t + EPS_S >= f.end_s]:
             self.active.remove(f)
-            self._edge(f, False, sim)
+            events.append(self._edge(f, False, sim))
             changed = True
         while self.pending and t + EPS_S >= self.pending[0].at_s:
             f = self.pending.pop(0)
             if f.end_s is not None and t + EPS_S >= f.end_s:
                 continue
             self.active.append(f)
-            self._edge(f, True, sim)
+            events.append(self._edge(f, True, sim))
             changed = True
         if changed:
             self._derive()
@@ -74,9 +76,9 @@ class Injection:
             sim.set_thrust_scale(scale if any(s != 1.0 for s in scale) else None)
         ends = [f.end_s for f in self.active if f.end_s is not None]
         self.next_t = min([*ends, *(f.at_s for f in self.pending[:1])], default=math.inf)
+        return events
 
-    def _edge(self, f: Fault, start: bool, sim) -> None:
-        from .simulator import Event
+    def _edge(self, f: Fault, start: bool, sim) -> tuple[str, str]:
         b = self.battery
         if f.kind == "battery" and b is not None:
             if f.get("cell_failed"):
@@ -86,7 +88,7 @@ class Injection:
         if f.kind == "baro" and start:
             self._baro_t0 = sim.t
             self._baro_hold = None
-        sim.events.append(Event(sim.t, "fault" if start else "fault-end", f"{f.label} at t={sim.t:.2f} s"))
+        return "fault" if start else "fault-end", f"{f.label} at t={sim.t:.2f} s"
 
     def _derive(self) -> None:
         """What the active faults do, worked out once per change (not per step)."""

@@ -186,7 +186,7 @@ class Simulator:
         inj = self.injection
         if inj is not None:                    # the battery's voltage and the faults, at the boundary
             if self.t + 1e-9 >= inj.next_t:
-                inj.update(self)
+                self.events += [Event(self.t, kind, text) for kind, text in inj.update(self)]
             if inj.shape_on:
                 rotor_speed_cmd_rad_s = inj.command(rotor_speed_cmd_rad_s)
         m = self.model

@@ -153,3 +153,18 @@ def test_a_link_fault_drops_its_share_of_sensor_messages_and_delays_the_rest():
     assert [o[1] for o in late[60:]] == [o[1] for o in plain[55:95]]   # 5 steps of 4 ms behind
     with pytest.raises(ConfigError, match="drop: a lockstep link waits"):
         check_faults([parse_fault("link drop=0.1 at=1")], AF, lockstep_link=True)
+
+
+def test_a_sweep_axis_sets_a_key_on_every_fault_of_its_kind_checked_as_a_spec_is():
+    from xquad_hil.sim.faults import with_value
+    fs = (parse_fault("motor rotor=1 efficiency=1.0 at=5"), parse_fault("gps loss at=3"))
+    m, g = with_value(fs, "motor.efficiency", 0.6)
+    assert m.get("efficiency") == 0.6 and m.get("rotor") == 1 and g == fs[1]
+    assert [f.at_s for f in with_value(fs, "at_s", 7.5)] == [7.5, 7.5]
+    assert with_value(fs, "motor.stop", True)[0].label == "motor rotor=1 stop"     # another mode replaces
+    with pytest.raises(ConfigError, match=r"fault\.motor\.efficiency: efficiency: must be 0\.\.1"):
+        with_value(fs, "motor.efficiency", 1.4)
+    with pytest.raises(ConfigError, match=r"fault\.imu\.noise: imu: the flight has no imu fault"):
+        with_value(fs, "imu.noise", 2.0)
+    with pytest.raises(ConfigError, match=r"fault\.motor\.colour: colour: unknown key"):
+        with_value(fs, "motor.colour", 1.0)

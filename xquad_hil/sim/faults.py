@@ -189,3 +189,27 @@ def check_faults(faults, airframe, *, lockstep_link: bool = False) -> None:
         if f.kind == "battery" and airframe.battery is None:
             raise ConfigError(f"fault {f.label} {f.window()}: kind: {airframe.name} has no [battery] "
                               "(an airframe with one: paper-x-3s)")
+
+
+def with_value(faults, key: str, value) -> tuple[Fault, ...]:
+    """A sweep axis on the flight's faults: `at_s` or `end_s` moves every fault; `KIND.KEY` sets
+    KEY on every fault of KIND (`motor.efficiency`). One line naming the axis when no fault has
+    that kind, the kind has no such key, or the value is out of its range."""
+    def fail(k, why):
+        return ConfigError(f"fault.{key}: {k}: {why}")
+    kind, _, name = key.rpartition(".")
+    out, hit = [], False
+    for f in faults:
+        if kind and f.kind != kind:
+            out.append(f)
+            continue
+        hit = True
+        values = {"at_s": f.at_s, **({"end_s": f.end_s} if f.end_s is not None else {}), **dict(f.values)}
+        if name in SCHEMA[f.kind][1] and name not in values:      # another mode of the kind: it replaces
+            for m in SCHEMA[f.kind][1]:
+                values.pop(m, None)
+        values[name] = value
+        out.append(make_fault(f.kind, values, fail))
+    if not hit:
+        raise fail(kind or "at_s", f"the flight has no {kind + ' ' if kind else ''}fault to set it on")
+    return tuple(out)

@@ -94,6 +94,7 @@ def parser() -> argparse.ArgumentParser:
                    "per expectation) for CI")
     f.add_argument("--timeout", type=SECONDS, metavar="S", help="stop a flight still running after S "
                    "wall seconds (exit 3)")
+    _fault_option(f)
 
     h = sub.add_parser("hil", help="run the HIL bridge with a real flight controller until Ctrl-C")
     h.add_argument("--link", help="link URL, e.g. serial:///dev/ttyACM0:921600, tcpin://127.0.0.1:4560 "
@@ -127,6 +128,7 @@ def parser() -> argparse.ArgumentParser:
                    "MANUAL_CONTROL as sticks")
     h.add_argument("--scenario", help="pilot sticks from a scenario (kk2, paper); stops at its end "
                    "unless --duration")
+    _fault_option(h)
     h.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
                    help="pilot sticks from a game controller, like fly --joystick")
     h.add_argument("--px4-params", nargs="?", const="derive", metavar="FILE",
@@ -247,6 +249,20 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+FAULT_HELP = ("a fault, added to the scenario's [[faults]] (repeatable): 'KIND key=value ... at=T "
+              "[end=T]', e.g. 'motor rotor=1 efficiency=0.7 at=5', 'gps loss at=12 end=20' (docs/faults.md)")
+
+
+def _fault_option(p) -> None:
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
+
+
+def _faults(args) -> tuple:
+    """--fault values as sim.faults.Fault (a bad one: one line naming its key, exit 2)."""
+    from .sim.faults import parse_fault
+    return tuple(parse_fault(f) for f in args.fault)
+
+
 def _controller_options(p) -> None:
     p.add_argument("--controller-params", type=Path, metavar="FILE", help="the controller's parameters "
                    "from a TOML file of NAME = VALUE lines")
@@ -305,7 +321,7 @@ def cmd_fly(args) -> int:
                 args.log_dir, recorder=not args.no_rerun, spawn=args.spawn, flightgear=args.flightgear,
                 joystick=args.joystick, gcs=args.gcs, speed=args.speed, expect=args.expect or (),
                 timeout_s=args.timeout, status=status, params=_param_values(args),
-                controller_params=args.controller_params)
+                controller_params=args.controller_params, faults=_faults(args))
     except UserTimeout as e:          # no controller answered: a CI report says so too
         if args.junit is not None:
             from .ci.junit import write_error
@@ -349,11 +365,17 @@ def cmd_hil(args) -> int:
     speed = args.speed
     if speed is PROFILE_PACE:         # ArduPilot paces its frames itself (--speedup): follow it
         speed = None if prof.wire == "ardupilot-json" else 1.0
+    faults = _faults(args)
+    if faults:
+        from .sim.airframe import load_airframe
+        from .sim.faults import check_faults
+        check_faults(faults, load_airframe(args.airframe),
+                     lockstep_link=prof.lockstep if args.lockstep is None else args.lockstep)
     cfg = SessionConfig(args.profile, link_url=args.link, airframe=args.airframe, rate_hz=args.rate,
                         lockstep=args.lockstep, speed=speed, seed=args.seed, log_dir=args.log_dir,
                         force_layout=args.force_layout, gcs_url=args.gcs, signing_key=key,
                         flightgear=args.flightgear, connect_timeout_s=args.connect_timeout,
-                        rt_priority=args.rt_priority)
+                        rt_priority=args.rt_priority, faults=faults)
     from .errors import UserError
     ardupilot = prof.wire == "ardupilot-json"
     for flag, val, ok in (("--ardupilot-params", args.ardupilot_params, ardupilot),

@@ -4,6 +4,7 @@ pty pair), as a node in this process over an in-memory link, or called directly.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -84,7 +85,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
         flightgear: str | None = None, joystick: str | None = None, params: dict | None = None,
         wind=None, sensors=None, observers=(), clock=None, gcs: str | None = None,
         speed: float | None = None, expect=(), timeout_s: float | None = None,
-        controller_params=None, kk2_params: dict | None = None) -> dict:
+        controller_params=None, kk2_params: dict | None = None, faults=()) -> dict:
     """Fly a scenario with a controller of the slot (the emulated KK-2 by default); returns
     the summary: its figures (sweep.metrics.FIGURES, the tracking figures in `tracking`) and
     the verdicts of the scenario's expectations with `expect` ("max_tilt_deg<15", ...) added
@@ -101,6 +102,7 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     vehicle, its parameters and STATUSTEXT, and its MANUAL_CONTROL takes over the sticks.
     speed: lockstep pacing, simulated seconds per wall second (None: as fast as it goes).
     timeout_s: wall-clock limit; past it the flight stops ("interrupted": "FlightTimeout").
+    faults: sim.faults.Fault, flown beside the scenario's [[faults]] (docs/faults.md).
     """
     from .ci.expect import expectations
     from .clock import Clock
@@ -109,6 +111,8 @@ def fly(scenario: str = "hover", controller: str | None = None, link: str = "udp
     from .sweep.metrics import FIGURES, FlightMetrics, stick_scaling
     clock = clock or Clock()
     sc = load_scenario(scenario)
+    if faults:
+        sc = dataclasses.replace(sc, faults=(*sc.faults, *faults))
     exps = expectations(sc.expect, expect, FIGURES)
     ctrl = controller or sc.controller
     params = {**(kk2_params or {}), **(params or {})}

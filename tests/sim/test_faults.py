@@ -168,3 +168,19 @@ def test_a_sweep_axis_sets_a_key_on_every_fault_of_its_kind_checked_as_a_spec_is
         with_value(fs, "imu.noise", 2.0)
     with pytest.raises(ConfigError, match=r"fault\.motor\.colour: colour: unknown key"):
         with_value(fs, "motor.colour", 1.0)
+
+
+@pytest.mark.parametrize("cmd, spec, says", [
+    ("fly", "motor rotor=5 stop at=3", "rotor: paper-x has no rotor 5"),
+    ("fly", "motor rotor=1 efficiency=2 at=3", "efficiency: must be 0..1, got 2.0"),
+    ("fly", "link drop=0.2 at=3", "drop: a lockstep link waits"),
+    ("hil", "gps nonsense at=1", "nonsense: unknown key for a gps fault"),
+    ("hil", "battery cell_failed at=1", "paper-x has no [battery]")])
+def test_a_bad_fault_on_the_command_line_is_one_line_and_exit_2_before_anything_starts(
+        tmp_path, capsys, cmd, spec, says):
+    from xquad_hil.cli import main
+    extra = ["--link", "mem"] if cmd == "fly" else ["--profile", "kk2"]
+    assert main([cmd, *extra, "--log-dir", str(tmp_path / "logs"), "--fault", spec]) == 2
+    err = capsys.readouterr().err.strip()
+    assert says in err and "\n" not in err
+    assert not (tmp_path / "logs").exists()                  # nothing started: no run, no logs

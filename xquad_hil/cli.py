@@ -366,6 +366,9 @@ def cmd_hil(args) -> int:
     if speed is PROFILE_PACE:         # ArduPilot paces its frames itself (--speedup): follow it
         speed = None if prof.wire == "ardupilot-json" else 1.0
     faults = _faults(args)
+    if args.scenario is not None:             # its [[faults]] too
+        from .pilot import load_scenario
+        faults = (*load_scenario(args.scenario).faults, *faults)
     if faults:
         from .sim.airframe import load_airframe
         from .sim.faults import check_faults

@@ -185,7 +185,8 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     if sim.battery is not None and profile.battery_rate_hz and profile.battery_link:
         from .hil.battery_out import BatteryOut
         try:
-            sched.observers.append(BatteryOut(sess.extra_link(profile.battery_link), sim, profile.battery_rate_hz))
+            sched.observers.append(BatteryOut(sess.extra_link(profile.battery_link), sim, profile.battery_rate_hz,
+                                              tap=tlog))
         except BaseException:
             sess.close()
             raise

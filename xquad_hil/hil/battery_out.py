@@ -15,10 +15,11 @@ SIM_COMPONENT = 51           # the simulator's component, as on the HIL link
 
 class BatteryOut:
     """Observer: the simulator's pack (sim.battery) at rate_hz of simulated time, framed as
-    system `system_id`, component 51, written to `link` (a Link, send_raw)."""
+    system `system_id`, component 51, written to `link` (a Link, send_raw) and to the session's
+    tlog (`tap`: what the simulator said, whichever link carried it)."""
 
-    def __init__(self, link, sim, rate_hz: float, system_id: int = 1):
-        self.link, self.sim, self.period = link, sim, 1.0 / rate_hz
+    def __init__(self, link, sim, rate_hz: float, system_id: int = 1, tap=None):
+        self.link, self.sim, self.period, self.tap = link, sim, 1.0 / rate_hz, tap
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=SIM_COMPONENT)
         self.next_t = 0.0
         self.sent = 0
@@ -32,4 +33,6 @@ class BatteryOut:
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.link.send_raw(buf)
+        if self.tap is not None:
+            self.tap.frame(buf)
         self.sent += 1

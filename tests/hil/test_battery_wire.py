@@ -5,6 +5,7 @@ from types import SimpleNamespace
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from xquad_hil.control import wire
 from xquad_hil.hil import codec
 from xquad_hil.hil.gcs import GcsFace
 from xquad_hil.sim.battery import BatteryState
@@ -23,7 +24,7 @@ def test_battery_status_units_and_cells_round_trip():
     assert list(m.voltages) == [3700, 3700, 3700] + [65535] * 7
     assert (m.current_battery, m.current_consumed, m.battery_remaining) == (987, 1240, 44)
     assert m.type == mavlink.MAV_BATTERY_TYPE_LIPO and m.temperature == 32767     # unknown
-    r = codec.battery_from_wire(codec.battery_status_wire(m))
+    r = wire.battery_from_wire(codec.battery_status_wire(m))
     assert (r.voltage_v, r.current_a, r.consumed_mah, r.remaining_pct) == pytest.approx((11.1, 9.87, 1240, 44))
     failed = b._replace(cells=2, failed_cells=1, voltage_v=7.4)             # a failed cell reads 0 V, the others carry it
     assert list(codec.battery_wire(failed)[0][:3]) == [3700, 3700, 0]

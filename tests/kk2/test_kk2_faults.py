@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from xquad_hil.flightspec import FlightSpec
 from xquad_hil.fly import fly
 from xquad_hil.kk2.control import LVA_HYSTERESIS_V, Kk2
 from xquad_hil.record.recording import read_events, read_series
@@ -32,7 +33,7 @@ def test_the_alarm_sounds_below_its_setting_and_stops_above_it_plus_hysteresis()
 
 
 def test_low_battery_and_a_motor_out_on_the_kk2_quad_a_ci_flight(tmp_path):
-    s = fly(str(FLIGHT), link="direct", airframe="paper-x-3s", log_dir=tmp_path, recorder=False)
+    s = fly(FlightSpec.of(str(FLIGHT), link="direct", airframe="paper-x-3s", log_dir=tmp_path, recorder=False))
     assert s["met"], [v["line"] for v in s["expectations"]]             # crashed = true, tilt >= 45
     ev = {e.split(": ", 1)[1].split(" at t=")[0]: float(e.split()[0]) for e in s["events"]}
     t_cap, t_motor = ev["battery capacity_lost=0.991"], ev["motor rotor=1 stop"]
@@ -52,7 +53,7 @@ def test_over_mavlink_a_fault_is_a_statustext_from_the_simulator_and_the_pack_ba
     """The same flight's first 3.2 s over the in-memory link: the fault a STATUSTEXT from the
     simulator's component (51) in the tlog, the pack's BATTERY_STATUS at 10 Hz (the board's reading);
     in the recording, the fault on the timeline and the pack's plots."""
-    s = fly(str(FLIGHT), link="mem", airframe="paper-x-3s", log_dir=tmp_path, duration_s=3.2)
+    s = fly(FlightSpec.of(str(FLIGHT), link="mem", airframe="paper-x-3s", log_dir=tmp_path, duration_s=3.2))
     assert "fault: battery capacity_lost=0.991 at t=3.00 s" in read_events(s["rrd"])
     t, v = read_series(s["rrd"], "plots/battery/voltage_v")
     assert len(t) == 33 and v[0].tolist() == [3 * 4.173] * 2 and v[-1, 0] < v[-1, 1] < v[0, 1]   # sag below rest

@@ -207,6 +207,7 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
     sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; judged on every "
                     "flight, exit 1 if one does not pass")
+    _fault_option(sw)
 
     from .bench.cli import add_parser as add_bench
     add_bench(sub)

@@ -202,7 +202,8 @@ def main(args) -> int:
         if args.workers is not None and args.workers < 1:
             raise SweepError(f"--workers {args.workers}: must be >= 1")
         from .spec import load_spec
-        spec = load_spec(args.spec)
+        from ..sim.faults import parse_fault
+        spec = load_spec(args.spec, tuple(parse_fault(f) for f in getattr(args, "fault", None) or ()))
         quiet = args.json or not sys.stderr.isatty()
         s = run_sweep(spec, args.out or default_out(spec), workers=args.workers, scheduler=args.scheduler,
                       record=args.record, rank=args.rank, progress=None if quiet else Progress,

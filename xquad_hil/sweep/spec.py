@@ -16,6 +16,8 @@
     "airframe.rotors.k_thrust" = [1.1e-5, 1.2e-5]   # every rotor's field
     "wind.gust_sigma_m_s" = [0.0, 2.0]
     "sensors.gyro_noise_rad_s" = [0.01, 0.02]
+    "fault.motor.efficiency" = [1.0, 0.8, 0.6]   # KIND.KEY of every [[faults]] entry of that kind
+    "fault.at_s" = [5.0, 10.0]     # every fault's start (end_s likewise)
     [random]                       # optional: `count` draws instead of the full product;
     count = 20                     #   each draw takes every grid axis from its list and
     seed = 0                       #   every [random.uniform] axis uniformly in [lo, hi]
@@ -23,6 +25,11 @@
     "airframe.mass_kg" = [1.0, 1.3]
     [limits]
     wall_s = 60.0                  # optional: a flight still running after this is timed out
+    [[faults]]                     # optional: faults every flight flies (docs/faults.md), beside
+    kind = "motor"                 #   the scenario's; `sweep --fault` adds more; "fault." axes
+    at_s = 5.0                     #   set these (not the scenario's own)
+    rotor = 1
+    efficiency = 1.0
 
 The scenario and airframe files are read here, once: their *contents* travel
 with every task, so a worker on another machine needs no shared folder.
@@ -41,6 +48,7 @@ from ..config import ConfigError, Table, data_path, load_toml
 
 AXIS_GROUPS = ("airframe", "wind", "sensors")
 CTRL = "ctrl."                 # grid keys of the controller's own parameters
+FAULT = "fault."               # grid keys of the SPEC's faults: fault.at_s, fault.KIND.KEY
 LINKS = ("direct", "mem")
 
 
@@ -77,6 +85,7 @@ class Spec:
     wall_s: float | None
     controller: str | None = None            # one controller for every flight (None: the scenario's)
     link: str = "direct"
+    faults: tuple = ()                       # sim.faults.Fault: [[faults]] and --fault, every flight's
 
     @property
     def axes(self) -> list[str]:
@@ -111,9 +120,22 @@ def kk2_param_names() -> list[str]:
     return [n for n, _ in Kk2Node(make_board("kk2")).params()]
 
 
-def check_axis(t: Table, k: str, fields: dict, kk2: list[str], ctrl_params: dict | None = None) -> str:
+def check_axis(t: Table, k: str, fields: dict, kk2: list[str], ctrl_params: dict | None = None,
+               faults: tuple = ()) -> str:
     """The axis's value type ("float" or "int"), or a ConfigError naming it.
-    ctrl_params: controller name -> its Params field names and types (for `ctrl.NAME`)."""
+    ctrl_params: controller name -> its Params field names and types (for `ctrl.NAME`);
+    faults: the SPEC's own (for `fault.at_s`, `fault.KIND.KEY`)."""
+    if k.startswith(FAULT):
+        from ..sim.faults import SCHEMA
+        kind, _, name = k[len(FAULT):].rpartition(".")
+        if not kind and name not in ("at_s", "end_s"):
+            raise t.fail(k, "a fault axis is fault.at_s, fault.end_s or fault.KIND.KEY")
+        if kind and (kind not in SCHEMA or name not in SCHEMA[kind][0]):
+            raise t.fail(k, f"no fault key {kind}.{name} (docs/faults.md)")
+        if not any(not kind or f.kind == kind for f in faults):
+            raise t.fail(k, f"the SPEC has no {kind + ' ' if kind else ''}fault to set it on: give one in its "
+                         "[[faults]] (or with --fault)")
+        return "int" if kind and SCHEMA[kind][0][name] == "rotor" else "float"
     if k.startswith(CTRL):
         name = k[len(CTRL):]
         for c, have in (ctrl_params or {}).items():
@@ -159,8 +181,9 @@ def _resolve(kind: str, value: str, spec_dir: Path) -> tuple[str, str]:
         raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
 
 
-def load_spec(path: str | Path) -> Spec:
-    """Read and validate a SPEC; a ConfigError names the file and the key."""
+def load_spec(path: str | Path, cli_faults: tuple = ()) -> Spec:
+    """Read and validate a SPEC; a ConfigError names the file and the key. cli_faults:
+    `sweep --fault`'s, added to its [[faults]]."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: file not found")
@@ -187,11 +210,14 @@ def load_spec(path: str | Path) -> Spec:
     controllers = _controllers(t, ctrl_raw, sc_text, path)
     link = t.str("link", "direct", choices=LINKS)
     ctrl_params = {c: _param_kinds(t, c) for c in controllers}
+    from ..sim.faults import faults_from_table
+    faults = (*(faults_from_table(t) if t.has("faults") else ()), *cli_faults)
     g = t.sub("grid", {})
     grid = [("controller", tuple(ctrl_raw))] if isinstance(ctrl_raw, list) else []
     for k in list(g.data):
-        kind = check_axis(g, k, fields, kk2, ctrl_params)
+        kind = check_axis(g, k, fields, kk2, ctrl_params, faults)
         vals = _number_list(g, k)
+        _check_fault_values(g, k, vals, faults)
         if kind == "int" and not all(isinstance(v, int) for v in vals):
             raise g.fail(k, f"expected integers, got {list(vals)!r}")
         grid.append((k, vals))
@@ -203,9 +229,10 @@ def load_spec(path: str | Path) -> Spec:
         rseed = r.int("seed", 0, min=0)
         u = r.sub("uniform", {})
         for k in list(u.data):
-            if check_axis(u, k, fields, kk2, ctrl_params) == "int":
+            if check_axis(u, k, fields, kk2, ctrl_params, faults) == "int":
                 raise u.fail(k, "an integer field: sample it from a [grid] list")
             lo, hi = u.vec(k, 2)
+            _check_fault_values(u, k, (lo, hi), faults)
             if not lo < hi:
                 raise u.fail(k, f"expected [low, high] with low < high, got {[lo, hi]}")
             if k in dict(grid):
@@ -218,9 +245,28 @@ def load_spec(path: str | Path) -> Spec:
     lim.done()
     t.done()
     spec = Spec(str(path), name, sc_name, sc_text, af_name, af_text, seeds, dur, rate, tuple(grid),
-                count, rseed, tuple(uniform), wall, ctrl_raw if isinstance(ctrl_raw, str) else None, link)
+                count, rseed, tuple(uniform), wall, ctrl_raw if isinstance(ctrl_raw, str) else None, link,
+                faults)
     _check_files(spec)
+    if faults:                         # a rotor the airframe lacks, a battery fault without a pack
+        from ..sim.faults import check_faults
+        try:
+            check_faults(faults, _load(spec, "airframe"))
+        except ConfigError as e:
+            raise ConfigError(f"{path}: {e}") from None
     return spec
+
+
+def _check_fault_values(t: Table, k: str, vals, faults) -> None:
+    """Each value of a fault axis set on the SPEC's faults, checked as a fault spec is."""
+    if not k.startswith(FAULT):
+        return
+    from ..sim.faults import with_value
+    for v in vals:
+        try:
+            with_value(faults, k[len(FAULT):], v)
+        except ConfigError as e:
+            raise t.fail(k, str(e).split(": ", 1)[1]) from None
 
 
 def _controllers(t: Table, raw, sc_text: str, path: Path) -> list[str]:

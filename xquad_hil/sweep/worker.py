@@ -32,7 +32,8 @@ def base_flight(spec):
     """The FlightSpec every flight of a sweep shares (its files named by the worker)."""
     from ..flightspec import FlightSpec
     return FlightSpec.of(spec.scenario_name, controller=spec.controller, link=spec.link,
-                         duration_s=spec.duration_s, rate_hz=spec.rate_hz, timeout_s=spec.wall_s, log_dir=None)
+                         duration_s=spec.duration_s, rate_hz=spec.rate_hz, timeout_s=spec.wall_s, log_dir=None,
+                         faults=spec.faults)
 
 
 def _file(name: str, text: str) -> Path:
@@ -64,14 +65,20 @@ def flight_spec(t: dict, log_dir: str = ""):
 def with_values(spec, values):
     """`spec` with a row's grid values: bare names are the KK-2's parameters, `ctrl.NAME` any
     controller's, `controller` the controller, `airframe.X`, `airframe.rotors.X`, `wind.X`
-    and `sensors.X` their fields (sensors on the KK-2 profile's GPS rate)."""
+    and `sensors.X` their fields (sensors on the KK-2 profile's GPS rate), `fault.at_s` and
+    `fault.KIND.KEY` the spec's faults (sim.faults.with_value)."""
     from ..hil.profiles import load_profile
     from ..sim.sensors import SensorConfig
     from .spec import axis_fields
     fields = axis_fields()
     keys: dict = {}
     params, override, sensors = dict(spec.controller.params), dict(spec.airframe.override), {}
+    faults = spec.faults
     for k, v in values:
+        if k.startswith("fault."):
+            from ..sim.faults import with_value
+            faults = keys["faults"] = with_value(faults, k[len("fault."):], v)
+            continue
         group, _, field = k.rpartition(".")
         if k == "controller":
             keys["controller.name"] = v

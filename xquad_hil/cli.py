@@ -521,6 +521,9 @@ def hil_summary(sess, stopped: bool = False) -> str:
         lines.append(f"  ArduPilot: frame {n.frame} at {n.frame_rate_hz} Hz, {n.channels} channels; "
                      f"{c.repeated_frames} repeated frames, {c.bad_packets} bad packets, "
                      f"{c.restarts} restarts")
+    if sess.sim.battery is not None:
+        from .fly import battery_line, battery_summary
+        lines.append(battery_line(battery_summary(sess.sim.injection)))
     lines += [f"  event {t:.2f} {k}: {txt}" for t, k, txt in n.events[-10:]]
     lines.append(f"  logs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""))
     return "\n".join(lines)

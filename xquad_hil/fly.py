@@ -361,6 +361,12 @@ def battery_summary(inj) -> dict:
             "current_a": round(b.current_a, 2)}
 
 
+def battery_line(b: dict) -> str:
+    """`  battery: 12.5 -> 11.2 V (11.1 V at the lowest), 1,240 mAh used, 44 % left`"""
+    return (f"  battery: {b['start_v']:.1f} -> {b['end_v']:.1f} V ({b['min_v']:.1f} V at the lowest), "
+            f"{b['used_mah']:,.0f} mAh used, {b['remaining_pct']:.0f} % left")
+
+
 def summary_text(s: dict) -> str:
     """The summary as `fly` prints it: a few lines."""
     ls, tr = s["link_stats"], s["tracking"]
@@ -385,8 +391,7 @@ def summary_text(s: dict) -> str:
         f"{'armed' if s['armed_at_end'] else 'disarmed'}",
         *track,
         f"  energy {s['energy_j']:.0f} J (rotor shafts)",
-        *([f"  battery: {b['start_v']:.1f} -> {b['end_v']:.1f} V ({b['min_v']:.1f} V at the lowest), "
-           f"{b['used_mah']:,.0f} mAh used, {b['remaining_pct']:.0f} % left"] if (b := s.get("battery")) else []),
+        *([battery_line(s["battery"])] if s.get("battery") else []),
         link,
         *(f"  event {e}" for e in s["events"]),
         *(f"  {'met' if v['met'] else 'MISSED'} {v['line']}" for v in s["expectations"]),

@@ -1,0 +1,85 @@
+"""A real PX4 SITL meets xquad-hil's battery and faults, and fails safe on its own (issue 35).
+
+Runs when PX4_ROOT points at a PX4 tree with build/px4_sitl_default; skips otherwise.
+- battery: paper-x-3s on a 100 mAh pack, its BATTERY_STATUS over PX4's API port with
+  SIM_BAT_ENABLE 0 and COM_LOW_BAT_ACT 3 (tests/px4_faults.py): PX4's own report follows ours,
+  and its low-battery failsafe returns and lands it;
+- gps: `gps loss` injected by xquad-hil in an AUTO.LOITER hover: PX4 fails safe to AUTO.LAND
+  about 5 s later and lands without a crash.
+"""
+import re
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import px4_faults as pxf
+import px4_flight as pf
+
+ROOT = pf.px4_root()
+try:
+    from peers import PEERS                       # branch newcomer: the peer tests on one worker
+    _marks = [PEERS]
+except ImportError:
+    _marks = []
+pytestmark = [pytest.mark.skipif(ROOT is None, reason="PX4_ROOT not set to a built PX4 tree"), *_marks]
+ON_GROUND = 1                                     # MAV_LANDED_STATE_ON_GROUND
+
+
+def _crashes(out: str) -> list[str]:
+    return re.findall(r"event [\d.]+ crash: .*", out)
+
+
+def _touchdowns_m_s(out: str) -> list[float]:
+    return [float(v) for v in re.findall(r"touchdown: touch-down at t=[\d.]+ s, ([\d.]+) m/s", out)]
+
+
+@pytest.fixture(scope="module")
+def battery():
+    return pxf.battery_flight(ROOT, Path(tempfile.mkdtemp(prefix="px4-test-battery-")))
+
+
+@pytest.fixture(scope="module")
+def gps():
+    return pxf.gps_flight(ROOT, Path(tempfile.mkdtemp(prefix="px4-test-gps-")))
+
+
+def test_px4s_battery_report_follows_ours_within_1_percent(battery):
+    assert battery["params"]["SIM_BAT_ENABLE"] == 0.0          # no battery simulator of PX4's own
+    c = pxf.compare_battery(battery["px4_battery"], battery["ours"], battery["t_takeoff"])
+    print(f"\nPX4's BATTERY_STATUS against ours: {c}")
+    assert c["samples"] >= 40
+    assert c["max_rel_voltage_err"] <= 0.01 and c["max_remaining_err_pct"] <= 1.0
+    volts = [v for _, v, _ in battery["ours"]]
+    assert max(volts) - min(volts) > 1.0                        # the pack really sagged and drained
+
+
+def test_a_drained_pack_makes_px4_return_and_land_on_its_own(battery):
+    t0 = battery["t_takeoff"]
+    modes = [(round(t - t0, 1), m) for t, m in battery["modes"] if t > t0]
+    print(f"\nPX4's modes after take-off: {modes}")
+    names = [m for _, m in modes]
+    assert "AUTO.RTL" in names or "AUTO.LAND" in names
+    t_fs = next(t for t, m in battery["modes"] if t > t0 and m in ("AUTO.RTL", "AUTO.LAND"))
+    left = [pct for t, _, pct in battery["ours"] if t <= t_fs]
+    crit = 100 * float(pxf.BATTERY_ENV["PX4_PARAM_BAT_CRIT_THR"])
+    assert left and left[-1] <= crit + 1                        # at its critical level, not before
+    assert battery["disarmed"] and battery["landed_state"] == ON_GROUND
+    assert not _crashes(battery["xquad_out"])
+    assert _touchdowns_m_s(battery["xquad_out"])[-1] <= 1.0      # PX4's landing speed, not a fall
+
+
+def test_px4_lands_after_xquad_hils_gps_loss(gps):
+    t0 = gps["t_takeoff"]
+    modes = [(round(t - t0, 1), m) for t, m in gps["modes"] if t > t0]
+    print(f"\nPX4's modes after take-off, gps loss at {pxf.GPS_LOSS_AT_S} s simulated: {modes}")
+    names = [m for _, m in modes]
+    assert "AUTO.LOITER" in names and "AUTO.LAND" in names[names.index("AUTO.LOITER"):]
+    t_fault, = gps["fault_t"]
+    t_land = next(t for t, m in gps["modes"] if t > t_fault and m == "AUTO.LAND")
+    print(f"PX4 went to AUTO.LAND {t_land - t_fault:.1f} s after the GPS was lost "
+          f"(its own injection: 5.1-5.2 s, issue 35)")
+    assert 3.0 < t_land - t_fault < 10.0
+    assert gps["disarmed"] and gps["landed_state"] == ON_GROUND
+    assert not _crashes(gps["xquad_out"])
+    assert "fault: gps loss at t=40.00 s" in gps["xquad_out"]

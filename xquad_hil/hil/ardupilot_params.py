@@ -14,7 +14,7 @@ throttle curve, thrust K_T w^2. So:
 - MOT_THST_EXPO: least-squares e of T(u) against our thrust, u in [0, 1].
 - MOT_THST_HOVER: T at the throttle whose speed carries the weight (ArduPilot's hover
   throttle is in those thrust units); it still learns it in flight (MOT_HOVER_LEARN).
-- MOT_BAT_VOLT_MAX/MIN 0: our thrust does not sag with the battery, so no compensation.
+- MOT_BAT_VOLT_MAX/MIN 0: the JSON wire carries no battery voltage, so no compensation.
 - FRAME_CLASS 1 (quad) / FRAME_TYPE 1 (X): the layout the profile's motor order checks.
 - ATC_RAT_*: ArduPilot's rate loops output a torque as a thrust fraction; the angular
   acceleration one unit gives is sum_i 0.5 (|arm_i| / max |arm|) T_i arm_i / I (roll, pitch)
@@ -137,7 +137,7 @@ def derive(af: Airframe, pwm_min: float = 1000, pwm_max: float = 2000, g_m_s2: f
            Param("MOT_THST_EXPO", round(e, 3), REAL32, "fit of (1-e) u + e u^2 to K_T w(u)^2"),
            Param("MOT_THST_HOVER", round(hover, 4), REAL32,
                  f"T at hover throttle {a_hover:.3f} (m g {weight:.3f} N, full {sum(t_full):.3f} N)"),
-           Param("MOT_BAT_VOLT_MAX", 0, REAL32, "no battery sag in the model: no compensation"),
+           Param("MOT_BAT_VOLT_MAX", 0, REAL32, "no battery voltage on the JSON wire: no compensation"),
            Param("MOT_BAT_VOLT_MIN", 0, REAL32, ""),
            Param("INS_GYR_CAL", 1, REAL32, "calibrate the gyros at boot: the vehicle rests on the ground "
                  "(SIM_JSON turns it off)")]

@@ -184,3 +184,16 @@ def test_a_bad_fault_on_the_command_line_is_one_line_and_exit_2_before_anything_
     err = capsys.readouterr().err.strip()
     assert says in err and "\n" not in err
     assert not (tmp_path / "logs").exists()                  # nothing started: no run, no logs
+
+
+def test_a_flight_spec_carries_its_faults_as_toml_and_back(tmp_path):
+    from xquad_hil.flightspec import FlightSpec, load_spec, to_toml
+    faults = (parse_fault("motor rotor=1 efficiency=0.7 at=5"), parse_fault("gps glitch_ned_m=5,0,0 at=8 end=12"))
+    spec = FlightSpec.of("hover", link="direct", faults=faults)
+    text = to_toml(spec)
+    assert text.count("[[faults]]") == 2 and "glitch_ned_m = [5.0, 0.0, 0.0]" in text
+    (tmp_path / "f.toml").write_text(text)
+    assert load_spec(tmp_path / "f.toml") == spec
+    (tmp_path / "bad.toml").write_text(text.replace("efficiency = 0.7", "efficiency = 7.0"))
+    with pytest.raises(ConfigError, match=r"bad\.toml: faults\[0\]\.efficiency: must be 0\.\.1"):
+        load_spec(tmp_path / "bad.toml")

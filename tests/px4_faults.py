@@ -34,6 +34,7 @@ MODES = {(1, 0): "MANUAL", (2, 0): "ALTCTL", (3, 0): "POSCTL", (4, 2): "AUTO.TAK
 SMALL_PACK_MAH = 100.0
 # PX4's thresholds raised so that its failsafe comes with charge left to land on (the defaults
 # 15 / 7 / 5 % leave a 100 mAh pack too little for a landing: the LiPo table falls off a cliff there)
+MOTOR_AT_S = 40.0
 GPS_LOSS_AT_S = 40.0       # simulated s: PX4 ready, taken off and in AUTO.LOITER by then
 GPS_ENV = {"PX4_PARAM_NAV_RCL_ACT": "0"}
 BATTERY_ENV = {"PX4_PARAM_SIM_BAT_ENABLE": "0", "PX4_PARAM_COM_LOW_BAT_ACT": "3",
@@ -134,10 +135,10 @@ def _flight(root: Path, work: Path, env: dict, extra: tuple, script) -> dict:
     finally:
         gcs.m.close()
     out.update(modes=gcs.modes, text=[(t, s) for t, _, s in gcs.r.text], px4_battery=gcs.battery,
-               landed_state=gcs.r.landed_state, armed=gcs.r.armed, lpos=gcs.r.lpos)
+               landed_state=gcs.r.landed_state, armed=gcs.r.armed, lpos=gcs.r.lpos, att=gcs.r.att)
     tl = sorted((work / "logs").glob("*.tlog"))
     out["ours"] = ours_from_tlog(tl[-1]) if tl else []
-    out["fault_t"] = statustext_times(tl[-1], "fault: ") if tl else []
+    out.setdefault("fault_t", statustext_times(tl[-1], "fault: ") if tl else [])
     out["xquad_out"] = (work / "xquad.out").read_text(errors="replace")
     return out
 
@@ -161,6 +162,33 @@ def battery_flight(root: Path, work: Path) -> dict:
         out["params"] = gcs.read_params("SIM_BAT_ENABLE", "BAT_CRIT_THR")
         _until_landed(gcs, out, 240)
     return _flight(root, work, BATTERY_ENV, ("--airframe", str(af)), script)
+
+
+def px4_gps_injection_flight(root: Path, work: Path) -> dict:
+    """The same hover with PX4's own injection instead (SYS_FAILURE_EN 1, MAV_CMD_INJECT_FAILURE
+    GPS off), sent once PX4 has held AUTO.LOITER for 1 s, as ours came."""
+    def script(gcs, out):
+        out["t_takeoff"] = _take_off(gcs)
+        gcs.pump(120, lambda: len(gcs.modes) > 2 and gcs.modes[-1][1] == "AUTO.LOITER"
+                 and gcs.modes[-1][0] > out["t_takeoff"])
+        gcs.pump(1.0)
+        out["fault_t"] = [time.time()]
+        out["inject_ack"] = gcs.command(mavlink.MAV_CMD_INJECT_FAILURE, mavlink.FAILURE_UNIT_SENSOR_GPS,
+                                        mavlink.FAILURE_TYPE_OFF, 0)
+        out["disarmed"] = gcs.pump(240, lambda: not gcs.r.armed)
+    return _flight(root, work, {**GPS_ENV, "PX4_PARAM_SYS_FAILURE_EN": "1"}, (), script)
+
+
+def motor_flight(root: Path, work: Path, fault: str, hover_s: float = 12.0) -> dict:
+    """Hover in AUTO.LOITER with a motor fault from xquad-hil at MOTOR_AT_S (simulated): PX4's
+    attitude over `hover_s` after it, then a commanded landing (if it is still up)."""
+    def script(gcs, out):
+        out["t_takeoff"] = _take_off(gcs)
+        gcs.pump(MOTOR_AT_S + hover_s + 10, lambda: not gcs.r.armed)
+        nan = float("nan")
+        gcs.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
+        out["disarmed"] = gcs.pump(60, lambda: not gcs.r.armed)
+    return _flight(root, work, GPS_ENV, ("--fault", f"{fault} at={MOTOR_AT_S}"), script)
 
 
 def gps_flight(root: Path, work: Path, at_s: float = GPS_LOSS_AT_S) -> dict:
@@ -195,10 +223,12 @@ def main(argv: list[str]) -> int:
         return 2
     what = argv[0] if argv else "battery"
     work = Path(tempfile.mkdtemp(prefix=f"px4-faults-{what}-"))
-    res = (battery_flight if what == "battery" else gps_flight)(root, work)
+    res = {"battery": battery_flight, "gps": gps_flight, "px4-gps": px4_gps_injection_flight,
+           "motor70": lambda r, w: motor_flight(r, w, "motor rotor=1 efficiency=0.7"),
+           "motor-stop": lambda r, w: motor_flight(r, w, "motor rotor=1 stop")}[what](root, work)
     res["compare"] = compare_battery(res["px4_battery"], res["ours"], res["t_takeoff"])
     t0 = res["t_takeoff"]
-    print(json.dumps({k: v for k, v in res.items() if k not in ("px4_battery", "ours", "xquad_out", "lpos")},
+    print(json.dumps({k: v for k, v in res.items() if k not in ("px4_battery", "ours", "xquad_out", "lpos", "att")},
                      default=str, indent=1))
     print("modes:", [(round(t - t0, 1), m) for t, m in res["modes"]])
     print("text:", [(round(t - t0, 1), s) for t, s in res["text"] if t > t0 - 5])

@@ -44,6 +44,16 @@ def gps():
     return pxf.gps_flight(ROOT, Path(tempfile.mkdtemp(prefix="px4-test-gps-")))
 
 
+@pytest.fixture(scope="module")
+def px4_gps():
+    return pxf.px4_gps_injection_flight(ROOT, Path(tempfile.mkdtemp(prefix="px4-test-owngps-")))
+
+
+def _land_after_fault_s(flight) -> float:
+    t_fault, = flight["fault_t"]
+    return next(t for t, m in flight["modes"] if t > t_fault and m == "AUTO.LAND") - t_fault
+
+
 def test_px4s_battery_report_follows_ours_within_1_percent(battery):
     assert battery["params"]["SIM_BAT_ENABLE"] == 0.0          # no battery simulator of PX4's own
     c = pxf.compare_battery(battery["px4_battery"], battery["ours"], battery["t_takeoff"])
@@ -75,11 +85,21 @@ def test_px4_lands_after_xquad_hils_gps_loss(gps):
     print(f"\nPX4's modes after take-off, gps loss at {pxf.GPS_LOSS_AT_S} s simulated: {modes}")
     names = [m for _, m in modes]
     assert "AUTO.LOITER" in names and "AUTO.LAND" in names[names.index("AUTO.LOITER"):]
-    t_fault, = gps["fault_t"]
-    t_land = next(t for t, m in gps["modes"] if t > t_fault and m == "AUTO.LAND")
-    print(f"PX4 went to AUTO.LAND {t_land - t_fault:.1f} s after the GPS was lost "
-          f"(its own injection: 5.1-5.2 s, issue 35)")
-    assert 3.0 < t_land - t_fault < 10.0
+    delay = _land_after_fault_s(gps)
+    print(f"PX4 went to AUTO.LAND {delay:.1f} s after the GPS was lost")
+    assert 3.0 < delay < 10.0
+
+
+def test_px4_fails_safe_alike_for_its_own_gps_injection_and_ours(gps, px4_gps):
+    """The same hover, PX4's `failure gps off` (MAV_CMD_INJECT_FAILURE, SYS_FAILURE_EN 1) against
+    xquad-hil's `gps loss`. The delays are read from PX4's 1 Hz heartbeat: each is known to 1 s."""
+    assert px4_gps["inject_ack"] == 0                           # MAV_RESULT_ACCEPTED
+    ours, theirs = _land_after_fault_s(gps), _land_after_fault_s(px4_gps)
+    print(f"\nAUTO.LAND after the GPS went: {ours:.1f} s (xquad-hil's loss), {theirs:.1f} s (PX4's own "
+          f"injection); touch-downs {_touchdowns_m_s(gps['xquad_out'])[-1]:.2f} and "
+          f"{_touchdowns_m_s(px4_gps['xquad_out'])[-1]:.2f} m/s")
+    assert abs(ours - theirs) <= 2.0
+    assert px4_gps["disarmed"] and not _crashes(px4_gps["xquad_out"])
     assert gps["disarmed"] and gps["landed_state"] == ON_GROUND
     assert not _crashes(gps["xquad_out"])
     assert "fault: gps loss at t=40.00 s" in gps["xquad_out"]

@@ -53,6 +53,7 @@ class FaultGcs(pf.Gcs):
         super().__init__()
         self.modes: list[tuple[float, str]] = []
         self.battery: list[tuple[float, float, float]] = []     # (wall t, V, remaining %)
+        self.yaw: list[tuple[float, float]] = []                # (wall t, yaw rad)
 
     def _take(self, msg, t: float) -> None:
         super()._take(msg, t)
@@ -63,6 +64,8 @@ class FaultGcs(pf.Gcs):
             m = mode_name(msg.custom_mode)
             if not self.modes or self.modes[-1][1] != m:
                 self.modes.append((t, m))
+        elif k == "ATTITUDE":
+            self.yaw.append((t, msg.yaw))
         elif k == "BATTERY_STATUS":
             v = sum(c for c in msg.voltages if c != 65535) / 1000.0
             self.battery.append((t, v, float(msg.battery_remaining)))
@@ -103,6 +106,7 @@ def _take_off(gcs: FaultGcs) -> float:
     r = gcs.r
     if gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
         raise RuntimeError("arm refused: " + "; ".join(t for _, _, t in r.text[-5:]))
+    gcs.pump(5, lambda: r.armed)               # its heartbeat says so
     nan = float("nan")
     t = time.time()
     gcs.command(mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan)
@@ -135,7 +139,7 @@ def _flight(root: Path, work: Path, env: dict, extra: tuple, script) -> dict:
     finally:
         gcs.m.close()
     out.update(modes=gcs.modes, text=[(t, s) for t, _, s in gcs.r.text], px4_battery=gcs.battery,
-               landed_state=gcs.r.landed_state, armed=gcs.r.armed, lpos=gcs.r.lpos, att=gcs.r.att)
+               landed_state=gcs.r.landed_state, armed=gcs.r.armed, lpos=gcs.r.lpos, att=gcs.r.att, yaw=gcs.yaw)
     tl = sorted((work / "logs").glob("*.tlog"))
     out["ours"] = ours_from_tlog(tl[-1]) if tl else []
     out.setdefault("fault_t", statustext_times(tl[-1], "fault: ") if tl else [])
@@ -183,8 +187,9 @@ def motor_flight(root: Path, work: Path, fault: str, hover_s: float = 12.0) -> d
     """Hover in AUTO.LOITER with a motor fault from xquad-hil at MOTOR_AT_S (simulated): PX4's
     attitude over `hover_s` after it, then a commanded landing (if it is still up)."""
     def script(gcs, out):
-        out["t_takeoff"] = _take_off(gcs)
-        gcs.pump(MOTOR_AT_S + hover_s + 10, lambda: not gcs.r.armed)
+        t = out["t_takeoff"] = _take_off(gcs)
+        fault_wall = t + MOTOR_AT_S - 5.0 + hover_s  # xquad-hil's clock started about 5 s before take-off
+        gcs.pump(max(fault_wall - time.time(), 0.0), lambda: not gcs.r.armed)   # down already: a crash
         nan = float("nan")
         gcs.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
         out["disarmed"] = gcs.pump(60, lambda: not gcs.r.armed)
@@ -216,6 +221,21 @@ def compare_battery(px4: list, ours: list, after_t: float, window_s: float = 1.5
     return {"samples": n, "max_rel_voltage_err": worst_v, "max_remaining_err_pct": worst_pct}
 
 
+def hover_after_fault(flight: dict, window_s: float = 10.0) -> dict:
+    """PX4's attitude and height over window_s after the fault (from 2 s in: the transient
+    first): the largest tilt (deg), the yaw's drift (deg) and the height's range (m)."""
+    import math
+    t0, = flight["fault_t"]
+    a = [r for r in flight["att"] if t0 + 2.0 <= r[0] <= t0 + window_s]
+    y = [v for t, v in flight["yaw"] if t0 + 2.0 <= t <= t0 + window_s]
+    h = [-r[3] for r in flight["lpos"] if t0 + 2.0 <= r[0] <= t0 + window_s]
+    if not a or not h:
+        return {}
+    tilt = max(math.degrees(math.acos(max(-1.0, min(1.0, math.cos(r) * math.cos(p))))) for _, r, p in a)
+    drift = math.degrees(math.atan2(math.sin(y[-1] - y[0]), math.cos(y[-1] - y[0]))) if y else float("nan")
+    return {"max_tilt_deg": tilt, "yaw_drift_deg": drift, "height_min_m": min(h), "height_max_m": max(h)}
+
+
 def main(argv: list[str]) -> int:
     root = pf.px4_root()
     if root is None:
@@ -228,9 +248,12 @@ def main(argv: list[str]) -> int:
            "motor-stop": lambda r, w: motor_flight(r, w, "motor rotor=1 stop")}[what](root, work)
     res["compare"] = compare_battery(res["px4_battery"], res["ours"], res["t_takeoff"])
     t0 = res["t_takeoff"]
-    print(json.dumps({k: v for k, v in res.items() if k not in ("px4_battery", "ours", "xquad_out", "lpos", "att")},
+    print(json.dumps({k: v for k, v in res.items()
+                      if k not in ("px4_battery", "ours", "xquad_out", "lpos", "att", "yaw")},
                      default=str, indent=1))
     print("modes:", [(round(t - t0, 1), m) for t, m in res["modes"]])
+    if what.startswith("motor") and res.get("fault_t"):
+        print("after the fault:", hover_after_fault(res))
     print("text:", [(round(t - t0, 1), s) for t, s in res["text"] if t > t0 - 5])
     print(res["xquad_out"][-1500:])
     print("work:", work)

@@ -103,3 +103,30 @@ def test_px4_fails_safe_alike_for_its_own_gps_injection_and_ours(gps, px4_gps):
     assert gps["disarmed"] and gps["landed_state"] == ON_GROUND
     assert not _crashes(gps["xquad_out"])
     assert "fault: gps loss at t=40.00 s" in gps["xquad_out"]
+
+
+@pytest.fixture(scope="module")
+def motor70():
+    return pxf.motor_flight(ROOT, Path(tempfile.mkdtemp(prefix="px4-test-motor70-")), "motor rotor=1 efficiency=0.7")
+
+
+@pytest.fixture(scope="module")
+def motor_out():
+    return pxf.motor_flight(ROOT, Path(tempfile.mkdtemp(prefix="px4-test-motorout-")), "motor rotor=1 stop")
+
+
+def test_px4_holds_a_hover_with_a_motor_at_70_percent(motor70):
+    h = pxf.hover_after_fault(motor70)
+    print(f"\nPX4 hovering on a motor at 70 % (2-10 s after): {h}")
+    assert h["max_tilt_deg"] < 10.0 and abs(h["yaw_drift_deg"]) < 30.0
+    assert 2.0 < h["height_min_m"] and h["height_max_m"] < 3.0      # take-off height 2.5 m held
+    assert motor70["disarmed"] and not _crashes(motor70["xquad_out"])
+
+
+def test_a_motor_out_brings_px4s_quad_down_and_the_summary_says_why(motor_out):
+    out = motor_out["xquad_out"]
+    print("\n" + "\n".join(ln for ln in out.splitlines() if " event " in ln))
+    crash = _crashes(out)
+    assert "fault: motor rotor=1 stop at t=40.00 s" in out and len(crash) == 1
+    t_crash = float(crash[0].split("crash at t=")[1].split()[0])
+    assert 40.0 < t_crash < 45.0                                    # it fell, from 2.5 m

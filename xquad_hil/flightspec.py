@@ -10,16 +10,18 @@ to `fly.fly`. The format, key by key: docs/flight-spec.md.
     [controller]                   # name (absent: the scenario's), params_file; [controller.params]
     [link]                         # kind; gcs, flightgear: URLs
     [pacing]                       # realtime, speed (absent: as fast as it goes), rate_hz, timeout_s
-    [wind]                         # sim.environment.WindConfig's fields
+    [wind]                         # sim.environment.WindConfig's fields (absent: the scenario's [wind])
     [sensors]                      # sim.sensors.SensorConfig's fields (absent: the profile's GPS)
     [logging]                      # dir (absent: nothing written), rerun, spawn
     [[faults]]                     # kind, at_s, end_s, its keys (docs/faults.md): beside the scenario's
 
 Adding a section: a frozen dataclass of plain fields (str, float, int, bool, a tuple of
 numbers, or one of those or None: absent in TOML), a field of FlightSpec holding it, and a
-row of SECTIONS. A section that is not a plain table (a list of tables such as the `faults`
-section, `[[faults]]`) gives its own `read(table_or_list, where)` and `write(value)` in
-SECTIONS instead. Paths are as given: relative ones are read from the working folder.
+row of SECTIONS: `plain(TheClass)`. A section that is not a plain table, such as the faults'
+list of tables (`[[faults]]`, a tuple of frozen dataclasses), gives its own
+`read(document_table, name)` (`document_table.subs(name)` hands it one Table per fault) and
+`write(value)` (a list of dicts: written as `[[name]]` tables) in its row instead. Paths are
+as given: relative ones are read from the working folder.
 """
 from __future__ import annotations
 
@@ -31,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .config import ConfigError, Table, load_toml
-from .sim.environment import WindConfig
+from .sim.environment import TURBULENCE, WindConfig
 from .sim.sensors import SensorConfig
 
 LINKS = ("udp", "tcp", "serial", "mem", "direct")
@@ -101,7 +103,7 @@ class FlightSpec:
     controller: ControllerSpec = ControllerSpec()
     link: LinkSpec = LinkSpec()
     pacing: PacingSpec = PacingSpec()
-    wind: WindConfig = WindConfig()
+    wind: WindConfig | None = None            # None: the scenario's [wind] (still air without one)
     sensors: SensorConfig | None = None       # None: defaults, GPS at the controller profile's rate and delay
     logging: LoggingSpec = LoggingSpec()
     faults: tuple = ()                        # sim.faults.Fault: [[faults]], flown beside the scenario's
@@ -132,8 +134,9 @@ class FlightSpec:
             node = d
             for p in path:
                 node = node.setdefault(p, {})
-            if last in SECTIONS and SECTIONS[last][1] is not None and isinstance(v, tuple):
-                v = SECTIONS[last][1](v)            # a list section (faults) as its TOML tables
+            write = SECTIONS.get(last, (None, None))[1] if not path else None
+            if write is not None and isinstance(v, tuple):
+                v = write(v)                        # a list section (faults): its TOML tables
             elif dataclasses.is_dataclass(v) and not isinstance(v, type) and last != "file":
                 v = to_dict(v)
             elif isinstance(v, Path):
@@ -156,10 +159,6 @@ KEYWORDS = {"controller": "controller.name", "link": "link.kind", "realtime": "p
 
 
 # -- reading ---------------------------------------------------------------------------
-
-def _hints(cls) -> dict:
-    return typing.get_type_hints(cls)
-
 
 def _read_value(t: Table, k: str, kind, checks: dict):
     """One plain field of a section, by its annotated type."""
@@ -188,7 +187,7 @@ def _read_value(t: Table, k: str, kind, checks: dict):
 def read_plain(cls, t: Table, limits: dict | None = None):
     """A section whose fields are all plain (see the module's docstring); absent keys take
     the dataclass's defaults. `limits`: checks for fields that carry none (sim's configs)."""
-    hints, kw = _hints(cls), {}
+    hints, kw = typing.get_type_hints(cls), {}
     for f in dataclasses.fields(cls):
         if t.has(f.name):
             checks = {**(limits or {}).get(f.name, {}), **f.metadata}
@@ -252,31 +251,38 @@ def _read_controller(t: Table) -> ControllerSpec:
 _NONNEG = {"min": 0.0}
 SENSOR_LIMITS = {f.name: _NONNEG for f in dataclasses.fields(SensorConfig)} | \
     {"gps_rate_hz": {"positive": True}, "gps_pos_tau_s": {"positive": True}}
-WIND_LIMITS = {"gust_sigma_m_s": _NONNEG, "gust_tau_s": {"positive": True}}
+WIND_LIMITS = {"gust_sigma_m_s": _NONNEG, "gust_tau_s": {"positive": True}, "turbulence": {"choices": TURBULENCE},
+               "turbulence_sigma_m_s": _NONNEG}
 
-def _read_faults(t: Table) -> tuple:
-    """[[faults]] (the spec's own, flown beside the scenario's): sim.faults.faults_from_table."""
+
+def plain(cls, limits: dict | None = None, read=None) -> tuple:
+    """A SECTIONS row for a table: read(document, name) by `read(table)` (default: its
+    dataclass's plain fields), written from its fields (write None)."""
+    read = read or (lambda t: read_plain(cls, t, limits))
+    return (lambda doc, name: read(doc.sub(name)), None)
+
+
+def _read_faults(doc: Table, name: str) -> tuple:
+    """[[faults]]: the spec's own faults (sim.faults), one table each."""
     from .sim.faults import faults_from_table
-    return faults_from_table(t)
+    return faults_from_table(doc, name)
 
 
 def _write_faults(faults) -> list[dict]:
     return [{k: v for k, v in f.as_dict().items() if v is not None} for f in faults]
 
 
-# name -> (read(table) -> value, write(value) -> dict). Plain sections read and write
-# through their dataclass; a list of tables (faults) reads from the spec's own table and
-# writes a list of dicts.
-LIST_SECTIONS = ("faults",)
+# name -> (read(document table, name) -> value, write(value) -> dict or list of dicts, or None:
+# from the dataclass's fields).
 SECTIONS = {
-    "scenario": (lambda t: read_plain(ScenarioSpec, t), None),
-    "airframe": (_read_airframe, None),
-    "controller": (_read_controller, None),
-    "link": (lambda t: read_plain(LinkSpec, t), None),
-    "pacing": (lambda t: read_plain(PacingSpec, t), None),
-    "wind": (lambda t: read_plain(WindConfig, t, WIND_LIMITS), None),
-    "sensors": (lambda t: read_plain(SensorConfig, t, SENSOR_LIMITS), None),
-    "logging": (lambda t: read_plain(LoggingSpec, t), None),
+    "scenario": plain(ScenarioSpec),
+    "airframe": plain(AirframeSpec, read=_read_airframe),
+    "controller": plain(ControllerSpec, read=_read_controller),
+    "link": plain(LinkSpec),
+    "pacing": plain(PacingSpec),
+    "wind": plain(WindConfig, WIND_LIMITS),
+    "sensors": plain(SensorConfig, SENSOR_LIMITS),
+    "logging": plain(LoggingSpec),
     "faults": (_read_faults, _write_faults),
 }
 
@@ -291,7 +297,7 @@ def from_dict(d: dict, source: str) -> FlightSpec:
         kw["expect"] = _read_value(t, "expect", tuple[str, ...], {})
     for name, (read, _) in SECTIONS.items():
         if t.has(name):
-            kw[name] = read(t) if name in LIST_SECTIONS else read(t.sub(name))
+            kw[name] = read(t, name)
     t.done()
     return FlightSpec(**kw)
 
@@ -309,15 +315,17 @@ def to_dict(obj) -> dict:
     out = {}
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
+        write = SECTIONS.get(f.name, (None, None))[1] if isinstance(obj, FlightSpec) else None
         if v is None:
             continue
-        if f.name in SECTIONS and SECTIONS[f.name][1] is not None:
-            if v:
-                out[f.name] = SECTIONS[f.name][1](v)
+        if write is not None:
+            if v != ():                          # no faults: no [[faults]]
+                out[f.name] = write(v)
         elif dataclasses.is_dataclass(v) and not isinstance(v, type) and f.name != "file":
             out[f.name] = to_dict(v)
         elif f.name in ("params", "override"):
-            out[f.name] = _nest(v)
+            if v:                                # none: no table (absent is the same)
+                out[f.name] = _nest(v)
         elif isinstance(v, tuple):
             out[f.name] = [list(x) if isinstance(x, tuple) else x for x in v]
         else:
@@ -355,19 +363,22 @@ def _key(k: str) -> str:
     return k if k and all(c.isalnum() or c in "_-" for c in k) else json.dumps(k)
 
 
-def _write_table(lines: list, name: str, d: dict) -> None:
-    tables = {k: v for k, v in d.items() if isinstance(v, list) and v and all(isinstance(x, dict) for x in v)}
-    plain = {k: v for k, v in d.items() if not isinstance(v, dict) and k not in tables}
+def _tables(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def _write_table(lines: list, name: str, d: dict, header: str = "[{}]") -> None:
+    """A table's keys, then its sub-tables, then its lists of tables ([[name]])."""
     if name:
-        lines.append(f"\n[{name}]")
-    lines += [f"{_key(k)} = {_toml_value(v)}" for k, v in plain.items()]
+        lines.append("\n" + header.format(name))
+    lines += [f"{_key(k)} = {_toml_value(v)}" for k, v in d.items() if not isinstance(v, dict) and not _tables(v)]
     for k, v in d.items():
         if isinstance(v, dict):
             _write_table(lines, f"{name}.{_key(k)}" if name else _key(k), v)
-    for k, rows in tables.items():                  # arrays of tables last: [[faults]]
-        for row in rows:
-            lines.append(f"\n[[{name + '.' if name else ''}{_key(k)}]]")
-            lines += [f"{_key(c)} = {_toml_value(v)}" for c, v in row.items()]
+    for k, v in d.items():
+        if _tables(v):
+            for x in v:
+                _write_table(lines, f"{name}.{_key(k)}" if name else _key(k), x, "[[{}]]")
 
 
 def to_toml(spec: FlightSpec) -> str:

@@ -123,6 +123,7 @@ class Flight:
         if sc.thrust_mismatch is not None:
             af = with_thrust_mismatch(af, sc.thrust_mismatch)
         self.af = af
+        self.wind = spec.wind if spec.wind is not None else sc.wind   # the spec's, else the scenario's
         self.pilot = _pilot(spec.scenario.joystick, sc, af)
         self.profile = load_profile(_profile_name(self.ctrl))
         self.extra = {"controller": self.ctrl, "observes": self.loaded.observes}
@@ -218,7 +219,7 @@ def _fly_direct(flight: Flight, status) -> dict:
     spec, sc, profile, af = flight.spec, flight.sc, flight.profile, flight.af
     rate = spec.pacing.rate_hz or profile.sensor_rate_hz
     sensors = spec.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
-    sim = Simulator(af, seed=flight.seed, wind=spec.wind, sensors=sensors, crash_ends_flight=sc.crash_ends_flight,
+    sim = Simulator(af, seed=flight.seed, wind=flight.wind, sensors=sensors, crash_ends_flight=sc.crash_ends_flight,
                     faults=sc.faults)
     slot = Slot(flight.loaded.new(flight.nominal, rate), len(af.rotors), rate)
     _set_params(slot, flight.params)
@@ -319,22 +320,28 @@ def _linked_session(flight: Flight, status):
     timeout_s = spec.pacing.timeout_s
     cfg = SessionConfig(profile.name, airframe=flight.af, lockstep=not spec.pacing.realtime, speed=flight.speed,
                         seed=flight.seed, log_dir=flight.log_dir, tag=flight.sc.name, rate_hz=spec.pacing.rate_hz,
-                        flightgear=spec.link.flightgear, wind=spec.wind, sensors=spec.sensors,
+                        flightgear=spec.link.flightgear, wind=flight.wind, sensors=spec.sensors,
                         gcs_url=spec.link.gcs, connect_timeout_s=min(20.0, timeout_s) if timeout_s else 20.0,
                         crash_ends_flight=flight.sc.crash_ends_flight, faults=flight.sc.faults)
     sess = build_session(cfg, pilot=flight.pilot, recorder_factory=rec_factory, port=port, status=status,
                          clock=flight.clock, observers=flight.observers)
-    if sess.recorder is not None:
-        from .hil.estimate import TelemetryTap
-        sess.router.attach(sess.link, TelemetryTap(sess.node, sess.recorder.series))
     proc = None
-    if node is not None:
-        from .link import Link
-        ctrl_link = Link(ctrl_port, system_id=1, component_id=1)
-        sess.router.attach(ctrl_link, node)
-        ctrl_link.send(node.heartbeat())
-    else:
-        proc = _start_controller(flight, ctrl_url)
+    try:
+        if sess.recorder is not None:
+            from .hil.estimate import TelemetryTap
+            sess.router.attach(sess.link, TelemetryTap(sess.node, sess.recorder.series))
+        if node is not None:
+            from .link import Link
+            ctrl_link = Link(ctrl_port, system_id=1, component_id=1)
+            sess.router.attach(ctrl_link, node)
+            ctrl_link.send(node.heartbeat())
+        else:
+            proc = _start_controller(flight, ctrl_url)
+    except BaseException:                 # the session's logs and ports, and the pty's other end
+        sess.close()
+        for c in closers:
+            c()
+        raise
     return sess, node, proc, closers
 
 

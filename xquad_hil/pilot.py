@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from .config import ConfigError, Table, data_path, load_toml
 from .hil.sticks import Sticks, pulses
+from .sim.environment import WindConfig, wind_from_table
 
 GESTURE_S = 1.0     # how long a gesture holds the rudder (the board needs 0.64 s)
 
@@ -60,6 +61,7 @@ class Scenario:
     crash_ends_flight: bool         # after_crash = "stay-down" (default) or "continue"
     expect: tuple                   # ci.expect.Expectation: the [expect] table
     reference: tuple = ()           # control.reference.Piece: [[reference]], or from the hold steps
+    wind: WindConfig = WindConfig()  # the [wind] table: mean, gusts, Dryden turbulence
     faults: tuple = ()              # sim.faults.Fault: [[faults]] (docs/faults.md)
 
 
@@ -112,11 +114,12 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     from .record.metrics import FIGURES
     expect = from_table(t.sub("expect", {}), FIGURES)
     ref = pieces_from_table(t) if t.has("reference") else pieces_from_steps(steps)
+    wind = wind_from_table(t.sub("wind", {}))
     from .sim.faults import faults_from_table
     faults = faults_from_table(t) if t.has("faults") else ()
     t.done()
     return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params),
-                    after == "stay-down", expect, ref, faults)
+                    after == "stay-down", expect, ref, wind, faults)
 
 
 class ScenarioPilot:

@@ -131,10 +131,11 @@ def make_fault(kind: Any, values: Mapping[str, Any], fail) -> Fault:
     return Fault(kind, float(at), None if end is None else float(end), tuple(out))
 
 
-def faults_from_table(t: Table) -> tuple[Fault, ...]:
-    """A scenario's `[[faults]]` array: each table has kind, at_s, optional end_s and its keys."""
+def faults_from_table(t: Table, name: str = "faults") -> tuple[Fault, ...]:
+    """A `[[faults]]` array of a scenario, a flight spec or a sweep: each table has kind, at_s,
+    optional end_s and its keys."""
     out = []
-    for ft in t.subs("faults"):
+    for ft in t.subs(name):
         values = {k: ft.raw(k) for k in list(ft.data) if k != "kind"}
         out.append(make_fault(ft.raw("kind", None), values, ft.fail))
     return tuple(out)

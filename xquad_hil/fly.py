@@ -151,9 +151,11 @@ class Flight:
             close()
         return t0, t_end, interrupted
 
-    def summary(self, s, wall, loop_wall, c, track, armed, events, fault, slot, interrupted, sim=None) -> dict:
+    def summary(self, sim, wall, loop_wall, c, track, armed, events, fault, slot, interrupted) -> dict:
+        """The flight's summary from its simulator at the end (sim.Simulator) and the rest."""
         from .ci.expect import check
         from .record.metrics import TRACKING
+        s = sim.truth
         tracking = {k: _figure(v) for k, v in track.result().items()}
         figures = {k: _figure(v) for k, v in self.metrics.result().items()}
         figures.update({col: tracking[k] for col, k in TRACKING.items()})
@@ -179,7 +181,7 @@ class Flight:
             "controller_late_loops": slot.late if slot is not None else None,
             "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in events],
             "faults": [f.as_dict() for f in self.sc.faults],
-            "battery": battery_summary(sim.injection) if sim is not None and sim.battery is not None else None,
+            "battery": battery_summary(sim.injection) if sim.battery is not None else None,
             "interrupted": type(interrupted).__name__ if interrupted is not None else None,
             "stop_reason": STOPPED.get(type(interrupted).__name__, str(interrupted)) if interrupted else None,
         }
@@ -219,8 +221,8 @@ def _fly_direct(flight: Flight, status) -> dict:
     spec, sc, profile, af = flight.spec, flight.sc, flight.profile, flight.af
     rate = spec.pacing.rate_hz or profile.sensor_rate_hz
     sensors = spec.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
-    sim = Simulator(af, seed=flight.seed, wind=flight.wind, sensors=sensors, crash_ends_flight=sc.crash_ends_flight,
-                    faults=sc.faults)
+    sim = Simulator(af, seed=flight.seed, wind=flight.wind, sensors=sensors, crash_ends_flight=sc.crash_ends_flight)
+    sim.schedule(sc.faults)
     slot = Slot(flight.loaded.new(flight.nominal, rate), len(af.rotors), rate)
     _set_params(slot, flight.params)
     run, rec, tel = _direct_recording(flight, sim) if flight.recording else (None, None, None)
@@ -235,8 +237,8 @@ def _fly_direct(flight: Flight, status) -> dict:
     t0, t_end, interrupted = flight.fly(loop.run, rec.close if rec is not None else lambda: None)
     wall, c = t_end - t0, loop.c
     return {
-        **flight.summary(sim.truth, wall, loop.wall_s or wall, c, track, loop.armed, loop.events, loop.fault,
-                         slot, interrupted, sim),
+        **flight.summary(sim, wall, loop.wall_s or wall, c, track, loop.armed, loop.events, loop.fault,
+                         slot, interrupted),
         "mode": "lockstep", "loop_cpu_s": round(loop.cpu_s, 4), "dropped_answers": loop.dropped,
         "timing": {"overruns": 0, "skipped_sensor_steps": 0, "longest_stall_ms": 0.0, "closest_sends_ms": None},
         "link_stats": {"tx_msgs": 0, "rx_msgs": 0, "bad_frames": 0, "lockstep_timeouts": 0,
@@ -279,9 +281,9 @@ def _fly_linked(flight: Flight, status) -> dict:
     loop_wall = t_end - sess.scheduler.t_wall0 if sess.scheduler.t_wall0 else wall
     n, tm = sess.node, sess.scheduler.timing
     return {
-        **flight.summary(sess.sim.truth, wall, loop_wall, n.c, track, n.armed, n.events,
+        **flight.summary(sess.sim, wall, loop_wall, n.c, track, n.armed, n.events,
                          node.fault if node is not None else None, node.slot if node is not None else None,
-                         interrupted, sess.sim),
+                         interrupted),
         "mode": "realtime" if spec.pacing.realtime else "lockstep",
         "timing": {"overruns": tm.overruns, "skipped_sensor_steps": n.c.skipped_steps,
                    "longest_stall_ms": round(tm.longest_stall_s * 1e3, 2),

@@ -116,7 +116,8 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     lockstep = profile.lockstep if cfg.lockstep is None else cfg.lockstep
     sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
     sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors,
-                    crash_ends_flight=cfg.crash_ends_flight, faults=cfg.faults)
+                    crash_ends_flight=cfg.crash_ends_flight)
+    sim.schedule(cfg.faults)
     url = cfg.link_url or profile.default_link
     node, face = _node(cfg, profile, sim, omap, pilot, url, lockstep)
     port = port if port is not None else open_port(url)    # first: a bad URL leaves no empty logs

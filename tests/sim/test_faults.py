@@ -16,7 +16,8 @@ AF = load_airframe("paper-x")
 
 def _fly(faults, steps=500, cmd=None, af=AF, noise=False):
     """Hover commands from 10 m for `steps` steps; a list of (truth, imu, gps) per step."""
-    sim = Simulator(af, seed=3, noise=noise, faults=tuple(parse_fault(f) for f in faults))
+    sim = Simulator(af, seed=3, noise=noise)
+    sim.schedule(parse_fault(f) for f in faults)
     w = af.hover_speed_rad_s()
     sim.reset(pos_ned_m=(0, 0, -10), rotor_speed_rad_s=[w] * 4)
     out = []
@@ -141,7 +142,8 @@ def test_faults_leave_the_other_streams_alone():
 def test_a_link_fault_drops_its_share_of_sensor_messages_and_delays_the_rest():
     sim, out = _fly(["link drop=0.3 at=0 end=8"], steps=2500)
     drops = 0
-    sim2 = Simulator(AF, seed=3, noise=False, faults=(parse_fault("link drop=0.3 at=0 end=8"),))
+    sim2 = Simulator(AF, seed=3, noise=False)
+    sim2.schedule([parse_fault("link drop=0.3 at=0 end=8")])
     for _ in range(2000):
         sim2.step(DT_S, [AF.hover_speed_rad_s()] * 4)
         drops += sim2.injection.dropped

@@ -54,6 +54,9 @@ class DirectLoop:
         self.wall_s = 0.0
         self.cpu_s = 0.0                     # this process's CPU time over the loop
         self.dropped = 0                     # paced: answers later than the step's wall period
+        p = profile                          # BATTERY_STATUS's period (0: none) and next time
+        self._batt_period = 1.0 / p.battery_rate_hz if p.battery_rate_hz and sim.battery is not None else 0.0
+        self._next_batt_t = 0.0
 
     @property
     def t_s(self) -> float:
@@ -78,8 +81,6 @@ class DirectLoop:
         sticks_period = 1.0 / p.sticks_rate_hz if sticks_on else 0.0
         next_sticks_t = 0.0
         gps = frame = frame_t = batt = None
-        batt_period = 1.0 / p.battery_rate_hz if p.battery_rate_hz and sim.battery is not None else 0.0
-        next_batt_t = 0.0
         pending_params: list = []
         c, sim_events = self.c, sim.events
         observers, blocks = self._steppers, self._blocks    # per step; BLOCK_STEPS at a time
@@ -107,12 +108,7 @@ class DirectLoop:
                 inp_gps, inp_frame, inp_frame_t, inp_batt = gps, frame, frame_t, batt
                 if pending_params:               # PARAM_SET sent with the last sensors
                     pending_params = self._set_params(pending_params)
-                # what goes out with this step's sensors, for the next loop
-                g = sim.gps
-                gps = self._gps(g) if g is not None else None
-                if batt_period and t + EPS_S >= next_batt_t:     # BATTERY_STATUS at the profile's rate
-                    next_batt_t += batt_period
-                    batt = wire.battery_from_wire(codec.battery_wire(sim.battery))
+                gps, batt = self._outgoing(t, batt)     # with this step's sensors, for the next loop
                 if sticks_on and t + EPS_S >= next_sticks_t:
                     next_sticks_t += sticks_period
                     frame, frame_t = self._read_sticks(t, t_ctrl, frame, frame_t, pending_params)
@@ -128,9 +124,8 @@ class DirectLoop:
                     wait = t_wall0 + (k + 1) * dt_s / self.speed - mono()
                     if wait > 0:
                         self.clock.sleep(wait)
-                inj = sim.injection
-                if inj is not None and inj.dropped:      # a link fault lost this step's sensors: no
-                    c.fault_drops += 1                   # loop, the rotors keep their commands
+                if sim.injection is not None and sim.injection.dropped:   # a link fault lost these
+                    c.fault_drops += 1                   # sensors: no loop, the rotors keep their commands
                 elif self.fault is None:
                     try:
                         cmd = call(new(Inputs, (t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
@@ -172,10 +167,19 @@ class DirectLoop:
             speed = self._speed
             self.cmd = [speed(u) if u > 0.0 else 0.0 for u in codec.controls_wire(cmd.rotors)]
 
-    def _gps(self, g):
-        """A fix as HIL_GPS carries it, to the controller's next loop."""
-        self.c.gps_msgs += 1
-        return wire.gps_from_wire(codec.gps_wire(g), self.geo)
+    def _outgoing(self, t: float, batt):
+        """What goes out with this step's sensors, for the controller's next loop: a GPS fix as
+        HIL_GPS carries it (None: none released now), and the pack as BATTERY_STATUS carries it
+        at the profile's rate (else `batt`, the last one; None: no pack)."""
+        g = self.sim.gps
+        gps = None
+        if g is not None:
+            self.c.gps_msgs += 1
+            gps = wire.gps_from_wire(codec.gps_wire(g), self.geo)
+        if self._batt_period and t + EPS_S >= self._next_batt_t:
+            self._next_batt_t += self._batt_period
+            batt = wire.battery_from_wire(codec.battery_wire(self.sim.battery))
+        return gps, batt
 
     def _failsafe(self, e: ControllerFault) -> None:
         self.fault = e

@@ -39,7 +39,8 @@ def sim_costs(n: int = 500, rounds: int = 40) -> dict:
                                             "gps degraded=3 at=0"))
 
     def fresh(a=af, faults=()) -> Simulator:
-        sim = Simulator(a, seed=0, faults=faults)
+        sim = Simulator(a, seed=0)
+        sim.schedule(faults)
         sim.reset(pos_ned_m=(0.0, 0.0, -5000.0), rotor_speed_rad_s=[w] * 4)
         return sim
 

@@ -70,9 +70,9 @@ class Simulator:
     def __init__(self, airframe: Airframe, seed: int = 0, drag: bool = True, ground: bool = True,
                  noise: bool = True, *, home: Home = Home(), wind: WindConfig = WindConfig(),
                  sensors: SensorConfig = SensorConfig(), g_m_s2: float = G0_M_S2,
-                 crash_ends_flight: bool = True, faults: tuple = ()):
+                 crash_ends_flight: bool = True):
         self.airframe = airframe
-        self.faults = tuple(faults)            # sim.faults.Fault, scheduled (sim/injection.py)
+        self.faults: tuple = ()                # sim.faults.Fault, scheduled (`schedule`, sim/injection.py)
         self.seed = seed
         self.crash_ends_flight = crash_ends_flight
         self.g = g_m_s2
@@ -116,11 +116,7 @@ class Simulator:
         self._rest = None               # (r, f, lat, lon, alt) of the pose at rest, while it rests
         if self.ground and self._x[2] >= 0.0:
             self._settle()
-        self.injection = None                  # faults and the battery: none for a plain airframe and flight
-        if self.faults or self.airframe.battery is not None:
-            from .injection import Injection
-            self.set_thrust_scale(None)
-            self.injection = Injection(self.faults, self.airframe, self.seed, self._noise_sigma)
+        self._inject()
         self._wrench = self.model.wrench(self._w, [0.0] * n)
         self.truth: Truth
         self._sample(0.0)
@@ -129,6 +125,20 @@ class Simulator:
     @property
     def state(self) -> Truth:
         return self.truth
+
+    def schedule(self, faults) -> None:
+        """Fly these faults (sim.faults.Fault, their times simulated s from the flight's start)
+        from now on, the battery full again; before the first step, as a flight's start."""
+        self.faults = tuple(faults)
+        self._inject()
+
+    def _inject(self) -> None:
+        """Faults and the battery (sim/injection.py): none for a plain airframe and flight."""
+        self.injection = None
+        if self.faults or self.airframe.battery is not None:
+            from .injection import Injection
+            self.set_thrust_scale(None)
+            self.injection = Injection(self.faults, self.airframe, self.seed, self._noise_sigma)
 
     @property
     def battery(self) -> BatteryState | None:

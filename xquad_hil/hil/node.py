@@ -59,11 +59,13 @@ class HilNode:
         self.armed = False
         self.cmd = [0.0] * len(sim.airframe.rotors)
         self.controller_debug = None
+        self._texts = codec.TextJoiner()      # a controller's long STATUSTEXT, whole again
         self._speed = sim.airframe.throttle_to_speed
         self._answered_k = -1             # step index the last accepted actuator message answered
         self._last_act_us = -1
         self._sim_events = 0
         self._held_gps = None             # a fix released during skipped steps, not yet sent
+        self._text_id = 0                 # the last STATUSTEXT chunk id used
         self.next_heartbeat_s = 0.0
 
     # -- time ------------------------------------------------------------------
@@ -130,7 +132,9 @@ class HilNode:
         if t == "DEBUG_FLOAT_ARRAY":
             self.controller_debug = msg.data
         elif t == "STATUSTEXT":
-            self.event("controller", msg.text)
+            text = self._texts.feed(src, msg)
+            if text is not None:
+                self.event("controller", text)
         return []
 
     def _actuators(self, msg, src) -> None:
@@ -229,7 +233,8 @@ class HilNode:
             for e in ev[self._sim_events:]:
                 self.events.append((e.t_s, e.kind, e.text))
                 if e.kind in FAULT_EVENTS:
-                    self.out.texts.append(codec.statustext(f"{e.kind}: {e.text}", FAULT_EVENTS[e.kind]))
+                    self._text_id = self._text_id % 65535 + 1      # a long one goes in chunks
+                    self.out.texts += codec.statustexts(FAULT_EVENTS[e.kind], f"{e.kind}: {e.text}", self._text_id)
             self._sim_events = len(ev)
 
     def skip(self, n: int) -> None:

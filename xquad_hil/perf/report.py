@@ -141,6 +141,9 @@ def _other_lines(r: dict) -> list[str]:
     if "direct" in r:
         from .direct import table_lines
         L += table_lines(r["direct"])
+    if r.get("gym"):
+        from .gym import table_lines as gym_lines
+        L += gym_lines(r["gym"])
     sc = r["serial"]
     L.append(f"serial {sc['baud']} baud          {sc['bytes_per_step_to_fc']} B/step to FC, "
              f"{sc['bytes_per_step_from_fc']} B/step back: max {sc['max_sensor_rate_hz']} Hz sensor rate")
@@ -149,3 +152,11 @@ def _other_lines(r: dict) -> list[str]:
         L.append(f"machine                       {mb.get('cpus')} CPUs, load average {mb.get('load_avg_1_5_15')} "
                  f"before, {ma.get('load_avg_1_5_15')} after")
     return L
+
+
+def gym_table(r: dict) -> str:
+    """`perf --only gym`: the gym figures and their verdicts."""
+    from .gym import table_lines as gym_lines
+    if r.get("gym") is None:
+        return "gym: Gymnasium is not installed (pip install -e '.[gym]')"
+    return "\n".join([*gym_lines(r["gym"]), "", *(verdict_line(v) for v in r["verdicts"])])

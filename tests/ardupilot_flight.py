@@ -152,7 +152,7 @@ class Rig(pf.Rig):
 
     def __init__(self, sim: str, root: Path, work: Path, instance: int, speedup: float = 1.0,
                  params: str | None = "derive", record: bool = False, seed: int = 0,
-                 airframe: str = "paper-x"):
+                 airframe: str = "paper-x", hil_args: tuple = ()):
         self.procs: list[subprocess.Popen] = []
         self.work = work
         (work / "ap").mkdir(parents=True, exist_ok=True)      # arducopter's working directory
@@ -173,7 +173,7 @@ class Rig(pf.Rig):
             defaults.append(str(extra))
             cmd = [sys.executable, "-m", "xquad_hil", "hil", "--profile", "ardupilot-sitl",
                    "--link", f"udpin://127.0.0.1:{9002 + 10 * instance}", "--log-dir", str(work / "logs"),
-                   "--seed", str(seed), "--connect-timeout", "120", "--airframe", airframe]
+                   "--seed", str(seed), "--connect-timeout", "120", "--airframe", airframe, *hil_args]
             if not record:
                 cmd.append("--no-rerun")
             self._spawn(cmd, env, work / "xquad.out", REPO)

@@ -1,0 +1,73 @@
+"""ArduCopter with a motor at 70 % (issue 35): `ardupilot-quad` in xquad-hil with a `motor`
+fault against ArduPilot's built-in quad (`--model x`) with SIM_ENGINE_MUL 0.7 on motor 1,
+the same build, parameters and script (tests/ardupilot_faults.py), flights alternating.
+
+The flights run when ARDUPILOT_ROOT points at an ArduPilot tree with build/sitl/bin/arducopter
+and skip otherwise (about 15 minutes). The efficiency that matches SIM_ENGINE_MUL is checked
+without ArduPilot, against the built-in motor's own thrust formula.
+"""
+import math
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import ardupilot_faults as apf
+import ardupilot_flight as af
+from peers import PEERS
+from xquad_hil.sim.airframe import load_airframe
+
+ROOT = af.ardupilot_root()
+pytestmark = PEERS
+needs_ardupilot = pytest.mark.skipif(ROOT is None, reason="ARDUPILOT_ROOT not set to a built ArduPilot tree")
+FLIGHTS = 5
+
+
+def _builtin_thrust_share(a: float) -> float:
+    """ArduPilot's built-in motor (SIM_Motor.cpp): thrust over its full thrust at throttle a
+    (0..1 of PWM 1000..2000): (1 - e) c + e c^2, c = (a - spin_min) / (spin_max - spin_min),
+    e 0.65, spin_min 0.15, spin_max 0.95 (SIM_Frame.h)."""
+    c = min(1.0, max(0.0, (a - 0.15) / 0.8))
+    return 0.35 * c + 0.65 * c * c
+
+
+def test_the_efficiency_matching_sim_engine_mul_is_the_builtin_motors_own():
+    # its hover: 0.39 of full thrust at its reference air (593 m), 0.386 at our home's (488 m)
+    share = 0.39 * 1.1568 / 1.1686
+    c = (-0.35 + math.sqrt(0.35 ** 2 + 4 * 0.65 * share)) / (2 * 0.65)
+    a_h = 0.15 + 0.8 * c
+    expected = _builtin_thrust_share(a_h) / _builtin_thrust_share(a_h / apf.ENGINE_MUL)
+    got = apf.equivalent_efficiency(load_airframe("ardupilot-quad"))
+    # the airframe's throttle curve is piecewise linear in speed: 0.1 % of thrust at these points
+    assert got == pytest.approx(expected, rel=0.005)
+    assert 0.45 < got < 0.55                      # not 0.7: a command scale costs more thrust than it says
+
+
+@pytest.fixture(scope="module")
+def flights():
+    out = []
+    for i in range(FLIGHTS):
+        for sim in apf.SIMS:
+            f = apf.motor_flight(sim, ROOT, Path(tempfile.mkdtemp(prefix=f"ardupilot-test-fault-{sim}-")))
+            print(f"\n{i + 1} {sim} ({f['fault']}): " + ", ".join(f"{k} {f[k]:.4f}" for k in apf.FIGURES))
+            out.append(f)
+    return out
+
+
+@needs_ardupilot
+def test_both_hold_the_hover_with_a_weak_motor(flights):
+    for f in flights:
+        assert f["armed_at_end"], f["sim"]
+        assert abs(f["steady_height_m"] - af.TAKEOFF_ALT_M) < 0.3, f["sim"]
+    xq = [f for f in flights if f["sim"] == "xquad"]
+    assert all(f"fault: {xq[0]['fault'].rsplit(' at=', 1)[0]}" in f["xquad_out"] for f in xq)
+
+
+@needs_ardupilot
+@pytest.mark.parametrize("figure", ["max_tilt_deg", "steady_tilt_deg", "yaw_drift_deg", "height_min_m",
+                                    "steady_height_m"])
+def test_xquad_hil_agrees_with_the_builtin_quad_within_the_flights_spread(flights, figure):
+    s = apf.spread(flights)
+    (mx, lo_x, hi_x), (mb, lo_b, hi_b) = s["xquad"][figure], s["builtin-x"][figure]
+    print(f"\n{figure}: xquad-hil {mx:.4f} ({lo_x:.4f}..{hi_x:.4f}), built-in {mb:.4f} ({lo_b:.4f}..{hi_b:.4f})")
+    assert apf.overlap(s["xquad"][figure], s["builtin-x"][figure]) <= 0.0

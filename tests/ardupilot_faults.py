@@ -114,12 +114,8 @@ def figures(att, height, truth_rpy, t_fault_s: float, hover_s: float = HOVER_S, 
 def motor_flight(sim: str, root: Path, work: Path, instance: int = 1, speedup: float = 3.0,
                  efficiency: float | None = None) -> dict:
     """One flight of the script with the weak motor on `sim` ("xquad": `motor rotor=1
-    efficiency=...`, default the equivalent of ENGINE_MUL; "builtin-x": SIM_ENGINE_MUL)."""
-    with one_peer_at_a_time():
-        return _motor_flight(sim, root, work, instance, speedup, efficiency)
-
-
-def _motor_flight(sim, root, work, instance, speedup, efficiency) -> dict:
+    efficiency=...`, default the equivalent of ENGINE_MUL; "builtin-x": SIM_ENGINE_MUL).
+    The caller holds the peer lock (`pair`)."""
     from xquad_hil.sim.airframe import load_airframe
     out: dict = {"sim": sim}
     hil_args: tuple = ()
@@ -173,6 +169,20 @@ def _script(gcs: FaultGcs, sim: str, out: dict) -> None:
     out["text"] = [t for _, _, t in r.text]
 
 
+def pair(root: Path, sims=SIMS, instance: int = 1, speedup: float = 3.0) -> list[dict]:
+    """One flight on each simulator, in turn, in one hold of the peer lock (its waits are long
+    beside other peer flights; the flights still run one at a time)."""
+    out = []
+    with one_peer_at_a_time():
+        for sim in sims:
+            t = time.monotonic()
+            f = motor_flight(sim, root, Path(tempfile.mkdtemp(prefix=f"ardupilot-fault-{sim}-")),
+                              instance, speedup, None)
+            f["wall_s"] = time.monotonic() - t
+            out.append(f)
+    return out
+
+
 FIGURES = ("max_tilt_deg", "steady_tilt_deg", "max_tilt_truth_deg", "steady_tilt_truth_deg", "yaw_drift_deg",
            "yaw_swing_deg", "height_min_m", "steady_height_m")
 
@@ -204,17 +214,13 @@ def main(argv: list[str]) -> int:
     sims = opt.get("sims", ",".join(SIMS)).split(",")
     flights: list[dict] = []
     for i in range(n):
-        for sim in sims:
-            t = time.monotonic()
-            f = motor_flight(sim, root, Path(tempfile.mkdtemp(prefix=f"ardupilot-fault-{sim}-")),
-                             instance=int(opt.get("instance", 1)), speedup=float(opt.get("speedup", 3)))
-            f["wall_s"] = time.monotonic() - t
+        for f in pair(root, sims, int(opt.get("instance", 1)), float(opt.get("speedup", 3))):
             flights.append(f)
-            print(f"{i + 1}/{n} {sim}: " + ", ".join(f"{k} {f[k]:.4f}" for k in FIGURES) +
+            print(f"{i + 1}/{n} {f['sim']}: " + ", ".join(f"{k} {f[k]:.4f}" for k in FIGURES) +
                   f" (fault at {f['fault_at_s']:.3f} s, {f['wall_s']:.0f} s wall)", flush=True)
-            if "out" in opt:
-                Path(opt["out"]).write_text(json.dumps(
-                    [{k: v for k, v in g.items() if k != "xquad_out"} for g in flights], indent=1))
+        if "out" in opt:
+            Path(opt["out"]).write_text(json.dumps(
+                [{k: v for k, v in g.items() if k != "xquad_out"} for g in flights], indent=1))
     for sim, figs in spread(flights).items():
         print(f"== {sim}")
         for k, (med, lo, hi) in figs.items():

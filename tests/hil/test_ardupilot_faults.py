@@ -7,9 +7,6 @@ and skip otherwise (about 15 minutes). The efficiency that matches SIM_ENGINE_MU
 without ArduPilot, against the built-in motor's own thrust formula.
 """
 import math
-import tempfile
-from pathlib import Path
-
 import pytest
 
 import ardupilot_faults as apf
@@ -47,9 +44,8 @@ def test_the_efficiency_matching_sim_engine_mul_is_the_builtin_motors_own():
 def flights():
     out = []
     for i in range(FLIGHTS):
-        for sim in apf.SIMS:
-            f = apf.motor_flight(sim, ROOT, Path(tempfile.mkdtemp(prefix=f"ardupilot-test-fault-{sim}-")))
-            print(f"\n{i + 1} {sim} ({f['fault']}): " + ", ".join(f"{k} {f[k]:.4f}" for k in apf.FIGURES))
+        for f in apf.pair(ROOT):
+            print(f"\n{i + 1} {f['sim']} ({f['fault']}): " + ", ".join(f"{k} {f[k]:.4f}" for k in apf.FIGURES))
             out.append(f)
     return out
 

@@ -128,7 +128,7 @@ def motor_flight(sim: str, root: Path, work: Path, instance: int = 1, speedup: f
     work.mkdir(parents=True, exist_ok=True)
     (work / "params.parm").write_text(PARAMS)
     with af.Rig(sim, root, work, instance, speedup, params=str(work / "params.parm"),
-                airframe="ardupilot-quad", hil_args=hil_args) as rig:
+                airframe="ardupilot-quad", hil_args=hil_args):
         gcs = FaultGcs(f"tcp:127.0.0.1:{5760 + 10 * instance}")
         try:
             _script(gcs, sim, out)

@@ -5,7 +5,11 @@ jMAVSim, PX4's own simulator, on the same PX4 build:
 
     PX4_ROOT=/path/to/PX4-Autopilot python tests/px4_flight.py xquad jmavsim \
         [--px4-params[=FILE]] [--seed=N] [--hovers=N] [--out=PREFIX] [--nolockstep] [--runs=N]
-        [--bridge="MORE HIL ARGS"]
+        [--airframe=NAME] [--bridge="MORE HIL ARGS"]
+
+--runs=N flies the simulators in turn, N rounds (xquad, jmavsim, xquad, ...), each flight
+holding the machine's peer lock (tests/peers.py). --airframe: xquad-hil's vehicle (default
+paper-x; `jmavsim-quad` is jMAVSim's own), also the one --px4-params derives for.
 
 PX4_FLIGHT_PIN_PX4=0 PX4_FLIGHT_PIN_SIM=1 keep PX4 and the simulator on CPUs of their own
 (taskset lists: on a small machine PX4 SITL's own SCHED_FIFO threads otherwise share the
@@ -43,6 +47,18 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from xquad_hil.hil.px4_clock import HINT_MIN_WAIT_S, ekf_wait_s, host_monotonic_s
+
+try:
+    from peers import one_peer_at_a_time          # one peer flight on the machine at a time
+except ImportError:                               # (tests/peers.py, branch newcomer): until it is
+    import contextlib                             # merged, the same machine-wide lock file
+    import fcntl
+
+    @contextlib.contextmanager
+    def one_peer_at_a_time():
+        with open(Path(tempfile.gettempdir()) / "xquad-hil-peers.lock", "a+") as f:
+            fcntl.flock(f, fcntl.LOCK_EX)         # freed when closed, or when its holder dies
+            yield
 
 REPO = Path(__file__).resolve().parent.parent
 JMAVSIM_JAR = Path(os.environ.get("JMAVSIM_JAR", "/tmp/jmavsim/out/production/jmavsim_run.jar"))
@@ -620,10 +636,14 @@ def main(argv: list[str]) -> int:
     runs = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--runs=")), 1))
     # --bridge=ARGS: more arguments for xquad-hil's `hil`, e.g. --bridge="--rt-priority 98"
     bridge = tuple(next((a.split("=", 1)[1] for a in argv if a.startswith("--bridge=")), "").split())
-    for n, sim in enumerate([s for s in sims for _ in range(runs)]):
+    airframe = next((a.split("=", 1)[1] for a in argv if a.startswith("--airframe=")), None)
+    if airframe:
+        bridge += ("--airframe", airframe)
+    for n, sim in enumerate([s for _ in range(runs) for s in sims]):
         work = Path(tempfile.mkdtemp(prefix=f"px4-{sim}-"))
-        res = run(sim, root, work, px4_params=params if sim == "xquad" else None, seed=seed, hovers=hovers,
-                  nolockstep=nolockstep, extra=bridge if sim == "xquad" else ())
+        with one_peer_at_a_time():
+            res = run(sim, root, work, px4_params=params if sim == "xquad" else None, seed=seed + n // len(sims),
+                      hovers=hovers, nolockstep=nolockstep, extra=bridge if sim == "xquad" else ())
         print(f"== {sim} ({work})", flush=True)
         for k in SUMMARY:
             if k in res:
@@ -634,7 +654,7 @@ def main(argv: list[str]) -> int:
         print("  waypoint errors:", res.get("waypoint_pass_error_m"), "reached", res.get("waypoints_reached"))
         print("  hover height sd per hover:", res.get("hover_height_sd_runs_m"))
         if keep:
-            with open(f"{keep}.{sim}.{n % runs}.json", "w") as f:
+            with open(f"{keep}.{sim}.{n // len(sims)}.json", "w") as f:
                 json.dump({k: v for k, v in res.items()}, f, indent=1, default=str)
         if os.environ.get("PX4_FLIGHT_KEEP") != "1":
             shutil.rmtree(work, ignore_errors=True)

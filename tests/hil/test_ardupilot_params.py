@@ -47,11 +47,28 @@ def test_hover_thrust_inverted_as_ardupilot_does_carries_the_weight():
 
 
 def test_builtin_quads_authority_by_hand():
-    # SIM_Frame's default model: 3 kg, 0.35 m, hover at 0.39 of full thrust, + layout
+    # SIM_Frame's default model: 3 kg, hover at 0.39 of full thrust; inertia from a ring of half
+    # diagonal_size (SIM_Frame.cpp:605), the motors a whole diagonal_size 0.35 m out
+    # (SIM_Motor.cpp:188-189), X: each at (0.2475, 0.2475) with mixer factor 0.5
     ixx = 3.0 * 0.25 * 0.175 ** 2
     t_full = 3.0 * G0_M_S2 / (4 * 0.39)
     roll, pitch, _ = ap.BuiltinQuad().per_unit_rad_s2()
-    assert roll == pitch == pytest.approx(2 * 0.5 * t_full * 0.175 / ixx)
+    assert roll == pitch == pytest.approx(4 * 0.5 * t_full * 0.35 * math.cos(math.pi / 4) / ixx)
+    assert roll == pytest.approx(406.4, abs=0.1)
+
+
+def test_ardupilots_own_quad_gets_ardupilots_own_parameters():
+    # ardupilot-quad is SIM_Frame's default model as an airframe (its X): its derived parameters
+    # are the ones ArduPilot flies that model with, SIM_Frame.h:108-124 and copter.parm
+    v = values("ardupilot-quad")
+    assert (v["MOT_SPIN_MIN"], v["MOT_SPIN_MAX"]) == (0.15, 0.95)        # spin_min, spin_max
+    assert v["MOT_SPIN_ARM"] < v["MOT_SPIN_MIN"]
+    assert v["MOT_THST_EXPO"] == pytest.approx(0.65, abs=0.005)          # propExpo
+    # hoverThrOut 0.39 at its reference 593 m; at our 488 m the denser air needs 1 % less
+    assert v["MOT_THST_HOVER"] == pytest.approx(0.39 * 1.1568 / 1.1686, abs=0.002)
+    for name, theirs in ap.BuiltinQuad().gains + ap.BuiltinQuad().accz:
+        if not name.endswith("_D"):       # D gets lead for our 1 ms lag (test below)
+            assert v[name] == pytest.approx(theirs, rel=0.015), name
 
 
 def test_rate_gains_give_the_builtin_quads_loop_gain():

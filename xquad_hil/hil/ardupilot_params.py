@@ -9,7 +9,10 @@ throttle curve, thrust K_T w^2. So:
 
 - MOT_PWM_MIN/MAX: the profile's output range (the face maps it to throttle 0..1).
 - MOT_SPIN_ARM: the throttle where the curve reaches min_speed_rad_s (any non-zero command
-  spins a rotor at least that fast); MOT_SPIN_MIN 0.03 above it (ArduPilot's own advice);
+  spins a rotor at least that fast); MOT_SPIN_MIN 0.03 above it (ArduPilot's own advice).
+  A curve that stays at speed 0 up to a throttle (a dead band, and min_speed_rad_s 0: ArduPilot's
+  built-in model, spin_min 0.15) starts its thrust there, which is what MOT_SPIN_MIN means
+  (where ArduPilot's T(u) is 0); MOT_SPIN_ARM is then 0.03 below it.
   MOT_SPIN_MAX the throttle where the curve reaches max_speed_rad_s (thrust stops rising).
 - MOT_THST_EXPO: least-squares e of T(u) against our thrust, u in [0, 1].
 - MOT_THST_HOVER: T at the throttle whose speed carries the weight (ArduPilot's hover
@@ -19,8 +22,10 @@ throttle curve, thrust K_T w^2. So:
 - ATC_RAT_*: ArduPilot's rate loops output a torque as a thrust fraction; the angular
   acceleration one unit gives is sum_i 0.5 (|arm_i| / max |arm|) T_i arm_i / I (roll, pitch)
   and sum_i 0.5 T_i (K_D / K_T) / I_zz (yaw), T_i a rotor's thrust at MOT_SPIN_MAX. The gains
-  ArduPilot's SITL flies its built-in quad with (`--model quad`, Tools/autotest copter.parm)
-  are scaled by that model's figure over ours, so each loop has the same gain here. The
+  ArduPilot's SITL flies its built-in quad with (Tools/autotest copter.parm), in the X layout
+  our profile flies (`--model x`, FRAME_TYPE 1), are scaled by that model's figure over ours,
+  so each loop has the same gain here (and ArduPilot's own vehicle, `ardupilot-quad`, gets
+  ArduPilot's own gains). The
   built-in's motors follow their command at once (SIM_Motor slews the whole range in 7 ms);
   ours lag it by the time constant tau. Roll and pitch D get P x tau more (D/P grows by
   tau): the derivative's lead then cancels the motor's lag, and the rate loop's closed-loop
@@ -48,8 +53,8 @@ SPIN_MIN_ABOVE_ARM = 0.03
 
 @dataclass(frozen=True)
 class BuiltinQuad:
-    """ArduPilot's built-in SITL quad (libraries/SITL/SIM_Frame: its default model, the `+`
-    layout `--model quad` flies) and the gains copter.parm and the firmware give it."""
+    """ArduPilot's built-in SITL quad (libraries/SITL/SIM_Frame: its default model) in its X
+    layout (`--model x`, quad_x_motors), and the gains copter.parm and the firmware give it."""
     mass_kg: float = 3.0
     diagonal_m: float = 0.35
     hover_thrust: float = 0.39               # hoverThrOut: hover thrust, fraction of full
@@ -61,12 +66,14 @@ class BuiltinQuad:
 
     def per_unit_rad_s2(self) -> tuple[float, float, float]:
         """Angular acceleration of one unit of roll, pitch, yaw output (rad/s^2). Inertia as
-        SIM_Frame estimates it (half the mass on a ring); + layout: two motors on each axis at
-        half the diagonal; yaw torque 0.05 D c T(c) per motor (SIM_Motor), linearised at hover."""
+        SIM_Frame estimates it, half the mass on a ring of half the diagonal (SIM_Frame.cpp:603-608);
+        each motor a whole diagonal from the centre (SIM_Motor.cpp:185-191), at 45 deg in X, so
+        all four act on roll and pitch with factor 0.5 and arm D / sqrt(2); yaw torque
+        0.05 D c T(c) per motor (SIM_Motor.cpp:71-72), linearised at hover."""
         r = 0.5 * self.diagonal_m
         ixx, izz = self.mass_kg * 0.25 * r * r, self.mass_kg * 0.5 * r * r
         t_full = self.mass_kg * G0_M_S2 / (4 * self.hover_thrust)
-        rp = 2 * 0.5 * t_full * r / ixx
+        rp = 4 * 0.5 * t_full * self.diagonal_m / math.sqrt(2) / ixx
         e = self.expo
         c = (-(1 - e) + math.sqrt((1 - e) ** 2 + 4 * e * self.hover_thrust)) / (2 * e)   # T(c) = hover
         slope = (1 - e) + 2 * e * c                                                   # dT/dc
@@ -108,6 +115,26 @@ def per_unit_rad_s2(af: Airframe, t_full: list[float]) -> tuple[float, float, fl
     return roll, pitch, yaw
 
 
+def _ceil_cent(u: float) -> float:
+    """u rounded up to 0.01 (a float a hair above a whole cent, 0.9500000001, stays 0.95)."""
+    return math.ceil(round(100 * u, 6)) / 100
+
+
+def spin_arm_min(af: Airframe, min_w: float) -> tuple[float, float, str, str]:
+    """MOT_SPIN_ARM and MOT_SPIN_MIN (throttle 0..1) with their reasons. Rotors held at
+    min_w > 0 for any command spin from the throttle reaching it; a curve at speed 0 up to a
+    throttle (min_w 0) makes its first thrust there, ArduPilot's MOT_SPIN_MIN."""
+    dead = max((u for u, w in af.throttle_curve if w <= 0.0), default=0.0)
+    if min_w <= 0.0 and dead > 0.0:
+        spin_min = _ceil_cent(dead)
+        return (round(spin_min - SPIN_MIN_ABOVE_ARM, 2), spin_min,
+                f"MOT_SPIN_MIN - {SPIN_MIN_ABOVE_ARM}: below it no rotor turns",
+                f"the curve's speed is 0 up to throttle {dead:g}: thrust starts there")
+    arm = _ceil_cent(af.speed_to_throttle(min_w))
+    return (arm, round(arm + SPIN_MIN_ABOVE_ARM, 2), f"throttle reaching min_speed_rad_s {min_w:g}",
+            f"MOT_SPIN_ARM + {SPIN_MIN_ABOVE_ARM}")
+
+
 def derive(af: Airframe, pwm_min: float = 1000, pwm_max: float = 2000, g_m_s2: float = G0_M_S2,
            ref: BuiltinQuad = BuiltinQuad()) -> list[Param]:
     if len(af.rotors) != 4:
@@ -115,9 +142,8 @@ def derive(af: Airframe, pwm_min: float = 1000, pwm_max: float = 2000, g_m_s2: f
                         f"({len(af.rotors)} rotors)")
     min_w = max(r.min_speed_rad_s for r in af.rotors)
     max_w = min(r.max_speed_rad_s for r in af.rotors)
-    arm = math.ceil(100 * af.speed_to_throttle(min_w)) / 100
-    spin_min = round(arm + SPIN_MIN_ABOVE_ARM, 2)
-    spin_max = min(1.0, math.ceil(100 * af.speed_to_throttle(max_w)) / 100)
+    arm, spin_min, why_arm, why_min = spin_arm_min(af, min_w)
+    spin_max = min(1.0, _ceil_cent(af.speed_to_throttle(max_w)))
     t_full = _rotor_full_thrust(af, spin_max)
     weight = af.mass_kg * g_m_s2
     if weight >= sum(t_full):
@@ -131,8 +157,8 @@ def derive(af: Airframe, pwm_min: float = 1000, pwm_max: float = 2000, g_m_s2: f
            Param("FRAME_TYPE", 1, REAL32, "X: output 1 front-right, 2 rear-left, 3 front-left, 4 rear-right"),
            Param("MOT_PWM_MIN", pwm_min, REAL32, "the profile's output range"),
            Param("MOT_PWM_MAX", pwm_max, REAL32, ""),
-           Param("MOT_SPIN_ARM", arm, REAL32, f"throttle reaching min_speed_rad_s {min_w:g}"),
-           Param("MOT_SPIN_MIN", spin_min, REAL32, f"MOT_SPIN_ARM + {SPIN_MIN_ABOVE_ARM}"),
+           Param("MOT_SPIN_ARM", arm, REAL32, why_arm),
+           Param("MOT_SPIN_MIN", spin_min, REAL32, why_min),
            Param("MOT_SPIN_MAX", spin_max, REAL32, f"throttle reaching max_speed_rad_s {max_w:g}"),
            Param("MOT_THST_EXPO", round(e, 3), REAL32, "fit of (1-e) u + e u^2 to K_T w(u)^2"),
            Param("MOT_THST_HOVER", round(hover, 4), REAL32,

@@ -25,12 +25,10 @@ throttle curve, thrust K_T w^2. So:
   ArduPilot's SITL flies its built-in quad with (Tools/autotest copter.parm), in the X layout
   our profile flies (`--model x`, FRAME_TYPE 1), are scaled by that model's figure over ours,
   so each loop has the same gain here (and ArduPilot's own vehicle, `ardupilot-quad`, gets
-  ArduPilot's own gains). The
-  built-in's motors follow their command at once (SIM_Motor slews the whole range in 7 ms);
-  ours lag it by the time constant tau. Roll and pitch D get P x tau more (D/P grows by
-  tau): the derivative's lead then cancels the motor's lag, and the rate loop's closed-loop
-  peak is the built-in's (1.04) instead of 1.11 (a linear model of the loop with its 20 Hz
-  filters; docs/ardupilot.md).
+  ArduPilot's own gains). The built-in's motors follow their command at once (SIM_Motor
+  slews the whole range in 7 ms); ours lag it by the time constant tau. Roll and pitch D get
+  P x tau more (D/P grows by tau): the derivative's zero then sits on the motor's pole, and
+  the loop below the D filter is the built-in's (docs/ardupilot.md).
 - PSC_ACCZ_P/I: the vertical acceleration loop outputs thrust; scaled by the built-in model's
   full thrust per mass over ours, for the same reason.
 - INS_GYR_CAL 1: ArduPilot's JSON backend turns its boot-time gyro calibration off (an outside

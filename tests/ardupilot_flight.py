@@ -4,7 +4,11 @@ Used by tests/hil/test_ardupilot.py and runnable by hand to compare xquad-hil wi
 own built-in multicopter physics on the same build and the same script:
 
     ARDUPILOT_ROOT=/path/to/ardupilot python tests/ardupilot_flight.py xquad builtin \
-        [--instance=N] [--speedup=S] [--out=PREFIX]
+        [--instance=N] [--speedup=S] [--out=PREFIX] [--airframe=NAME] [--runs=N]
+
+--runs=N flies the simulators in turn, N rounds, each flight holding the machine's peer lock
+(tests/peers.py). Like with like: `xquad builtin-x --airframe=ardupilot-quad` flies ArduPilot's
+own vehicle in both, in X.
 
 Simulators: xquad, builtin (arducopter --model quad), builtin-x (its X layout) and
 builtin-no-rotor-drag (its quad without the rotors' momentum drag, which paper-x has not).
@@ -36,6 +40,7 @@ from typing import NamedTuple
 from pymavlink import mavutil
 
 import px4_flight as pf
+from px4_flight import one_peer_at_a_time
 
 REPO = Path(__file__).resolve().parent.parent
 HOME = (47.397742, 8.545594, 488.0)        # xquad-hil's Home(): the same for both simulators
@@ -456,12 +461,14 @@ def main(argv: list[str]) -> int:
         return 2
     opt = dict(a[2:].split("=", 1) for a in argv if a.startswith("--") and "=" in a)
     sims = [a for a in argv if not a.startswith("--")] or ["xquad", "builtin"]
-    for sim in sims:
+    runs = int(opt.get("runs", 1))
+    for n, sim in enumerate([s for _ in range(runs) for s in sims]):
         work = Path(tempfile.mkdtemp(prefix=f"ardupilot-{sim}-"))
-        res = run(sim, root, work, instance=int(opt.get("instance", 1)), speedup=float(opt.get("speedup", 1)),
-                  params=opt.get("params", "derive"), record="--record" in argv,
-                  airframe=opt.get("airframe", "paper-x"))
-        print(f"== {sim} ({work})")
+        with one_peer_at_a_time():
+            res = run(sim, root, work, instance=int(opt.get("instance", 1)), speedup=float(opt.get("speedup", 1)),
+                      params=opt.get("params", "derive"), record="--record" in argv,
+                      airframe=opt.get("airframe", "paper-x"))
+        print(f"== {sim} ({work})", flush=True)
         for k in SUMMARY:
             if k in res:
                 v = res[k]
@@ -469,7 +476,7 @@ def main(argv: list[str]) -> int:
         print("  waypoint errors:", res.get("waypoint_pass_error_m"), "reached", res.get("waypoints_reached"))
         print("  STATUSTEXT:", res.get("all_text"))
         if "out" in opt:
-            with open(f"{opt['out']}.{sim}.json", "w") as f:
+            with open(f"{opt['out']}.{sim}.{n // len(sims)}.json", "w") as f:
                 json.dump(res, f, indent=1, default=str)
         if os.environ.get("ARDUPILOT_FLIGHT_KEEP") != "1":
             shutil.rmtree(work, ignore_errors=True)

@@ -49,10 +49,12 @@ def test_px4_hovers_both_at_the_same_thrust(xq, jm):
     assert xq["hover_thrust_mean"] == pytest.approx(jm["hover_thrust_mean"], abs=0.003)
 
 
-def test_both_hover_at_the_take_off_height(xq, jm):
+def test_both_take_off_hover_and_land(xq, jm):
+    # the height is PX4's estimate: jMAVSim's, with its GPS 190 ms older than PX4 assumes,
+    # held 2.46 m in one flight of three (docs/px4.md); ours within 0.03 m
     for r in (xq, jm):
         assert r["armed"] and r["landed_disarmed"]
-        assert abs(r["hover_height_mean_m"] - 2.5) <= 0.03
+    assert abs(xq["hover_height_mean_m"] - 2.5) <= 0.03
 
 
 def test_both_fly_the_mission_home(xq, jm):

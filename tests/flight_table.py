@@ -14,17 +14,23 @@ import statistics
 import sys
 from glob import glob
 
-ARDUPILOT = ("ready_after_s", "hover_height_error_m", "hover_height_sd_m", "hover_max_tilt_deg",
+ARDUPILOT = ("ready_after_s", "hover_height_error_m", "hover_height_above_home_m", "hover_height_sd_m", "hover_max_tilt_deg",
              "hover_max_tilt_truth_deg", "hover_att_error_mean_deg", "hover_att_error_wander_deg",
              "waypoint_pass_error_max_m", "waypoint_pass_error_truth_max_m", "waypoint_plan_pass_max_m",
              "mission_track_error_max_m", "rtl_land_from_home_m", "rtl_land_from_home_truth_m")
-PX4 = ("ready_after_s", "hover_height_mean_m", "hover_height_sd_m", "hover_max_tilt_deg",
+PX4 = ("ready_after_s", "hover_height_mean_m", "hover_height_above_home_m", "hover_height_sd_m", "hover_max_tilt_deg",
        "hover_thrust_mean", "takeoff_climb_rate_max_m_s", "takeoff_settle_s", "takeoff_overshoot_m",
        "waypoint_pass_error_max_m", "rtl_land_from_home_m", "mission_s")
 
 
 def load(prefix: str, sim: str) -> list[dict]:
-    return [json.load(open(p)) for p in sorted(glob(f"{prefix}.{sim}.*.json"))]
+    """The flights, each with its hover height above home (its HOME_POSITION z, NED, m), beside
+    the figure's from the EKF origin."""
+    runs = [json.load(open(p)) for p in sorted(glob(f"{prefix}.{sim}.*.json"))]
+    for r in runs:
+        if r.get("home") and "hover_height_mean_m" in r:
+            r["hover_height_above_home_m"] = r["hover_height_mean_m"] + r["home"][5]
+    return runs
 
 
 def spread(runs: list[dict], k: str) -> tuple[float, float, float, int] | None:
@@ -33,7 +39,7 @@ def spread(runs: list[dict], k: str) -> tuple[float, float, float, int] | None:
 
 
 def row(k: str, cells: list) -> str:
-    txt = [f"{m:.4g} ({lo:.4g}-{hi:.4g}, {n})" if c else "-" for c in cells
+    txt = [f"{m:.5g} ({lo:.5g} to {hi:.5g}, {n})" if c else "-" for c in cells
            for m, lo, hi, n in [c or (0, 0, 0, 0)]]
     have = [c for c in cells if c]
     overlap = len(have) > 1 and max(c[1] for c in have) <= min(c[2] for c in have)

@@ -13,6 +13,7 @@ to `fly.fly`. The format, key by key: docs/flight-spec.md.
     [wind]                         # sim.environment.WindConfig's fields (absent: the scenario's [wind])
     [sensors]                      # sim.sensors.SensorConfig's fields (absent: the profile's GPS)
     [logging]                      # dir (absent: nothing written), rerun, spawn
+    [[faults]]                     # kind, at_s, end_s, its keys (docs/faults.md): beside the scenario's
 
 Adding a section: a frozen dataclass of plain fields (str, float, int, bool, a tuple of
 numbers, or one of those or None: absent in TOML), a field of FlightSpec holding it, and a
@@ -105,6 +106,7 @@ class FlightSpec:
     wind: WindConfig | None = None            # None: the scenario's [wind] (still air without one)
     sensors: SensorConfig | None = None       # None: defaults, GPS at the controller profile's rate and delay
     logging: LoggingSpec = LoggingSpec()
+    faults: tuple = ()                        # sim.faults.Fault: [[faults]], flown beside the scenario's
 
     @classmethod
     def of(cls, scenario: str = "hover", controller: str | None = None, **keywords) -> "FlightSpec":
@@ -132,7 +134,10 @@ class FlightSpec:
             node = d
             for p in path:
                 node = node.setdefault(p, {})
-            if dataclasses.is_dataclass(v) and not isinstance(v, type) and last != "file":
+            write = SECTIONS.get(last, (None, None))[1] if not path else None
+            if write is not None and isinstance(v, tuple):
+                v = write(v)                        # a list section (faults): its TOML tables
+            elif dataclasses.is_dataclass(v) and not isinstance(v, type) and last != "file":
                 v = to_dict(v)
             elif isinstance(v, Path):
                 v = str(v)
@@ -150,7 +155,7 @@ KEYWORDS = {"controller": "controller.name", "link": "link.kind", "realtime": "p
             "flightgear": "link.flightgear", "joystick": "scenario.joystick", "params": "controller.params",
             "kk2_params": "controller.params", "wind": "wind", "sensors": "sensors", "gcs": "link.gcs",
             "speed": "pacing.speed", "expect": "expect", "timeout_s": "pacing.timeout_s",
-            "controller_params": "controller.params_file"}
+            "controller_params": "controller.params_file", "faults": "faults"}
 
 
 # -- reading ---------------------------------------------------------------------------
@@ -257,8 +262,18 @@ def plain(cls, limits: dict | None = None, read=None) -> tuple:
     return (lambda doc, name: read(doc.sub(name)), None)
 
 
+def _read_faults(doc: Table, name: str) -> tuple:
+    """[[faults]]: the spec's own faults (sim.faults), one table each."""
+    from .sim.faults import faults_from_table
+    return faults_from_table(doc, name)
+
+
+def _write_faults(faults) -> list[dict]:
+    return [{k: v for k, v in f.as_dict().items() if v is not None} for f in faults]
+
+
 # name -> (read(document table, name) -> value, write(value) -> dict or list of dicts, or None:
-# from the dataclass's fields). The faults' list of tables adds its row here (branch `faults`).
+# from the dataclass's fields).
 SECTIONS = {
     "scenario": plain(ScenarioSpec),
     "airframe": plain(AirframeSpec, read=_read_airframe),
@@ -268,6 +283,7 @@ SECTIONS = {
     "wind": plain(WindConfig, WIND_LIMITS),
     "sensors": plain(SensorConfig, SENSOR_LIMITS),
     "logging": plain(LoggingSpec),
+    "faults": (_read_faults, _write_faults),
 }
 
 
@@ -303,7 +319,8 @@ def to_dict(obj) -> dict:
         if v is None:
             continue
         if write is not None:
-            out[f.name] = write(v)
+            if v != ():                          # no faults: no [[faults]]
+                out[f.name] = write(v)
         elif dataclasses.is_dataclass(v) and not isinstance(v, type) and f.name != "file":
             out[f.name] = to_dict(v)
         elif f.name in ("params", "override"):

@@ -62,6 +62,7 @@ class Scenario:
     expect: tuple                   # ci.expect.Expectation: the [expect] table
     reference: tuple = ()           # control.reference.Piece: [[reference]], or from the hold steps
     wind: WindConfig = WindConfig()  # the [wind] table: mean, gusts, Dryden turbulence
+    faults: tuple = ()              # sim.faults.Fault: [[faults]] (docs/faults.md)
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
@@ -71,10 +72,10 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     desc = t.str("description", "")
     dur = t.num("duration_s", positive=True)
     ctrl = t.str("controller")
-    if ":" not in ctrl:
+    if ctrl and ":" not in ctrl:
         from .controllers import NAMES
         if ctrl not in NAMES:
-            raise t.fail("controller", f"must be one of {', '.join(NAMES)} or FILE.py:Class, got {ctrl!r}")
+            t.bad("controller", f"must be one of {', '.join(NAMES)} or FILE.py:Class, got {ctrl!r}")
     sl = t.bool("self_level")
     dist = t.sub("disturbance", {})
     mism = dist.vec("thrust_mismatch", default=None) if dist.has("thrust_mismatch") else None
@@ -91,7 +92,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         if thr is not None and thr != "hold":
             thr = st.num("throttle", min=0.0, max=1.0)
         if thr == "hold" and hold is None:
-            raise st.fail("throttle", '"hold" needs an [altitude_hold] table')
+            st.bad("throttle", '"hold" needs an [altitude_hold] table')
         g = st.str("gesture", None, choices=("arm", "disarm")) if st.has("gesture") else None
         steps.append(Step(st.num("t_s", min=0.0),
                           *(st.num(k, min=-1.0, max=1.0) if st.has(k) else None
@@ -101,7 +102,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         st.done()
     ts = [s.t_s for s in steps]
     if ts != sorted(ts):
-        raise t.fail("step", "steps must be in time order")
+        t.bad("step", "steps must be in time order")
     params = []
     if t.has("param"):
         for pt in t.subs("param"):
@@ -114,9 +115,11 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     expect = from_table(t.sub("expect", {}), FIGURES)
     ref = pieces_from_table(t) if t.has("reference") else pieces_from_steps(steps)
     wind = wind_from_table(t.sub("wind", {}))
+    from .sim.faults import faults_from_table
+    faults = faults_from_table(t) if t.has("faults") else ()
     t.done()
     return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params),
-                    after == "stay-down", expect, ref, wind)
+                    after == "stay-down", expect, ref, wind, faults)
 
 
 class ScenarioPilot:

@@ -15,10 +15,7 @@ import pytest
 
 import ardupilot_flight as af
 
-try:
-    from peers import PEERS
-except ImportError:                    # tests/peers.py not merged yet: the same group by hand
-    PEERS = pytest.mark.xdist_group("peers")
+from peers import PEERS
 
 ROOT = af.ardupilot_root()
 pytestmark = [PEERS, pytest.mark.skipif(ROOT is None, reason="ARDUPILOT_ROOT not set to a built ArduPilot tree")]
@@ -28,8 +25,7 @@ NOISE = {}
 
 def _fly(sim):
     work = Path(tempfile.mkdtemp(prefix=f"ardupilot-test-{sim}-"))
-    with af.one_peer_at_a_time():
-        res = af.run(sim, ROOT, work, speedup=4.0, airframe="ardupilot-quad")
+    res = af.run(sim, ROOT, work, speedup=4.0, airframe="ardupilot-quad")
     print(f"\n{sim}: " + ", ".join(f"{k} {res[k]:.4f}" for k in af.SUMMARY if isinstance(res.get(k), float)))
     return res
 

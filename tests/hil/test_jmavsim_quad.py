@@ -13,10 +13,7 @@ import pytest
 
 import px4_flight as pf
 
-try:
-    from peers import PEERS
-except ImportError:                    # tests/peers.py not merged yet: the same group by hand
-    PEERS = pytest.mark.xdist_group("peers")
+from peers import PEERS
 
 ROOT = pf.px4_root()
 pytestmark = [PEERS, pytest.mark.skipif(ROOT is None or not pf.JMAVSIM_JAR.exists(),
@@ -25,8 +22,7 @@ pytestmark = [PEERS, pytest.mark.skipif(ROOT is None or not pf.JMAVSIM_JAR.exist
 
 def _fly(sim, **kw):
     work = Path(tempfile.mkdtemp(prefix=f"px4-test-{sim}-"))
-    with pf.one_peer_at_a_time():
-        res = pf.run(sim, ROOT, work, **kw)
+    res = pf.run(sim, ROOT, work, **kw)
     print(f"\n{sim}: " + ", ".join(f"{k} {res[k]:.4f}" for k in pf.SUMMARY if isinstance(res.get(k), float)))
     return res
 

@@ -18,7 +18,6 @@ from .api import Inputs
 from .slot import ControllerFault
 
 EPS_S = 1e-9
-STATUS_TEXT = 50                       # STATUSTEXT's length: what a link would carry
 BLOCK_STEPS = 256                      # steps handed to block observers at once; the status line's check
 
 
@@ -54,6 +53,9 @@ class DirectLoop:
         self.wall_s = 0.0
         self.cpu_s = 0.0                     # this process's CPU time over the loop
         self.dropped = 0                     # paced: answers later than the step's wall period
+        p = profile                          # BATTERY_STATUS's period (0: none) and next time
+        self._batt_period = 1.0 / p.battery_rate_hz if p.battery_rate_hz and sim.battery is not None else 0.0
+        self._next_batt_t = 0.0
 
     @property
     def t_s(self) -> float:
@@ -77,7 +79,7 @@ class DirectLoop:
         sticks_on = pilot is not None and p.sticks != "none"
         sticks_period = 1.0 / p.sticks_rate_hz if sticks_on else 0.0
         next_sticks_t = 0.0
-        gps = frame = frame_t = None
+        gps = frame = frame_t = batt = None
         pending_params: list = []
         c, sim_events = self.c, sim.events
         observers, blocks = self._steppers, self._blocks    # per step; BLOCK_STEPS at a time
@@ -102,12 +104,10 @@ class DirectLoop:
                     r = ref_at(t)
                     ref = wire.reference_from_wire(codec.reference_wire(r)) if r is not None else None
                 inp_truth = wire.state_from_wire(codec.state_wire(sim.truth)) if truth_fed else None
-                inp_gps, inp_frame, inp_frame_t = gps, frame, frame_t
+                inp_gps, inp_frame, inp_frame_t, inp_batt = gps, frame, frame_t, batt
                 if pending_params:               # PARAM_SET sent with the last sensors
                     pending_params = self._set_params(pending_params)
-                # what goes out with this step's sensors, for the next loop
-                g = sim.gps
-                gps = self._gps(g) if g is not None else None
+                gps, batt = self._outgoing(t, batt)     # with this step's sensors, for the next loop
                 if sticks_on and t + EPS_S >= next_sticks_t:
                     next_sticks_t += sticks_period
                     frame, frame_t = self._read_sticks(t, t_ctrl, frame, frame_t, pending_params)
@@ -123,10 +123,12 @@ class DirectLoop:
                     wait = t_wall0 + (k + 1) * dt_s / self.speed - mono()
                     if wait > 0:
                         self.clock.sleep(wait)
-                if self.fault is None:
+                if sim.injection is not None and sim.injection.dropped:   # a link fault lost these
+                    c.fault_drops += 1                   # sensors: no loop, the rotors keep their commands
+                elif self.fault is None:
                     try:
                         cmd = call(new(Inputs, (t_ctrl, imu_from_wire(t_ctrl, imu_wire(sim.imu)), inp_gps,
-                                                inp_frame, inp_frame_t, ref, inp_truth)))
+                                                inp_frame, inp_frame_t, ref, inp_truth, inp_batt)))
                         if wall_period and slot.last_s > wall_period:
                             self.dropped += 1        # in real time a late answer misses its step
                         else:
@@ -164,15 +166,25 @@ class DirectLoop:
             speed = self._speed
             self.cmd = [speed(u) if u > 0.0 else 0.0 for u in codec.controls_wire(cmd.rotors)]
 
-    def _gps(self, g):
-        """A fix as HIL_GPS carries it, to the controller's next loop."""
-        self.c.gps_msgs += 1
-        return wire.gps_from_wire(codec.gps_wire(g), self.geo)
+    def _outgoing(self, t: float, batt):
+        """What goes out with this step's sensors, for the controller's next loop: a GPS fix as
+        HIL_GPS carries it (None: none released now), and the pack as BATTERY_STATUS carries it
+        at the profile's rate (else `batt`, the last one; None: no pack)."""
+        g = self.sim.gps
+        gps = None
+        if g is not None:
+            self.c.gps_msgs += 1
+            gps = wire.gps_from_wire(codec.gps_wire(g), self.geo)
+        if self._batt_period and t + EPS_S >= self._next_batt_t:
+            self._next_batt_t += self._batt_period
+            batt = wire.battery_from_wire(codec.battery_wire(self.sim.battery))
+        return gps, batt
 
     def _failsafe(self, e: ControllerFault) -> None:
+        """As the controller's node says its fault over a link: the text whole, then disarmed."""
         self.fault = e
-        self.c.failsafes += 1
-        self.event("failsafe", f"{e}: motors stopped")
+        self._say(f"controller fault: {e}")
+        self._arm(False)
         self.cmd = self._stopped
 
     def _set_params(self, pending: list) -> list:
@@ -218,7 +230,12 @@ class DirectLoop:
         return len(evs)
 
     def _say(self, text: str) -> None:
-        self.event("controller", text.encode()[:STATUS_TEXT].decode(errors="replace"))
+        self.event("controller", codec.text_wire(text))
+
+    def _arm(self, armed: bool) -> None:
+        self.armed = armed
+        self.event("arm" if armed else "disarm",
+                   f"controller {'armed' if armed else 'disarmed'} at t={self.t_s:.2f} s")
 
     def _news(self, cmd) -> None:
         """What a loop says besides its rotors: text, telemetry, arming."""
@@ -232,9 +249,7 @@ class DirectLoop:
             elif self.telemetry is not None:
                 self.telemetry(self.t_s, cmd.telemetry)
         if cmd.armed != self.armed:
-            self.armed = cmd.armed
-            self.event("arm" if cmd.armed else "disarm",
-                       f"controller {'armed' if cmd.armed else 'disarmed'} at t={self.t_s:.2f} s")
+            self._arm(cmd.armed)
 
     def _observe(self) -> None:
         """The last step's sample, and every step not yet handed to the block observers."""

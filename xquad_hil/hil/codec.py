@@ -278,10 +278,42 @@ def gps_raw_int(time_usec: int, truth, satellites: int = 10, hdop: float = 0.8):
         int(round(hdop * 100)), min(65535, int(round(ground * 100))), cog, satellites)
 
 
-def sys_status(present: int, enabled: int, health: int):
-    """SYS_STATUS with the sensor bit masks; battery unknown (no battery model)."""
-    return mavlink.MAVLink_sys_status_message(present, enabled, health, 0, 65535, -1, -1, 0, 0, 0, 0,
-                                              0, 0)
+def sys_status(present: int, enabled: int, health: int, battery=None):
+    """SYS_STATUS with the sensor bit masks; the pack's voltage (mV), current (cA) and charge left
+    (%) from battery_wire's values, or unknown without a battery model."""
+    mv, ca, pct = 65535, -1, -1
+    if battery is not None:
+        cells, ca, _, pct = battery
+        mv = min(sum(c for c in cells if c != UNKNOWN_CELL_MV), 65534)
+    return mavlink.MAVLink_sys_status_message(present, enabled, health, 0, mv, ca, pct, 0, 0, 0, 0, 0, 0)
+
+
+UNKNOWN_CELL_MV = 65535             # BATTERY_STATUS: a cell not there
+SIM_BATTERY_ID = 0
+
+
+def battery_wire(b) -> tuple:
+    """BATTERY_STATUS's values of a sim BatteryState: cell voltages (mV, 10 of them: each working
+    cell's share of the terminal voltage, a failed one 0, the rest unknown), current (cA),
+    consumed (mAh), remaining (%)."""
+    n = b.cells + b.failed_cells
+    cell_mv = min(int(round(b.voltage_v * 1000.0 / b.cells)), 65534) if b.cells else 0
+    cells = [cell_mv] * b.cells + [0] * b.failed_cells + [UNKNOWN_CELL_MV] * (10 - n)
+    return (tuple(cells[:10]), int(round(b.current_a * 100.0)), int(round(b.consumed_mah)),
+            max(0, min(100, int(round(b.remaining_pct)))))
+
+
+def battery_status(w, charge_state: int = mavlink.MAV_BATTERY_CHARGE_STATE_OK):
+    """BATTERY_STATUS from battery_wire's values (the simulator's pack, id 0, LiPo, for the flight)."""
+    cells, ca, mah, pct = w
+    return mavlink.MAVLink_battery_status_message(
+        SIM_BATTERY_ID, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, 32767, list(cells),
+        ca, mah, -1, pct, 0, charge_state, [0, 0, 0, 0], 0, 0)
+
+
+def battery_status_wire(m) -> tuple:
+    """A received BATTERY_STATUS's battery_wire values."""
+    return tuple(m.voltages), m.current_battery, m.current_consumed, m.battery_remaining
 
 
 def autopilot_version(capabilities: int, uid: int = 0):
@@ -293,3 +325,54 @@ def autopilot_version(capabilities: int, uid: int = 0):
 def rc_channels(m) -> tuple:
     """A received HIL_RC_INPUTS_RAW's channels 1-5 (us)."""
     return (m.chan1_raw, m.chan2_raw, m.chan3_raw, m.chan4_raw, m.chan5_raw)
+
+
+# -- text -------------------------------------------------------------------------------
+STATUSTEXT_BYTES = 50     # one STATUSTEXT's text; a longer one goes in chunks (MAVLink 2 id, chunk_seq)
+
+
+def text_wire(text: str) -> str:
+    """A text as STATUSTEXT carries it: whole, up to 255 chunks of 50 bytes."""
+    return text.encode()[:STATUSTEXT_BYTES * 255 - 1].decode(errors="ignore")
+
+
+def statustexts(severity: int, text: str, text_id: int) -> list:
+    """STATUSTEXT messages carrying `text` whole: one with id 0 when it fits, else chunks of
+    50 bytes with id `text_id` (1-65535), the last shorter than 50 (empty if need be), as
+    MAVLink 2 sends long texts. At most 255 chunks (chunk_seq is a byte)."""
+    b = text_wire(text).encode()
+    if len(b) <= STATUSTEXT_BYTES:
+        return [mavlink.MAVLink_statustext_message(severity, b)]
+    chunks = [b[i:i + STATUSTEXT_BYTES] for i in range(0, len(b), STATUSTEXT_BYTES)]
+    if len(chunks[-1]) == STATUSTEXT_BYTES:
+        chunks.append(b"")
+    return [mavlink.MAVLink_statustext_message(severity, c, text_id, i) for i, c in enumerate(chunks)]
+
+
+class TextJoiner:
+    """A sender's chunked STATUSTEXT joined again: `feed(src, msg)` returns the whole text when
+    it is complete, else None. A chunk out of order drops the text it belonged to (counted)."""
+
+    def __init__(self):
+        self._parts: dict[tuple, list[bytes]] = {}
+        self.dropped = 0
+
+    def feed(self, src, msg) -> str | None:
+        text_id = getattr(msg, "id", 0)
+        t = msg.text
+        raw = (t if isinstance(t, (bytes, bytearray)) else t.encode()).split(b"\0", 1)[0]
+        if not text_id:
+            return raw.decode(errors="replace")
+        key = (src, text_id)
+        parts = self._parts.setdefault(key, [])
+        if msg.chunk_seq != len(parts):
+            self.dropped += 1
+            del self._parts[key]
+            if msg.chunk_seq != 0:
+                return None
+            parts = self._parts[key] = []
+        parts.append(raw)
+        if len(raw) < STATUSTEXT_BYTES:
+            del self._parts[key]
+            return b"".join(parts).decode(errors="replace")
+        return None

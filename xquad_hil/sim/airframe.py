@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Table, data_path, load_toml
+from ..config import MISSING, Table, data_path, load_toml
+from .battery import LIPO_CELL_CURVE, BatteryConfig
 from .environment import G0_M_S2
 
 SPIN = {"cw": 1, "ccw": -1}
@@ -75,6 +76,7 @@ class Airframe:
     rot_drag_n_m_s: float      # rotational drag: tau = -c omega (FRD, N m)
     crash_speed_m_s: float     # touch-down faster than this is a crash
     throttle_curve: tuple[tuple[float, float], ...]         # (throttle 0..1, rad/s)
+    battery: BatteryConfig | None = None    # [battery]; None: a constant supply (no sag, no drain)
     aero: Aero | None = None   # [aero]: rotor drag, flapping, lift, parasitic drag, ground effect; None: none
 
     def throttle_to_speed(self, u: float) -> float:
@@ -135,7 +137,7 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
     curve = _curve(prop_t, "throttle_curve")
     prop_t.done()
     if prop["min_speed_rad_s"] >= prop["max_speed_rad_s"]:
-        raise prop_t.fail("min_speed_rad_s", "must be below max_speed_rad_s")
+        prop_t.bad("min_speed_rad_s", "must be below max_speed_rad_s")
     rotors = []
     for rt in t.subs("rotor"):
         pos = rt.vec("position_frd_m", 3)
@@ -147,8 +149,9 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
             inertia_kg_m2=rp["rotor_inertia_kg_m2"], time_constant_s=rp["time_constant_s"],
             min_speed_rad_s=rp["min_speed_rad_s"], max_speed_rad_s=rp["max_speed_rad_s"]))
         if math.hypot(pos[0], pos[1]) == 0:
-            raise rt.fail("position_frd_m", "a rotor cannot sit on the z axis")
+            rt.bad("position_frd_m", "a rotor cannot sit on the z axis")
         rt.done()
+    battery = _battery(t.sub("battery")) if t.has("battery") else None
     aero = _aero(t.sub("aero")) if t.has("aero") else None
     if len(rotors) < 3:
         raise t.fail("rotor", f"need at least 3 rotors, got {len(rotors)}")
@@ -159,7 +162,32 @@ def load_airframe(name_or_path: str | os.PathLike = "paper-x") -> Airframe:
     return Airframe(name=name, description=desc, source=str(path), mass_kg=mass,
                     inertia_kg_m2=inertia, rotors=tuple(sorted(rotors, key=lambda r: r.index)),
                     drag_n_s2_m2=drag_lin, rot_drag_n_m_s=drag_rot, crash_speed_m_s=crash,
-                    throttle_curve=curve, aero=aero)
+                    throttle_curve=curve, battery=battery, aero=aero)
+
+
+def _battery(t: Table) -> BatteryConfig:
+    """The [battery] table: cells, capacity_mah, resistance_ohm, esc_efficiency, motor_efficiency and
+    an optional cell_curve of [charge %, rest volts] pairs (ArduPilot's LiPo table by default)."""
+    curve = LIPO_CELL_CURVE
+    if t.has("cell_curve"):
+        v = t.raw("cell_curve")
+        ok = isinstance(v, list) and len(v) >= 2 and all(
+            isinstance(p, list) and len(p) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in p)
+            for p in v)
+        if not ok:
+            raise t.fail("cell_curve", "expected a list of at least two [charge_pct, volts] pairs")
+        curve = tuple((float(a), float(b)) for a, b in v)
+        if curve[0][0] <= 0.0 or curve[-1][0] != 100.0:
+            raise t.fail("cell_curve", "charge must run from above 0 to 100 %")
+        if any(s1 <= s0 or v1 < v0 for (s0, v0), (s1, v1) in zip(curve, curve[1:])) or curve[0][1] <= 0:
+            raise t.fail("cell_curve", "charge must increase and volts (> 0) must not decrease")
+    cfg = BatteryConfig(cells=t.int("cells", min=1), capacity_mah=t.num("capacity_mah", positive=True),
+                        resistance_ohm=t.num("resistance_ohm", min=0.0),
+                        esc_efficiency=t.num("esc_efficiency", positive=True, max=1.0),
+                        motor_efficiency=t.num("motor_efficiency", positive=True, max=1.0), cell_curve=curve)
+    t.done()
+    return cfg
 
 
 def _aero(t: Table) -> Aero:
@@ -175,29 +203,37 @@ def _aero(t: Table) -> Aero:
     return a
 
 
+_UNIT_INERTIA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))   # stands in for a bad one
+
+
 def _inertia(t: Table) -> tuple[tuple[float, float, float], ...]:
     v = t.raw("inertia_kg_m2")
+    if v is MISSING:
+        return _UNIT_INERTIA
     if (not isinstance(v, list) or len(v) != 3
             or not all(isinstance(r, list) and len(r) == 3 for r in v)
             or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for r in v for x in r)):
-        raise t.fail("inertia_kg_m2", "expected a 3x3 list of numbers")
+        return t.bad("inertia_kg_m2", "expected a 3x3 list of numbers", _UNIT_INERTIA)
     a = np.array(v, float)
     if not np.all(np.isfinite(a)):
-        raise t.fail("inertia_kg_m2", "must be finite")
+        return t.bad("inertia_kg_m2", "must be finite", _UNIT_INERTIA)
     if not np.allclose(a, a.T, rtol=1e-9, atol=1e-15):
-        raise t.fail("inertia_kg_m2", "must be symmetric")
+        return t.bad("inertia_kg_m2", "must be symmetric", _UNIT_INERTIA)
     eig = np.linalg.eigvalsh(a)
     if eig.min() <= 0:
-        raise t.fail("inertia_kg_m2", f"not positive definite (eigenvalues {eig.round(9).tolist()})")
+        return t.bad("inertia_kg_m2", f"not positive definite (eigenvalues {eig.round(9).tolist()})",
+                     _UNIT_INERTIA)
     e1, e2, e3 = sorted(eig)
     if e1 + e2 < e3 * (1 - 1e-9):
-        raise t.fail("inertia_kg_m2", f"breaks the triangle inequality: principal moments "
-                     f"{e1:.6g} + {e2:.6g} < {e3:.6g}")
+        return t.bad("inertia_kg_m2", f"breaks the triangle inequality: principal moments "
+                     f"{e1:.6g} + {e2:.6g} < {e3:.6g}", _UNIT_INERTIA)
     return tuple(tuple(float(x) for x in r) for r in a)
 
 
 def _curve(t: Table, k: str) -> tuple[tuple[float, float], ...]:
     v = t.raw(k)
+    if v is MISSING:
+        return ((0.0, 0.0), (1.0, 1.0))
     ok = isinstance(v, list) and len(v) >= 2 and all(
         isinstance(p, list) and len(p) == 2 and all(
             isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in p)

@@ -6,7 +6,10 @@ Public API (fixed names, see docs/api.md):
     sim.step(0.004, [w1, w2, w3, w4])     # rotor speed commands, rad/s, airframe order
     sim.state.pos_ned_m, sim.imu, sim.gps    # frozen samples: Truth, ImuSample, GpsSample
 Ground: NED down = 0 at home. Resting on it the vehicle is held exactly (no
-sinking, drift or jitter) until the rotors' thrust exceeds its weight. A
+sinking, drift or jitter) until the rotors' thrust exceeds its weight; it is then on
+its landing gear, and lifts off (an event) when a step ends above the ground: the
+rotors still spinning up through the step may first press it into the gear, which is
+no touch-down. A
 touch-down is stopped by the landing gear, a critically damped spring
 (GEAR_OMEGA_RAD_S), so the deceleration reaches the accelerometer as it
 would on a real vehicle (an estimator integrating it sees the vehicle stop);
@@ -22,6 +25,7 @@ from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 from .airframe import Airframe
+from .battery import BatteryState
 from .dynamics import RigidBodyModel, state_vector
 from .environment import G0_M_S2, GeoFrame, Home, Wind, WindConfig
 from .frames import dcm_frd_to_ned_rows
@@ -71,9 +75,12 @@ class Simulator:
                  sensors: SensorConfig = SensorConfig(), g_m_s2: float = G0_M_S2,
                  crash_ends_flight: bool = True):
         self.airframe = airframe
+        self.faults: tuple = ()                # sim.faults.Fault, scheduled (`schedule`, sim/injection.py)
+        self.seed = seed
         self.crash_ends_flight = crash_ends_flight
         self.g = g_m_s2
         self.model = RigidBodyModel(airframe, g_m_s2, drag, ground)
+        self._drag = drag
         self.ground = ground
         self.geo = GeoFrame(home)
         self._specific_force, self._geodetic = self.model.specific_force_frd, self.geo.ned_to_geodetic
@@ -84,6 +91,7 @@ class Simulator:
         self.sensors = Sensors(sensors, self.geo, self.noise, noise)
         self._imu, self._draw, self._gps = self.sensors.imu_of, self.sensors.draw, self.sensors.gps
         self.events: list[Event] = []
+        self._noise_sigma = (sensors.accel_noise_m_s2, sensors.gyro_noise_rad_s) if noise else (0.0, 0.0)
         self.reset()
 
     # -- state ---------------------------------------------------------------
@@ -111,6 +119,7 @@ class Simulator:
         self._rest = None               # (r, f, lat, lon, alt) of the pose at rest, while it rests
         if self.ground and self._x[2] >= 0.0:
             self._settle()
+        self._inject()
         self._wrench = self.model.wrench(self._w, [0.0] * n)
         self.truth: Truth
         self._sample(0.0)
@@ -119,6 +128,32 @@ class Simulator:
     @property
     def state(self) -> Truth:
         return self.truth
+
+    def schedule(self, faults) -> None:
+        """Fly these faults (sim.faults.Fault, their times simulated s from the flight's start)
+        from now on, the battery full again; before the first step, as a flight's start."""
+        self.faults = tuple(faults)
+        self._inject()
+
+    def _inject(self) -> None:
+        """Faults and the battery (sim/injection.py): none for a plain airframe and flight."""
+        self.injection = None
+        if self.faults or self.airframe.battery is not None:
+            from .injection import Injection
+            self.set_thrust_scale(None)
+            self.injection = Injection(self.faults, self.airframe, self.seed, self._noise_sigma)
+
+    @property
+    def battery(self) -> BatteryState | None:
+        """The pack after the last step (None: the airframe has no [battery])."""
+        return self.injection.battery_state if self.injection is not None else None
+
+    def set_thrust_scale(self, scale) -> None:
+        """Each rotor's K_T scaled (a propeller's fault), or None for the airframe's own."""
+        af = self.airframe if scale is None else with_thrust_mismatch(self.airframe, tuple(scale))
+        if af is not self.model.af:
+            self.model = RigidBodyModel(af, self.g, self._drag, self.ground)
+            self._specific_force = self.model.specific_force_frd
 
     def _sample(self, dt: float) -> Truth:
         """Sample the state after a step of dt (s): `truth` now; the IMU's randomness is drawn
@@ -149,6 +184,9 @@ class Simulator:
             tr = self.truth
             s = self._imu_sample = self._imu(tr.t_s, tr.specific_force_frd_m_s2, tr.omega_frd_rad_s, self._r,
                                              tr.alt_m)
+            inj = self.injection
+            if inj is not None and inj.imu_on:
+                s = self._imu_sample = inj.imu(s, tr.t_s)
         return s
 
     # -- stepping ------------------------------------------------------------
@@ -159,6 +197,12 @@ class Simulator:
         """
         if not dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
+        inj = self.injection
+        if inj is not None:                    # the battery's voltage and the faults, at the boundary
+            if self.t + 1e-9 >= inj.next_t:
+                self.events += [Event(self.t, kind, text) for kind, text in inj.update(self)]
+            if inj.shape_on:
+                rotor_speed_cmd_rad_s = inj.command(rotor_speed_cmd_rad_s)
         m = self.model
         u = m.clamp_command(rotor_speed_cmd_rad_s)
         if self._wind_on:
@@ -167,8 +211,8 @@ class Simulator:
         if self.landed and not (self.crashed and self.crash_ends_flight):   # a wreck stays down
             wr, w_end = m.end_of_step(self._w, u, dt_s)
             if wr[0] > m.m * self.g:
-                self.landed = False
-                self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
+                self.landed = False     # off its rest; lifted off once the step ends above the ground
+                self.contact = True
             else:
                 self._w, self._wrench = w_end, wr
         self._ground_acc_d = 0.0
@@ -182,10 +226,15 @@ class Simulator:
                     if self.contact:
                         self._gear(dt_s)
                 elif self.contact:
-                    self.contact = False     # lifted off again before coming to rest
+                    self.contact = False     # off the ground: from rest, or before coming to rest
+                    self.events.append(Event(self.t, "liftoff", f"lift-off at t={self.t:.3f} s"))
         self.t += dt_s
+        if inj is not None:
+            inj.after(dt_s, self._w)
         truth = self._sample(dt_s)
         self.gps = self._gps(truth) if self.t + GPS_EPS_S >= self.sensors.due_t_s else None
+        if inj is not None and inj.gps_on:
+            self.gps = inj.gps(self.gps, self.geo)
         return truth
 
     # -- ground ------------------------------------------------------------------

@@ -46,8 +46,8 @@ def test_px4_hovers_both_at_the_same_thrust(xq, jm):
 
 
 def test_both_take_off_hover_and_land(xq, jm):
-    # the height is PX4's estimate: jMAVSim's, with its GPS 190 ms older than PX4 assumes,
-    # held 2.46 m in one flight of three (docs/px4.md); ours within 0.03 m
+    # the height is PX4's estimate from its EKF origin; jMAVSim's home has been 3 cm below it
+    # (2.46 m from the origin, 2.49 above home: docs/px4.md), so only ours is held to 0.03 m
     for r in (xq, jm):
         assert r["armed"] and r["landed_disarmed"]
     assert abs(xq["hover_height_mean_m"] - 2.5) <= 0.03

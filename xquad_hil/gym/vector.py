@@ -118,7 +118,7 @@ class QuadVectorEnv(VectorEnv):
             tl = math.radians(t.start_tilt_deg)
             yl = math.radians(t.start_yaw_deg)
             r, p, y = rng.uniform(-tl, tl, m), rng.uniform(-tl, tl, m), rng.uniform(-yl, yl, m)
-            q[:, sel] = np.array([quat_from_euler(*e) for e in zip(r, p, y)]).reshape(m, 4).T
+            q[:, sel] = quat_from_euler(r, p, y, np)
             mod = b.model
             w = np.broadcast_to(np.sqrt(mod.weight_n / mod.kt.sum(axis=0)), (self.n, N))
         b.reset(pos_ned_m=pos, q_ned_frd=q, rotor_speed_rad_s=w, mask=sel)

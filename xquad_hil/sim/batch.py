@@ -83,6 +83,7 @@ class BatchModel:
             **{k: _stack(models, k) for k in ROTOR_KEYS}, **_aero_table(self.variants, ground)}
         self.variant = np.array([ids[id(af)] for af in airframes])
         self._lag_dt = None
+        self._work = None                  # rk4's stages, (5, 13, N)
         self._gather()
 
     def add_variants(self, airframes: Sequence[Airframe]) -> np.ndarray:
@@ -116,11 +117,13 @@ class BatchModel:
         self.drag = bool(self.c_t.any())
         self.I, self.Iinv, self.diag = t["I"][v], t["Iinv"][v], t["diag"][v]
         self.all_diag = bool(self.diag.all())
-        self.ix, self.iy, self.iz = (self.I[:, k, k].copy() for k in range(3))
+        self.ix, self.iy, self.iz = ix, iy, iz = [self.I[:, k, k].copy() for k in range(3)]
+        self.izy, self.ixz, self.iyx = iz - iy, ix - iz, iy - ix
         self.crash_speed = t["crash"][v]
         for k in ROTOR_KEYS:
             setattr(self, k, t[k][:, v])
         self.sj = self.s * self.jr
+        self.nry, self.ns = -self.ry, -self.s
         self.weight_n = self.m * self.g
         for k in AERO_KEYS:
             setattr(self, k, t[k][..., v])
@@ -151,19 +154,14 @@ class BatchModel:
         """(T, tau_x, tau_y, tau_z, h_z), each (N,), and the speeds w (n_rotors, N):
         `RigidBodyModel.wrench` on arrays, summed rotor by rotor from 0.0 in the same order
         (of the vehicles `idx` only, with w and a theirs, when given)."""
-        kt, kd, rx, ry, s, jr, sj = self.kt, self.kd, self.rx, self.ry, self.s, self.jr, self.sj
+        kt, kd, rx, nry, ns, jr, sj = self.kt, self.kd, self.rx, self.nry, self.ns, self.jr, self.sj
         if idx is not None:
-            kt, kd, rx, ry, s, jr, sj = (c[:, idx] for c in (kt, kd, rx, ry, s, jr, sj))
-        T = tx = ty = tz = h = 0.0
-        for k in range(self.n):
-            wk = w[k]
-            f = kt[k] * wk * wk
-            T = T + f
-            tx = tx - ry[k] * f
-            ty = ty + rx[k] * f
-            tz = tz - s[k] * (kd[k] * wk * wk + jr[k] * a[k])
-            h = h + sj[k] * wk
-        return T, tx, ty, tz, h, w
+            kt, kd, rx, nry, ns, jr, sj = (c[:, idx] for c in (kt, kd, rx, nry, ns, jr, sj))
+        f = kt * w * w
+        q = kd * w * w
+        q += jr * a
+        q *= ns                    # t - s x is t + (-s) x: the scalar's differences, as sums of rows
+        return sum_rows(f), sum_rows(nry * f), sum_rows(rx * f), sum_rows(q), sum_rows(sj * w), w
 
     def stages(self, w0: np.ndarray, u: np.ndarray, dt: float):
         """The wrench at t, t + dt/2 and t + dt of a step and the speeds at its end (exact lag)."""
@@ -215,9 +213,9 @@ class BatchModel:
         _, vx, vy, vz, qw, qx, qy, qz, p, q, r = st
         ax, ay, az, mx, my, mz = self.forces(st, wr, wind)
         ix, iy, iz = self.ix, self.iy, self.iz
-        dp = (mx - q * r * (iz - iy)) / ix
-        dq = (my - r * p * (ix - iz)) / iy
-        dr = (mz - p * q * (iy - ix)) / iz
+        dp = (mx - q * r * self.izy) / ix
+        dq = (my - r * p * self.ixz) / iy
+        dr = (mz - p * q * self.iyx) / iz
         if not self.all_diag:
             I, J = self.I, self.Iinv
             lx = I[:, 0, 0] * p + I[:, 0, 1] * q + I[:, 0, 2] * r
@@ -277,42 +275,34 @@ class BatchModel:
         return ((r00 * fx + r01 * fy + r02 * fz) / m, (r10 * fx + r11 * fy + r12 * fz) / m,
                 (r20 * fx + r21 * fy + r22 * fz) / m, mx, my, mz)
 
+    def slope(self, x: np.ndarray, wr, wind, out: np.ndarray) -> np.ndarray:
+        """d(state)/dt (13, N) of the stage state x into out: its velocity, then `deriv`."""
+        out[0:3] = x[3:6]
+        for row, v in zip(out[3:], self.deriv(tuple(x[2:]), wr, wind)):
+            row[...] = v
+        return out
+
     def rk4(self, x: np.ndarray, w0: np.ndarray, u: np.ndarray, dt: float, wind):
-        """One RK4 step of every vehicle: (new state (13, N), rotor speeds at the end, wrench then)."""
+        """One RK4 step of every vehicle: (new state (13, N), rotor speeds at the end, wrench then).
+        The stages on whole (13, N) arrays, each as `RigidBodyModel.rk4` adds them, element by element."""
         r0, rm, re, wc = self.stages(w0, u, dt)
-        d = self.deriv
-        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
-        h = 0.5 * dt
-        a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = d((x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12), r0, wind)
-        v3, v4, v5 = x3 + h * a3, x4 + h * a4, x5 + h * a5
-        b3, b4, b5, b6, b7, b8, b9, b10, b11, b12 = d((
-            x2 + h * x5, v3, v4, v5, x6 + h * a6, x7 + h * a7, x8 + h * a8, x9 + h * a9,
-            x10 + h * a10, x11 + h * a11, x12 + h * a12), rm, wind)
-        w3, w4, w5 = x3 + h * b3, x4 + h * b4, x5 + h * b5
-        c3, c4, c5, c6, c7, c8, c9, c10, c11, c12 = d((
-            x2 + h * v5, w3, w4, w5, x6 + h * b6, x7 + h * b7, x8 + h * b8, x9 + h * b9,
-            x10 + h * b10, x11 + h * b11, x12 + h * b12), rm, wind)
-        y3, y4, y5 = x3 + dt * c3, x4 + dt * c4, x5 + dt * c5
-        e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = d((
-            x2 + dt * w5, y3, y4, y5, x6 + dt * c6, x7 + dt * c7, x8 + dt * c8, x9 + dt * c9,
-            x10 + dt * c10, x11 + dt * c11, x12 + dt * c12), re, wind)
-        s = dt / 6.0
-        qw = x6 + s * (a6 + 2.0 * (b6 + c6) + e6)
-        qx = x7 + s * (a7 + 2.0 * (b7 + c7) + e7)
-        qy = x8 + s * (a8 + 2.0 * (b8 + c8) + e8)
-        qz = x9 + s * (a9 + 2.0 * (b9 + c9) + e9)
-        nq = 1.0 / np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        xn = np.empty_like(x)
-        xn[0] = x0 + s * (x3 + 2.0 * (v3 + w3) + y3)
-        xn[1] = x1 + s * (x4 + 2.0 * (v4 + w4) + y4)
-        xn[2] = x2 + s * (x5 + 2.0 * (v5 + w5) + y5)
-        xn[3] = x3 + s * (a3 + 2.0 * (b3 + c3) + e3)
-        xn[4] = x4 + s * (a4 + 2.0 * (b4 + c4) + e4)
-        xn[5] = x5 + s * (a5 + 2.0 * (b5 + c5) + e5)
-        xn[6], xn[7], xn[8], xn[9] = qw * nq, qx * nq, qy * nq, qz * nq
-        xn[10] = x10 + s * (a10 + 2.0 * (b10 + c10) + e10)
-        xn[11] = x11 + s * (a11 + 2.0 * (b11 + c11) + e11)
-        xn[12] = x12 + s * (a12 + 2.0 * (b12 + c12) + e12)
+        if self._work is None or self._work.shape[2] != x.shape[1]:
+            self._work = np.empty((5,) + x.shape)
+        k1, k2, k3, k4, xs = self._work
+        slope = self.slope
+        slope(x, r0, wind, k1)
+        for k, kn, f, wr in ((k1, k2, 0.5 * dt, rm), (k2, k3, 0.5 * dt, rm), (k3, k4, dt, re)):
+            np.multiply(k, f, out=xs)            # x + f k: the next stage's state
+            xs += x
+            slope(xs, wr, wind, kn)
+        k2 += k3                                 # x + dt/6 (k1 + 2 (k2 + k3) + k4)
+        k2 *= 2.0
+        k2 += k1
+        k2 += k4
+        k2 *= dt / 6.0
+        xn = k2 + x
+        q = xn[QW:WP]
+        q *= 1.0 / np.sqrt(sum_rows(q * q))
         return xn, wc, re
 
     def specific_force_frd(self, x: np.ndarray, wr, wind, r, at_rest, ground_acc_d):
@@ -325,6 +315,14 @@ class BatchModel:
         ad = ad + (ground_acc_d - self.g)
         return np.array((an * r00 + ae * r10 + ad * r20, an * r01 + ae * r11 + ad * r21,
                          an * r02 + ae * r12 + ad * r22))
+
+
+def sum_rows(a: np.ndarray) -> np.ndarray:
+    """a[0] + a[1] + ... in that order, (N,): the scalar model's sums (numpy's reduce may pair them)."""
+    out = a[0].copy()
+    for row in a[1:]:
+        out += row
+    return out
 
 
 def dcm_rows(w, a, b, c):
@@ -628,35 +626,31 @@ class BatchSimulator:
         """Measure a fix where one is due (a Gauss-Markov position error); release each whose
         delay has passed (`Sensors.gps` on arrays)."""
         s, t = self.cfg.sensors, self.t_s
-        due = t + GPS_EPS_S >= self.next_gps_t
-        if due.any():
+        j = np.flatnonzero(t + GPS_EPS_S >= self.next_gps_t)     # the vehicles with a fix due: theirs only
+        if len(j):
             period = 1.0 / s.gps_rate_hz
-            late = np.maximum(1, np.floor((t - self.next_gps_t) / period) + 1)
-            self.next_gps_t = np.where(due, self.next_gps_t + period * late, self.next_gps_t)
-            x = self.x
-            vel = x[VX:QW].copy()
+            tj, x = t[j], self.x[:, j]
+            self.next_gps_t[j] += period * np.maximum(1, np.floor((tj - self.next_gps_t[j]) / period) + 1)
+            vel = x[VX:QW]
             if self.cfg.noise:
                 a = math.exp(-period / s.gps_pos_tau_s)
-                b = math.sqrt(1 - a * a)
-                z = self.rng.standard_normal((6, self.N))
+                z = self.rng.standard_normal((6, len(j)))
                 sig = np.array([[s.gps_pos_sigma_h_m], [s.gps_pos_sigma_h_m], [s.gps_pos_sigma_v_m]])
-                self.gps_err = np.where(due, a * self.gps_err + b * sig * z[:3], self.gps_err)
+                self.gps_err[:, j] = a * self.gps_err[:, j] + math.sqrt(1 - a * a) * sig * z[:3]
                 vel = vel + s.gps_vel_noise_m_s * z[3:]
-            j = np.flatnonzero(due)
             i = self._q_i[j]
             self._q_i[j] = (i + 1) % self._gps_k
-            self._q_rel[i, j] = t[j] + s.gps_delay_s
-            self._q_val[i, :, j] = np.concatenate((t[None], x[PX:VX] + self.gps_err, vel))[:, j].T
+            self._q_rel[i, j] = tj + s.gps_delay_s
+            self._q_val[i, :, j] = np.concatenate((tj[None], x[PX:VX] + self.gps_err[:, j], vel)).T
         g = self.gps
-        g.new[:] = False
-        ready = self._q_rel <= t + GPS_EPS_S                  # (k, N)
-        if ready.any():
-            rel = np.where(ready, self._q_rel, -np.inf)
-            newest = rel.argmax(axis=0)
-            got = ready.any(axis=0)
-            v = self._q_val[newest, :, np.arange(self.N)].T    # (7, N)
-            g.new[:] = got
-            g.t_s[got] = v[0, got]
-            g.pos_ned_m[:, got] = v[1:4, got]
-            g.vel_ned_m_s[:, got] = v[4:7, got]
-            self._q_rel[ready] = np.inf
+        got = (self._q_rel <= t + GPS_EPS_S).any(axis=0)
+        g.new[:] = got
+        j = np.flatnonzero(got)                                   # the vehicles with a fix released
+        if len(j):
+            rel = self._q_rel[:, j]
+            ready = rel <= t[j] + GPS_EPS_S                        # (k, len(j))
+            v = self._q_val[np.where(ready, rel, -np.inf).argmax(axis=0), :, j].T   # the newest, (7, len(j))
+            g.t_s[j] = v[0]
+            g.pos_ned_m[:, j] = v[1:4]
+            g.vel_ned_m_s[:, j] = v[4:7]
+            self._q_rel[:, j] = np.where(ready, np.inf, rel)

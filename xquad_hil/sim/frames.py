@@ -9,10 +9,11 @@ from __future__ import annotations
 import math
 
 
-def quat_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+def quat_from_euler(roll: float, pitch: float, yaw: float, trig=math) -> tuple[float, float, float, float]:
+    """[w, x, y, z] of ZYX Euler angles (rad); floats, or arrays with trig=numpy."""
+    cr, sr = trig.cos(roll / 2), trig.sin(roll / 2)
+    cp, sp = trig.cos(pitch / 2), trig.sin(pitch / 2)
+    cy, sy = trig.cos(yaw / 2), trig.sin(yaw / 2)
     return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 

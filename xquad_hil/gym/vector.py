@@ -97,8 +97,9 @@ class QuadVectorEnv(VectorEnv):
 
     def _place(self, sel: np.ndarray) -> None:
         """Start the episodes of `sel`: a randomised airframe and wind, the start pose."""
-        t, b, rng, N = self.task, self.b, self._np_random, self.num_envs
-        m = int(sel.sum())
+        t, b, rng = self.task, self.b, self._np_random
+        idx = np.flatnonzero(sel)
+        m = len(idx)
         if self.pool is not None:
             b.model.assign(sel, rng.choice(self.pool, m))
         if t.randomize.get("wind_m_s"):
@@ -107,27 +108,25 @@ class QuadVectorEnv(VectorEnv):
             mean = np.array(t.wind.mean_ned_m_s)[:, None] + np.array((s * np.cos(az), s * np.sin(az), 0 * s))
             b.wind_mean[:, sel] = mean
             b.wind_on = True
-        pos = np.zeros((3, N))
-        q = np.zeros((4, N))
+        pos, q, w = np.zeros((3, m)), np.zeros((4, m)), None     # the selected vehicles' columns
         q[0] = 1.0
-        w = None
         if t.start == "air":
             p0 = self.ref_table[0:3, :1] if self.ref_on[0] else np.array(t.ref_start_ned_m)[:, None]
-            pos[:, sel] = p0 + rng.uniform(-t.start_spread_m, t.start_spread_m, (3, m))
+            pos = p0 + rng.uniform(-t.start_spread_m, t.start_spread_m, (3, m))
             pos[2] = np.minimum(pos[2], -0.3)
             tl = math.radians(t.start_tilt_deg)
             yl = math.radians(t.start_yaw_deg)
             r, p, y = rng.uniform(-tl, tl, m), rng.uniform(-tl, tl, m), rng.uniform(-yl, yl, m)
-            q[:, sel] = quat_from_euler(r, p, y, np)
+            q = np.array(quat_from_euler(r, p, y, np))
             mod = b.model
-            w = np.broadcast_to(np.sqrt(mod.weight_n / mod.kt.sum(axis=0)), (self.n, N))
+            w = np.broadcast_to(np.sqrt(mod.weight_n[idx] / mod.kt[:, idx].sum(axis=0)), (self.n, m))
         b.reset(pos_ned_m=pos, q_ned_frd=q, rotor_speed_rad_s=w, mask=sel)
-        self.k[sel] = 0
-        self.prev_action[:, sel] = 0.0
-        self.held_pos[:, sel] = 0.0
-        self.held_vel[:, sel] = 0.0
-        self.held_t[sel] = np.nan
-        self.arriving[sel] = False
+        self.k[idx] = 0
+        self.prev_action[:, idx] = 0.0
+        self.held_pos[:, idx] = 0.0
+        self.held_vel[:, idx] = 0.0
+        self.held_t[idx] = np.nan
+        self.arriving[idx] = False
 
     def _obs(self) -> np.ndarray:
         """(N, size) float32: spaces' layout, each vehicle at its own loop."""

@@ -186,19 +186,20 @@ class BatchModel:
         their moments, gyroscopic), gravity, body drag, rotational drag, rotor aerodynamics."""
         pd, vx, vy, vz, qw, qx, qy, qz, p, q, r = st
         T, tx, ty, tz, h, w = wr
-        tm = T / self.m
-        an = -tm * 2.0 * (qx * qz + qw * qy)
-        ae = -tm * 2.0 * (qy * qz - qw * qx)
-        ad = -tm * (1.0 - 2.0 * (qx * qx + qy * qy))
+        ntm = -(T / self.m)
+        ntm2 = ntm * 2.0                     # the scalar's -tm * 2.0 * (...), left to right
+        an = ntm2 * (qx * qz + qw * qy)
+        ae = ntm2 * (qy * qz - qw * qx)
+        ad = ntm * (1.0 - 2.0 * (qx * qx + qy * qy))
         mx, my, mz = tx - q * h, ty + p * h, tz
         ad = ad + self.g
         wn, we, wd = wind
         ux, uy, uz = vx - wn, vy - we, vz - wd
         if self.drag:
-            sp = np.sqrt(ux * ux + uy * uy + uz * uz) * self.c_t / self.m
-            an = an + -sp * ux
-            ae = ae + -sp * uy
-            ad = ad + -sp * uz
+            nsp = -(np.sqrt(ux * ux + uy * uy + uz * uz) * self.c_t / self.m)
+            an = an + nsp * ux
+            ae = ae + nsp * uy
+            ad = ad + nsp * uz
         cr = self.c_r
         mx = mx - cr * p
         my = my - cr * q
@@ -208,14 +209,18 @@ class BatchModel:
             an, ae, ad, mx, my, mz = an + fn, ae + fe, ad + fd, mx + ax, my + ay, mz + az
         return an, ae, ad, mx, my, mz
 
-    def deriv(self, st, wr, wind):
-        """d(vel, q, omega)/dt, ten (N,) arrays: dynamics' `d` on arrays (st as `forces`')."""
+    def deriv(self, st, wr, wind, out: np.ndarray) -> np.ndarray:
+        """d(vel, q, omega)/dt into out's ten (N,) rows: dynamics' `d` on arrays (st as `forces`')."""
         _, vx, vy, vz, qw, qx, qy, qz, p, q, r = st
-        ax, ay, az, mx, my, mz = self.forces(st, wr, wind)
+        out[0], out[1], out[2], mx, my, mz = self.forces(st, wr, wind)
         ix, iy, iz = self.ix, self.iy, self.iz
-        dp = (mx - q * r * self.izy) / ix
-        dq = (my - r * p * self.ixz) / iy
-        dr = (mz - p * q * self.iyx) / iz
+        np.multiply(0.5, -qx * p - qy * q - qz * r, out=out[3])
+        np.multiply(0.5, qw * p + qy * r - qz * q, out=out[4])
+        np.multiply(0.5, qw * q + qz * p - qx * r, out=out[5])
+        np.multiply(0.5, qw * r + qx * q - qy * p, out=out[6])
+        dp = np.divide(mx - q * r * self.izy, ix, out=out[7])
+        dq = np.divide(my - r * p * self.ixz, iy, out=out[8])
+        dr = np.divide(mz - p * q * self.iyx, iz, out=out[9])
         if not self.all_diag:
             I, J = self.I, self.Iinv
             lx = I[:, 0, 0] * p + I[:, 0, 1] * q + I[:, 0, 2] * r
@@ -223,15 +228,10 @@ class BatchModel:
             lz = I[:, 2, 0] * p + I[:, 2, 1] * q + I[:, 2, 2] * r
             gx, gy, gz = mx - (q * lz - r * ly), my - (r * lx - p * lz), mz - (p * ly - q * lx)
             full = ~self.diag
-            dp = np.where(full, J[:, 0, 0] * gx + J[:, 0, 1] * gy + J[:, 0, 2] * gz, dp)
-            dq = np.where(full, J[:, 1, 0] * gx + J[:, 1, 1] * gy + J[:, 1, 2] * gz, dq)
-            dr = np.where(full, J[:, 2, 0] * gx + J[:, 2, 1] * gy + J[:, 2, 2] * gz, dr)
-        return (ax, ay, az,
-                0.5 * (-qx * p - qy * q - qz * r),
-                0.5 * (qw * p + qy * r - qz * q),
-                0.5 * (qw * q + qz * p - qx * r),
-                0.5 * (qw * r + qx * q - qy * p),
-                dp, dq, dr)
+            np.copyto(dp, J[:, 0, 0] * gx + J[:, 0, 1] * gy + J[:, 0, 2] * gz, where=full)
+            np.copyto(dq, J[:, 1, 0] * gx + J[:, 1, 1] * gy + J[:, 1, 2] * gz, where=full)
+            np.copyto(dr, J[:, 2, 0] * gx + J[:, 2, 1] * gy + J[:, 2, 2] * gz, where=full)
+        return out
 
     def _air(self, pd, u, quat, rates, w):
         """dynamics' `_air_term` on arrays: each hub's airspeed, its H-force, flapping moment,
@@ -278,8 +278,7 @@ class BatchModel:
     def slope(self, x: np.ndarray, wr, wind, out: np.ndarray) -> np.ndarray:
         """d(state)/dt (13, N) of the stage state x into out: its velocity, then `deriv`."""
         out[0:3] = x[3:6]
-        for row, v in zip(out[3:], self.deriv(tuple(x[2:]), wr, wind)):
-            row[...] = v
+        self.deriv(tuple(x[2:]), wr, wind, out[3:])
         return out
 
     def rk4(self, x: np.ndarray, w0: np.ndarray, u: np.ndarray, dt: float, wind):
@@ -423,39 +422,40 @@ class BatchSimulator:
     # -- state -------------------------------------------------------------------
     def reset(self, pos_ned_m=None, vel_ned_m_s=None, q_ned_frd=None, omega_frd_rad_s=None,
               rotor_speed_rad_s=None, mask=None) -> None:
-        """Place the vehicles of `mask` (all by default): each part (3|4, N) or None for
-        zeros (level, at rest, rotors stopped). On or below the ground they rest there, level."""
+        """Place the vehicles of `mask` (all by default): each part (3|4, N), or one column per
+        selected vehicle, or None for zeros (level, at rest, rotors stopped). On or below the
+        ground they rest there, level."""
         N, n = self.N, self.n
-        sel = np.ones(N, bool) if mask is None else np.asarray(mask, bool)
-        idx = np.flatnonzero(sel)
-        x = np.zeros((N_STATE, len(idx)))
+        idx = np.arange(N) if mask is None else np.flatnonzero(np.asarray(mask, bool))
+        m = len(idx)
+
+        def theirs(v, k):                  # (k, m): the selected vehicles' columns of v
+            v = np.asarray(v, float)
+            return v if v.ndim == 2 and v.shape[1] == m else np.broadcast_to(v, (k, N))[:, idx]
+        x = np.zeros((N_STATE, m))
         x[QW] = 1.0
         for rows, v in ((slice(0, 3), pos_ned_m), (slice(3, 6), vel_ned_m_s),
                         (slice(6, 10), q_ned_frd), (slice(10, 13), omega_frd_rad_s)):
             if v is not None:
-                x[rows] = np.broadcast_to(np.asarray(v, float), (rows.stop - rows.start, N))[:, idx]
+                x[rows] = theirs(v, rows.stop - rows.start)
         nq = np.sqrt((x[6:10] ** 2).sum(axis=0))
         if not (nq > 0).all():
             raise ValueError("q_ned_frd must be non-zero quaternions")
         x[6:10] /= nq
         self.x[:, idx] = x
-        self.w[:, idx] = 0.0 if rotor_speed_rad_s is None else np.broadcast_to(
-            np.asarray(rotor_speed_rad_s, float), (n, N))[:, idx]
-        for a in (self.landed, self.crashed, self.contact):
-            a[sel] = False
-        self.t_s[sel] = 0.0
-        self.ground_acc_d[sel] = 0.0
-        self.gust[:, sel] = 0.0
-        self.wind_ned_m_s[:, sel] = 0.0
+        self.w[:, idx] = 0.0 if rotor_speed_rad_s is None else theirs(rotor_speed_rad_s, n)
+        for a in (self.landed, self.crashed, self.contact, self.t_s, self.ground_acc_d):
+            a[idx] = 0
+        for a in (self.gust, self.wind_ned_m_s, self.ba, self.bg, self.gps_err):
+            a[:, idx] = 0.0
         if self.cfg.ground:
-            self._settle(sel & (self.x[PD] >= 0.0))
+            down = np.zeros(N, bool)
+            down[idx[x[PD] >= 0.0]] = True
+            self._settle(down)
         w = self.w[:, idx]
         for a, b in zip(self.wrench, self.model.wrench(w, np.zeros_like(w), idx)):
             a[..., idx] = b
         s = self.cfg.sensors
-        self.ba[:, sel] = 0.0
-        self.bg[:, sel] = 0.0
-        self.gps_err[:, sel] = 0.0
         if mask is None:
             k = self._gps_k
             self.next_gps_t = np.full(N, s.gps_start_s)
@@ -464,12 +464,12 @@ class BatchSimulator:
             self._q_i = np.zeros(N, int)                   # each vehicle's next slot
             self.gps = BatchGps(np.zeros(N, bool), np.full(N, np.nan), np.zeros((3, N)), np.zeros((3, N)))
         else:
-            self.next_gps_t[sel] = s.gps_start_s
-            self._q_rel[:, sel] = np.inf
-            self.gps.new[sel] = False
-            self.gps.t_s[sel] = np.nan
-            self.gps.pos_ned_m[:, sel] = 0.0
-            self.gps.vel_ned_m_s[:, sel] = 0.0
+            self.next_gps_t[idx] = s.gps_start_s
+            self._q_rel[:, idx] = np.inf
+            self.gps.new[idx] = False
+            self.gps.t_s[idx] = np.nan
+            self.gps.pos_ned_m[:, idx] = 0.0
+            self.gps.vel_ned_m_s[:, idx] = 0.0
         self._imu = None                    # sampled when first read
 
     def _settle(self, sel: np.ndarray) -> None:

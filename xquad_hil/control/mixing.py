@@ -27,6 +27,7 @@ class Allocation:
         self.inv = np.linalg.pinv(a).tolist()          # w^2 = inv [T, tx, ty, tz]
         self.wmin = [x.min_speed_rad_s for x in r]
         self.wmax = [x.max_speed_rad_s for x in r]
+        self._rows = tuple(zip(self.inv, self.wmin, self.wmax))
         self.to_throttle = airframe.speed_to_throttle
         self.n = len(r)
         self.idle = (0.0,) * self.n                    # every motor stopped
@@ -36,10 +37,10 @@ class Allocation:
     def speeds(self, thrust_n: float, tx: float, ty: float, tz: float) -> list[float]:
         """Rotor speeds (rad/s, airframe order), each within its [min, max]."""
         out = []
-        for k, (a, b, c, d) in enumerate(self.inv):
+        for (a, b, c, d), lo, hi in self._rows:
             w2 = a * thrust_n + b * tx + c * ty + d * tz
             w = math.sqrt(w2) if w2 > 0.0 else 0.0
-            out.append(min(max(w, self.wmin[k]), self.wmax[k]))
+            out.append(lo if w < lo else hi if w > hi else w)     # min(max(w, lo), hi)
         return out
 
     def commands(self, thrust_n: float, tx: float, ty: float, tz: float) -> list[float]:

@@ -93,6 +93,9 @@ class Airframe:
     def speed_to_throttle(self, w: float) -> float:
         """Inverse of throttle_to_speed (the lowest throttle reaching speed w)."""
         c = self.throttle_curve
+        if len(c) == 2:                       # the common linear curve: the loop's one segment
+            (u0, w0), (u1, w1) = c
+            return (u0 + (u1 - u0) * (w - w0) / (w1 - w0) if w1 > w0 else u0) if w <= w1 else 1.0
         for (u0, w0), (u1, w1) in zip(c, c[1:]):
             if w <= w1:
                 return u0 + (u1 - u0) * (w - w0) / (w1 - w0) if w1 > w0 else u0

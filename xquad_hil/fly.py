@@ -4,6 +4,7 @@ pty pair), as a node in this process over an in-memory link, or called directly.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -17,6 +18,7 @@ from .flightspec import FlightSpec, airframe_of
 from .proc import stop_process
 from .link.ports import TcpPort, UdpPort, parse_url
 from .pilot import ScenarioPilot, load_scenario
+from .sim.faults import check_faults
 from .sim.simulator import with_thrust_mismatch
 
 
@@ -108,12 +110,16 @@ class Flight:
         from .hil.profiles import load_profile
         from .record.metrics import FIGURES, FlightMetrics, stick_scaling
         self.spec, self.clock, self.link, self.seed = spec, clock, spec.link.kind, spec.seed
-        sc = self.sc = load_scenario(spec.scenario.file)
+        sc = load_scenario(spec.scenario.file)
+        if spec.faults:                       # the spec's faults fly beside the scenario's [[faults]]
+            sc = dataclasses.replace(sc, faults=(*sc.faults, *spec.faults))
+        self.sc = sc
         self.exps = expectations(sc.expect, spec.expect, FIGURES)
         self.ctrl = spec.controller.name or sc.controller
         self.params = dict(spec.controller.params)
         self.loaded = _controller(self.ctrl, sc, spec.controller.params_file, self.params)
         af = self.nominal = airframe_of(spec.airframe)     # what the controller is told (not the disturbance)
+        check_faults(sc.faults, af, lockstep_link=self.link != "direct" and not spec.pacing.realtime)
         if sc.thrust_mismatch is not None:
             af = with_thrust_mismatch(af, sc.thrust_mismatch)
         self.af = af
@@ -145,9 +151,11 @@ class Flight:
             close()
         return t0, t_end, interrupted
 
-    def summary(self, s, wall, loop_wall, c, track, armed, events, fault, slot, interrupted) -> dict:
+    def summary(self, sim, wall, loop_wall, c, track, armed, events, fault, slot, interrupted) -> dict:
+        """The flight's summary from its simulator at the end (sim.Simulator) and the rest."""
         from .ci.expect import check
         from .record.metrics import TRACKING
+        s = sim.truth
         tracking = {k: _figure(v) for k, v in track.result().items()}
         figures = {k: _figure(v) for k, v in self.metrics.result().items()}
         figures.update({col: tracking[k] for col, k in TRACKING.items()})
@@ -175,6 +183,8 @@ class Flight:
             "controller_traceback": fault.detail if fault is not None else None,
             "controller_late_loops": slot.late if slot is not None else None,
             "events": [f"{t:.2f} {k}: {txt}" for t, k, txt in events],
+            "faults": [f.as_dict() for f in self.sc.faults],
+            "battery": battery_summary(sim.injection) if sim.battery is not None else None,
             "interrupted": type(interrupted).__name__ if interrupted is not None else None,
             "stop_reason": STOPPED.get(type(interrupted).__name__, str(interrupted)) if interrupted else None,
         }
@@ -238,23 +248,27 @@ def _fly_direct(flight: Flight, status) -> dict:
     rate = spec.pacing.rate_hz or profile.sensor_rate_hz
     sensors = spec.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
     sim = Simulator(af, seed=flight.seed, wind=flight.wind, sensors=sensors, crash_ends_flight=sc.crash_ends_flight)
+    sim.schedule(sc.faults)
     slot = Slot(flight.loaded.new(flight.nominal, rate), len(af.rotors), rate)
     _set_params(slot, flight.params)
     run, rec, tel = _direct_recording(flight, sim) if flight.recording else (None, None, None)
     track = flight.tracking(rec)
     metrics, *rest = flight.observers
+    if rec is not None and sim.battery is not None:
+        from .record.battery import BatteryPlot
+        rest.append(BatteryPlot(sim, rec.series))
     loop = DirectLoop(sim, slot, profile, rate_hz=rate, pilot=flight.pilot,
                       observers=[metrics, track, *rest, *([rec] if rec is not None else [])],
                       clock=flight.clock, speed=flight.speed, status=status, telemetry=tel)
     t0, t_end, interrupted = flight.fly(loop.run, rec.close if rec is not None else lambda: None)
     wall, c = t_end - t0, loop.c
     return {
-        **flight.summary(sim.truth, wall, loop.wall_s or wall, c, track, loop.armed, loop.events, loop.fault,
+        **flight.summary(sim, wall, loop.wall_s or wall, c, track, loop.armed, loop.events, loop.fault,
                          slot, interrupted),
         "mode": "lockstep", "loop_cpu_s": round(loop.cpu_s, 4), "dropped_answers": loop.dropped,
         "timing": {"overruns": 0, "skipped_sensor_steps": 0, "longest_stall_ms": 0.0, "closest_sends_ms": None},
         "link_stats": {"tx_msgs": 0, "rx_msgs": 0, "bad_frames": 0, "lockstep_timeouts": 0,
-                       "nonfinite_controls": 0, "failsafes": c.failsafes},
+                       "nonfinite_controls": 0, "failsafes": c.failsafes, "fault_drops": c.fault_drops},
         "run": run, "tlog": None, "rrd": str(rec.path) if rec is not None else None, "gcs": None,
     }
 
@@ -293,7 +307,7 @@ def _fly_linked(flight: Flight, status) -> dict:
     loop_wall = t_end - sess.scheduler.t_wall0 if sess.scheduler.t_wall0 else wall
     n, tm = sess.node, sess.scheduler.timing
     return {
-        **flight.summary(sess.sim.truth, wall, loop_wall, n.c, track, n.armed, n.events,
+        **flight.summary(sess.sim, wall, loop_wall, n.c, track, n.armed, n.events,
                          node.fault if node is not None else None, node.slot if node is not None else None,
                          interrupted),
         "mode": "realtime" if spec.pacing.realtime else "lockstep",
@@ -301,7 +315,8 @@ def _fly_linked(flight: Flight, status) -> dict:
                    "longest_stall_ms": round(tm.longest_stall_s * 1e3, 2),
                    "closest_sends_ms": round(tm.closest_sends_s * 1e3, 3) if tm.period_err_s else None},
         "link_stats": {**sess.link.stats(), "lockstep_timeouts": n.c.lockstep_timeouts,
-                       "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes},
+                       "nonfinite_controls": n.c.nonfinite_controls, "failsafes": n.c.failsafes,
+                       "fault_drops": n.c.fault_drops},
         "run": sess.run,
         "tlog": str(sess.tlog_path) if sess.tlog_path else None,
         "rrd": str(sess.recorder.path) if sess.recorder is not None else None,
@@ -335,7 +350,7 @@ def _linked_session(flight: Flight, status):
                         seed=flight.seed, log_dir=flight.log_dir, tag=flight.sc.name, rate_hz=spec.pacing.rate_hz,
                         flightgear=spec.link.flightgear, wind=flight.wind, sensors=spec.sensors,
                         gcs_url=spec.link.gcs, connect_timeout_s=min(20.0, timeout_s) if timeout_s else 20.0,
-                        crash_ends_flight=flight.sc.crash_ends_flight)
+                        crash_ends_flight=flight.sc.crash_ends_flight, faults=flight.sc.faults)
     sess = build_session(cfg, pilot=flight.pilot, recorder_factory=rec_factory, port=port, status=status,
                          clock=flight.clock, observers=flight.observers)
     proc = None
@@ -373,6 +388,20 @@ def _start_controller(flight: Flight, url: str):
     return subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
 
 
+def battery_summary(inj) -> dict:
+    """The pack over the flight (sim.injection's): voltages (V), charge used (mAh), what is left (%)."""
+    b = inj.battery_state
+    return {"start_v": round(inj.started_v, 3), "end_v": round(b.voltage_v, 3), "min_v": round(inj.min_v, 3),
+            "used_mah": round(b.consumed_mah, 1), "remaining_pct": round(b.remaining_pct, 1),
+            "current_a": round(b.current_a, 2)}
+
+
+def battery_line(b: dict) -> str:
+    """`  battery: 12.5 -> 11.2 V (11.1 V at the lowest), 1,240 mAh used, 44 % left`"""
+    return (f"  battery: {b['start_v']:.1f} -> {b['end_v']:.1f} V ({b['min_v']:.1f} V at the lowest), "
+            f"{b['used_mah']:,.0f} mAh used, {b['remaining_pct']:.0f} % left")
+
+
 def summary_text(s: dict) -> str:
     """The summary as `fly` prints it: a few lines."""
     ls, tr = s["link_stats"], s["tracking"]
@@ -399,6 +428,7 @@ def summary_text(s: dict) -> str:
         f"  {states_text(s['crashed'], s['landed'], s['armed_at_end'])}",
         *track,
         f"  energy {s['energy_j']:.0f} J (rotor shafts)",
+        *([battery_line(s["battery"])] if s.get("battery") else []),
         link,
         *(f"  event {e}" for e in s["events"]),
         *judged,

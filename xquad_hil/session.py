@@ -41,6 +41,7 @@ class SessionConfig:
     flightgear: str | None = None
     connect_timeout_s: float | None = None
     crash_ends_flight: bool = True       # False: a crashed vehicle may lift off again
+    faults: tuple = ()                   # sim.faults.Fault, scheduled in simulated time
     rt_priority: int = RT_FIFO           # real time: the SCHED_FIFO priority asked for (0: none)
 
 
@@ -116,6 +117,7 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
     sensors = cfg.sensors or SensorConfig(gps_rate_hz=profile.gps_rate_hz, gps_delay_s=profile.gps_delay_s)
     sim = Simulator(af, seed=cfg.seed, noise=cfg.noise, wind=cfg.wind, sensors=sensors,
                     crash_ends_flight=cfg.crash_ends_flight)
+    sim.schedule(cfg.faults)
     url = cfg.link_url or profile.default_link
     node, face = _node(cfg, profile, sim, omap, pilot, url, lockstep)
     port = port if port is not None else open_port(url)    # first: a bad URL leaves no empty logs
@@ -132,6 +134,14 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
                       flushers=[w.tlog] if w.tlog is not None else [])
     sess = Session(sim, node, w.link, w.router, sched, w.run, w.tlog_path, closers=w.closers, seed=cfg.seed,
                    gcs_link=w.gcs, gcs_face=face)
+    if sim.battery is not None and profile.battery_rate_hz and profile.battery_link:
+        from .hil.battery_out import BatteryOut
+        try:
+            sched.observers.append(BatteryOut(sess.extra_link(profile.battery_link), sim, profile.battery_rate_hz,
+                                              tap=w.tlog))
+        except BaseException:
+            sess.close()
+            raise
     if cfg.flightgear:
         from .record.flightgear import FlightGearOut
         fg = FlightGearOut(cfg.flightgear)
@@ -146,6 +156,9 @@ def build_session(cfg: SessionConfig, *, pilot=None, port=None, recorder_factory
         sched.observers.append(rec)
         sess.recorder = rec
         sess.closers.insert(0, rec.close)
+        if sim.battery is not None:
+            from .record.battery import BatteryPlot
+            sched.observers.append(BatteryPlot(sim, rec.series))
     return sess
 
 
@@ -156,6 +169,7 @@ def _node(cfg: SessionConfig, profile, sim, omap, pilot, url: str, lockstep: boo
     if cfg.gcs_url and profile.gcs == "telemetry":
         from .hil.gcs import GcsFace
         face = GcsFace()
+        face.battery = lambda: sim.battery
         pilot = face.pilot(fallback=pilot)
     rate = cfg.rate_hz or profile.sensor_rate_hz
     if profile.wire == "ardupilot-json":

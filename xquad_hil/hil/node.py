@@ -19,6 +19,7 @@ from .outputs import OutputMap, armed_by_outputs, check_controls, rotor_commands
 
 HIL_ACTUATOR_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 NO_REPLY: tuple = ()
+FAULT_EVENTS = {"fault": mavlink.MAV_SEVERITY_WARNING, "fault-end": mavlink.MAV_SEVERITY_NOTICE}
 __all__ = ["HilNode", "StepSample", "STAGES", "Counters", "HIL_ACTUATOR_ID"]
 
 
@@ -64,6 +65,7 @@ class HilNode:
         self._last_act_us = -1
         self._sim_events = 0
         self._held_gps = None             # a fix released during skipped steps, not yet sent
+        self._text_id = 0                 # the last STATUSTEXT chunk id used
         self.next_heartbeat_s = 0.0
 
     # -- time ------------------------------------------------------------------
@@ -230,6 +232,9 @@ class HilNode:
         if len(ev) > self._sim_events:
             for e in ev[self._sim_events:]:
                 self.events.append((e.t_s, e.kind, e.text))
+                if e.kind in FAULT_EVENTS:
+                    self._text_id = self._text_id % 65535 + 1      # a long one goes in chunks
+                    self.out.texts += codec.statustexts(FAULT_EVENTS[e.kind], f"{e.kind}: {e.text}", self._text_id)
             self._sim_events = len(ev)
 
     def skip(self, n: int) -> None:

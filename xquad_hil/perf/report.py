@@ -52,6 +52,9 @@ def _compute_lines(r: dict) -> list[str]:
     if "sim_step_aero_us" in s:
         L.append(f"  every aero term on           {s['sim_step_aero_us']:8.2f} us   ({s['aero_vs_plain']:.2f}x the "
                  f"plain step; paper-x-aero)")
+    if "sim_step_faults_us" in s:
+        L.append(f"  with a battery, 3 faults     {s['sim_step_faults_us']:8.2f} us   (paper-x-3s, a motor at 70 %, "
+                 f"IMU vibration, GPS degraded: {s['sim_step_faults_us'] / s['sim_step_imu_read_us']:.2f}x)")
     L.append(f"HIL_SENSOR pack / parse       {c['hil_sensor_pack_us']:8.2f} / {c['hil_sensor_parse_us']:.2f} us"
              + (f" (pymavlink's pack {c['hil_sensor_pack_pymavlink_us']:.2f})"
                 if "hil_sensor_pack_pymavlink_us" in c else ""))

@@ -161,7 +161,8 @@ class QuadVectorEnv(VectorEnv):
 
     def step(self, actions):
         t, b, N = self.task, self.b, self.num_envs
-        a = np.clip(np.asarray(actions, float).T, -1.0, 1.0)            # (k, N)
+        a = np.array(np.asarray(actions).T, float, order="C")       # (k, N): contiguous rows
+        np.clip(a, -1.0, 1.0, out=a)
         on = self.ref_on[np.minimum(self.k, t.steps)]
         w = self._speeds(a)
         if not on.all():

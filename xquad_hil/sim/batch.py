@@ -524,8 +524,8 @@ class BatchSimulator:
             z = self.rng.standard_normal((6, self.N), np.float32)
             rd = math.sqrt(dt_s)
             s = cfg.sensors
-            self.ba = self.ba + (s.accel_bias_walk_m_s2_sqrt_s * rd) * z[0:3]
-            self.bg = self.bg + (s.gyro_bias_walk_rad_s_sqrt_s * rd) * z[3:6]
+            self.ba += (s.accel_bias_walk_m_s2_sqrt_s * rd) * z[0:3]
+            self.bg += (s.gyro_bias_walk_rad_s_sqrt_s * rd) * z[3:6]
         self._imu = None
         self._step_gps()
 

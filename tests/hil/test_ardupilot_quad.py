@@ -28,7 +28,7 @@ NOISE = {"ready_after_s": 0.09,                     # 41.43-41.52 s
          "waypoint_plan_pass_max_m": 0.007,         # 1.005-1.012 m
          "mission_track_error_max_m": 0.011,        # 0.315-0.326 m
          "rtl_land_from_home_m": 0.038}             # 0.004-0.042 m: ArduPilot's GPS steps
-AHEAD = {"waypoint_pass_error_max_m": "ours 0.833-0.834 m in 2 flights, the built-in X 0.846 in 1: not traced "
+AHEAD = {"waypoint_pass_error_max_m": "ours 0.833-0.834 m in 2 flights, the built-in X 0.846-0.862 in 2: not traced "
                                       "(docs/ardupilot.md)"}
 
 

@@ -62,6 +62,7 @@ class Scenario:
     expect: tuple                   # ci.expect.Expectation: the [expect] table
     reference: tuple = ()           # control.reference.Piece: [[reference]], or from the hold steps
     wind: WindConfig = WindConfig()  # the [wind] table: mean, gusts, Dryden turbulence
+    faults: tuple = ()              # sim.faults.Fault: [[faults]] (docs/faults.md)
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
@@ -114,9 +115,11 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     expect = from_table(t.sub("expect", {}), FIGURES)
     ref = pieces_from_table(t) if t.has("reference") else pieces_from_steps(steps)
     wind = wind_from_table(t.sub("wind", {}))
+    from .sim.faults import faults_from_table
+    faults = faults_from_table(t) if t.has("faults") else ()
     t.done()
     return Scenario(name, desc, str(path), dur, ctrl, sl, mism, hold, tuple(steps), tuple(params),
-                    after == "stay-down", expect, ref, wind)
+                    after == "stay-down", expect, ref, wind, faults)
 
 
 class ScenarioPilot:

@@ -46,7 +46,7 @@ class ControllerNode:
         self.next_hb_wall_s = 0.0
         self.t0_us = None
         self.loops = 0
-        self._gps = self._frame = self._frame_t = self._ref = self._truth = None
+        self._gps = self._frame = self._frame_t = self._ref = self._truth = self._battery = None
         self._n_out = max(16, max(i for i, _ in self.pairs) + 1)
         self._text_id = 0                # the last chunked STATUSTEXT's id
 
@@ -77,6 +77,9 @@ class ControllerNode:
             return self._loop(msg)
         if t == "HIL_RC_INPUTS_RAW":
             self._frame, self._frame_t = wire.stick_frame(codec.rc_channels(msg)), self._t(msg.time_usec)
+            return []
+        if t == "BATTERY_STATUS":
+            self._battery = wire.battery_from_wire(codec.battery_status_wire(msg))
             return []
         if t == "HIL_GPS":
             self._gps = wire.gps_from_wire(codec.hil_gps_wire(msg), self.geo)
@@ -115,7 +118,7 @@ class ControllerNode:
         controls = ZEROS_16 if self._n_out == 16 else [0.0] * self._n_out
         if self.fault is None:
             inp = Inputs(ts, wire.imu_from_wire(ts, codec.hil_sensor_wire(msg)), self._gps, self._frame,
-                         self._frame_t, self._ref, self._truth if self.slot.truth_fed else None)
+                         self._frame_t, self._ref, self._truth if self.slot.truth_fed else None, self._battery)
             self._gps = None
             try:
                 cmd = self.slot.call(inp)

@@ -5,8 +5,8 @@ called directly; the wire's units stay in the codec.
 """
 from __future__ import annotations
 
-from ..hil.codec import gps_si, sticks_from_pulses
-from .api import GpsFix, ImuReading, Reference, StickFrame, VehicleState
+from ..hil.codec import UNKNOWN_CELL_MV, gps_si, sticks_from_pulses
+from .api import BatteryReading, GpsFix, ImuReading, Reference, StickFrame, VehicleState
 
 _new = tuple.__new__      # a NamedTuple from its fields without its Python-level __new__ (hot path)
 
@@ -35,3 +35,10 @@ def stick_frame(ch) -> StickFrame:
     """A controller's StickFrame from receiver pulses (us): HIL_RC_INPUTS_RAW channels 1-5
     (aileron, elevator, throttle, rudder, aux; aux 0 = absent)."""
     return StickFrame(*sticks_from_pulses(ch))
+
+
+def battery_from_wire(w) -> BatteryReading:
+    """A controller's BatteryReading from battery_wire's values (or a BATTERY_STATUS's): the
+    voltage is the known cells' sum."""
+    cells, ca, mah, pct = w
+    return BatteryReading(sum(c for c in cells if c != UNKNOWN_CELL_MV) * 1e-3, ca * 0.01, float(mah), float(pct))

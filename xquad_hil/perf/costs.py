@@ -19,8 +19,10 @@ def _us(f, n: int) -> float:
 def sim_costs(n: int = 500, rounds: int = 40) -> dict:
     """Per call (us): the model's RK4 step alone (the reference: the same 13 states,
     plain floats), the sensors' sample, the whole `Simulator.step` (its truth built, the IMU
-    left until read), a step whose IMU is read, as a bridge reads it, and the step of
-    `AERO_AIRFRAME` with every aerodynamic term on (`every_aero_term`); each timed over `n`
+    left until read), a step whose IMU is read, as a bridge reads it, the step of
+    `AERO_AIRFRAME` with every aerodynamic term on (`every_aero_term`), and the IMU-read step
+    with a battery (paper-x-3s) and three active faults (a motor at 70 %, IMU vibration, a
+    degraded GPS: every boundary of the step shaped, sim/injection.py); each timed over `n`
     steps of a fresh flight 5 km up, the rounds interleaved, the best round kept (the least
     disturbed by the rest of the machine). The ratios are figures to read, not bars."""
     from ..sim.airframe import load_airframe
@@ -31,8 +33,14 @@ def sim_costs(n: int = 500, rounds: int = 40) -> dict:
     cmd = [w * 1.001, w, w * 0.999, w]
     wind = (0.0, 0.0, 0.0)
 
-    def fresh(a=af) -> Simulator:
+    from ..sim.faults import parse_fault
+    af_3s = load_airframe("paper-x-3s")
+    faults = tuple(parse_fault(f) for f in ("motor rotor=1 efficiency=0.7 at=0", "imu vibration_m_s2=2 at=0",
+                                            "gps degraded=3 at=0"))
+
+    def fresh(a=af, faults=()) -> Simulator:
         sim = Simulator(a, seed=0)
+        sim.schedule(faults)
         sim.reset(pos_ned_m=(0.0, 0.0, -5000.0), rotor_speed_rad_s=[w] * 4)
         return sim
 
@@ -62,17 +70,21 @@ def sim_costs(n: int = 500, rounds: int = 40) -> dict:
     def step_aero(sim):
         step(sim)
 
-    best = {f: float("inf") for f in (rk4, sensors, step, step_read, step_aero)}
+    def step_faults(sim):                     # the IMU-read step, with the battery and the faults
+        step_read(sim)
+
+    best = {f: float("inf") for f in (rk4, sensors, step, step_read, step_aero, step_faults)}
     clock = time.perf_counter
     for _ in range(rounds):
         for f in best:
-            sim = fresh(aero_af if f is step_aero else af)
+            sim = fresh(af_3s, faults) if f is step_faults else fresh(aero_af if f is step_aero else af)
             t0 = clock()
             f(sim)
             best[f] = min(best[f], (clock() - t0) / n * 1e6)
     dyn, sens, whole = best[rk4], best[sensors], best[step]
     return {"dynamics_us": round(dyn, 2), "sensors_us": round(sens, 2), "sim_step_us": round(whole, 2),
             "sim_step_imu_read_us": round(best[step_read], 2),
+            "sim_step_faults_us": round(best[step_faults], 2),
             "dyn_plus_sensors_us": round(dyn + sens, 2), "step_vs_rk4": round(whole / dyn, 3),
             "sim_step_aero_us": round(best[step_aero], 2), "aero_vs_plain": round(best[step_aero] / whole, 3)}
 

@@ -90,7 +90,8 @@ def figures(att, height, truth_rpy, t_fault_s: float, hover_s: float = HOVER_S, 
     """From rows (boot ms, ...): over the hover with the fault, the largest tilt (deg, the
     transient included), the steady tilt (mean over the settled part), the yaw's drift (deg,
     the end against the fault's start) and its widest swing, the lowest height and the settled
-    mean (m); the truth's (SIM_STATE) tilt beside the estimate's."""
+    mean (m), and the drop from the height before the fault (m; the heights are from
+    ArduPilot's EKF origin, a centimetre off home either way); the truth's (SIM_STATE) tilt beside the estimate's."""
     t0, ts, t1 = (1000 * v for v in (t_fault_s, t_fault_s + settle_s, t_fault_s + hover_s))
 
     def win(rows, a, b):
@@ -100,6 +101,7 @@ def figures(att, height, truth_rpy, t_fault_s: float, hover_s: float = HOVER_S, 
     h, h_s = win(height, t0, t1), win(height, ts, t1)
     before = [r for r in att if t0 - 1000 <= r[0] <= t0]
     yaw0 = before[-1][3] if before else a[0][3]
+    h0 = [r[1] for r in height if r[0] < t0][-1]
     swing = [_wrap_deg(r[3] - yaw0) for r in a]
     return {"max_tilt_deg": max(_tilt(r[1], r[2]) for r in a),
             "steady_tilt_deg": statistics.fmean(_tilt(r[1], r[2]) for r in a_s),
@@ -108,6 +110,7 @@ def figures(att, height, truth_rpy, t_fault_s: float, hover_s: float = HOVER_S, 
             "yaw_drift_deg": swing[-1],
             "yaw_swing_deg": max(swing, key=abs),
             "height_min_m": min(r[1] for r in h),
+            "height_drop_m": h0 - min(r[1] for r in h),
             "steady_height_m": statistics.fmean(r[1] for r in h_s)}
 
 
@@ -184,7 +187,7 @@ def pair(root: Path, sims=SIMS, instance: int = 1, speedup: float = 3.0) -> list
 
 
 FIGURES = ("max_tilt_deg", "steady_tilt_deg", "max_tilt_truth_deg", "steady_tilt_truth_deg", "yaw_drift_deg",
-           "yaw_swing_deg", "height_min_m", "steady_height_m")
+           "yaw_swing_deg", "height_min_m", "height_drop_m", "steady_height_m")
 
 
 def spread(flights: list[dict]) -> dict:

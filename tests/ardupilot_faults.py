@@ -124,7 +124,7 @@ def motor_flight(sim: str, root: Path, work: Path, instance: int = 1, speedup: f
     hil_args: tuple = ()
     if sim == "xquad":
         e = equivalent_efficiency(load_airframe("ardupilot-quad")) if efficiency is None else efficiency
-        out["fault"] = f"motor rotor={MOTOR} efficiency={e:.4f} at={FAULT_AT_S:g}"
+        out["fault"] = f"motor rotor={MOTOR} efficiency={round(e, 4):g} at={FAULT_AT_S:g}"
         hil_args = ("--fault", out["fault"])
     else:
         out["fault"] = f"SIM_ENGINE_MUL {ENGINE_MUL:g}, SIM_ENGINE_FAIL {1 << (MOTOR - 1)} at {FAULT_AT_S:g} s"

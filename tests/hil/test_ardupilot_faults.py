@@ -3,7 +3,7 @@ fault against ArduPilot's built-in quad (`--model x`) with SIM_ENGINE_MUL 0.7 on
 the same build, parameters and script (tests/ardupilot_faults.py), flights alternating.
 
 The flights run when ARDUPILOT_ROOT points at an ArduPilot tree with build/sitl/bin/arducopter
-and skip otherwise (about 15 minutes). The efficiency that matches SIM_ENGINE_MUL is checked
+and skip otherwise (10 flights of about 31 s each at --speedup 3, plus any wait for the peer lock). The efficiency that matches SIM_ENGINE_MUL is checked
 without ArduPilot, against the built-in motor's own thrust formula.
 """
 import math
@@ -57,7 +57,7 @@ def test_both_hold_the_hover_with_a_weak_motor(flights):
         assert abs(f["steady_height_m"] - af.TAKEOFF_ALT_M) < 0.3, f["sim"]
         assert f["steady_tilt_truth_deg"] < 0.5 and abs(f["yaw_drift_deg"]) < 5.0, f["sim"]
     xq = [f for f in flights if f["sim"] == "xquad"]
-    assert all(f"fault: {xq[0]['fault'].rsplit(' at=', 1)[0]}" in f["xquad_out"] for f in xq)
+    assert all(f"fault: {f['fault'].rsplit(' at=', 1)[0]} at t={apf.FAULT_AT_S:.2f} s" in f["xquad_out"] for f in xq)
 
 
 def _builtin_instant_loss() -> float:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..errors import UserError
-from ..sim.airframe import Airframe, load_airframe
+from ..sim.airframe import AERO_KEYS, Aero, Airframe, load_airframe
 
 
 def _fmt(v: float) -> str:
@@ -28,6 +28,8 @@ class Measured:
     curve: list | None = None                # [[throttle 0..1, rad/s], ...]
     max_speed: float | None = None           # rad/s
     arm_length_m: float | None = None        # the rotors' distance from the centre
+    rotor_drag: float | None = None          # H-force k_d, N/((rad/s)(m/s)) per rotor (bench drag)
+    body_drag: float | None = None           # quadratic drag, N/(m/s)^2 (bench drag; replaces parasitic)
 
 
 def build_text(name: str, base: Airframe, measured: Measured) -> str:
@@ -47,8 +49,9 @@ def build_text(name: str, base: Airframe, measured: Measured) -> str:
              "inertia_kg_m2 = [" + ",\n                 ".join(
                  "[" + ", ".join(_fmt(float(v)) for v in row) + "]" for row in I) + "]",
              f"crash_speed_m_s = {_fmt(base.crash_speed_m_s)}   # from base airframe {base.name}", "",
-             "[drag]   # from base airframe " + base.name,
-             f"translational_n_s2_m2 = {_fmt(base.drag_n_s2_m2)}",
+             "[drag]   # rotational: from base airframe " + base.name,
+             f"translational_n_s2_m2 = {_fmt(ms.body_drag if ms.body_drag is not None else base.drag_n_s2_m2)}"
+             f"   # {src('body_drag')}",
              f"rotational_n_m_s = {_fmt(base.rot_drag_n_m_s)}", "",
              "[propulsion]",
              f"k_thrust_n_s2_rad2 = {_fmt(kt if kt is not None else r0.k_thrust)}   # {src('k_thrust')}",
@@ -69,7 +72,33 @@ def build_text(name: str, base: Airframe, measured: Measured) -> str:
                   f"position_frd_m = [{_fmt(round(x, 6))}, {_fmt(round(y, 6))}, {_fmt(z)}]"
                   + ("   # measured arm length" if arm_length_m is not None else ""),
                   f'spin = "{"cw" if r.spin_dir > 0 else "ccw"}"', ""]
-    return "\n".join(lines)
+    return "\n".join(lines + _aero_lines(base, ms, src))
+
+
+def _aero_lines(base: Airframe, ms: Measured, src) -> list[str]:
+    """The [aero] section: the base airframe's, the measured rotor drag over it; none when
+    neither has one. A measured body drag is the only quadratic drag (the parasitic set to 0)."""
+    if base.aero is None and ms.rotor_drag is None:
+        return []
+    a = base.aero or Aero()
+    if ms.rotor_drag is not None:
+        a = replace(a, h_force_inplane_n_s2_rad_m=ms.rotor_drag)
+    if ms.body_drag is not None:
+        a = replace(a, parasitic_drag_frd_n_s2_m2=(0.0, 0.0, 0.0))
+    out = ["[aero]   # from base airframe " + base.name + " but where noted"]
+    for k in AERO_KEYS:
+        v = getattr(a, k)
+        note = {"h_force_inplane_n_s2_rad_m": "   # " + src("rotor_drag"),
+                "parasitic_drag_frd_n_s2_m2": "   # in [drag] (bench drag)" if ms.body_drag is not None else ""
+                }.get(k, "")
+        if isinstance(v, bool):
+            text = "true" if v else "false"
+        elif isinstance(v, tuple):
+            text = "[" + ", ".join(_fmt(float(x)) for x in v) + "]"
+        else:
+            text = _fmt(float(v))
+        out.append(f"{k} = {text}{note}")
+    return out + [""]
 
 
 def write_checked(path: Path, text: str) -> Airframe:
@@ -101,9 +130,19 @@ def write_checked(path: Path, text: str) -> Airframe:
         raise
 
 
+def _drag(log: Path, base: Airframe, kw: dict) -> dict:
+    """rotor_drag, body_drag from a flight log, with the mass and K_T measured so far over the base's."""
+    from .drag import drag_from_log
+    af = replace(base, mass_kg=kw.get("mass", base.mass_kg),
+                 rotors=tuple(replace(r, k_thrust=kw.get("kt", r.k_thrust)) for r in base.rotors))
+    r = drag_from_log(log, af)
+    return {"rotor_drag": r["rotor_drag_n_s2_rad_m"]["value"], "body_drag": r["body_drag_n_s2_m2"]["value"]}
+
+
 def airframe_from(name: str, out: Path, base_name: str = "paper-x", *, inertia: Path | None = None,
                   pendulum: list[Path] = (), thrust: Path | None = None, motor_step: Path | None = None,
-                  motor_poles: int | None = None, arm_length_m: float | None = None) -> dict:
+                  motor_poles: int | None = None, arm_length_m: float | None = None,
+                  drag: Path | None = None) -> dict:
     """Merge bench results into an airframe TOML written atomically (`bench airframe`, `bench guide`)."""
     from .fits import motor_step as fit_step, pendulum as fit_pendulum, thrust_stand
     from .inertia import analyse, load_components
@@ -139,6 +178,9 @@ def airframe_from(name: str, out: Path, base_name: str = "paper-x", *, inertia: 
         if not arm_length_m > 0:
             raise UserError("--arm-length-m must be > 0")
         kw["arm_length_m"] = arm_length_m
+    if drag:
+        kw.update(_drag(drag, base, kw))
+        sources["rotor_drag"] = sources["body_drag"] = f"bench drag {drag.name}"
     text = build_text(name, base, Measured(sources, **kw))
     af = write_checked(out, text)
     return {"written": str(out), "mass_kg": af.mass_kg, "hover_speed_rad_s": af.hover_speed_rad_s(),

@@ -24,6 +24,13 @@ def add_parser(sub) -> None:
         p.add_argument("--json", action="store_true", help="print the result as one JSON object")
         if name in ("thrust", "motor-step"):
             p.add_argument("--motor-poles", type=number(int, 2, 100), metavar="N", help=POLES_HELP)
+    d = bs.add_parser("drag", help="flight log of steady legs -> rotor (linear) and body (quadratic) drag")
+    d.add_argument("file", type=Path, metavar="LOG", help="the drag-legs flight: .rrd, .tlog, PX4 .ulg or "
+                   "ArduPilot .bin (docs/bench.md)")
+    d.add_argument("--airframe", required=True, metavar="AF", help="the airframe flown (its mass and K_T "
+                   "give the thrust): a shipped name or a TOML path")
+    d.add_argument("--out", type=Path, metavar="FILE.toml", help="write the airframe with the measured drag")
+    d.add_argument("--json", action="store_true", help="print the result as one JSON object")
     a = bs.add_parser("airframe", help="merge bench results into an airframe TOML")
     a.add_argument("--name", required=True, help="the airframe's name in the file")
     a.add_argument("--out", type=Path, required=True, metavar="FILE", help="the airframe TOML to write")
@@ -36,6 +43,8 @@ def add_parser(sub) -> None:
                    "from a thrust-stand log")
     a.add_argument("--motor-step", type=Path, metavar="STEP.csv", help="the motor time constant from a "
                    "throttle step")
+    a.add_argument("--drag", type=Path, metavar="LOG", help="rotor and body drag from a drag-legs flight log "
+                   "(flown with the base airframe, or one of the measured mass and K_T)")
     a.add_argument("--motor-poles", type=number(int, 2, 100), metavar="N", help=POLES_HELP)
     a.add_argument("--arm-length-m", type=number(float, 0, 10, lo_open=True), metavar="M",
                    help="the rotors' distance from the centre, m (default: the base airframe's)")
@@ -94,6 +103,8 @@ def run(args) -> int:
         _print(pendulum(args.file), args.json)
     elif c == "motor-step":
         _print(motor_step(args.file, args.motor_poles), args.json)
+    elif c == "drag":
+        _print(drag(args), args.json)
     elif c == "airframe":
         _print(airframe(args), args.json)
     elif c == "guide":
@@ -106,4 +117,21 @@ def airframe(args) -> dict:
     from .airframe_file import airframe_from
     return airframe_from(args.name, args.out, args.base, inertia=args.inertia, pendulum=args.pendulum,
                          thrust=args.thrust, motor_step=args.motor_step, motor_poles=args.motor_poles,
-                         arm_length_m=args.arm_length_m)
+                         arm_length_m=args.arm_length_m, drag=args.drag)
+
+
+def drag(args) -> dict:
+    """`bench drag LOG --airframe AF [--out FILE]`: the fit, and the airframe with it written."""
+    from ..sim.airframe import load_airframe
+    from .airframe_file import Measured, build_text, write_checked
+    from .drag import drag_from_log
+    af = load_airframe(args.airframe)
+    r = drag_from_log(args.file, af)
+    if args.out is not None:
+        src = f"bench drag {args.file.name}"
+        text = build_text(args.out.stem, af, Measured(
+            {"rotor_drag": src, "body_drag": src}, rotor_drag=r["rotor_drag_n_s2_rad_m"]["value"],
+            body_drag=r["body_drag_n_s2_m2"]["value"]))
+        write_checked(args.out, text)
+        r["written"] = str(args.out)
+    return r

@@ -9,6 +9,11 @@ and acceleration, heading. Pieces start at their `t_s` from where the reference 
     [[reference]]                      # waypoints in turn, each a minimum-jerk move
     kind = "waypoints"                 # (at rest at each point, peak speed speed_m_s)
     points_ned_m = [[2, 0, -2], [2, 2, -2]]
+    [[reference]]                      # a straight leg at constant speed (docs/bench.md,
+    kind = "line"                      # the drag legs): from where the reference is to
+    to_ned_m = [40.0, 0.0, -5.0]       # to_ned_m, speed eased in and out over ramp_s,
+    speed_m_s = 4.0                    # speed_m_s between (ramp_s shortened when the leg is
+    ramp_s = 2.0                       # shorter than speed x ramp_s); optional (default 2)
     [[reference]]                      # a circle (or kind = "figure8") started from where
     kind = "circle"                    # the reference is: centre radius_m behind it (-x),
     radius_m = 2.0                     # at speed_m_s, its angular rate eased in over ramp_s
@@ -31,7 +36,7 @@ from dataclasses import dataclass
 
 from .api import Reference
 
-KINDS = ("hold", "waypoints", "circle", "figure8", "step", "off")
+KINDS = ("hold", "waypoints", "line", "circle", "figure8", "step", "off")
 ZERO3 = (0.0, 0.0, 0.0)
 _new = tuple.__new__       # a Reference without its NamedTuple's Python-level __new__ (each loop)
 
@@ -47,6 +52,34 @@ def min_jerk(p0, p1, t: float, T: float):
     a0, a1, a2 = p0
     d0, d1, d2 = p1[0] - a0, p1[1] - a1, p1[2] - a2
     return (a0 + f * d0, a1 + f * d1, a2 + f * d2), (df * d0, df * d1, df * d2), (ddf * d0, ddf * d1, ddf * d2)
+
+
+def line(p0, p1, t: float, speed: float, ramp_s: float):
+    """p0 -> p1 (NED m) at `speed` m/s, the speed eased in and out over ramp_s s with a
+    raised cosine (acceleration continuous at the start and the end of each ramp): (pos, vel, acc) at t."""
+    d = math.dist(p0, p1)
+    T = min(ramp_s, d / speed)                     # a short leg: shorter ramps, the same peak speed
+    cruise = d / speed - T                         # each ramp covers speed T / 2
+    total = 2 * T + cruise
+    if t >= total or d == 0:
+        return tuple(p1), ZERO3, ZERO3
+    if t < T:
+        s = speed * (t / 2 - T / (2 * math.pi) * math.sin(math.pi * t / T))
+        ds, dds = speed * (1 - math.cos(math.pi * t / T)) / 2, speed * math.pi / (2 * T) * math.sin(math.pi * t / T)
+    elif t < T + cruise:
+        s, ds, dds = speed * (t - T / 2), speed, 0.0
+    else:
+        r = total - t                              # the ramp in, backwards
+        s = d - speed * (r / 2 - T / (2 * math.pi) * math.sin(math.pi * r / T))
+        ds, dds = speed * (1 - math.cos(math.pi * r / T)) / 2, -speed * math.pi / (2 * T) * math.sin(math.pi * r / T)
+    u = [(b - a) / d for a, b in zip(p0, p1)]
+    return (tuple(a + s * k for a, k in zip(p0, u)), tuple(ds * k for k in u), tuple(dds * k for k in u))
+
+
+def line_time(p0, p1, speed: float, ramp_s: float) -> float:
+    """Duration of `line` (s)."""
+    d = math.dist(p0, p1)
+    return d / speed + min(ramp_s, d / speed)
 
 
 def move_time(p0, p1, speed: float) -> float:
@@ -79,6 +112,10 @@ class Trajectory:
                     T = move_time(p, q, pc.speed_m_s)
                     moves.append((t0, p, q, T))
                     p, t0 = q, t0 + T
+            elif pc.kind == "line":
+                q = pc.points[0]
+                moves.append((t0, p, q, line_time(p, q, pc.speed_m_s, pc.ramp_s)))
+                p = q
             elif pc.kind == "step":
                 p = pc.points[0]
             elif pc.kind in ("circle", "figure8") and i + 1 < len(pieces):
@@ -109,6 +146,10 @@ class Trajectory:
             return Reference(tuple(pc.points[0]), ZERO3, ZERO3, pc.yaw_rad, 0.0)
         if pc.kind in ("circle", "figure8"):
             return self._loop(pc, p_start, t - pc.t_s)
+        if pc.kind == "line":
+            t0, p0, p1, _ = moves[0]
+            p, v, a = line(p0, p1, max(t - t0, 0.0), pc.speed_m_s, pc.ramp_s)
+            return _new(Reference, (p, v, a, pc.yaw_rad, 0.0))
         for t0, p0, p1, T in reversed(moves):
             if t >= t0 - 1e-9:
                 p, v, a = min_jerk(p0, p1, t - t0, T)
@@ -151,6 +192,8 @@ def pieces_from_table(t) -> tuple[Piece, ...]:
         kw = {}
         if kind in ("hold", "step"):
             kw["points"] = (rt.vec("pos_ned_m", 3),)
+        elif kind == "line":
+            kw["points"] = (rt.vec("to_ned_m", 3),)
         elif kind == "waypoints":
             pts = rt.raw("points_ned_m")
             if not isinstance(pts, list) or not pts:
@@ -158,10 +201,11 @@ def pieces_from_table(t) -> tuple[Piece, ...]:
             kw["points"] = tuple(_point(rt, p) for p in pts)
         if kind in ("circle", "figure8"):
             kw["radius_m"] = rt.num("radius_m", positive=True)
+        if kind in ("circle", "figure8", "line"):
             kw["ramp_s"] = rt.num("ramp_s", 2.0, positive=True)
         if kind in ("hold", "waypoints"):
             kw["speed_m_s"] = rt.num("speed_m_s", 1.0, positive=True)
-        elif kind in ("circle", "figure8"):
+        elif kind in ("circle", "figure8", "line"):
             kw["speed_m_s"] = rt.num("speed_m_s", positive=True)
         out.append(Piece(ts, kind, yaw_rad=yaw, **kw))
         rt.done()

@@ -65,7 +65,7 @@ def read_tlog(path: Path) -> FlightSamples:
     pos: list = []
     m = mavutil.mavlink_connection(str(path), dialect="common")
     try:
-        while (msg := m.recv_match(type=("HIL_STATE_QUATERNION", "ATTITUDE", "LOCAL_POSITION_NED"))) is not None:
+        while (msg := m.recv_match(type=["HIL_STATE_QUATERNION", "ATTITUDE", "LOCAL_POSITION_NED"])) is not None:
             typ = msg.get_type()
             if typ == "HIL_STATE_QUATERNION":
                 hil.append((msg.time_usec * 1e-6, *codec.velocity_ned_m_s(msg),
@@ -116,7 +116,7 @@ def read_dataflash(path: Path) -> FlightSamples:
     except Exception as e:                               # DFReader raises bare exceptions on bad files
         raise UserError(f"{path}: not a readable dataflash log ({type(e).__name__})") from None
     att, vel = [], {"XKF1": [], "NKF1": [], "GPS": []}
-    while (m := log.recv_match(type=("ATT", "XKF1", "NKF1", "GPS"))) is not None:
+    while (m := log.recv_match(type=["ATT", "XKF1", "NKF1", "GPS"])) is not None:
         typ, t = m.get_type(), m.TimeUS * 1e-6
         if typ == "ATT":
             att.append((t, *(math.radians(x) for x in (m.Roll, m.Pitch, m.Yaw))))

@@ -16,7 +16,7 @@ def test_data_files_found_outside_the_source_tree(tmp_path):
             "print(xquad_hil.__file__)")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert len(__import__("xquad_hil.config", fromlist=["x"]).shipped_names("scenarios")) == 9
+    assert len(__import__("xquad_hil.config", fromlist=["x"]).shipped_names("scenarios")) == 10
 
 
 def test_help_lists_every_command():

@@ -148,7 +148,8 @@ def _examples(tmp_path):
 def test_guide_walks_every_step_and_writes(tmp_path):
     d = _examples(tmp_path)
     (d / "thrust.csv").rename(d / "stand.csv")
-    answers = iter(["", "", "n", "", str(d / "stand.csv"), ""])   # Enter, Enter, no 2nd axis, missing, path
+    answers = iter(["", "", "n", "", str(d / "stand.csv"), "", "s"])   # Enter, Enter, no 2nd axis, missing,
+    # path, Enter, skip the drag (tests/bench/test_drag.py)
     said, errs = [], []
     out = tmp_path / "g.toml"
     assert guide(out, d, inp=lambda _: next(answers), out=said.append, err=errs.append) == 0

@@ -180,6 +180,22 @@ def test_every_format_reads_the_same(flown, tmp_path):
                 assert _inside(ref, k, r[k]["value"]), (name, k)
 
 
+def test_guide_drag_step(flown, tmp_path):
+    """`bench guide`'s drag step: the flight to fly, the log's fit, the airframe with it."""
+    from xquad_hil.bench.guide import guide
+    _tlog(tmp_path / "drag-legs.tlog", flown)
+    said, errs = [], []
+    answers = iter(["s", "s", "s", "s", ""])
+    out = tmp_path / "g.toml"
+    assert guide(out, tmp_path, inp=lambda _: next(answers), out=said.append, err=errs.append) == 0
+    text = "\n".join(said)
+    assert "5. Rotor and body drag" in text and "--scenario drag-legs" in text and "rotor drag k_d" in text
+    af = load_airframe(out)
+    assert af.aero.h_force_inplane_n_s2_rad_m == pytest.approx(1.88e-4, rel=0.01)
+    assert af.drag_n_s2_m2 == pytest.approx(0.0245, rel=0.01) and not errs
+    assert "--drag " + str(tmp_path / "drag-legs.tlog") in said[-1]
+
+
 def _cut(s: FlightSamples, i0, i1) -> FlightSamples:
     return FlightSamples(s.time_s[i0:i1], s.vel_ned_m_s[i0:i1], s.euler_rad[i0:i1], s.source)
 

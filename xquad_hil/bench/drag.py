@@ -18,7 +18,7 @@ updated from the fit and the fit repeated until it settles (a few rounds).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -83,8 +83,8 @@ def steady_legs(s: FlightSamples, min_leg_s: float = MIN_LEG_S) -> list[Leg]:
 
 def _rotor_speed(af: Airframe, f_bz: np.ndarray, v_bz: np.ndarray, vxy: np.ndarray, speed: np.ndarray,
                  c: float) -> np.ndarray:
-    """Each rotor's speed w (rad/s, all equal) carrying the axial balance:
-    n K_T w^2 + n k_h vxy^2 - n k_z w v_bz = m f_bz + c |v| v_bz... solved for w > 0."""
+    """Each rotor's speed w (rad/s, all equal) that carries the axial (body z) balance
+    n K_T w^2 + n k_h vxy^2 = m f_bz - n k_z w v_bz - c |v| v_bz (f_b = R^T (g e_z - a), m/s^2)."""
     n = len(af.rotors)
     kt = sum(r.k_thrust for r in af.rotors) / n
     a = af.aero or Aero()
@@ -134,7 +134,7 @@ def fit_drag(s: FlightSamples, af: Airframe, path: Path | str = "log", min_leg_s
     dof = n_legs - 2
     cov = float(r @ r) / dof * np.linalg.inv(X.T @ X)
     h = stats.t.ppf(0.975, dof) * np.sqrt(np.diag(cov))
-    kd, c = float(coef[0]), float(coef[1])
+    kd, c, h = float(coef[0]), float(coef[1]), [float(x) for x in h]
     w_h = af.hover_speed_rad_s()
     warnings = []
     if kd < 0 or c < 0:
@@ -156,10 +156,3 @@ def fit_drag(s: FlightSamples, af: Airframe, path: Path | str = "log", min_leg_s
 def drag_from_log(path: Path, af: Airframe) -> dict:
     """`bench drag LOG`: read any supported log and fit."""
     return fit_drag(read_flight(path), af, path)
-
-
-def with_drag(af: Airframe, fit: dict) -> Airframe:
-    """af with the fitted drag: k_d as the in-plane H-force, c as the only quadratic drag."""
-    aero = replace(af.aero or Aero(), h_force_inplane_n_s2_rad_m=fit["rotor_drag_n_s2_rad_m"]["value"],
-                   parasitic_drag_frd_n_s2_m2=(0.0, 0.0, 0.0))
-    return replace(af, aero=aero, drag_n_s2_m2=fit["body_drag_n_s2_m2"]["value"])

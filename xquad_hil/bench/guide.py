@@ -14,7 +14,8 @@ import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError, data_path
+from ..config import data_path
+from ..errors import UserError
 
 
 @dataclass(frozen=True)
@@ -23,7 +24,8 @@ class Step:
     title: str
     measure: str        # what, with what, how many samples
     filename: str       # in the guide's folder
-    example: str        # shipped example (data/examples)
+    example: str        # shipped example (data/examples), or "" for a flight log
+    fly: str = ""       # the flight that makes the log (a flight step)
 
 
 STEPS = (
@@ -49,6 +51,14 @@ STEPS = (
          "200 Hz or faster for 0.5 s after the step (optical tachometer). 1 step is enough; a few give "
          "a check.",
          "motor-step.csv", "motor-step.csv"),
+    Step("drag", "5. Rotor and body drag (a flight log of steady legs)",
+         "In still air, 3 m up or more, fly straight level legs at 2, 4, 6 and 8 m/s, each out and "
+         "back, each at a constant speed for 5 s or more (a position controller: a mission with a "
+         "speed per leg; or by hand). Any log will do: the autopilot's (PX4 .ulg, ArduPilot .bin), "
+         "the ground station's .tlog, or xquad-hil's .rrd or .tlog of the same legs flown in the "
+         "simulator.",
+         "drag-legs.tlog", "",
+         "xquad-hil fly --scenario drag-legs --controller se3 --link direct --airframe AF"),
 )
 
 
@@ -82,6 +92,14 @@ def _analyse(step: Step, path: Path, poles: int | None) -> tuple[dict, str]:
         return r, (f"K_T {fmt_pm(kt['value'], *kt['ci95'])} N/(rad/s)^2"
                    + (f", K_D {fmt_pm(kd['value'], *kd['ci95'])} N m/(rad/s)^2" if kd else "")
                    + f", max speed {r['max_speed_rad_s']:.4g} rad/s")
+    if step.key == "drag":
+        from ..sim.airframe import load_airframe
+        from .drag import drag_from_log
+        r = drag_from_log(path, load_airframe("paper-x"))
+        kd, c = r["rotor_drag_n_s2_rad_m"], r["body_drag_n_s2_m2"]
+        return r, (f"rotor drag k_d {fmt_pm(kd['value'], *kd['ci95'])} N/((rad/s)(m/s)), body drag "
+                   f"{fmt_pm(c['value'], *c['ci95'])} N/(m/s)^2 (95 %, paper-x's mass and K_T; the "
+                   f"file takes the ones measured above)")
     r = motor_step(path, poles)
     tau = r["time_constant_s"]
     return r, f"time constant {fmt_pm(tau['value'] * 1e3, *(x * 1e3 for x in tau['ci95']))} ms (95 %)"
@@ -109,12 +127,16 @@ def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, mot
     got: dict[str, list[Path]] = {}
     try:
         for st in STEPS:
-            ex = Path(st.example)
-            example = data_path("examples", ex.stem, suffix=ex.suffix)
             out("")
             out(st.title)
             out(textwrap.fill(st.measure, 79, initial_indent="  ", subsequent_indent="  "))
-            out(f"  file: {folder / st.filename}  (format: docs/bench.md; example to copy: {example})")
+            if st.example:
+                ex = Path(st.example)
+                example = data_path("examples", ex.stem, suffix=ex.suffix)
+                out(f"  file: {folder / st.filename}  (format: docs/bench.md; example to copy: {example})")
+            else:
+                out(f"  file: {folder / st.filename}  (or .rrd, .ulg, .bin; docs/bench.md)")
+                out(f"  in the simulator: {st.fly}")
             while True:
                 raw = _ask("  [Enter] file ready, a path, or s to skip: ", inp)
                 if raw.lower() in ("s", "skip"):
@@ -126,7 +148,7 @@ def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, mot
                     continue
                 try:
                     _, summary = _analyse(st, path, motor_poles)
-                except (ConfigError, ValueError) as e:
+                except (UserError, ValueError) as e:
                     err(f"  {e}")
                     continue
                 out(f"  {summary}")
@@ -146,7 +168,8 @@ def guide(out_path: Path, folder: Path = Path("bench"), inp=None, out=print, mot
     from .airframe_file import airframe_from
     res = airframe_from(out_path.stem, out_path, "paper-x", inertia=got.get("inertia", [None])[0],
                         pendulum=got.get("pendulum", []), thrust=got.get("thrust", [None])[0],
-                        motor_step=got.get("motor_step", [None])[0], motor_poles=motor_poles)
+                        motor_step=got.get("motor_step", [None])[0], motor_poles=motor_poles,
+                        drag=got.get("drag", [None])[0])
     out(f"\nwritten {out_path}: hover at {res['hover_speed_rad_s']:.0f} rad/s")
     cmd = ["xquad-hil bench airframe", f"--name {out_path.stem}", f"--out {out_path}"]
     for k, paths in got.items():

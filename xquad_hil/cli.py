@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         return COMMANDS[args.cmd](args)
     except KeyboardInterrupt as e:
         if args.cmd not in ("kk2", "controller", "view"):   # they say their own stop line
-            print("stopped; logs closed", file=sys.stderr)
+            print("xquad-hil: stopped; logs closed", file=sys.stderr)
         return EXIT_SIGTERM if isinstance(e, Terminated) else EXIT_SIGINT
     except UserError as e:            # only our own: anything else is a bug and keeps its traceback
         print_controller_error(e)
@@ -222,22 +222,22 @@ def cmd_fly(args) -> int:
     if args.junit is not None:
         from .ci.junit import write_report
         write_report(args.junit, s, summary_text(s))
-    if s["interrupted"]:
-        print(f"{s['stop_reason']}; logs closed. The flight so far:", file=sys.stderr)
+    if s["interrupted"]:              # the flight so far, not judged (docs/output.md)
+        print(f"xquad-hil: {s['stop_reason']}; logs closed; the flight so far, not judged:", file=sys.stderr)
     if args.json:
         print(json.dumps({**s, "final_truth": s["final_truth"]._asdict()}))
     else:
         print(summary_text(s))
-    if s["controller_fault"]:         # the user's bug: its line, its traceback, a failed flight
+    if s["controller_traceback"] is not None:    # in this process; in its own, the controller said it
         print(f"xquad-hil: error: {s['controller_fault']}", file=sys.stderr)
-        print((s["controller_traceback"] or "").rstrip(), file=sys.stderr)
-        return 1
+        if s["controller_traceback"].strip():
+            print(s["controller_traceback"].rstrip(), file=sys.stderr)
     if s["interrupted"]:
         return {"Terminated": EXIT_SIGTERM, "KeyboardInterrupt": EXIT_SIGINT}.get(s["interrupted"], 3)
     for v in s["expectations"]:
         if not v["met"]:
             print(f"xquad-hil: missed: {v['line']}", file=sys.stderr)
-    return 0 if s["met"] and s["sim_duration_s"] > 0 else 1
+    return 0 if s["met"] and s["sim_duration_s"] > 0 and not s["controller_fault"] else 1
 
 
 def _hil_options(sub) -> None:
@@ -347,7 +347,7 @@ def cmd_hil(args) -> int:
         if args.px4_params is not None:
             from .hil.px4_params import start
             start(args.px4_params, args.airframe, prof, sess, args.px4_params_link,
-                  report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
+                  report=lambda s: _say(progress, s))
         if args.px4_estimate is not None:
             _px4_estimate(sess, prof, args.px4_estimate)
         if prof.wire == "ardupilot-json":
@@ -364,6 +364,13 @@ def cmd_hil(args) -> int:
     return 0
 
 
+def _say(progress, text: str) -> None:
+    """A line on stderr with the tool's prefix, off the live status line."""
+    if progress is not None:
+        progress.clear()
+    print(f"xquad-hil: {text}", file=sys.stderr, flush=True)
+
+
 def _px4_sitl(prof, url: str) -> bool:
     """PX4 SITL on this host: a PX4 profile whose controller comes over loopback TCP."""
     return "px4" in prof.name and url.startswith(("tcpin://127.", "tcp://127.", "tcpin://localhost",
@@ -378,7 +385,7 @@ def _ardupilot(sess, args) -> None:
         from .hil import ardupilot_params as ap
         params = ap.for_airframe(args.airframe, args.profile) if args.ardupilot_params == "derive" \
             else ap.read_parm(args.ardupilot_params)
-    attach(sess, args.ardupilot_mavlink, params, report=lambda s: print("\n" + s, file=sys.stderr, flush=True))
+    attach(sess, args.ardupilot_mavlink, params, report=lambda s: _say(None, s))
 
 
 def _px4_estimate(sess, prof, url: str) -> None:
@@ -603,7 +610,8 @@ def cmd_view(args) -> int:
 
 
 def _figures_options(sub) -> None:
-    fg = sub.add_parser("figures", help="the paper's figures (Figs 8-18) as PNG files and CSV series")
+    fg = sub.add_parser("figures", help="the paper's figures (Figs 8-16, 18; 17 is 10 of a "
+                        "sticks-3d flight) as PNG files and CSV series")
     fg.add_argument("file", type=Path, metavar="RUN.rrd|RUN.tlog", help="a recording or a tlog")
     fg.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the PNGs and CSVs")
 

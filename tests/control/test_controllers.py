@@ -219,9 +219,10 @@ def test_a_bad_controller_ends_in_a_failsafe_with_its_file_and_line(tmp_path, lo
     if "BROKEN" in what:
         assert 'File "' in err and "mine.py\", line 27, in update" in err       # the user's traceback
         assert "xquad_hil/control/slot.py" not in err                          # not our frames
-    assert "failsafe" in out
+    assert f"controller: controller fault: {first.split('error: ', 1)[1]}" in out   # whole, as over a link
+    assert "disarm: controller disarmed" in out
     ev = read_events(next(logdir.glob("*.rrd")))                               # closed and complete
-    assert any("failsafe" in e for e in ev)
+    assert any("controller fault" in e for e in ev)
     if "BROKEN" not in what:
         return
     s = fly(FlightSpec.of("hover", spec, link="mem", log_dir=logdir, recorder=False, duration_s=5.0))   # over MAVLink too
@@ -255,6 +256,18 @@ def test_the_documented_controller_flies(tmp_path):
     (tmp_path / "my_pd.py").write_text(code)
     s = fly(FlightSpec.of("circle", f"{tmp_path / 'my_pd.py'}:Pd", link="direct", log_dir=None, duration_s=20.0, params={"kp": 2.0}))
     assert s["observes"] == "truth" and s["tracking"]["rms_pos_err_m"] < 0.05, s["tracking"]
+
+
+def test_the_documented_sensor_fed_controller_climbs_to_hover_s_height(tmp_path):
+    """docs/controllers.md's sensor-fed controller, as printed there: up to hover's 2 m (reached
+    at about 5.3 s) on its barometer and GPS, level."""
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "controllers.md").read_text()
+    code = doc.split("```python\n")[2].split("```", 1)[0]
+    (tmp_path / "my_sensed.py").write_text(code)
+    s = fly(FlightSpec.of("hover", f"{tmp_path / 'my_sensed.py'}:Sensed", link="direct", log_dir=None, duration_s=7.0))
+    assert s["observes"] == "sensors" and not s["crashed"] and s["max_tilt_deg"] < 2.0
+    assert abs(s["final_truth"].pos_ned_m[2] + 2.0) < 0.15 and s["max_altitude_m"] < 2.2
 
 
 SLOW = '''

@@ -5,7 +5,10 @@ attitude is interpolated onto the velocity's times. Missing fields are a one-lin
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,8 +33,14 @@ def _on_time(path: Path, source: str, tv, vel, ta, euler) -> FlightSamples:
     for name, t, n in (("velocity", tv, len(vel)), ("attitude", ta, len(euler))):
         if n < 2:
             raise UserError(f"{path}: no {name} samples ({source})")
-    iv, ia = np.argsort(tv, kind="stable"), np.argsort(ta, kind="stable")
-    tv, vel, ta, euler = tv[iv], vel[iv], ta[ia], euler[ia]
+    fv = np.isfinite(tv) & np.all(np.isfinite(vel), axis=1)       # a ULog's invalid velocity is NaN
+    fa = np.isfinite(ta) & np.all(np.isfinite(euler), axis=1)
+    tv, vel, ta, euler = tv[fv], vel[fv], ta[fa], euler[fa]
+    tv, iv = np.unique(tv, return_index=True)                       # sorted; a repeated stamp once
+    ta, ia = np.unique(ta, return_index=True)
+    vel, euler = vel[iv], euler[ia]
+    if len(tv) < 2 or len(ta) < 2:
+        raise UserError(f"{path}: fewer than 2 finite velocity and attitude samples ({source})")
     keep = (tv >= ta[0]) & (tv <= ta[-1])
     if np.count_nonzero(keep) < 2:
         raise UserError(f"{path}: the velocity and attitude samples do not overlap in time ({source})")
@@ -107,16 +116,37 @@ def read_ulog(path: Path) -> FlightSamples:
                     np.column_stack([p["vx"], p["vy"], p["vz"]]), a["timestamp"] * 1e-6, euler)
 
 
+@contextlib.contextmanager
+def _quiet():
+    """Standard output and error (the file descriptors) to /dev/null: pymavlink's dataflash
+    indexer prints each bad header it skips from C."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, null):
+            os.close(fd)
+
+
 def read_dataflash(path: Path) -> FlightSamples:
     """An ArduPilot dataflash log: ATT (deg) and the EKF's velocity (XKF1 core 0, else NKF1),
     else GPS (Spd, GCrs, VZ)."""
     from pymavlink import DFReader
-    try:
-        log = DFReader.DFReader_binary(str(path), zero_time_base=True)
-    except Exception as e:                               # DFReader raises bare exceptions on bad files
-        raise UserError(f"{path}: not a readable dataflash log ({type(e).__name__})") from None
+    with _quiet():
+        try:
+            log = DFReader.DFReader_binary(str(path), zero_time_base=True)
+            msgs = list(iter(lambda: log.recv_match(type=["ATT", "XKF1", "NKF1", "GPS"]), None))
+        except Exception as e:                           # DFReader raises bare exceptions on bad files
+            raise UserError(f"{path}: not a readable dataflash log ({type(e).__name__})") from None
     att, vel = [], {"XKF1": [], "NKF1": [], "GPS": []}
-    while (m := log.recv_match(type=["ATT", "XKF1", "NKF1", "GPS"])) is not None:
+    for m in msgs:
         typ, t = m.get_type(), m.TimeUS * 1e-6
         if typ == "ATT":
             att.append((t, *(math.radians(x) for x in (m.Roll, m.Pitch, m.Yaw))))
@@ -138,6 +168,8 @@ READERS = {".rrd": read_rrd, ".tlog": read_tlog, ".ulg": read_ulog, ".bin": read
 def read_flight(path: Path) -> FlightSamples:
     """The reader for the file's suffix (.rrd, .tlog, .ulg, .bin)."""
     from ..record.replay import check_input
+    if Path(path).is_dir():
+        raise UserError(f"{path}: is a directory, not a flight log")
     path = check_input(Path(path))
     reader = READERS.get(path.suffix.lower())
     if reader is None:

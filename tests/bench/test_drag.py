@@ -180,6 +180,18 @@ def test_every_format_reads_the_same(flown, tmp_path):
                 assert _inside(ref, k, r[k]["value"]), (name, k)
 
 
+def test_heading_does_not_matter(flown):
+    """The same legs flown 60 deg east of north (velocity and yaw turned): the same fit."""
+    a = math.radians(60.0)
+    Rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    turned = FlightSamples(flown.time_s, flown.vel_ned_m_s @ Rz.T, flown.euler_rad + [0, 0, a], "turned")
+    af = load_airframe(TRUTH)
+    r0, r1 = fit_drag(flown, af), fit_drag(turned, af)
+    for k in ("rotor_drag_n_s2_rad_m", "body_drag_n_s2_m2"):
+        assert r1[k]["value"] == pytest.approx(r0[k]["value"], rel=1e-9)
+    assert [lg[1] for lg in r1["legs"]] == pytest.approx([lg[1] for lg in r0["legs"]], rel=1e-9)
+
+
 def test_guide_drag_step(flown, tmp_path):
     """`bench guide`'s drag step: the flight to fly, the log's fit, the airframe with it."""
     from xquad_hil.bench.guide import guide

@@ -27,6 +27,7 @@ from scipy import stats
 from ..errors import UserError
 from ..sim.airframe import Aero, Airframe
 from ..sim.environment import G0_M_S2
+from ..sim.frames import dcm_ned_to_frd
 from .flightlog import FlightSamples, read_flight
 
 MIN_LEG_S = 3.0          # a steady leg lasts at least this long
@@ -43,15 +44,6 @@ class Leg:
     t1_s: float
     speed_m_s: float          # mean ground speed
     tilt_deg: float           # mean tilt of the body z axis from the vertical
-
-
-def _dcm(euler: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) body FRD -> NED rotations from (N, 3) roll, pitch, yaw (ZYX)."""
-    r, p, y = euler[:, 0], euler[:, 1], euler[:, 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.stack([np.stack([cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy], -1),
-                     np.stack([cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy], -1),
-                     np.stack([-sp, sr * cp, cr * cp], -1)], -2)
 
 
 def steady_legs(s: FlightSamples, min_leg_s: float = MIN_LEG_S) -> list[Leg]:
@@ -108,11 +100,11 @@ def fit_drag(s: FlightSamples, af: Airframe, path: Path | str = "log", min_leg_s
         raise UserError(f"{path}: {len(legs)} steady leg(s) at " + ", ".join(f"{lg.speed_m_s:.1f}" for lg in legs)
                         + " m/s: need 3 or more, at speeds apart by 1.5x or more, to tell linear from "
                         "quadratic drag")
-    R = _dcm(s.euler_rad)
+    Rt = np.array([dcm_ned_to_frd(*e) for e in s.euler_rad])               # (N, 3, 3) NED -> FRD
     acc = np.gradient(s.vel_ned_m_s, s.time_s, axis=0)
     f_ned = np.column_stack([-acc[:, 0], -acc[:, 1], G0_M_S2 - acc[:, 2]])   # g e_z - a, m/s^2
-    f_b = np.einsum("nji,nj->ni", R, f_ned)                                 # R^T f
-    v_b = np.einsum("nji,nj->ni", R, s.vel_ned_m_s)
+    f_b = np.einsum("nij,nj->ni", Rt, f_ned)
+    v_b = np.einsum("nij,nj->ni", Rt, s.vel_ned_m_s)
     vxy = np.hypot(v_b[:, 0], v_b[:, 1])
     speed = np.linalg.norm(s.vel_ned_m_s, axis=1)
     sel = np.concatenate([np.arange(lg.i0, lg.i1) for lg in legs])

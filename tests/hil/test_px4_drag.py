@@ -1,0 +1,78 @@
+"""`bench drag` on a real PX4's own log: PX4 SITL flies the drag legs as a mission (a speed per
+leg, out and back) in xquad-hil with `paper-x-aero`, and the fit of PX4's ULog (its estimator's
+attitude and velocity) and of xquad-hil's tlog (the truth) recover that airframe's drag.
+
+Runs when PX4_ROOT points at a PX4 tree with build/px4_sitl_default; skips otherwise.
+About 2 minutes of simulated flight.
+"""
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+import px4_flight as pf
+from peers import PEERS, loaded, one_peer_at_a_time
+from xquad_hil import load_airframe
+from xquad_hil.bench.drag import drag_from_log
+
+ROOT = pf.px4_root()
+pytestmark = [pytest.mark.skipif(ROOT is None, reason="PX4_ROOT not set to a built PX4 tree"), PEERS]
+AIRFRAME = "paper-x-aero"
+LEGS = ((2.0, 20.0), (4.0, 40.0), (6.0, 60.0), (8.0, 80.0))    # speed m/s, leg length m (north)
+ALT_M = 5.0
+
+
+def _mission(home, target):
+    """Take off, then per leg a speed change and a waypoint out north and one back; land."""
+    out = []
+
+    def item(cmd, north_m=0.0, p1=0.0, p2=0.0, p3=0.0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        lat = home[0] + math.degrees(north_m / 6378137.0)
+        out.append(mavlink.MAVLink_mission_item_int_message(
+            *target, len(out), frame, cmd, int(not out), 1, p1, p2, p3, float("nan"),
+            int(round(lat * 1e7)), int(round(home[1] * 1e7)), ALT_M, 0))
+    item(mavlink.MAV_CMD_NAV_TAKEOFF)
+    for v, d in LEGS:
+        item(mavlink.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=v, p3=-1, frame=mavlink.MAV_FRAME_MISSION)
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, d, 0.0, 2.0)
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 2.0)
+    item(mavlink.MAV_CMD_NAV_LAND)
+    return out
+
+
+@pytest.fixture(scope="module")
+def logs():
+    work = Path(tempfile.mkdtemp(prefix="px4-drag-"))
+    with one_peer_at_a_time():
+        gcs = pf.Gcs()                     # bound before PX4 starts
+        with pf.Rig("xquad", ROOT, work, px4_params=Path("derive"), extra=("--airframe", AIRFRAME)):
+            r = gcs.r
+            assert gcs.pump(loaded(60), lambda: bool(r.lpos)), "no LOCAL_POSITION_NED from PX4"
+            gcs.set_param("COM_DISARM_LAND", 2.0)
+            assert gcs.pump(loaded(90), lambda: r.prearm_ok and r.home is not None), "PX4 not ready"
+            assert gcs.upload_mission(_mission(r.home, gcs.target)), "mission refused"
+            gcs.command(mavlink.MAV_CMD_DO_SET_MODE, 1, pf.PX4_AUTO, pf.PX4_AUTO_MISSION)
+            assert gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0, "arm refused"
+            gcs.pump(loaded(15), lambda: r.armed)
+            t0 = time.time()
+            assert gcs.pump(loaded(400), lambda: not r.armed), "the mission did not end"
+            print(f"\nPX4 drag legs: {time.time() - t0:.0f} s wall")
+            gcs.wait_sim(2.0)
+        gcs.m.close()
+    return {"ulog": sorted((work / "px4" / "log").rglob("*.ulg"))[-1],
+            "tlog": sorted((work / "logs").glob("*.tlog"))[-1]}
+
+
+@pytest.mark.parametrize("kind", ["ulog", "tlog"])
+def test_px4_log_recovers_the_drag(logs, kind):
+    af = load_airframe(AIRFRAME)
+    r = drag_from_log(logs[kind], af)
+    kd, c = r["rotor_drag_n_s2_rad_m"], r["body_drag_n_s2_m2"]
+    print(f"{kind}: k_d {kd}, c {c}, legs {r['legs']}")
+    assert len(r["legs"]) >= 6
+    assert kd["ci95"][0] <= af.aero.h_force_inplane_n_s2_rad_m <= kd["ci95"][1]
+    assert c["ci95"][0] <= af.drag_n_s2_m2 <= c["ci95"][1]
+    assert kd["ci95"][1] - kd["ci95"][0] < 0.1 * kd["value"]      # an interval that says something

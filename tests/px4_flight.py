@@ -385,6 +385,31 @@ def _mission_items(home, gcs: Gcs):
     return items, wps
 
 
+DRAG_LEGS = ((2.0, 20.0), (4.0, 40.0), (6.0, 60.0), (8.0, 80.0))   # speed m/s, leg length m (north)
+
+
+def drag_legs_mission(home, target, alt_m: float = MISSION_ALT_M, home_item: bool = False) -> list:
+    """`bench drag`'s legs as a mission (tests/hil/test_*_drag.py): take off, then per leg a
+    ground-speed change, a waypoint DRAG_LEGS' length north and one back; land. home_item:
+    ArduPilot's item 0 (home, which it overwrites)."""
+    out = []
+
+    def item(cmd, north_m=0.0, p1=0.0, p2=0.0, p3=0.0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, alt=alt_m):
+        lat = home[0] + math.degrees(north_m / 6378137.0)
+        out.append(mavlink.MAVLink_mission_item_int_message(
+            *target, len(out), frame, cmd, int(not out and not home_item), 1, p1, p2, p3, float("nan"),
+            int(round(lat * 1e7)), int(round(home[1] * 1e7)), alt, 0))
+    if home_item:
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, alt=0.0)
+    item(mavlink.MAV_CMD_NAV_TAKEOFF)
+    for v, d in DRAG_LEGS:
+        item(mavlink.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=v, p3=-1, frame=mavlink.MAV_FRAME_MISSION)
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, d, 0.0, 2.0)
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 2.0)
+    item(mavlink.MAV_CMD_NAV_LAND)
+    return out
+
+
 def take_off_hover_land(gcs: Gcs, thr_hover_param) -> dict:
     """Arm, take off to PX4's default 2.5 m, wait 12 s, hover 10 s, land, 5 s on the ground."""
     r = gcs.r

@@ -5,7 +5,6 @@ attitude and velocity) and of xquad-hil's tlog (the truth) recover that airframe
 Runs when PX4_ROOT points at a PX4 tree with build/px4_sitl_default; skips otherwise.
 About 2 minutes of simulated flight.
 """
-import math
 import tempfile
 import time
 from pathlib import Path
@@ -21,26 +20,6 @@ from xquad_hil.bench.drag import drag_from_log
 ROOT = pf.px4_root()
 pytestmark = [pytest.mark.skipif(ROOT is None, reason="PX4_ROOT not set to a built PX4 tree"), PEERS]
 AIRFRAME = "paper-x-aero"
-LEGS = ((2.0, 20.0), (4.0, 40.0), (6.0, 60.0), (8.0, 80.0))    # speed m/s, leg length m (north)
-ALT_M = 5.0
-
-
-def _mission(home, target):
-    """Take off, then per leg a speed change and a waypoint out north and one back; land."""
-    out = []
-
-    def item(cmd, north_m=0.0, p1=0.0, p2=0.0, p3=0.0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-        lat = home[0] + math.degrees(north_m / 6378137.0)
-        out.append(mavlink.MAVLink_mission_item_int_message(
-            *target, len(out), frame, cmd, int(not out), 1, p1, p2, p3, float("nan"),
-            int(round(lat * 1e7)), int(round(home[1] * 1e7)), ALT_M, 0))
-    item(mavlink.MAV_CMD_NAV_TAKEOFF)
-    for v, d in LEGS:
-        item(mavlink.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=v, p3=-1, frame=mavlink.MAV_FRAME_MISSION)
-        item(mavlink.MAV_CMD_NAV_WAYPOINT, d, 0.0, 2.0)
-        item(mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 2.0)
-    item(mavlink.MAV_CMD_NAV_LAND)
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +32,7 @@ def logs():
             assert gcs.pump(loaded(60), lambda: bool(r.lpos)), "no LOCAL_POSITION_NED from PX4"
             gcs.set_param("COM_DISARM_LAND", 2.0)
             assert gcs.pump(loaded(90), lambda: r.prearm_ok and r.home is not None), "PX4 not ready"
-            assert gcs.upload_mission(_mission(r.home, gcs.target)), "mission refused"
+            assert gcs.upload_mission(pf.drag_legs_mission(r.home, gcs.target)), "mission refused"
             gcs.command(mavlink.MAV_CMD_DO_SET_MODE, 1, pf.PX4_AUTO, pf.PX4_AUTO_MISSION)
             assert gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0, "arm refused"
             gcs.pump(loaded(15), lambda: r.armed)

@@ -1,0 +1,58 @@
+"""`bench drag` on a real ArduPilot's own dataflash log: ArduCopter SITL flies the drag legs as
+an AUTO mission (a speed per leg, out and back) in xquad-hil with `paper-x-aero`; the fit of
+its .bin (ATT and its EKF's XKF1 velocity) recovers that airframe's drag.
+
+Runs when ARDUPILOT_ROOT points at an ArduPilot tree with build/sitl/bin/arducopter; skips
+otherwise. About 2 minutes of simulated flight.
+"""
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+import ardupilot_flight as af_
+import px4_flight as pf
+from peers import PEERS, loaded, one_peer_at_a_time
+from xquad_hil import load_airframe
+from xquad_hil.bench.drag import drag_from_log
+
+ROOT = af_.ardupilot_root()
+pytestmark = [pytest.mark.skipif(ROOT is None, reason="ARDUPILOT_ROOT not set to a built ArduPilot"), PEERS]
+AIRFRAME = "paper-x-aero"
+
+
+@pytest.fixture(scope="module")
+def bin_log():
+    work = Path(tempfile.mkdtemp(prefix="ardupilot-drag-"))
+    with one_peer_at_a_time(), af_.Rig("xquad", ROOT, work, 1, airframe=AIRFRAME):
+        gcs = af_.Gcs("tcp:127.0.0.1:5770")
+        try:
+            r = gcs.r
+            assert gcs.pump(loaded(60), lambda: gcs.heartbeats > 0), "no heartbeat from ArduPilot"
+            for mid, hz in ((30, 50), (32, 50), (33, 50), (193, 10), (24, 10)):
+                gcs.interval(mid, hz)
+            for name, v in (("WPNAV_SPEED", 800.0), ("WPNAV_RADIUS", 200.0), ("AUTO_OPTIONS", 3.0)):
+                assert gcs.set_param(name, v), name
+            assert gcs.pump(loaded(120), lambda: gcs.ready), "ArduPilot not ready to arm"
+            assert gcs.upload_mission(pf.drag_legs_mission(r.home, gcs.target, home_item=True)), "mission refused"
+            gcs.set_mode(af_.AUTO)
+            assert gcs.command(400, 1) == 0, "arm refused"
+            gcs.pump(loaded(5), lambda: r.armed)
+            t0 = time.time()
+            assert gcs.pump(loaded(400), lambda: not r.armed), "the mission did not end"
+            print(f"\nArduPilot drag legs: {time.time() - t0:.0f} s wall")
+        finally:
+            gcs.m.close()
+    return sorted((work / "ap" / "logs").glob("*.BIN"))[-1]
+
+
+def test_ardupilot_log_recovers_the_drag(bin_log):
+    af = load_airframe(AIRFRAME)
+    r = drag_from_log(bin_log, af)
+    kd, c = r["rotor_drag_n_s2_rad_m"], r["body_drag_n_s2_m2"]
+    print(f"{r['source']}: k_d {kd}, c {c}, legs {r['legs']}")
+    assert len(r["legs"]) >= 6
+    assert kd["ci95"][0] <= af.aero.h_force_inplane_n_s2_rad_m <= kd["ci95"][1]
+    assert c["ci95"][0] <= af.drag_n_s2_m2 <= c["ci95"][1]
+    assert kd["ci95"][1] - kd["ci95"][0] < 0.1 * kd["value"]      # an interval that says something

@@ -77,7 +77,7 @@ NO_RERUN_HELP = "do not write the .rrd recording (the .tlog still is)"
 SPAWN_HELP = "also stream live to a Rerun viewer"
 LOG_DIR_HELP = "folder for the run's .tlog and .rrd (default: logs)"
 SEED_HELP = "seed of the sensor noise and gusts (default: 0): the same seed flies the same flight"
-AIRFRAME_HELP = "shipped name (paper-x, ardupilot-quad, gazebo-iris, ...) or a TOML path (default: paper-x)"
+AIRFRAME_HELP = "shipped name (paper-x, paper-x-3s, ardupilot-quad, gazebo-iris, ...) or a TOML path (default: paper-x)"
 JSON_HELP = "print the result as one JSON object"
 SILENCE_HELP = "leave when the bridge that talked to it has been silent S seconds (default: serve until stopped)"
 CONNECT_HELP = "give up (exit 3) when no bridge talks within S seconds (default: wait forever)"
@@ -85,6 +85,20 @@ FLIGHTGEAR_HELP = "also stream the pose to FlightGear (native FDM), e.g. udpout:
 
 
 SPEC = "spec:"          # argparse dests of fly's options that set a FlightSpec key (flightspec.py)
+
+
+FAULT_HELP = ("a fault, added to the scenario's [[faults]] (repeatable): 'KIND key=value ... at=T "
+              "[end=T]', e.g. 'motor rotor=1 efficiency=0.7 at=5', 'gps loss at=12 end=20' (docs/faults.md)")
+
+
+def _fault_option(p) -> None:
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
+
+
+def _faults(args) -> tuple:
+    """--fault values as sim.faults.Fault (a bad one: one line naming its key, exit 2)."""
+    from .sim.faults import parse_fault
+    return tuple(parse_fault(f) for f in args.fault)
 
 
 def fly_spec(args):
@@ -99,6 +113,9 @@ def fly_spec(args):
                                      **dict(parse_assignment(p) for p in keys["controller.params"])}
     if "expect" in keys:
         keys["expect"] = [*spec.expect, *keys["expect"]]
+    if "faults" in keys:                      # --fault adds to the file's [[faults]]
+        from .sim.faults import parse_fault
+        keys["faults"] = (*spec.faults, *(parse_fault(f) for f in keys["faults"]))
     return spec.with_keys(keys, "the command line") if keys else spec
 
 
@@ -159,8 +176,8 @@ def _fly_options(sub) -> None:
     key("--scenario", dest="scenario.file", metavar="NAME", help="shipped name (hover, open-loop, roll-step, "
         "pitch-step, yaw-step, sticks-3d, manual, step, circle) or a TOML path (default: hover)")
     key("--controller", dest="controller.name", metavar="NAME", help="kk2, none (KK-2 sticks to mixer), pid, "
-        "lqr, se3, FILE.py:Class, package.module:Class or rotorpy:MODULE_OR_FILE:Class "
-        "(default: the scenario's); see docs/controllers.md")
+        "lqr, se3, FILE.py:Class, package.module:Class, rotorpy:MODULE_OR_FILE:Class or policy:FILE.npz "
+        "(default: the scenario's); see docs/controllers.md, docs/gym.md")
     key("--controller-params", dest="controller.params_file", type=str, metavar="FILE",
         help="the controller's parameters from a TOML file of NAME = VALUE lines")
     key("--param", dest="controller.params", action="append", metavar="NAME=VALUE", help="set one of "
@@ -175,6 +192,8 @@ def _fly_options(sub) -> None:
         "simulated time per wall second: 1 (flying by hand, with --gcs), 2, ..., or max (default: max)")
     key("--airframe", dest="airframe.file", metavar="NAME", help=AIRFRAME_HELP)
     key("--seed", dest="seed", type=SEED, metavar="N", help=SEED_HELP)
+    key("--rate", dest="pacing.rate_hz", type=number(float, 0, 2000, lo_open=True), metavar="HZ",
+        help="the loop's rate in Hz (default: the controller profile's; a trained policy: its env's rate_hz)")
     key("--log-dir", dest="logging.dir", type=str, metavar="DIR", help=LOG_DIR_HELP)
     key("--no-rerun", dest="logging.rerun", action="store_const", const=False, help=NO_RERUN_HELP)
     key("--spawn", dest="logging.spawn", action="store_const", const=True, help=SPAWN_HELP)
@@ -193,6 +212,7 @@ def _fly_options(sub) -> None:
                    "per expectation) for CI")
     key("--timeout", dest="pacing.timeout_s", type=SECONDS, metavar="S", help="stop a flight still "
         "running after S wall seconds (exit 3)")
+    key("--fault", dest="faults", action="append", metavar="SPEC", help=FAULT_HELP)
 
 
 def cmd_fly(args) -> int:
@@ -274,6 +294,7 @@ def _hil_options(sub) -> None:
                    "parameters and MANUAL_CONTROL as sticks")
     h.add_argument("--scenario", metavar="NAME", help="pilot sticks from a scenario (kk2, paper, controller); "
                    "stops at its end unless --duration")
+    _fault_option(h)
     h.add_argument("--joystick", nargs="?", const="0,1,2,3", metavar="AXES",
                    help="pilot sticks from a game controller, like fly --joystick")
     h.add_argument("--px4-params", nargs="?", const="derive", metavar="FILE",
@@ -310,11 +331,20 @@ def cmd_hil(args) -> int:
     speed = args.speed
     if speed is PROFILE_PACE:         # ArduPilot paces its frames itself (--speedup): follow it
         speed = None if prof.wire == "ardupilot-json" else 1.0
+    faults = _faults(args)
+    if args.scenario is not None:             # its [[faults]] too
+        from .pilot import load_scenario
+        faults = (*load_scenario(args.scenario).faults, *faults)
+    if faults:
+        from .sim.airframe import load_airframe
+        from .sim.faults import check_faults
+        check_faults(faults, load_airframe(args.airframe),
+                     lockstep_link=prof.lockstep if args.lockstep is None else args.lockstep)
     cfg = SessionConfig(args.profile, link_url=args.link, airframe=args.airframe, rate_hz=args.rate,
                         lockstep=args.lockstep, speed=speed, seed=args.seed, log_dir=args.log_dir,
                         force_layout=args.force_layout, gcs_url=args.gcs, signing_key=key,
                         flightgear=args.flightgear, connect_timeout_s=args.connect_timeout,
-                        rt_priority=args.rt_priority)
+                        rt_priority=args.rt_priority, faults=faults)
     from .errors import UserError
     ardupilot = prof.wire == "ardupilot-json"
     for flag, val, ok in (("--ardupilot-params", args.ardupilot_params, ardupilot),
@@ -420,6 +450,9 @@ def hil_summary(sess, stopped: bool = False) -> str:
         lines.append(f"  ArduPilot: frame {n.frame} at {n.frame_rate_hz} Hz, {n.channels} channels; "
                      f"{c.repeated_frames} repeated frames, {c.bad_packets} bad packets, "
                      f"{c.restarts} restarts")
+    if sess.sim.battery is not None:
+        from .fly import battery_line, battery_summary
+        lines.append(battery_line(battery_summary(sess.sim.injection)))
     lines += [f"  event {t:.2f} {k}: {txt}" for t, k, txt in n.events[-10:]]
     lines.append(f"  logs: {sess.tlog_path}" + (f", {sess.recorder.path}" if sess.recorder else ""))
     return "\n".join(lines)
@@ -541,7 +574,7 @@ def cmd_kk2(args) -> int:
 def _controller_cmd_options(sub) -> None:
     c = sub.add_parser("controller", help="serve any controller as a MAVLink HIL peer on a link")
     c.add_argument("spec", metavar="CONTROLLER", help="kk2, none, pid, lqr, se3, FILE.py:Class, "
-                   "package.module:Class or rotorpy:MODULE_OR_FILE:Class")
+                   "package.module:Class, rotorpy:MODULE_OR_FILE:Class or policy:FILE.npz")
     c.add_argument("--link", required=True, metavar="URL", help="e.g. udpout://127.0.0.1:14600 (the "
                    "bridge: xquad-hil hil --profile controller, or kk2 for kk2)")
     c.add_argument("--profile", metavar="NAME", help="the bridge's profile, for the output numbering and "
@@ -662,6 +695,7 @@ def _perf_options(sub) -> None:
             ("--log-steps", COUNT, 24000, "N", "steps for the logging figure"),
             ("--memory-minutes", SECONDS, 10.0, "MIN", "simulated minutes for peak memory")):
         pf.add_argument(flag, type=kind, default=default, metavar=metavar, help=f"{what} (default: {default:g})")
+    pf.add_argument("--only", choices=("gym",), help="only these figures (gym: the Gymnasium envs, docs/gym.md)")
 
 
 def cmd_perf(args) -> int:
@@ -684,6 +718,7 @@ def _sweep_options(sub) -> None:
     sw.add_argument("--bench", action="store_true", help="measure speed and scaling instead")
     sw.add_argument("--expect", action="append", metavar="LIMIT", help=EXPECT_HELP + "; judged on every "
                     "flight, exit 1 if one does not pass")
+    _fault_option(sw)
 
 
 def cmd_sweep(args) -> int:

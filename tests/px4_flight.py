@@ -410,6 +410,22 @@ def drag_legs_mission(home, target, alt_m: float = MISSION_ALT_M, home_item: boo
     return out
 
 
+def assert_drag_recovered(log: Path, airframe: str) -> dict:
+    """`bench drag` of an autopilot's log of the drag legs: the airframe's k_d and c inside the
+    95 % intervals, the k_d interval narrower than 10 %; the fit (printed, for pytest -s)."""
+    from xquad_hil import load_airframe
+    from xquad_hil.bench.drag import drag_from_log
+    af = load_airframe(airframe)
+    r = drag_from_log(log, af)
+    kd, c = r["rotor_drag_n_s2_rad_m"], r["body_drag_n_s2_m2"]
+    print(f"{r['source']}: k_d {kd}, c {c}, legs {r['legs']}")
+    assert len(r["legs"]) >= 6
+    assert kd["ci95"][0] <= af.aero.h_force_inplane_n_s2_rad_m <= kd["ci95"][1]
+    assert c["ci95"][0] <= af.drag_n_s2_m2 <= c["ci95"][1]
+    assert kd["ci95"][1] - kd["ci95"][0] < 0.1 * kd["value"]
+    return r
+
+
 def take_off_hover_land(gcs: Gcs, thr_hover_param) -> dict:
     """Arm, take off to PX4's default 2.5 m, wait 12 s, hover 10 s, land, 5 s on the ground."""
     r = gcs.r

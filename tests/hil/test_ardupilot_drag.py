@@ -14,8 +14,6 @@ import pytest
 import ardupilot_flight as af_
 import px4_flight as pf
 from peers import PEERS, loaded, one_peer_at_a_time
-from xquad_hil import load_airframe
-from xquad_hil.bench.drag import drag_from_log
 
 ROOT = af_.ardupilot_root()
 pytestmark = [pytest.mark.skipif(ROOT is None, reason="ARDUPILOT_ROOT not set to a built ArduPilot"), PEERS]
@@ -48,11 +46,4 @@ def bin_log():
 
 
 def test_ardupilot_log_recovers_the_drag(bin_log):
-    af = load_airframe(AIRFRAME)
-    r = drag_from_log(bin_log, af)
-    kd, c = r["rotor_drag_n_s2_rad_m"], r["body_drag_n_s2_m2"]
-    print(f"{r['source']}: k_d {kd}, c {c}, legs {r['legs']}")
-    assert len(r["legs"]) >= 6
-    assert kd["ci95"][0] <= af.aero.h_force_inplane_n_s2_rad_m <= kd["ci95"][1]
-    assert c["ci95"][0] <= af.drag_n_s2_m2 <= c["ci95"][1]
-    assert kd["ci95"][1] - kd["ci95"][0] < 0.1 * kd["value"]      # an interval that says something
+    pf.assert_drag_recovered(bin_log, AIRFRAME)

@@ -14,8 +14,6 @@ from pymavlink.dialects.v20 import common as mavlink
 
 import px4_flight as pf
 from peers import PEERS, loaded, one_peer_at_a_time
-from xquad_hil import load_airframe
-from xquad_hil.bench.drag import drag_from_log
 
 ROOT = pf.px4_root()
 pytestmark = [pytest.mark.skipif(ROOT is None, reason="PX4_ROOT not set to a built PX4 tree"), PEERS]
@@ -47,11 +45,4 @@ def logs():
 
 @pytest.mark.parametrize("kind", ["ulog", "tlog"])
 def test_px4_log_recovers_the_drag(logs, kind):
-    af = load_airframe(AIRFRAME)
-    r = drag_from_log(logs[kind], af)
-    kd, c = r["rotor_drag_n_s2_rad_m"], r["body_drag_n_s2_m2"]
-    print(f"{kind}: k_d {kd}, c {c}, legs {r['legs']}")
-    assert len(r["legs"]) >= 6
-    assert kd["ci95"][0] <= af.aero.h_force_inplane_n_s2_rad_m <= kd["ci95"][1]
-    assert c["ci95"][0] <= af.drag_n_s2_m2 <= c["ci95"][1]
-    assert kd["ci95"][1] - kd["ci95"][0] < 0.1 * kd["value"]      # an interval that says something
+    pf.assert_drag_recovered(logs[kind], AIRFRAME)

@@ -154,30 +154,25 @@ def test_round_trip(flown, tmp_path, capsys):
 
 
 def test_every_format_reads_the_same(flown, tmp_path):
-    """The same flight as .rrd (our recording), .tlog, ArduPilot .bin and PX4 .ulg: the same
-    samples, the same fit."""
+    """The same flight as .rrd (our recording), ArduPilot .bin and PX4 .ulg (the .tlog: the
+    round trip above): the same samples, the same fit."""
     from xquad_hil.record.recording import write_series
     af = load_airframe(TRUTH)
     t = list(flown.time_s)
     rrd = tmp_path / "legs.rrd"
     write_series(rrd, af, {"plots/vel_ned_m_s": (t, flown.vel_ned_m_s.tolist()),
                            "plots/attitude_deg": (t, np.degrees(flown.euler_rad).tolist())}, {})
-    _tlog(tmp_path / "legs.tlog", flown)
     _dataflash(tmp_path / "legs.bin", flown)
     _ulog(tmp_path / "legs.ulg", flown)
     ref = fit_drag(flown, af)
-    for name, vel_tol in (("legs.rrd", 1e-6), ("legs.tlog", 0.006), ("legs.bin", 1e-5), ("legs.ulg", 1e-5)):
+    for name in ("legs.rrd", "legs.bin", "legs.ulg"):
         s = read_flight(tmp_path / name)
         assert len(s.time_s) == len(flown.time_s), name
-        assert np.abs(s.vel_ned_m_s - flown.vel_ned_m_s).max() < vel_tol, name
+        assert np.abs(s.vel_ned_m_s - flown.vel_ned_m_s).max() < 1e-5, name      # float32
         assert np.abs(np.sin(s.euler_rad - flown.euler_rad)).max() < 1e-5, name
         r = fit_drag(s, af)
-        if name == "legs.tlog":            # cm/s: noisier, the interval wider, and the truth in it
-            assert _inside(r, "rotor_drag_n_s2_rad_m", af.aero.h_force_inplane_n_s2_rad_m)
-            assert _inside(r, "body_drag_n_s2_m2", af.drag_n_s2_m2)
-        else:                              # the samples as flown, to float32: in the truth's fit's interval
-            for k in ("rotor_drag_n_s2_rad_m", "body_drag_n_s2_m2"):
-                assert _inside(ref, k, r[k]["value"]), (name, k)
+        for k in ("rotor_drag_n_s2_rad_m", "body_drag_n_s2_m2"):          # in the truth's fit's interval
+            assert _inside(ref, k, r[k]["value"]), (name, k)
 
 
 def test_heading_does_not_matter(flown):

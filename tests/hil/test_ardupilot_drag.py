@@ -28,7 +28,8 @@ def bin_log():
         try:
             r = gcs.r
             assert gcs.pump(loaded(60), lambda: gcs.heartbeats > 0), "no heartbeat from ArduPilot"
-            for mid, hz in ((30, 50), (32, 50), (33, 50), (193, 10), (24, 10)):
+            # as ardupilot_flight.fly: SYS_STATUS (prearm), EKF_STATUS_REPORT, GPS_RAW_INT, HOME_POSITION
+            for mid, hz in ((32, 50), (30, 50), (33, 50), (1, 10), (193, 10), (24, 10), (242, 1), (108, 50)):
                 gcs.interval(mid, hz)
             for name, v in (("WPNAV_SPEED", 800.0), ("WPNAV_RADIUS", 200.0), ("AUTO_OPTIONS", 3.0)):
                 assert gcs.set_param(name, v), name

@@ -391,13 +391,15 @@ DRAG_LEGS = ((2.0, 20.0), (4.0, 40.0), (6.0, 60.0), (8.0, 80.0))   # speed m/s, 
 def drag_legs_mission(home, target, alt_m: float = MISSION_ALT_M, home_item: bool = False) -> list:
     """`bench drag`'s legs as a mission (tests/hil/test_*_drag.py): take off, then per leg a
     ground-speed change, a waypoint DRAG_LEGS' length north and one back; land. home_item:
-    ArduPilot's item 0 (home, which it overwrites)."""
+    ArduPilot's item 0 (home, which it overwrites), and 0 for the yaw (param4), which it
+    refuses as NaN (PX4's "unchanged")."""
     out = []
+    p4 = 0.0 if home_item else float("nan")
 
     def item(cmd, north_m=0.0, p1=0.0, p2=0.0, p3=0.0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, alt=alt_m):
         lat = home[0] + math.degrees(north_m / 6378137.0)
         out.append(mavlink.MAVLink_mission_item_int_message(
-            *target, len(out), frame, cmd, int(not out and not home_item), 1, p1, p2, p3, float("nan"),
+            *target, len(out), frame, cmd, int(not out and not home_item), 1, p1, p2, p3, p4,
             int(round(lat * 1e7)), int(round(home[1] * 1e7)), alt, 0))
     if home_item:
         item(mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, alt=0.0)

@@ -389,6 +389,49 @@ def _mission_items(home, gcs: Gcs):
     return items, wps
 
 
+DRAG_LEGS = ((2.0, 20.0), (4.0, 40.0), (6.0, 60.0), (8.0, 80.0))   # speed m/s, leg length m (north)
+
+
+def drag_legs_mission(home, target, alt_m: float = MISSION_ALT_M, home_item: bool = False) -> list:
+    """`bench drag`'s legs as a mission (tests/hil/test_*_drag.py): take off, then per leg a
+    ground-speed change, a waypoint DRAG_LEGS' length north and one back; land. home_item:
+    ArduPilot's item 0 (home, which it overwrites), and 0 for the yaw (param4), which it
+    refuses as NaN (PX4's "unchanged")."""
+    out = []
+    p4 = 0.0 if home_item else float("nan")
+
+    def item(cmd, north_m=0.0, p1=0.0, p2=0.0, p3=0.0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, alt=alt_m):
+        lat = home[0] + math.degrees(north_m / 6378137.0)
+        out.append(mavlink.MAVLink_mission_item_int_message(
+            *target, len(out), frame, cmd, int(not out and not home_item), 1, p1, p2, p3, p4,
+            int(round(lat * 1e7)), int(round(home[1] * 1e7)), alt, 0))
+    if home_item:
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, alt=0.0)
+    item(mavlink.MAV_CMD_NAV_TAKEOFF)
+    for v, d in DRAG_LEGS:
+        item(mavlink.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=v, p3=-1, frame=mavlink.MAV_FRAME_MISSION)
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, d, 0.0, 2.0)
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 2.0)
+    item(mavlink.MAV_CMD_NAV_LAND)
+    return out
+
+
+def assert_drag_recovered(log: Path, airframe: str) -> dict:
+    """`bench drag` of an autopilot's log of the drag legs: the airframe's k_d and c inside the
+    95 % intervals, the k_d interval narrower than 10 %; the fit (printed, for pytest -s)."""
+    from xquad_hil import load_airframe
+    from xquad_hil.bench.drag import drag_from_log
+    af = load_airframe(airframe)
+    r = drag_from_log(log, af)
+    kd, c = r["rotor_drag_n_s2_rad_m"], r["body_drag_n_s2_m2"]
+    print(f"{r['source']}: k_d {kd}, c {c}, legs {r['legs']}")
+    assert len(r["legs"]) >= 6
+    assert kd["ci95"][0] <= af.aero.h_force_inplane_n_s2_rad_m <= kd["ci95"][1]
+    assert c["ci95"][0] <= af.drag_n_s2_m2 <= c["ci95"][1]
+    assert kd["ci95"][1] - kd["ci95"][0] < 0.1 * kd["value"]
+    return r
+
+
 def take_off_hover_land(gcs: Gcs, thr_hover_param) -> dict:
     """Arm, take off to PX4's default 2.5 m, wait 12 s, hover 10 s, land, 5 s on the ground."""
     r = gcs.r
